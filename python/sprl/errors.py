@@ -1,0 +1,108 @@
+"""Exception hierarchy of sprl.
+
+Every failure that input can cause raises a subclass of :class:`SprlError`.
+Each typed error of the Rust core maps onto exactly one class here:
+
+=========================  ==============================
+Rust ``SprlError`` variant  Python class
+=========================  ==============================
+``DimensionMismatch``       :class:`ShapeError`
+``NonFinite``               :class:`NonFiniteError`
+``InvalidArgument``         :class:`InvalidArgumentError`
+``NotPositiveDefinite``     :class:`NotPositiveDefiniteError`
+``RankDeficient``           :class:`ExcitationError`
+``Divergence``              :class:`DivergenceError`
+``NoConvergence``           :class:`NoConvergenceError`
+(a caught panic)            :class:`InternalError`
+=========================  ==============================
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "SprlError",
+    "InvalidProblemError",
+    "ShapeError",
+    "NonFiniteError",
+    "InvalidArgumentError",
+    "NotPositiveDefiniteError",
+    "ExpressionError",
+    "ProblemFileError",
+    "AssumptionError",
+    "ExcitationError",
+    "ConvergenceError",
+    "DivergenceError",
+    "NoConvergenceError",
+    "InternalError",
+]
+
+
+class SprlError(Exception):
+    """Base class of every error sprl raises on purpose."""
+
+
+class InvalidProblemError(SprlError, ValueError):
+    """Invalid problem data or arguments (also a :class:`ValueError`)."""
+
+
+class ShapeError(InvalidProblemError):
+    """An array has the wrong shape."""
+
+
+class NonFiniteError(InvalidProblemError):
+    """An input (or a simulated state) holds NaN or infinity."""
+
+
+class InvalidArgumentError(InvalidProblemError):
+    """A scalar option is out of range, e.g. ``substeps = 0``."""
+
+
+class NotPositiveDefiniteError(InvalidProblemError):
+    """A weight that must be symmetric positive definite (R) is not."""
+
+
+class ExpressionError(InvalidProblemError):
+    """An expression string uses something outside the whitelist."""
+
+
+class ProblemFileError(InvalidProblemError):
+    """A TOML problem file is malformed or has unknown keys."""
+
+
+class AssumptionError(SprlError):
+    """A standing assumption of the method fails: the Hamiltonian has
+    eigenvalues on the imaginary axis, or a frozen pair is not stabilizable."""
+
+
+class ExcitationError(SprlError):
+    """Assumption 3 fails: ``rank[Ixx, Ixu] < n(n+1)/2 + mn``.
+
+    Attributes ``rank``, ``needed``, ``rows`` and ``rtol`` give the numbers.
+    """
+
+    rank: int
+    needed: int
+    rows: int
+    rtol: float
+
+
+class ConvergenceError(SprlError):
+    """Policy iteration did not produce a trustworthy gain."""
+
+
+class DivergenceError(ConvergenceError):
+    """Policy iteration left the stabilizing set: K0 did not stabilize."""
+
+    iteration: int
+
+
+class NoConvergenceError(ConvergenceError):
+    """Policy iteration hit ``max_iter`` before its stopping test fired."""
+
+    iterations: int
+    last_change: float
+    tol: float
+
+
+class InternalError(SprlError):
+    """A bug in sprl (a caught Rust panic). Please report it."""

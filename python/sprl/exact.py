@@ -1,0 +1,241 @@
+"""The exact optimum of the fixed-endpoint problem.
+
+Two independent solvers:
+
+* :func:`solve_exact`, the **Riccati dichotomy** (decoupling). ``P_a`` solves
+  ``-dP/dt = A'P + PA - PSP + Q`` backward from T (from the stabilizing ARE
+  root at τ = 1), ``P_b`` the same equation forward from 0 (from the
+  anti-stabilizing root at τ = 0); both directions are stable. With
+  ``x = x_a + x_b``, ``p = P_a x_a + P_b x_b``, ``x_a' = (A - SP_a) x_a`` decays
+  forward and ``x_b' = (A - SP_b) x_b`` decays backward, so the endpoint
+  conditions form the well-conditioned 2n × 2n system
+  ``[[I, Ψ], [Φ, I]] [x_a(0); x_b(T)] = [x0; xT]`` for any T.
+* :func:`solve_bvp_reference`, :func:`scipy.integrate.solve_bvp` on the
+  Hamiltonian system ``[x; p]' = [[A, -S], [-Q, -A']] [x; p]`` (the paper's bvp4c).
+
+The cost uses ``d(p'x)/dt = -(x'Qx + u'Ru)``, so ``J = ½(p(0)'x0 - p(T)'xT)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.integrate import solve_bvp, solve_ivp
+
+from .errors import ConvergenceError, InvalidArgumentError
+from .layers import lqr
+from .problem import Problem
+
+__all__ = ["ExactSolution", "BVPReference", "solve_exact", "solve_bvp_reference"]
+
+
+@dataclass(frozen=True, eq=False)
+class ExactSolution:
+    """The exact optimal trajectory on a uniform grid.
+
+    Attributes
+    ----------
+    t : ndarray, shape (k,)
+    x, p : ndarray, shape (k, n)
+    u : ndarray, shape (k, m)
+    cost : float
+        ``J = ½∫ x'Qx + u'Ru dt``.
+    terminal_error : float
+        ``|x(T) - xT|`` of the computed trajectory (solver accuracy).
+    layer_start : ndarray, shape (2, n)
+        ``x_a(0)`` and ``x_b(T)``.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    p: np.ndarray
+    u: np.ndarray
+    cost: float
+    terminal_error: float
+    layer_start: np.ndarray
+    _dense: Any = field(repr=False)
+
+    def at(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(x, p, u)`` at arbitrary times, shapes (k, n), (k, n), (k, m)."""
+        return self._dense(np.atleast_1d(np.asarray(t, dtype=float)))
+
+
+@dataclass(frozen=True)
+class BVPReference:
+    """Outcome of :func:`scipy.integrate.solve_bvp`. When ``success`` is False,
+    ``x``, ``p``, ``u`` and ``cost`` are None and ``status``/``message`` say why."""
+
+    success: bool
+    status: int
+    message: str
+    nodes: int
+    t: np.ndarray | None
+    x: np.ndarray | None
+    p: np.ndarray | None
+    u: np.ndarray | None
+    cost: float | None
+    _sol: Any = field(repr=False, default=None)
+
+    def at(self, t: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``(x, p)`` at arbitrary times from solve_bvp's interpolant."""
+        if self._sol is None:
+            raise ConvergenceError(f"solve_bvp did not converge (status {self.status}): {self.message}")
+        y = self._sol(np.atleast_1d(np.asarray(t, dtype=float)))
+        n = y.shape[0] // 2
+        return y[:n].T, y[n:].T
+
+
+def _frozen(problem: Problem):
+    T = problem.horizon
+
+    def at(t: float):
+        tau = t / T
+        A, B, Q, R = problem.A(tau), problem.B(tau), problem.Q(tau), problem.R(tau)
+        RiBt = np.linalg.solve(R, B.T)
+        return A, B, Q, RiBt
+
+    return at
+
+
+def solve_exact(problem: Problem, *, points: int = 2001, rtol: float = 1e-11, atol: float = 1e-13,
+                method: str = "DOP853") -> ExactSolution:
+    """Solves the fixed-endpoint LQ problem exactly by the Riccati dichotomy.
+
+    Parameters
+    ----------
+    problem : Problem
+    points : int
+        Size of the uniform output grid on [0, T].
+    rtol, atol : float
+        Tolerances of :func:`scipy.integrate.solve_ivp` for the Riccati and
+        layer equations.
+    method : str
+        solve_ivp method.
+
+    Returns
+    -------
+    ExactSolution
+    """
+    if int(points) < 2:
+        raise InvalidArgumentError(f"points must be >= 2, got {points}")
+    n = problem.states
+    T = problem.horizon
+    at = _frozen(problem)
+    A0, B0, Q0, R0 = problem.at(0.0)
+    A1, B1, Q1, R1 = problem.at(1.0)
+    Pa_T = lqr(A1, B1, Q1, R1)[0]
+    Pb_0 = -lqr(-A0, -B0, Q0, R0)[0]
+    nn = n * n
+
+    def riccati(t, y):
+        A, B, Q, RiBt = at(t)
+        P = y[:nn].reshape(n, n)
+        Phi = y[nn:].reshape(n, n)
+        S = B @ RiBt
+        dP = -(A.T @ P + P @ A - P @ S @ P + Q)
+        M = A - S @ P
+        return np.concatenate([dP.ravel(), (-Phi @ M).ravel()])
+
+    y_T = np.concatenate([Pa_T.ravel(), np.eye(n).ravel()])
+    back = solve_ivp(riccati, (T, 0.0), y_T, method=method, rtol=rtol, atol=atol, dense_output=True)
+    y_0 = np.concatenate([Pb_0.ravel(), np.eye(n).ravel()])
+    fwd = solve_ivp(riccati, (0.0, T), y_0, method=method, rtol=rtol, atol=atol, dense_output=True)
+    for sol, name in ((back, "P_a"), (fwd, "P_b")):
+        if not sol.success:
+            raise ConvergenceError(f"integrating {name} failed: {sol.message}")
+    Phi = back.y[nn:, -1].reshape(n, n)  # Φ(T, 0): x_a(T) = Φ x_a(0)
+    Psi = fwd.y[nn:, -1].reshape(n, n)   # Ψ(0, T): x_b(0) = Ψ x_b(T)
+    M = np.block([[np.eye(n), Psi], [Phi, np.eye(n)]])
+    ab = np.linalg.solve(M, np.concatenate([problem.x0, problem.xT]))
+    a, b = ab[:n], ab[n:]
+
+    Pa = lambda t: back.sol(t)[:nn].reshape(n, n)  # noqa: E731
+    Pb = lambda t: fwd.sol(t)[:nn].reshape(n, n)   # noqa: E731
+
+    def layer(P):
+        def f(t, x):
+            A, B, Q, RiBt = at(t)
+            return (A - B @ RiBt @ P(t)) @ x
+        return f
+
+    xa = solve_ivp(layer(Pa), (0.0, T), a, method=method, rtol=rtol, atol=atol * 1e-3, dense_output=True)
+    xb = solve_ivp(layer(Pb), (T, 0.0), b, method=method, rtol=rtol, atol=atol * 1e-3, dense_output=True)
+    for sol, name in ((xa, "x_a"), (xb, "x_b")):
+        if not sol.success:
+            raise ConvergenceError(f"integrating {name} failed: {sol.message}")
+
+    def dense(ts: np.ndarray):
+        ts = np.clip(ts, 0.0, T)
+        Xa, Xb = xa.sol(ts).T, xb.sol(ts).T
+        Pas = back.sol(ts)[:nn].T.reshape(-1, n, n)
+        Pbs = fwd.sol(ts)[:nn].T.reshape(-1, n, n)
+        x = Xa + Xb
+        p = np.einsum("kij,kj->ki", Pas, Xa) + np.einsum("kij,kj->ki", Pbs, Xb)
+        RiBt = np.array([at(t)[3] for t in ts])
+        u = -np.einsum("kij,kj->ki", RiBt, p)
+        return x, p, u
+
+    t = np.linspace(0.0, T, int(points))
+    x, p, u = dense(t)
+    # Endpoints straight from the layer values (no interpolation).
+    x[0] = a + xb.y[:, -1]
+    x[-1] = xa.y[:, -1] + b
+    cost = 0.5 * (p[0] @ x[0] - p[-1] @ x[-1])
+    return ExactSolution(t, x, p, u, float(cost), float(np.linalg.norm(x[-1] - problem.xT)),
+                         np.vstack([a, b]), dense)
+
+
+def solve_bvp_reference(problem: Problem, *, tol: float = 1e-10, nodes: int | None = None,
+                        max_nodes: int = 200_000, points: int = 2001) -> BVPReference:
+    """Solves the Hamiltonian two-point BVP with :func:`scipy.integrate.solve_bvp`.
+
+    Parameters
+    ----------
+    problem : Problem
+    tol : float
+        solve_bvp's relative residual tolerance.
+    nodes : int, optional
+        Initial mesh size (default ``max(101, 20 T + 1)`` so the layers are resolved).
+    max_nodes : int
+        solve_bvp's node limit; exceeding it is reported as ``status = 1``.
+    points : int
+        Size of the uniform output grid.
+
+    Returns
+    -------
+    BVPReference
+        With ``success``, ``status`` and ``message`` always set.
+    """
+    n = problem.states
+    T = problem.horizon
+    A, B, Q, R = problem.A, problem.B, problem.Q, problem.R
+
+    def fun(t, y):
+        tau = t / T
+        At, Bt, Qt, Rt = A(tau), B(tau), Q(tau), R(tau)
+        St = np.einsum("kij,kjl->kil", Bt, np.linalg.solve(Rt, np.transpose(Bt, (0, 2, 1))))
+        x, p = y[:n].T, y[n:].T
+        dx = np.einsum("kij,kj->ki", At, x) - np.einsum("kij,kj->ki", St, p)
+        dp = -np.einsum("kij,kj->ki", Qt, x) - np.einsum("kji,kj->ki", At, p)
+        return np.vstack([dx.T, dp.T])
+
+    def bc(ya, yb):
+        return np.concatenate([ya[:n] - problem.x0, yb[:n] - problem.xT])
+
+    k = int(nodes) if nodes is not None else int(max(101, 20 * T + 1))
+    mesh = np.linspace(0.0, T, k)
+    s = mesh / T
+    guess = np.vstack([(np.outer(problem.x0, 1 - s) + np.outer(problem.xT, s)), np.zeros((n, k))])
+    with np.errstate(all="ignore"):
+        res = solve_bvp(fun, bc, mesh, guess, tol=tol, max_nodes=max_nodes)
+    if not res.success:
+        return BVPReference(False, int(res.status), str(res.message), int(res.x.size), None, None, None, None, None)
+    t = np.linspace(0.0, T, int(points))
+    y = res.sol(t)
+    x, p = y[:n].T, y[n:].T
+    RiBt = np.linalg.solve(R(t / T), np.transpose(B(t / T), (0, 2, 1)))
+    u = -np.einsum("kij,kj->ki", RiBt, p)
+    cost = 0.5 * (p[0] @ x[0] - p[-1] @ x[-1])
+    return BVPReference(True, int(res.status), str(res.message), int(res.x.size), t, x, p, u, float(cost), res.sol)

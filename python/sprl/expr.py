@@ -1,0 +1,181 @@
+"""Safe expression strings for coefficients, parsed with a whitelist over
+Python's :mod:`ast` and never ``eval``-ed.
+
+Allowed: numbers, ``tau``, ``pi``, ``+ - * / **``, unary minus/plus,
+parentheses, the functions ``sin cos tan exp log sqrt tanh`` of one argument,
+and nested lists that form a matrix, e.g. ``"[[-(1 + 0.2*tau)]]"``.
+"""
+
+from __future__ import annotations
+
+import ast
+from typing import Callable
+
+import numpy as np
+
+from .errors import ExpressionError
+
+__all__ = ["compile_expression", "MAX_EXPRESSION_LENGTH", "MAX_EXPONENT"]
+
+MAX_EXPRESSION_LENGTH = 10_000
+#: Largest constant exponent accepted; larger ones are refused before evaluation.
+MAX_EXPONENT = 64.0
+
+_FUNCTIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "sin": np.sin,
+    "cos": np.cos,
+    "tan": np.tan,
+    "exp": np.exp,
+    "log": np.log,
+    "sqrt": np.sqrt,
+    "tanh": np.tanh,
+}
+_BINOPS = {
+    ast.Add: np.add,
+    ast.Sub: np.subtract,
+    ast.Mult: np.multiply,
+    ast.Div: np.divide,
+    ast.Pow: np.power,
+}
+_NAMES = {"tau", "pi"}
+
+
+def _fail(source: str, node: ast.AST | None, what: str) -> ExpressionError:
+    where = ""
+    if node is not None and hasattr(node, "col_offset"):
+        seg = ast.get_source_segment(source, node)
+        where = f" at column {node.col_offset + 1}" + (f" ({seg!r})" if seg else "")
+    return ExpressionError(
+        f"expression {source[:80]!r}: {what}{where}. Allowed: numbers, tau, pi, "
+        "+ - * / **, parentheses, sin cos tan exp log sqrt tanh, nested lists"
+    )
+
+
+def _check(source: str, node: ast.AST) -> None:
+    """Rejects every node outside the whitelist, naming the offending token."""
+    if isinstance(node, ast.Expression):
+        _check(source, node.body)
+    elif isinstance(node, (ast.List, ast.Tuple)):
+        if not node.elts:
+            raise _fail(source, node, "empty list")
+        for e in node.elts:
+            _check(source, e)
+    elif isinstance(node, ast.Constant):
+        if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
+            raise _fail(source, node, f"constant {node.value!r} is not a real number")
+    elif isinstance(node, ast.Name):
+        if node.id not in _NAMES:
+            raise _fail(source, node, f"name {node.id!r} is not allowed (only tau and pi)")
+    elif isinstance(node, ast.BinOp):
+        if type(node.op) not in _BINOPS:
+            raise _fail(source, node, f"operator {type(node.op).__name__} is not allowed")
+        if isinstance(node.op, ast.Pow):
+            exponent = node.right
+            if isinstance(exponent, ast.UnaryOp) and isinstance(exponent.operand, ast.Constant):
+                exponent = exponent.operand
+            if isinstance(exponent, ast.Constant) and isinstance(exponent.value, (int, float)):
+                if abs(exponent.value) > MAX_EXPONENT:
+                    raise _fail(source, node, f"exponent {exponent.value!r} exceeds {MAX_EXPONENT:g}")
+            elif isinstance(exponent, ast.BinOp) and isinstance(exponent.op, ast.Pow):
+                raise _fail(source, node, "nested powers (a**b**c) are not allowed")
+        _check(source, node.left)
+        _check(source, node.right)
+    elif isinstance(node, ast.UnaryOp):
+        if not isinstance(node.op, (ast.USub, ast.UAdd)):
+            raise _fail(source, node, f"unary operator {type(node.op).__name__} is not allowed")
+        _check(source, node.operand)
+    elif isinstance(node, ast.Call):
+        if not isinstance(node.func, ast.Name):
+            raise _fail(source, node.func, "only plain function calls are allowed (no attribute access)")
+        if node.func.id not in _FUNCTIONS:
+            raise _fail(source, node.func, f"function {node.func.id!r} is not allowed")
+        if len(node.args) != 1 or node.keywords:
+            raise _fail(source, node, f"{node.func.id} takes exactly one positional argument")
+        _check(source, node.args[0])
+    elif isinstance(node, ast.Attribute):
+        raise _fail(source, node, f"attribute access '.{node.attr}' is not allowed")
+    elif isinstance(node, ast.Subscript):
+        raise _fail(source, node, "subscripts are not allowed")
+    else:
+        raise _fail(source, node, f"{type(node).__name__} is not allowed")
+
+
+def _evaluate(node: ast.AST, tau: np.ndarray):
+    if isinstance(node, ast.Expression):
+        return _evaluate(node.body, tau)
+    if isinstance(node, (ast.List, ast.Tuple)):
+        return [_evaluate(e, tau) for e in node.elts]
+    if isinstance(node, ast.Constant):
+        return np.full_like(tau, float(node.value))
+    if isinstance(node, ast.Name):
+        return tau if node.id == "tau" else np.full_like(tau, np.pi)
+    if isinstance(node, ast.BinOp):
+        left, right = _evaluate(node.left, tau), _evaluate(node.right, tau)
+        if isinstance(left, list) or isinstance(right, list):
+            raise ExpressionError("arithmetic on lists is not allowed; write each matrix entry")
+        return _BINOPS[type(node.op)](left, right)
+    if isinstance(node, ast.UnaryOp):
+        val = _evaluate(node.operand, tau)
+        if isinstance(val, list):
+            raise ExpressionError("arithmetic on lists is not allowed; write each matrix entry")
+        return -val if isinstance(node.op, ast.USub) else val
+    if isinstance(node, ast.Call):
+        arg = _evaluate(node.args[0], tau)
+        if isinstance(arg, list):
+            raise ExpressionError("functions apply to scalars, not lists")
+        return _FUNCTIONS[node.func.id](arg)
+    raise ExpressionError(f"unexpected node {type(node).__name__}")  # unreachable after _check
+
+
+def compile_expression(source: str) -> Callable[[np.ndarray], np.ndarray]:
+    """Compiles a whitelisted expression of ``tau`` into a vectorized function.
+
+    Parameters
+    ----------
+    source : str
+        e.g. ``"[[-(1 + 0.2*tau)]]"`` or ``"1 + 0.5*tau"`` (a scalar is a 1 × 1 matrix).
+
+    Returns
+    -------
+    callable
+        ``f(tau)`` with ``tau`` of shape ``(k,)`` returning shape ``(k, rows, cols)``.
+
+    Raises
+    ------
+    ExpressionError
+        On syntax errors or anything outside the whitelist, naming the token.
+    """
+    if not isinstance(source, str):
+        raise ExpressionError(f"an expression must be a string, got {type(source).__name__}")
+    if len(source) > MAX_EXPRESSION_LENGTH:
+        raise ExpressionError(f"expression is longer than {MAX_EXPRESSION_LENGTH} characters")
+    try:
+        tree = ast.parse(source.strip(), mode="eval")
+    except SyntaxError as exc:
+        raise ExpressionError(f"expression {source[:80]!r} is not valid syntax: {exc.msg}") from None
+    except (ValueError, RecursionError, MemoryError) as exc:
+        raise ExpressionError(f"expression {source[:80]!r} cannot be parsed: {exc}") from None
+    try:
+        _check(source.strip(), tree)
+    except RecursionError:
+        raise ExpressionError(f"expression {source[:80]!r} is nested too deeply") from None
+
+    def f(tau: np.ndarray) -> np.ndarray:
+        tau = np.atleast_1d(np.asarray(tau, dtype=float))
+        with np.errstate(all="ignore"):
+            val = _evaluate(tree, tau)
+        try:
+            arr = np.asarray(val, dtype=float)
+        except ValueError:
+            raise ExpressionError(f"expression {source[:80]!r}: rows of the matrix differ in length") from None
+        if arr.ndim == 1:  # a scalar expression
+            arr = arr[:, None, None]
+        elif arr.ndim == 2:  # a flat list is a column vector
+            arr = arr.T[:, :, None]
+        elif arr.ndim == 3:
+            arr = np.moveaxis(arr, 2, 0)
+        else:
+            raise ExpressionError(f"expression {source[:80]!r}: nest lists at most two deep (a matrix)")
+        return arr
+
+    return f

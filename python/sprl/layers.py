@@ -1,0 +1,90 @@
+"""Boundary-layer decomposition (the paper's Section III): the initial
+regulator at τ = 0 and the terminal regulator at τ = 1 in reversed time."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_continuous_are
+
+from .errors import AssumptionError
+from .problem import Problem
+
+__all__ = ["Regulator", "initial_regulator", "terminal_regulator", "lqr", "regulator_from_matrices"]
+
+
+@dataclass(frozen=True)
+class Regulator:
+    """A boundary-layer regulator.
+
+    Attributes
+    ----------
+    name : {"initial", "terminal"}
+    tau : float
+        0 for the initial, 1 for the terminal regulator.
+    A, B, Q, R : ndarray
+        Frozen matrices at ``tau`` (for the terminal regulator the *forward-time*
+        ``A(1)``, ``B(1)``; its reversed pair is ``(-A, -B)``).
+    P : ndarray, shape (n, n)
+        ``P_a(0) ⪰ 0`` (stabilizing ARE root) or ``P_b(1) ⪯ 0`` (anti-stabilizing root).
+    K : ndarray, shape (m, n)
+        ``K = R⁻¹ B' P``; ``u = -K x``.
+    closed_loop : ndarray, shape (n, n)
+        ``A - B K`` in forward time: Hurwitz for the initial layer, anti-Hurwitz for the terminal one.
+    """
+
+    name: str
+    tau: float
+    A: np.ndarray
+    B: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    P: np.ndarray
+    K: np.ndarray
+    closed_loop: np.ndarray
+
+
+def lqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Stabilizing ARE solution and gain, ``A'P + PA - PBR⁻¹B'P + Q = 0``, ``K = R⁻¹B'P``."""
+    try:
+        P = solve_continuous_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise AssumptionError(f"the algebraic Riccati equation has no stabilizing solution: {exc}") from None
+    P = 0.5 * (P + P.T)
+    return P, np.linalg.solve(R, B.T @ P)
+
+
+def regulator_from_matrices(name: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> Regulator:
+    """The initial (forward) or terminal (reversed-time) regulator of a frozen pair."""
+    if name == "initial":
+        P, K = lqr(A, B, Q, R)
+        tau = 0.0
+    elif name == "terminal":
+        # K_b is the LQR gain of the reversed pair (-A, -B); P_b = -P⁺(-A, -B).
+        P_rev, K = lqr(-A, -B, Q, R)
+        P = -P_rev
+        tau = 1.0
+    else:
+        raise ValueError(f"name must be 'initial' or 'terminal', got {name!r}")
+    return Regulator(name, tau, A, B, Q, R, P, K, A - B @ K)
+
+
+def initial_regulator(problem: Problem) -> Regulator:
+    """The initial regulator: frozen plant at τ = 0, cost over [0, ∞).
+
+    ``P_a(0)`` is the stabilizing root of ``A'P + PA - PSP + Q = 0`` at τ = 0 and
+    ``K_a = R(0)⁻¹ B(0)' P_a(0)``.
+    """
+    A, B, Q, R = problem.at(0.0)
+    return regulator_from_matrices("initial", A, B, Q, R)
+
+
+def terminal_regulator(problem: Problem) -> Regulator:
+    """The terminal regulator: frozen plant at τ = 1 in reversed time β = T - t.
+
+    ``dx_b/dβ = -A(1) x_b - B(1) u_b``; ``P_b(1) ⪯ 0`` is the anti-stabilizing root
+    ``-P⁺(-A(1), -B(1))`` and ``K_b = R(1)⁻¹ B(1)' P_b(1)``.
+    """
+    A, B, Q, R = problem.at(1.0)
+    return regulator_from_matrices("terminal", A, B, Q, R)

@@ -1,0 +1,195 @@
+//! Matrix coefficients of normalized time τ ∈ [0, 1], evaluated in Rust so the
+//! integrator never calls back into Python.
+use crate::error::{check_finite, Result, SprlError};
+use nalgebra::DMatrix;
+
+/// A matrix-valued function of τ.
+#[derive(Debug, Clone)]
+pub enum Coefficient {
+    /// The same matrix at every τ.
+    Constant(DMatrix<f64>),
+    /// `Σ_k C_k τ^k`, coefficients in increasing degree.
+    Polynomial(Vec<DMatrix<f64>>),
+    /// A piecewise cubic in the local variable `s = τ - breaks[i]`:
+    /// `Σ_{d=0..3} c[i][d] s^(3-d)` (scipy's `PPoly` layout), one entry of the
+    /// matrix per column of `c`. Outside the breaks the end pieces extrapolate.
+    PiecewiseCubic {
+        breaks: Vec<f64>,
+        /// `coeffs[(i * 4 + d) * rows * cols + col_major_index]`
+        coeffs: Vec<f64>,
+        rows: usize,
+        cols: usize,
+    },
+}
+
+impl Coefficient {
+    /// A validated polynomial coefficient.
+    pub fn polynomial(terms: Vec<DMatrix<f64>>) -> Result<Self> {
+        let first = terms.first().ok_or_else(|| SprlError::InvalidArgument {
+            what: "polynomial coefficient".into(),
+            reason: "needs at least one term".into(),
+        })?;
+        let shape = first.shape();
+        for (k, t) in terms.iter().enumerate() {
+            if t.shape() != shape {
+                return Err(SprlError::DimensionMismatch {
+                    what: format!("polynomial term {k}"),
+                    expected: format!("{shape:?}"),
+                    found: format!("{:?}", t.shape()),
+                });
+            }
+            check_finite(&format!("polynomial term {k}"), t.as_slice())?;
+        }
+        Ok(Coefficient::Polynomial(terms))
+    }
+
+    /// A validated constant coefficient.
+    pub fn constant(m: DMatrix<f64>) -> Result<Self> {
+        check_finite("constant coefficient", m.as_slice())?;
+        Ok(Coefficient::Constant(m))
+    }
+
+    /// A validated piecewise cubic; `coeffs` as documented on the variant.
+    pub fn piecewise_cubic(
+        breaks: Vec<f64>,
+        coeffs: Vec<f64>,
+        rows: usize,
+        cols: usize,
+    ) -> Result<Self> {
+        if breaks.len() < 2 {
+            return Err(SprlError::InvalidArgument {
+                what: "piecewise cubic".into(),
+                reason: "needs at least two breakpoints".into(),
+            });
+        }
+        check_finite("piecewise cubic breakpoints", &breaks)?;
+        if breaks.windows(2).any(|w| w[1] <= w[0]) {
+            return Err(SprlError::InvalidArgument {
+                what: "piecewise cubic".into(),
+                reason: "breakpoints must be strictly increasing".into(),
+            });
+        }
+        let pieces = breaks.len() - 1;
+        let expected = pieces * 4 * rows * cols;
+        if coeffs.len() != expected || rows == 0 || cols == 0 {
+            return Err(SprlError::DimensionMismatch {
+                what: "piecewise cubic coefficients".into(),
+                expected: format!("({pieces} pieces x 4 x {rows} x {cols}) = {expected} values"),
+                found: format!("{} values", coeffs.len()),
+            });
+        }
+        check_finite("piecewise cubic coefficients", &coeffs)?;
+        Ok(Coefficient::PiecewiseCubic {
+            breaks,
+            coeffs,
+            rows,
+            cols,
+        })
+    }
+
+    pub fn shape(&self) -> (usize, usize) {
+        match self {
+            Coefficient::Constant(m) => m.shape(),
+            Coefficient::Polynomial(t) => t[0].shape(),
+            Coefficient::PiecewiseCubic { rows, cols, .. } => (*rows, *cols),
+        }
+    }
+
+    /// Writes the coefficient at `tau` into `out` (column-major, rows × cols).
+    /// Allocation-free; `out.len()` must equal rows × cols.
+    pub fn eval_into(&self, tau: f64, out: &mut [f64]) {
+        match self {
+            Coefficient::Constant(m) => out.copy_from_slice(m.as_slice()),
+            Coefficient::Polynomial(terms) => {
+                // Horner in τ.
+                out.copy_from_slice(terms[terms.len() - 1].as_slice());
+                for t in terms.iter().rev().skip(1) {
+                    for (o, c) in out.iter_mut().zip(t.as_slice()) {
+                        *o = *o * tau + c;
+                    }
+                }
+            }
+            Coefficient::PiecewiseCubic {
+                breaks,
+                coeffs,
+                rows,
+                cols,
+            } => {
+                let len = rows * cols;
+                let pieces = breaks.len() - 1;
+                // partition_point gives the first break > tau; the piece is one before.
+                let i = breaks
+                    .partition_point(|&b| b <= tau)
+                    .saturating_sub(1)
+                    .min(pieces - 1);
+                let s = tau - breaks[i];
+                let base = i * 4 * len;
+                for (e, o) in out.iter_mut().enumerate() {
+                    let c0 = coeffs[base + e];
+                    let c1 = coeffs[base + len + e];
+                    let c2 = coeffs[base + 2 * len + e];
+                    let c3 = coeffs[base + 3 * len + e];
+                    *o = ((c0 * s + c1) * s + c2) * s + c3;
+                }
+            }
+        }
+    }
+
+    /// The coefficient at `tau` as a matrix (allocates; not for inner loops).
+    pub fn eval(&self, tau: f64) -> DMatrix<f64> {
+        let (r, c) = self.shape();
+        let mut m = DMatrix::zeros(r, c);
+        self.eval_into(tau, m.as_mut_slice());
+        m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn polynomial_horner_matches_direct_sum() {
+        let c0 = DMatrix::from_row_slice(1, 2, &[1.0, 2.0]);
+        let c1 = DMatrix::from_row_slice(1, 2, &[0.5, -1.0]);
+        let c2 = DMatrix::from_row_slice(1, 2, &[3.0, 0.25]);
+        let p = Coefficient::polynomial(vec![c0, c1, c2]).unwrap();
+        let tau = 0.37;
+        let v = p.eval(tau);
+        assert!((v[(0, 0)] - (1.0 + 0.5 * tau + 3.0 * tau * tau)).abs() < 1e-15);
+        assert!((v[(0, 1)] - (2.0 - tau + 0.25 * tau * tau)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn piecewise_cubic_reproduces_a_cubic_exactly() {
+        // f(τ) = τ^3 - 2τ + 1 on breaks [0, 0.5, 1], written in local form.
+        let f = |t: f64| t * t * t - 2.0 * t + 1.0;
+        let df = |t: f64| 3.0 * t * t - 2.0;
+        let ddf = |t: f64| 6.0 * t;
+        let breaks = vec![0.0, 0.5, 1.0];
+        let mut coeffs = vec![];
+        for &b in &breaks[..2] {
+            coeffs.extend([1.0, ddf(b) / 2.0, df(b), f(b)]);
+        }
+        let p = Coefficient::piecewise_cubic(breaks, coeffs, 1, 1).unwrap();
+        for &t in &[0.0, 0.1, 0.5, 0.77, 1.0, 1.2] {
+            assert!((p.eval(t)[(0, 0)] - f(t)).abs() < 1e-14, "tau = {t}");
+        }
+    }
+
+    #[test]
+    fn bad_tables_are_typed_errors() {
+        assert!(matches!(
+            Coefficient::piecewise_cubic(vec![0.0, 0.0], vec![0.0; 4], 1, 1),
+            Err(SprlError::InvalidArgument { .. })
+        ));
+        assert!(matches!(
+            Coefficient::piecewise_cubic(vec![0.0, 1.0], vec![0.0; 3], 1, 1),
+            Err(SprlError::DimensionMismatch { .. })
+        ));
+        assert!(matches!(
+            Coefficient::constant(DMatrix::from_element(1, 1, f64::NAN)),
+            Err(SprlError::NonFinite { .. })
+        ));
+    }
+}

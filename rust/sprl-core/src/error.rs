@@ -1,0 +1,110 @@
+//! Typed errors of the numerical core. User input never panics: every
+//! failure that data can cause is one of these variants.
+use std::fmt;
+
+/// Every way a core computation can fail.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SprlError {
+    /// An array has the wrong shape.
+    DimensionMismatch {
+        what: String,
+        expected: String,
+        found: String,
+    },
+    /// An input holds NaN or infinity.
+    NonFinite { what: String },
+    /// A scalar option is out of range (a zero substep count, a negative interval, ...).
+    InvalidArgument { what: String, reason: String },
+    /// A matrix that must be symmetric positive definite (R) is not.
+    NotPositiveDefinite { what: String, detail: String },
+    /// The excitation is not rich enough: Assumption 3 fails.
+    RankDeficient {
+        rank: usize,
+        needed: usize,
+        rows: usize,
+        rtol: f64,
+    },
+    /// Policy iteration left the set of stabilizing gains.
+    Divergence { iteration: usize, reason: String },
+    /// Policy iteration did not meet its tolerance within `max_iter`.
+    NoConvergence {
+        iterations: usize,
+        last_change: f64,
+        tol: f64,
+    },
+}
+
+impl fmt::Display for SprlError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SprlError::DimensionMismatch {
+                what,
+                expected,
+                found,
+            } => write!(f, "{what} has shape {found}, expected {expected}"),
+            SprlError::NonFinite { what } => write!(
+                f,
+                "{what} contains NaN or infinity; pass finite values only"
+            ),
+            SprlError::InvalidArgument { what, reason } => write!(f, "{what}: {reason}"),
+            SprlError::NotPositiveDefinite { what, detail } => write!(
+                f,
+                "{what} must be symmetric positive definite ({detail}); use a symmetric matrix with positive eigenvalues"
+            ),
+            SprlError::RankDeficient {
+                rank,
+                needed,
+                rows,
+                rtol,
+            } => write!(
+                f,
+                "insufficient excitation: rank[Ixx, Ixu] = {rank} from {rows} data rows, \
+                 but n(n+1)/2 + mn = {needed} is needed (Assumption 3, relative singular-value \
+                 tolerance {rtol:.1e}); use a longer window, more sinusoids, more distinct \
+                 frequencies or a larger exploration amplitude"
+            ),
+            SprlError::Divergence { iteration, reason } => write!(
+                f,
+                "policy iteration diverged at iteration {iteration}: {reason}; \
+                 the initial gain K0 must stabilize the frozen plant (for the terminal \
+                 regulator, the reversed pair (-A(1), -B(1)))"
+            ),
+            SprlError::NoConvergence {
+                iterations,
+                last_change,
+                tol,
+            } => write!(
+                f,
+                "policy iteration did not converge in {iterations} iterations: last relative \
+                 change |P_k - P_(k-1)|/|P_k| = {last_change:.3e} > tol = {tol:.1e}; raise max_iter \
+                 or loosen tol"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for SprlError {}
+
+pub type Result<T> = std::result::Result<T, SprlError>;
+
+pub(crate) fn check_finite(what: &str, values: &[f64]) -> Result<()> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(SprlError::NonFinite {
+            what: what.to_string(),
+        })
+    }
+}
+
+pub(crate) fn check_len(what: &str, values: &[f64], expected: usize) -> Result<()> {
+    if values.len() == expected {
+        Ok(())
+    } else {
+        Err(SprlError::DimensionMismatch {
+            what: what.to_string(),
+            expected: format!("({expected},)"),
+            found: format!("({},)", values.len()),
+        })
+    }
+}

@@ -1,0 +1,322 @@
+//! Off-policy policy iteration (Jiang & Jiang 2012; the paper's
+//! eqs. iterationeq1–compacted2) on the n(n+1)/2 distinct entries of P.
+use crate::collect::{vech_index, vech_len, Rows};
+use crate::error::{check_finite, Result, SprlError};
+use crate::plant::dmatrix_check;
+use faer::linalg::solvers::SolveLstsq;
+use faer::Mat;
+use nalgebra::DMatrix;
+
+/// Options of [`policy_iteration`].
+#[derive(Debug, Clone, Copy)]
+pub struct PiOptions {
+    /// Relative stopping test `‖P_k − P_{k−1}‖_F ≤ tol ‖P_k‖_F`. It is raised
+    /// to the regressor's rounding floor `100 ε cond` when that is larger, so
+    /// it always can fire.
+    pub tol: f64,
+    /// Largest number of least-squares solves.
+    pub max_iter: usize,
+    /// Relative singular-value tolerance of the rank test (Assumption 3) on
+    /// the column-normalized `[Ixx, Ixu]`.
+    pub rank_rtol: f64,
+}
+
+impl Default for PiOptions {
+    fn default() -> Self {
+        PiOptions {
+            tol: 1e-10,
+            max_iter: 50,
+            rank_rtol: DEFAULT_RANK_RTOL,
+        }
+    }
+}
+
+/// Default rank tolerance. RK4 integrals at the default step carry relative
+/// errors of about 1e-9 to 1e-8 (one sinusoid in steady state, which excites
+/// only 3 of 9 directions for n = 3, shows its "missing" singular values at
+/// 3e-9). A normalized singular value below 1e-6 would leave the gain with
+/// fewer than about two correct digits, so it does not count toward the rank.
+pub const DEFAULT_RANK_RTOL: f64 = 1e-6;
+
+/// What policy iteration learned.
+#[derive(Debug, Clone)]
+pub struct PiResult {
+    /// The last improved gain K_{k+1}, m × n.
+    pub k: DMatrix<f64>,
+    /// The last evaluated value matrix P_k, n × n, symmetric.
+    pub p: DMatrix<f64>,
+    /// Least-squares solves performed.
+    pub iterations: usize,
+    /// Relative change ‖P_k − P_{k−1}‖_F / ‖P_k‖_F after each solve from the second on.
+    pub history: Vec<f64>,
+    /// rank[Ixx, Ixu] found by the excitation test.
+    pub rank: usize,
+    /// 2-norm condition number of the final column-scaled regressor.
+    pub condition: f64,
+    /// The stopping tolerance actually applied.
+    pub effective_tol: f64,
+}
+
+/// Singular values of the column-normalized excitation matrix `[Ixx, Ixu]`
+/// and its numerical rank at `rtol`.
+pub fn excitation_rank(rows: &Rows, rtol: f64) -> Result<(usize, Vec<f64>)> {
+    let (n, m) = (rows.n, rows.m);
+    let nv = vech_len(n);
+    let cols = nv + n * m;
+    let nr = rows.len();
+    if nr == 0 {
+        return Ok((0, vec![]));
+    }
+    let mut x = Mat::<f64>::from_fn(nr, cols, |r, c| {
+        if c < nv {
+            rows.ixx[r * nv + c]
+        } else {
+            rows.ixu[r * n * m + (c - nv)]
+        }
+    });
+    normalize_columns(&mut x);
+    let sv = x.singular_values().map_err(|_| SprlError::NonFinite {
+        what: "excitation matrix [Ixx, Ixu] (its SVD did not converge)".into(),
+    })?;
+    let top = sv.first().copied().unwrap_or(0.0);
+    let rank = if top > 0.0 {
+        sv.iter().filter(|&&s| s > rtol * top).count()
+    } else {
+        0
+    };
+    Ok((rank, sv))
+}
+
+/// Scales each column to unit 2-norm and returns the scales (zero columns keep scale 1).
+fn normalize_columns(a: &mut Mat<f64>) -> Vec<f64> {
+    let mut scales = vec![1.0; a.ncols()];
+    for c in 0..a.ncols() {
+        let norm = (0..a.nrows()).map(|r| a[(r, c)] * a[(r, c)]).sum::<f64>().sqrt();
+        if norm > 0.0 && norm.is_finite() {
+            scales[c] = norm;
+            for r in 0..a.nrows() {
+                a[(r, c)] /= norm;
+            }
+        }
+    }
+    scales
+}
+
+/// Validates R ≻ 0 (symmetric, Cholesky succeeds).
+pub fn check_weight_pd(what: &str, r: &DMatrix<f64>) -> Result<()> {
+    let scale = r.abs().max().max(f64::MIN_POSITIVE);
+    if (r - r.transpose()).abs().max() > 1e-12 * scale {
+        return Err(SprlError::NotPositiveDefinite {
+            what: what.into(),
+            detail: "it is not symmetric".into(),
+        });
+    }
+    if r.clone().cholesky().is_none() {
+        return Err(SprlError::NotPositiveDefinite {
+            what: what.into(),
+            detail: "its Cholesky factorization failed: an eigenvalue is <= 0".into(),
+        });
+    }
+    Ok(())
+}
+
+/// Validates Q = Q' ⪰ 0 up to rounding.
+pub fn check_weight_psd(what: &str, q: &DMatrix<f64>) -> Result<()> {
+    let scale = q.abs().max().max(f64::MIN_POSITIVE);
+    if (q - q.transpose()).abs().max() > 1e-12 * scale {
+        return Err(SprlError::InvalidArgument {
+            what: what.into(),
+            reason: "must be symmetric".into(),
+        });
+    }
+    let ev = q.clone().symmetric_eigenvalues();
+    if ev.min() < -1e-12 * scale {
+        return Err(SprlError::InvalidArgument {
+            what: what.into(),
+            reason: format!("must be positive semidefinite; smallest eigenvalue {:.3e}", ev.min()),
+        });
+    }
+    Ok(())
+}
+
+/// Runs off-policy policy iteration on recorded rows.
+///
+/// Each iteration solves, in the least-squares sense over all rows,
+/// `δ(x'P_k x) − 2∫(u + K_k x)' R K_{k+1} x dt = −∫x'(Q + K_k'RK_k)x dt`
+/// for vech(P_k) and K_{k+1}, with one column-pivoted faer QR of the
+/// column-scaled regressor.
+pub fn policy_iteration(
+    rows: &Rows,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    k0: &DMatrix<f64>,
+    opts: &PiOptions,
+) -> Result<PiResult> {
+    let (n, m) = (rows.n, rows.m);
+    dmatrix_check("Q", q, n, n)?;
+    dmatrix_check("R", r, m, m)?;
+    dmatrix_check("K0", k0, m, n)?;
+    check_weight_psd("Q", q)?;
+    check_weight_pd("R", r)?;
+    for (what, v) in [("dxx", &rows.dxx), ("ixx", &rows.ixx), ("ixu", &rows.ixu)] {
+        check_finite(what, v)?;
+    }
+    if !(opts.tol.is_finite() && opts.tol > 0.0) {
+        return Err(SprlError::InvalidArgument {
+            what: "tol".into(),
+            reason: format!("must be finite and > 0, got {}", opts.tol),
+        });
+    }
+    if opts.max_iter < 2 {
+        return Err(SprlError::InvalidArgument {
+            what: "max_iter".into(),
+            reason: "must be >= 2: the stopping test compares two successive P".into(),
+        });
+    }
+    if !(opts.rank_rtol.is_finite() && opts.rank_rtol > 0.0 && opts.rank_rtol < 1.0) {
+        return Err(SprlError::InvalidArgument {
+            what: "rank_rtol".into(),
+            reason: format!("must lie in (0, 1), got {}", opts.rank_rtol),
+        });
+    }
+
+    let nv = vech_len(n);
+    let unknowns = nv + n * m;
+    let nr = rows.len();
+    let (rank, _) = excitation_rank(rows, opts.rank_rtol)?;
+    if nr < unknowns || rank < unknowns {
+        return Err(SprlError::RankDeficient {
+            rank,
+            needed: unknowns,
+            rows: nr,
+            rtol: opts.rank_rtol,
+        });
+    }
+
+    // Full symmetric ∫x x' per row, reused by every iteration.
+    let ixx_full = |row: usize, a: usize, b: usize| rows.ixx[row * nv + vech_index(n, a, b)];
+
+    let mut k = k0.clone();
+    let mut p_prev: Option<DMatrix<f64>> = None;
+    let mut history = Vec::new();
+    let mut theta = Mat::<f64>::zeros(nr, unknowns);
+    let mut rhs = Mat::<f64>::zeros(nr, 1);
+    let mut effective_tol = opts.tol;
+
+    for iteration in 1..=opts.max_iter {
+        let rk = r * &k; // m × n
+        let qk = q + k.transpose() * &rk;
+        for row in 0..nr {
+            let mut idx = 0;
+            let mut g = 0.0;
+            for i in 0..n {
+                for j in i..n {
+                    let w = if i == j { 1.0 } else { 2.0 };
+                    theta[(row, idx)] = w * rows.dxx[row * nv + idx];
+                    g -= w * qk[(i, j)] * rows.ixx[row * nv + idx];
+                    idx += 1;
+                }
+            }
+            rhs[(row, 0)] = g;
+            for a in 0..m {
+                for b in 0..n {
+                    let mut s = 0.0;
+                    for c in 0..m {
+                        s += r[(a, c)] * rows.ixu[row * n * m + b * m + c];
+                    }
+                    for c in 0..n {
+                        s += rk[(a, c)] * ixx_full(row, c, b);
+                    }
+                    theta[(row, nv + a * n + b)] = -2.0 * s;
+                }
+            }
+        }
+        let mut scaled = theta.clone();
+        let scales = normalize_columns(&mut scaled);
+        let qr = scaled.col_piv_qr();
+        let rdiag: Vec<f64> = (0..unknowns).map(|i| qr.R()[(i, i)].abs()).collect();
+        let (dmax, dmin) = rdiag
+            .iter()
+            .fold((0.0f64, f64::INFINITY), |(a, b), &d| (a.max(d), b.min(d)));
+        if !(dmax.is_finite() && dmin > 1e-13 * dmax) {
+            return Err(SprlError::Divergence {
+                iteration,
+                reason: format!(
+                    "the policy-evaluation regressor is singular (pivoted-QR diagonal ratio {:.1e}): \
+                     A - B K_k has eigenvalues mirrored about the imaginary axis",
+                    if dmax > 0.0 { dmin / dmax } else { 0.0 }
+                ),
+            });
+        }
+        effective_tol = opts.tol.max(100.0 * f64::EPSILON * dmax / dmin);
+        let z = qr.solve_lstsq(&rhs);
+        let mut p = DMatrix::<f64>::zeros(n, n);
+        let mut idx = 0;
+        for i in 0..n {
+            for j in i..n {
+                let v = z[(idx, 0)] / scales[idx];
+                p[(i, j)] = v;
+                p[(j, i)] = v;
+                idx += 1;
+            }
+        }
+        let mut k_next = DMatrix::<f64>::zeros(m, n);
+        for a in 0..m {
+            for b in 0..n {
+                let c = nv + a * n + b;
+                k_next[(a, b)] = z[(c, 0)] / scales[c];
+            }
+        }
+        if !(p.iter().all(|v| v.is_finite()) && k_next.iter().all(|v| v.is_finite())) {
+            return Err(SprlError::Divergence {
+                iteration,
+                reason: "P or K became non-finite".into(),
+            });
+        }
+        let ev = p.clone().symmetric_eigenvalues();
+        let pscale = ev.abs().max();
+        if ev.min() < -1e-6 * pscale.max(f64::MIN_POSITIVE) {
+            return Err(SprlError::Divergence {
+                iteration,
+                reason: format!(
+                    "P_k is not positive semidefinite (eigenvalues from {:.3e} to {:.3e})",
+                    ev.min(),
+                    ev.max()
+                ),
+            });
+        }
+        let converged = if let Some(prev) = &p_prev {
+            let change = (&p - prev).norm() / p.norm().max(f64::MIN_POSITIVE);
+            history.push(change);
+            change <= effective_tol
+        } else {
+            false
+        };
+        k = k_next;
+        if converged {
+            let condition = condition_number(&scaled);
+            return Ok(PiResult {
+                k,
+                p,
+                iterations: iteration,
+                history,
+                rank,
+                condition,
+                effective_tol,
+            });
+        }
+        p_prev = Some(p);
+    }
+    Err(SprlError::NoConvergence {
+        iterations: opts.max_iter,
+        last_change: history.last().copied().unwrap_or(f64::NAN),
+        tol: effective_tol,
+    })
+}
+
+fn condition_number(a: &Mat<f64>) -> f64 {
+    match a.singular_values() {
+        Ok(sv) if !sv.is_empty() && sv[sv.len() - 1] > 0.0 => sv[0] / sv[sv.len() - 1],
+        _ => f64::INFINITY,
+    }
+}
