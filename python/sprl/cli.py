@@ -1,0 +1,124 @@
+"""The ``sprl`` command line: ``sprl solve PROBLEM.toml`` and ``sprl reproduce``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from .errors import SprlError
+
+__all__ = ["main"]
+
+
+def _progress(quiet: bool):
+    start = time.perf_counter()
+
+    def say(msg: str) -> None:
+        if not quiet:
+            print(f"[{time.perf_counter() - start:6.1f}s] {msg}", file=sys.stderr, flush=True)
+
+    return say
+
+
+def _fmt(m) -> str:
+    return "[" + "; ".join(" ".join(f"{v:.6g}" for v in row) for row in m) + "]"
+
+
+def _solve(args) -> int:
+    from .problem import load_problem
+    from .report import solve_problem
+
+    pf = load_problem(args.problem)
+    if args.points < 2:
+        raise SystemExit("sprl: error: --points must be >= 2")
+    summary = solve_problem(pf.problem, options=pf.learning, learning=not args.no_learning, points=args.points,
+                            progress=_progress(args.quiet))
+    print(f"problem {args.problem}: n = {summary['states']}, m = {summary['inputs']}, "
+          f"T = {summary['horizon']:g} (epsilon = {summary['epsilon']:.4g})")
+    print(f"  model   K_a = {_fmt(summary['model']['Ka'])}  K_b = {_fmt(summary['model']['Kb'])}")
+    if "learned" in summary:
+        lr = summary["learned"]
+        print(f"  learned K_a = {_fmt(lr['Ka'])}  K_b = {_fmt(lr['Kb'])}  (iterations {lr['iterations']['initial']}/"
+              f"{lr['iterations']['terminal']}, K0 from {lr['initial_gain_source']['initial']}/"
+              f"{lr['initial_gain_source']['terminal']})")
+    print(f"  optimal cost J* = {summary['optimal']['cost']:.8g}")
+    for key, m in summary["composite"].items():
+        print(f"  {key:18s} J = {m['cost']:.8g}  |x(T)-xT| = {m['terminal_error']:.2e}  "
+              f"max|x-x*| = {m['max_state_error']:.2e}  max|u-u*| = {m['max_control_error']:.2e}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(summary, indent=1), encoding="utf-8")
+        print(f"  wrote {args.json}")
+    if args.plot:
+        _plot(summary, args.plot)
+        print(f"  wrote {args.plot}")
+    return 0
+
+
+def _plot(summary: dict, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    t = np.array(summary["optimal"]["t"])
+    x = np.array(summary["optimal"]["x"])
+    u = np.array(summary["optimal"]["u"])
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
+    a1.plot(t, x)
+    a1.set_ylabel("x*(t)")
+    a2.plot(t, u)
+    a2.set_ylabel("u*(t)")
+    a2.set_xlabel("t")
+    a1.set_title(f"exact optimum, T = {summary['horizon']:g}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _reproduce(args) -> int:
+    from .report import reproduce
+
+    rep = reproduce(args.out, progress=_progress(args.quiet))
+    print(f"wrote {rep.figure}, {rep.error_plot} and {rep.report} in {rep.seconds:.1f} s")
+    for g in rep.gains:
+        print(f"  epsilon = {g['epsilon']:g}: learned K_a = {g['Ka']:.5f}, K_b = {g['Kb']:.5f}")
+    print(f"  error-vs-epsilon slopes: model {rep.slope_model:.3f}, learned {rep.slope_learned:.3f}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="sprl", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("solve", help="solve one TOML problem: exact optimum, composites, learning")
+    s.add_argument("problem", help="TOML problem file")
+    s.add_argument("--json", metavar="OUT.json", help="write the summary as JSON")
+    s.add_argument("--plot", metavar="OUT.png", help="plot the exact optimum")
+    s.add_argument("--points", type=int, default=201, help="samples of the optimal trajectory in the JSON")
+    s.add_argument("--no-learning", action="store_true", help="model-based results only")
+    s.add_argument("--quiet", action="store_true", help="no progress messages")
+    s.set_defaults(func=_solve)
+    r = sub.add_parser("reproduce", help="reproduce the paper's simulation example")
+    r.add_argument("--out", default="reproduction", help="output folder (default ./reproduction)")
+    r.add_argument("--quiet", action="store_true", help="no progress messages")
+    r.set_defaults(func=_reproduce)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except SprlError as exc:
+        print(f"sprl: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"sprl: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
