@@ -1,0 +1,146 @@
+//! Seeded end-to-end checks of the core against closed forms and a
+//! model-based Kleinman iteration. Tolerances are relative to the gain norm.
+use sprl_core::nalgebra::DMatrix;
+use sprl_core::*;
+
+/// Deterministic pseudo-random numbers (64-bit LCG), so no extra crate is needed.
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+fn exploration(m: usize, n: usize, sines: usize, amp: f64, k0: DMatrix<f64>, seed: u64) -> Exploration {
+    let mut rng = Lcg(seed);
+    let f = DMatrix::from_fn(m, sines, |_, _| 100.0 * rng.next() - 50.0);
+    let p = DMatrix::from_fn(m, sines, |_, _| 2.0 * std::f64::consts::PI * rng.next());
+    assert_eq!(k0.shape(), (m, n));
+    Exploration::new(k0, f, p, vec![amp; m]).unwrap()
+}
+
+fn constant_plant(a: DMatrix<f64>, b: DMatrix<f64>) -> Plant {
+    Plant::new(Coefficient::constant(a).unwrap(), Coefficient::constant(b).unwrap(), 10.0).unwrap()
+}
+
+/// Solves A'X + XA = -C by the Kronecker system (small n only).
+fn lyapunov(a: &DMatrix<f64>, c: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = a.nrows();
+    let i = DMatrix::<f64>::identity(n, n);
+    let k = a.transpose().kronecker(&i) + i.kronecker(&a.transpose());
+    let rhs = DMatrix::from_column_slice(n * n, 1, (-c).as_slice());
+    let x = k.lu().solve(&rhs).unwrap();
+    DMatrix::from_column_slice(n, n, x.as_slice())
+}
+
+/// Model-based Kleinman iteration: the independent truth for the ARE gain.
+fn kleinman(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>, k0: DMatrix<f64>) -> DMatrix<f64> {
+    let rinv = r.clone().try_inverse().unwrap();
+    let mut k = k0;
+    for _ in 0..60 {
+        let ak = a - b * &k;
+        let p = lyapunov(&ak, &(q + k.transpose() * r * &k));
+        k = &rinv * b.transpose() * p;
+    }
+    k
+}
+
+fn rel(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+    (a - b).abs().max() / b.abs().max()
+}
+
+#[test]
+fn scalar_gain_matches_closed_form() {
+    // a = -1, b = q = r = 1: P = -1 + sqrt(2) = K.
+    let plant = constant_plant(DMatrix::from_element(1, 1, -1.0), DMatrix::from_element(1, 1, 1.0));
+    let exp = exploration(1, 1, 20, 0.5, DMatrix::zeros(1, 1), 1);
+    let rows = collect(&plant, &exp, &[0.5], &Sampling::over(0.0, 2.0, 0.01, 10).unwrap()).unwrap();
+    let id = DMatrix::identity(1, 1);
+    let res = policy_iteration(&rows, &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap();
+    let truth = 2f64.sqrt() - 1.0;
+    assert!((res.k[(0, 0)] - truth).abs() < 1e-8 * truth, "K = {}", res.k[(0, 0)]);
+    assert!((res.p[(0, 0)] - truth).abs() < 1e-8 * truth);
+}
+
+#[test]
+fn third_order_gain_matches_kleinman_to_1e_7() {
+    let a = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, -0.1, -0.5, -0.7]);
+    let b = DMatrix::from_row_slice(3, 1, &[0.0, 0.0, 1.0]);
+    let plant = constant_plant(a.clone(), b.clone());
+    let exp = exploration(1, 3, 100, 0.1, DMatrix::zeros(1, 3), 7);
+    let rows = collect(&plant, &exp, &[0.0, 0.0, 0.0], &Sampling::over(0.0, 5.0, 0.01, 10).unwrap()).unwrap();
+    let (q, r) = (DMatrix::identity(3, 3), DMatrix::identity(1, 1));
+    let res = policy_iteration(&rows, &q, &r, &DMatrix::zeros(1, 3), &PiOptions::default()).unwrap();
+    let truth = kleinman(&a, &b, &q, &r, DMatrix::zeros(1, 3));
+    assert!(rel(&res.k, &truth) < 1e-7, "learned {} truth {}", res.k, truth);
+    assert_eq!(res.rank, 9);
+    assert!(res.history.last().unwrap() <= &res.effective_tol);
+}
+
+#[test]
+fn reversed_rows_learn_the_terminal_regulator() {
+    // Forward plant a = -1.2; reversed pair (1.2, -1): K_b = -1.2 - sqrt(2.44).
+    let plant = constant_plant(DMatrix::from_element(1, 1, -1.2), DMatrix::from_element(1, 1, 1.0));
+    let exp = exploration(1, 1, 20, 0.5, DMatrix::zeros(1, 1), 3);
+    let rows = collect(&plant, &exp, &[0.9], &Sampling::over(8.0, 10.0, 0.01, 10).unwrap()).unwrap();
+    let back = rows.reversed(10.0);
+    assert_eq!(back.t[0], 0.0);
+    assert_eq!(back.x[..1], rows.x[rows.x.len() - 1..]);
+    let id = DMatrix::identity(1, 1);
+    // K0 must stabilize -A + B K0 = 1.2 + K0: K0 = -3.
+    let res = policy_iteration(&back, &id, &id, &DMatrix::from_element(1, 1, -3.0), &PiOptions::default()).unwrap();
+    let truth = -1.2 - 2.44f64.sqrt();
+    assert!((res.k[(0, 0)] - truth).abs() < 1e-8 * truth.abs(), "K_b = {}", res.k[(0, 0)]);
+}
+
+#[test]
+fn rotation_recurrences_match_direct_sines() {
+    let plant = constant_plant(DMatrix::from_element(1, 1, -1.0), DMatrix::from_element(1, 1, 1.0));
+    let k0 = DMatrix::from_element(1, 1, 0.3);
+    let exp = exploration(1, 1, 50, 0.2, k0, 11);
+    let rows = collect(&plant, &exp, &[0.1], &Sampling::over(0.0, 20.0, 0.01, 10).unwrap()).unwrap();
+    for k in [0, 1, 777, rows.len()] {
+        let direct = -0.3 * rows.x[k] + exp.signal(rows.t[k])[0];
+        assert!((rows.u[k] - direct).abs() < 1e-12, "row {k}: {} vs {direct}", rows.u[k]);
+    }
+}
+
+#[test]
+fn zero_excitation_is_rank_deficient() {
+    let plant = constant_plant(DMatrix::from_element(1, 1, -1.0), DMatrix::from_element(1, 1, 1.0));
+    let exp = exploration(1, 1, 10, 0.0, DMatrix::from_element(1, 1, 0.5), 5);
+    let rows = collect(&plant, &exp, &[1.0], &Sampling::over(0.0, 2.0, 0.01, 10).unwrap()).unwrap();
+    let id = DMatrix::identity(1, 1);
+    let err = policy_iteration(&rows, &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap_err();
+    assert!(matches!(err, SprlError::RankDeficient { needed: 2, .. }), "{err}");
+}
+
+#[test]
+fn non_stabilizing_k0_diverges() {
+    // Open-loop unstable a = 1: K0 = 0 does not stabilize.
+    let plant = constant_plant(DMatrix::from_element(1, 1, 1.0), DMatrix::from_element(1, 1, 1.0));
+    let exp = exploration(1, 1, 20, 0.5, DMatrix::from_element(1, 1, 3.0), 9);
+    let rows = collect(&plant, &exp, &[0.2], &Sampling::over(0.0, 2.0, 0.01, 10).unwrap()).unwrap();
+    let id = DMatrix::identity(1, 1);
+    let err = policy_iteration(&rows, &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap_err();
+    assert!(matches!(err, SprlError::Divergence { iteration: 1, .. }), "{err}");
+}
+
+#[test]
+fn bad_arguments_are_typed_errors() {
+    assert!(matches!(Sampling::over(0.0, 1.0, 0.01, 0), Err(SprlError::InvalidArgument { .. })));
+    assert!(matches!(Sampling::over(0.0, 1.0, -0.01, 1), Err(SprlError::InvalidArgument { .. })));
+    assert!(matches!(Sampling::over(0.0, 0.001, 0.01, 1), Err(SprlError::InvalidArgument { .. })));
+    let plant = constant_plant(DMatrix::from_element(1, 1, -1.0), DMatrix::from_element(1, 1, 1.0));
+    let exp = exploration(1, 1, 2, 0.1, DMatrix::zeros(1, 1), 1);
+    let s = Sampling::over(0.0, 1.0, 0.01, 2).unwrap();
+    assert!(matches!(collect(&plant, &exp, &[f64::NAN], &s), Err(SprlError::NonFinite { .. })));
+    assert!(matches!(collect(&plant, &exp, &[1.0, 2.0], &s), Err(SprlError::DimensionMismatch { .. })));
+    let rows = collect(&plant, &exploration(1, 1, 20, 0.5, DMatrix::zeros(1, 1), 2), &[0.3], &s).unwrap();
+    let id = DMatrix::identity(1, 1);
+    let err = policy_iteration(&rows, &id, &DMatrix::from_element(1, 1, -1.0), &DMatrix::zeros(1, 1), &PiOptions::default());
+    assert!(matches!(err, Err(SprlError::NotPositiveDefinite { .. })));
+    assert!(Plant::new(Coefficient::constant(DMatrix::zeros(2, 2)).unwrap(), Coefficient::constant(DMatrix::zeros(3, 1)).unwrap(), 1.0).is_err());
+    assert!(Plant::new(Coefficient::constant(DMatrix::zeros(1, 1)).unwrap(), Coefficient::constant(DMatrix::zeros(1, 1)).unwrap(), 0.0).is_err());
+}
