@@ -58,7 +58,7 @@ def solve_problem(problem: Problem, *, options: LearningOptions | None = None, l
     out["composite"]["model_replanned"] = compare(simulate_composite(problem, model, form="replanned"), exact).as_dict()
     if learning:
         say("learning both regulators from one exploration episode")
-        res = learn_regulators(problem, _window_for(problem, options))
+        res = learn_regulators(problem, options)
         out["learned"] = {
             "Ka": _m(res.Ka), "Kb": _m(res.Kb), "Pa": _m(res.Pa), "Pb": _m(res.Pb),
             "iterations": {"initial": res.initial.iterations, "terminal": res.terminal.iterations},

@@ -1,0 +1,83 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from sprl.cli import main
+
+PAPER = """
+epsilon = 0.1
+x0 = [0.5]
+xT = [0.9]
+[coefficients]
+A = "[[-(1 + 0.2*tau)]]"
+B = [[1.0]]
+Q = [[1.0]]
+R = [[1.0]]
+[learning]
+window = 2.0
+"""
+
+
+def test_solve_writes_every_json_key(tmp_path, capsys):
+    f = tmp_path / "paper.toml"
+    f.write_text(PAPER)
+    out = tmp_path / "out.json"
+    png = tmp_path / "out.png"
+    assert main(["solve", str(f), "--json", str(out), "--plot", str(png), "--points", "51", "--quiet"]) == 0
+    d = json.loads(out.read_text())
+    for key in ("epsilon", "horizon", "states", "inputs", "model", "learned", "optimal", "composite"):
+        assert key in d
+    assert set(d["model"]) == {"Ka", "Kb", "Pa", "Pb"}
+    for key in ("Ka", "Kb", "Pa", "Pb", "iterations", "rank", "initial_gain_source"):
+        assert key in d["learned"]
+    assert set(d["learned"]["iterations"]) == {"initial", "terminal"}
+    assert len(d["optimal"]["t"]) == 51 and len(d["optimal"]["x"]) == 51
+    for which in ("model", "learned"):
+        assert set(d["composite"][which]) == {"cost", "terminal_error", "max_state_error", "max_control_error"}
+    assert d["model"]["Kb"][0][0] == pytest.approx(-2.76205, abs=1e-5)
+    assert d["learned"]["Pb"][0][0] < 0
+    assert png.stat().st_size > 1000
+
+
+def test_no_learning_omits_learned(tmp_path):
+    f = tmp_path / "paper.toml"
+    f.write_text(PAPER)
+    out = tmp_path / "out.json"
+    assert main(["solve", str(f), "--json", str(out), "--no-learning", "--quiet"]) == 0
+    d = json.loads(out.read_text())
+    assert "learned" not in d and "learned" not in d["composite"]
+
+
+@pytest.mark.parametrize("text", [
+    PAPER.replace('A = "[[-(1 + 0.2*tau)]]"', 'A = "[[().__class__]]"'),
+    PAPER.replace("epsilon = 0.1", "epsilon = 0.0"),
+    PAPER.replace("window = 2.0", "window = 20.0"),
+    PAPER.replace("[learning]", "[learning]\nsubsteps = 0"),
+    "not toml at all [",
+])
+def test_bad_inputs_exit_nonzero_with_one_message(tmp_path, text):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    proc = subprocess.run([sys.executable, "-m", "sprl", "solve", str(f), "--quiet"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("sprl: error:")
+    assert "Traceback" not in proc.stderr
+
+
+def test_missing_file_exits_nonzero(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "sprl", "solve", str(tmp_path / "nope.toml")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+def test_reproduce_writes_figures_and_report(tmp_path):
+    import time
+
+    t0 = time.perf_counter()
+    assert main(["reproduce", "--out", str(tmp_path), "--quiet"]) == 0
+    for name in ("figure1.png", "error_vs_epsilon.png", "report.md"):
+        assert (tmp_path / name).stat().st_size > 500
+    report = (tmp_path / "report.md").read_text()
+    assert "0.410" in report and "-2.46" in report and "-2.76205" in report

@@ -1,0 +1,41 @@
+import numpy as np
+import pytest
+
+from sprl import Problem, paper_example, solve_bvp_reference, solve_exact
+
+
+def two_state(T):
+    A = lambda t: [[0.0, 1.0], [-1.0 - 0.5 * t, -0.4 + 0.2 * np.sin(2 * t)]]  # noqa: E731
+    return Problem.create(A, lambda t: [[0.0], [1.0 + 0.3 * t]], np.eye(2), [[1.0]], horizon=T,
+                          x0=[1.0, -0.5], xT=[0.3, 0.2])
+
+
+@pytest.mark.parametrize("make, T", [(lambda T: paper_example(horizon=T), T) for T in (1.0, 5.0, 20.0, 100.0)]
+                         + [(two_state, T) for T in (2.0, 10.0, 40.0)])
+def test_dichotomy_agrees_with_solve_bvp(make, T):
+    prob = make(T)
+    ex = solve_exact(prob)
+    ref = solve_bvp_reference(prob, tol=1e-10)
+    assert ref.success, ref.message
+    xr, pr = ref.at(ex.t)
+    # Both solvers run at ~1e-10 tolerances; the issue asks for 1e-8 agreement.
+    assert np.abs(ex.x - xr).max() < 1e-8
+    assert np.abs(ex.p - pr).max() < 1e-8
+    assert ex.cost == pytest.approx(ref.cost, rel=1e-8)
+    assert ex.terminal_error < 1e-10
+    np.testing.assert_allclose(ex.x[0], prob.x0, atol=1e-10)
+
+
+def test_long_horizon_meets_both_endpoints():
+    prob = paper_example(horizon=1e4)
+    ex = solve_exact(prob, points=101)
+    assert ex.terminal_error < 1e-8
+    assert abs(ex.x[0, 0] - 0.5) < 1e-8
+    # In the middle the optimum rests at the turnpike x = 0.
+    assert abs(ex.x[50, 0]) < 1e-12
+
+
+def test_bvp_failure_is_reported_not_raised():
+    ref = solve_bvp_reference(paper_example(horizon=50.0), nodes=5, max_nodes=10)
+    assert not ref.success
+    assert ref.status == 1 and ref.x is None and "nodes" in ref.message.lower()

@@ -1,0 +1,122 @@
+import numpy as np
+import pytest
+from scipy.linalg import solve_continuous_are
+
+from sprl import (DivergenceError, ExcitationError, InvalidArgumentError, LearningOptions, Problem, _core,
+                  explore, initial_regulator, learn_from_recorded, learn_regulator, learn_regulators,
+                  paper_example, terminal_regulator)
+
+
+def are_gain(A, B, Q, R):
+    P = solve_continuous_are(A, B, Q, R)
+    return np.linalg.solve(R, B.T @ P)
+
+
+def rel(a, b):
+    return np.abs(a - b).max() / np.abs(b).max()
+
+
+def lti(A, B, T=20.0, x0=None, xT=None):
+    n = A.shape[0]
+    return Problem.create(A, B, np.eye(n), np.eye(B.shape[1]), horizon=T,
+                          x0=np.ones(n) if x0 is None else x0, xT=np.zeros(n) if xT is None else xT)
+
+
+def test_core_third_order_gain_matches_are(third_order):
+    A, B = third_order
+    p = lti(A, B, x0=[0, 0, 0])
+    ep = explore(p, LearningOptions(), t1=5.0)
+    res = learn_regulator(ep, np.eye(3), np.eye(1), initial_gain=np.zeros((1, 3)))
+    # Integrals are exact RK4 states: the gain matches the ARE to 1e-7 relative (issue 2).
+    assert rel(res.K, are_gain(A, B, np.eye(3), np.eye(1))) < 1e-7
+    assert res.rank == 9 and res.initial_gain_source == "given"
+    np.testing.assert_allclose(res.P, res.P.T)
+
+
+def test_two_input_unstable_plant_with_stabilizing_k0():
+    A = np.array([[0.5, 1.0, 0.0], [0.0, 0.2, 1.0], [0.3, 0.0, -0.4]])
+    B = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
+    assert np.linalg.eigvals(A).real.max() > 0
+    K0 = are_gain(A, B, 10 * np.eye(3), np.eye(2))  # a stabilizing, non-optimal gain
+    p = lti(A, B)
+    opts = LearningOptions(exploration_gain=K0)
+    ep = explore(p, opts, t1=4.0)
+    res = learn_regulator(ep, np.eye(3), np.eye(2), initial_gain=K0, options=opts)
+    assert rel(res.K, are_gain(A, B, np.eye(3), np.eye(2))) < 1e-7
+
+
+def test_one_sinusoid_in_steady_state_is_rank_deficient(third_order):
+    A, B = third_order
+    opts = LearningOptions(sines=1, seed=4)
+    rng = np.random.default_rng(4)
+    w, phi = rng.uniform(-50, 50), rng.uniform(0, 2 * np.pi)
+    # Start on the periodic steady state so no transient adds excitation: x(t)
+    # then spans sin/cos only, rank 3 < n(n+1)/2 + mn = 9.
+    X = np.linalg.solve(1j * w * np.eye(3) - A, B[:, 0] * opts.amplitude * (-1j))
+    xss = np.real(X * np.exp(1j * phi))
+    p = lti(A, B, x0=xss)
+    ep = explore(p, opts, t1=5.0)
+    with pytest.raises(ExcitationError) as info:
+        learn_regulator(ep, np.eye(3), np.eye(1), initial_gain=np.zeros((1, 3)))
+    assert info.value.needed == 9 and info.value.rank < 9
+    assert "longer window" in str(info.value)
+
+
+def test_non_stabilizing_k0_raises_divergence():
+    A = np.array([[1.0]])
+    p = Problem.create(A, [[1.0]], [[1.0]], [[1.0]], horizon=10, x0=[0.1], xT=[0.0])
+    opts = LearningOptions(exploration_gain=[[3.0]])
+    ep = explore(p, opts, t1=2.0)
+    with pytest.raises(DivergenceError):
+        learn_regulator(ep, [[1.0]], [[1.0]], initial_gain=[[0.0]], options=opts)
+
+
+def test_pipeline_lti_both_regulators_match_are(third_order):
+    A, B = third_order
+    p = lti(A, B, T=20.0, x0=[1, 0, 0], xT=[0, 0, 1])
+    res = learn_regulators(p)
+    assert rel(res.Ka, initial_regulator(p).K) < 1e-6
+    assert rel(res.Kb, terminal_regulator(p).K) < 1e-6
+    assert res.initial.initial_gain_source == "data" == res.terminal.initial_gain_source
+    assert np.all(np.linalg.eigvalsh(res.Pb) <= 1e-9)
+    assert res.estimates_error["A0"] < 1e-6
+
+
+def test_paper_gains_approach_model_as_T_grows():
+    errs = []
+    for T in (10.0, 100.0, 1000.0):
+        p = paper_example(horizon=T)
+        res = learn_regulators(p)
+        errs.append((abs(res.Ka[0, 0] - (np.sqrt(2) - 1)), abs(res.Kb[0, 0] + 1.2 + np.sqrt(2.44))))
+    errs = np.array(errs)
+    # The gains approach the model gains monotonically ...
+    assert np.all(errs[1:] < errs[:-1]), errs
+    # ... and once window/T is small (T = 100 -> 1000, window/T 0.02 -> 0.002)
+    # the O(window/T) bias falls about tenfold; at T = 10 (window/T = 0.2) it is
+    # not yet asymptotic (K_b error falls 4.5x from T = 10 to 100).
+    assert np.all(errs[2] * 5 < errs[1]), errs
+
+
+def test_auto_window_reports_its_length(third_order):
+    A, B = third_order
+    p = lti(A, B)
+    res = learn_regulators(p, LearningOptions(window="auto"))
+    assert 0 < res.initial.window < 2.0
+    assert rel(res.Ka, initial_regulator(p).K) < 1e-4
+
+
+def test_window_longer_than_horizon_is_an_error():
+    with pytest.raises(InvalidArgumentError, match="longer than the horizon"):
+        learn_regulators(paper_example(horizon=1.0), LearningOptions(window=2.0))
+
+
+@pytest.mark.parametrize("h, bound", [(1e-3, 1e-3), (2.5e-4, 5e-6)])
+def test_recorded_data_accuracy_against_sampling_rate(third_order, h, bound):
+    # Fine "measurements" from the simulator, sampled at rate h, learned by Simpson's rule.
+    A, B = third_order
+    p = lti(A, B, x0=[0, 0, 0])
+    opts = LearningOptions(interval=h, substeps=4, max_frequency=20.0)
+    ep = explore(p, opts, t1=5.0)
+    res = learn_from_recorded(ep.t, ep.x, ep.u, np.eye(3), np.eye(1), interval=10 * h,
+                              initial_gain=np.zeros((1, 3)))
+    assert rel(res.K, are_gain(A, B, np.eye(3), np.eye(1))) < bound
