@@ -18,7 +18,7 @@ coefficient is about ``(5/384) h⁴ max|f''''| ≈ 3e-12 max|f''''|``;
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -136,8 +136,6 @@ def as_coefficient(value: Any, *, name: str = "coefficient", horizon: float | No
         if set(value) == {"tau", "values"}:
             tau = np.asarray(value["tau"], dtype=float) / scale
             vals = np.array([_matrix(v, f"{name} table entry") for v in value["values"]])
-            if time == "physical" and not (np.isclose(tau[0], 0) and np.isclose(tau[-1], 1)):
-                pass  # a physical table may cover any span; the spline extrapolates at the ends
             return _spline(tau, vals, name)
         raise ShapeError(f"{name}: a dict coefficient has keys {{'polynomial'}} or {{'tau', 'values'}}, got {sorted(value)}")
     if callable(value):
@@ -145,6 +143,8 @@ def as_coefficient(value: Any, *, name: str = "coefficient", horizon: float | No
             vals = np.array([_matrix(value(t * scale), name) for t in grid])
         except (ShapeError, NonFiniteError):
             raise
+        except ValueError as exc:  # matrices of different shapes cannot stack
+            raise ShapeError(f"{name}: the function returns different shapes at different tau ({exc})") from None
         except Exception as exc:  # user code failed: say where
             raise ShapeError(f"{name}: calling the coefficient function failed: {exc!r}") from None
         shapes = {v.shape for v in vals}
