@@ -104,7 +104,7 @@ def main(argv=None):
         return sprl.learn_regulator(ep, Q, R, initial_gain=K0, options=opts).K
 
     t_ours, K_ours = best(ours, repeat)
-    t_base, K_base = best(lambda: baseline_learn(A, B, Q, R, K0, freqs[0], phases[0], opts.amplitude,
+    t_base, K_base = best(lambda: baseline_learn(A, B, Q, R, K0, freqs, phases, opts.amplitude,
                                                  prob.x0, window, opts.interval), 1)
     K_true = sprl.lqr(A, B, Q, R)[1]
     print(f"sprl    {t_ours * 1e3:9.2f} ms   |K - K*|/|K*| = {abs(K_ours - K_true).max() / abs(K_true).max():.1e}")

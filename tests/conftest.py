@@ -8,3 +8,15 @@ THIRD_ORDER_B = np.array([[0.0], [0.0], [1.0]])
 @pytest.fixture
 def third_order():
     return THIRD_ORDER_A.copy(), THIRD_ORDER_B.copy()
+
+
+def pytest_terminal_summary(terminalreporter):
+    try:
+        from test_fuzz import COUNTS
+    except ImportError:
+        return
+    if COUNTS:
+        terminalreporter.section("fuzz: bad inputs tried per category (each ended in a typed sprl error)")
+        for k, v in sorted(COUNTS.items()):
+            terminalreporter.write_line(f"{v:6d}  {k}")
+        terminalreporter.write_line(f"{sum(COUNTS.values()):6d}  total")

@@ -39,3 +39,13 @@ def test_bvp_failure_is_reported_not_raised():
     ref = solve_bvp_reference(paper_example(horizon=50.0), nodes=5, max_nodes=10)
     assert not ref.success
     assert ref.status == 1 and ref.x is None and "nodes" in ref.message.lower()
+
+
+@pytest.mark.parametrize("T", [3.0, 30.0])
+def test_rust_rk4_and_scipy_dichotomies_agree(T):
+    prob = two_state(T)
+    a = solve_exact(prob, method="rk4")
+    b = solve_exact(prob, method="solve_ivp")
+    # Two independent integrations of the same dichotomy (RK4 ~1e-9, DOP853 at rtol 1e-11).
+    assert np.abs(a.x - b.x).max() < 1e-8 and np.abs(a.u - b.u).max() < 1e-8
+    assert a.cost == pytest.approx(b.cost, rel=1e-9)

@@ -1,10 +1,10 @@
 """Property tests over random stabilizable time-invariant systems (n <= 6, m <= 3)."""
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from sprl import LearningOptions, Problem, explore, learn_regulator, lqr, solve_exact
+from sprl import ExcitationError, LearningOptions, Problem, explore, learn_regulator, lqr, solve_exact
 
 systems = st.tuples(st.integers(1, 6), st.integers(1, 3), st.integers(0, 2**32 - 1))
 
@@ -18,6 +18,7 @@ def random_system(n, m, seed):
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(systems)
+@example((6, 1, 6))  # rank 26 of 27 from a 20 s window
 def test_learned_gain_equals_are_gain(sys_):
     n, m, seed = sys_
     A, B = random_system(n, m, seed)
@@ -29,13 +30,19 @@ def test_learned_gain_equals_are_gain(sys_):
     # single-input chain; 50 rad/s probes are filtered away for n >= 4, m = 1,
     # and 20 s resolves enough distinct frequencies for n(n+1)/2 + mn <= 39 unknowns.
     opts = LearningOptions(exploration_gain=K0, seed=seed % 1000, amplitude=1.0, max_frequency=5.0)
-    ep = explore(p, opts, t1=20.0)
-    res = learn_regulator(ep, Q, R, initial_gain=K0, options=opts)
+    window = 20.0
+    try:
+        res = learn_regulator(explore(p, opts, t1=window), Q, R, initial_gain=K0, options=opts)
+    except ExcitationError:
+        # Algorithm 1's answer to a refused rank test: collect more data. A
+        # longer window must then succeed and be right, never a wrong gain.
+        window = 80.0
+        res = learn_regulator(explore(p, opts, t1=window), Q, R, initial_gain=K0, options=opts)
     # Exact augmented integrals: only RK4 and rounding error remain (issue 5 asks for 1e-6).
     assert np.abs(res.K - K_star).max() <= 1e-6 * np.abs(K_star).max()
     np.testing.assert_allclose(res.P, res.P.T, atol=1e-12 * np.abs(res.P).max())
     assert np.linalg.eigvalsh(res.P).min() >= -1e-9 * np.abs(res.P).max()
-    again = learn_regulator(explore(p, opts, t1=20.0), Q, R, initial_gain=K0, options=opts)
+    again = learn_regulator(explore(p, opts, t1=window), Q, R, initial_gain=K0, options=opts)
     np.testing.assert_array_equal(res.K, again.K)  # deterministic for a fixed seed
 
 

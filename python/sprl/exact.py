@@ -24,6 +24,8 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_bvp, solve_ivp
 
+from . import _core
+
 from .errors import ConvergenceError, InvalidArgumentError
 from .layers import lqr
 from .problem import Problem
@@ -99,8 +101,8 @@ def _frozen(problem: Problem):
     return at
 
 
-def solve_exact(problem: Problem, *, points: int = 2001, rtol: float = 1e-11, atol: float = 1e-13,
-                method: str = "DOP853") -> ExactSolution:
+def solve_exact(problem: Problem, *, points: int = 2001, method: str = "rk4", step: float | None = None,
+                rtol: float = 1e-11, atol: float = 1e-13) -> ExactSolution:
     """Solves the fixed-endpoint LQ problem exactly by the Riccati dichotomy.
 
     Parameters
@@ -108,11 +110,15 @@ def solve_exact(problem: Problem, *, points: int = 2001, rtol: float = 1e-11, at
     problem : Problem
     points : int
         Size of the uniform output grid on [0, T].
-    rtol, atol : float
-        Tolerances of :func:`scipy.integrate.solve_ivp` for the Riccati and
-        layer equations.
-    method : str
-        solve_ivp method.
+    method : {"rk4", "solve_ivp"}
+        ``"rk4"`` (default): fixed-step RK4 in the Rust core, step
+        ``min(0.02/ρ, T/1000)`` where ρ is the largest ``|eig(M_H)|`` at
+        τ = 0, ½, 1 (global error ≈ (ρh)⁴/120 ≈ 1e-9), with cubic Hermite
+        interpolation between steps using the exact derivatives.
+        ``"solve_ivp"``: the same dichotomy with :func:`scipy.integrate.solve_ivp`
+        (DOP853, ``rtol``/``atol``), an independent implementation.
+    step : float, optional
+        RK4 step instead of the default.
 
     Returns
     -------
@@ -120,13 +126,71 @@ def solve_exact(problem: Problem, *, points: int = 2001, rtol: float = 1e-11, at
     """
     if int(points) < 2:
         raise InvalidArgumentError(f"points must be >= 2, got {points}")
+    if method == "rk4":
+        return _solve_rk4(problem, points=int(points), step=step)
+    if method != "solve_ivp":
+        raise InvalidArgumentError(f"method must be 'rk4' or 'solve_ivp', got {method!r}")
+    return _solve_ivp(problem, points=int(points), rtol=rtol, atol=atol)
+
+
+def _endpoint_roots(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+    A0, B0, Q0, R0 = problem.at(0.0)
+    A1, B1, Q1, R1 = problem.at(1.0)
+    return lqr(A1, B1, Q1, R1)[0], -lqr(-A0, -B0, Q0, R0)[0]
+
+
+def _solve_rk4(problem: Problem, *, points: int, step: float | None) -> ExactSolution:
+    T = problem.horizon
+    n = problem.states
+    if step is None:
+        rho = max(np.abs(np.linalg.eigvals(problem.hamiltonian(tau))).max() for tau in (0.0, 0.5, 1.0))
+        step = min(0.02 / max(rho, 1e-12), T / 1000)
+    step = float(step)
+    if not (np.isfinite(step) and step > 0):
+        raise InvalidArgumentError(f"step must be finite and > 0, got {step!r}")
+    steps = max(2, int(np.ceil(T / step - 1e-9)))
+    h = T / steps
+    Pa_T, Pb_0 = _endpoint_roots(problem)
+    specs = (problem.A.spec, problem.B.spec, problem.Q.spec, problem.R.spec)
+    d = _core.solve_dichotomy(*specs, T, Pa_T, Pb_0, problem.x0, problem.xT, steps, 1)
+    tg, xg, pg = d["t"], d["x"], d["p"]
+    A, B, Q, R = problem.A, problem.B, problem.Q, problem.R
+
+    def dense(ts: np.ndarray):
+        ts = np.clip(ts, 0.0, T)
+        i = np.minimum((ts / h).astype(int), steps - 1)
+        s = (ts - tg[i]) / h
+        ends = np.concatenate([i, i + 1])
+        tau = tg[ends] / T
+        At, Bt, Qt, Rt = A(tau), B(tau), Q(tau), R(tau)
+        RiBt = np.linalg.solve(Rt, np.transpose(Bt, (0, 2, 1)))
+        xe, pe = xg[ends], pg[ends]
+        ue = -np.einsum("kij,kj->ki", RiBt, pe)
+        dx = np.einsum("kij,kj->ki", At, xe) + np.einsum("kij,kj->ki", Bt, ue)
+        dp = -np.einsum("kij,kj->ki", Qt, xe) - np.einsum("kji,kj->ki", At, pe)
+        k = ts.size
+        h00 = (2 * s**3 - 3 * s**2 + 1)[:, None]
+        h10 = (s**3 - 2 * s**2 + s)[:, None]
+        h01 = (-2 * s**3 + 3 * s**2)[:, None]
+        h11 = (s**3 - s**2)[:, None]
+        x = h00 * xe[:k] + h10 * h * dx[:k] + h01 * xe[k:] + h11 * h * dx[k:]
+        p = h00 * pe[:k] + h10 * h * dp[:k] + h01 * pe[k:] + h11 * h * dp[k:]
+        Ri = np.linalg.solve(R(ts / T), np.transpose(B(ts / T), (0, 2, 1)))
+        u = -np.einsum("kij,kj->ki", Ri, p)
+        return x, p, u
+
+    t = np.linspace(0.0, T, points)
+    x, p, u = dense(t)
+    x[0], x[-1], p[0], p[-1] = xg[0], xg[-1], pg[0], pg[-1]
+    return ExactSolution(t, x, p, u, float(d["cost"]), float(np.linalg.norm(xg[-1] - problem.xT)),
+                         np.vstack([d["a"], d["b"]]), dense)
+
+
+def _solve_ivp(problem: Problem, *, points: int, rtol: float, atol: float, method: str = "DOP853") -> ExactSolution:
     n = problem.states
     T = problem.horizon
     at = _frozen(problem)
-    A0, B0, Q0, R0 = problem.at(0.0)
-    A1, B1, Q1, R1 = problem.at(1.0)
-    Pa_T = lqr(A1, B1, Q1, R1)[0]
-    Pb_0 = -lqr(-A0, -B0, Q0, R0)[0]
+    Pa_T, Pb_0 = _endpoint_roots(problem)
     nn = n * n
 
     def riccati(t, y):

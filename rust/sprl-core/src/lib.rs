@@ -9,6 +9,7 @@
 pub mod coeff;
 pub mod collect;
 pub mod error;
+pub mod exact;
 pub mod learn;
 pub mod plant;
 pub mod sim;
@@ -16,6 +17,7 @@ pub mod sim;
 pub use coeff::Coefficient;
 pub use collect::{collect, vech_index, vech_len, Exploration, Rows, Sampling};
 pub use error::{Result, SprlError};
+pub use exact::{solve_dichotomy, ExactTrajectory};
 pub use learn::{excitation_rank, policy_iteration, PiOptions, PiResult, DEFAULT_RANK_RTOL};
 pub use plant::Plant;
 pub use nalgebra;

@@ -78,6 +78,43 @@ fn run<T: Send, F: FnOnce() -> Result<T, SprlError> + Send>(py: Python<'_>, f: F
     }
 }
 
+fn shape_error(py: Python<'_>, name: &str, expected: &str, found: &Bound<'_, PyAny>) -> PyErr {
+    let found = found
+        .getattr("shape")
+        .and_then(|s| s.str().map(|s| s.to_string()))
+        .unwrap_or_else(|_| found.get_type().name().map(|n| n.to_string()).unwrap_or_default());
+    to_py(
+        py,
+        SprlError::DimensionMismatch { what: name.into(), expected: expected.into(), found: format!("{found} (or not real numbers)") },
+    )
+}
+
+/// Extracts a real array of fixed dimension, converting dtypes; anything
+/// else (strings, objects, complex, wrong dimension) is a typed ShapeError.
+fn arr1<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Arr1<'py>> {
+    let obj = real_array(py, obj, name, "a 1-D array of real numbers")?;
+    obj.extract().map_err(|_| shape_error(py, name, "a 1-D array of real numbers", &obj))
+}
+
+fn arr2<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Arr2<'py>> {
+    let obj = real_array(py, obj, name, "a 2-D array of real numbers")?;
+    obj.extract().map_err(|_| shape_error(py, name, "a 2-D array of real numbers", &obj))
+}
+
+/// `numpy.asarray(obj)`, refusing complex, object, string and time dtypes:
+/// numpy's forced cast would silently drop an imaginary part.
+fn real_array<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str, expected: &str) -> PyResult<Bound<'py, PyAny>> {
+    let arr = py
+        .import("numpy")?
+        .call_method1("asarray", (obj,))
+        .map_err(|_| shape_error(py, name, expected, obj))?;
+    let kind: String = arr.getattr("dtype")?.getattr("kind")?.extract()?;
+    if !matches!(kind.as_str(), "f" | "i" | "u" | "b") {
+        return Err(shape_error(py, name, expected, obj));
+    }
+    Ok(arr)
+}
+
 fn dmatrix(view: ArrayView2<'_, f64>) -> DMatrix<f64> {
     let (r, c) = view.dim();
     DMatrix::from_fn(r, c, |i, j| view[(i, j)])
@@ -95,17 +132,28 @@ fn vec1(a: &Arr1<'_>) -> Vec<f64> {
 /// `("constant", M)`, `("polynomial", C[k, r, c])`,
 /// `("piecewise_cubic", breaks[p+1], C[4, p, r, c])`.
 fn coefficient(py: Python<'_>, spec: &Bound<'_, PyAny>) -> PyResult<Coefficient> {
-    let tuple = spec.cast::<PyTuple>().map_err(|_| {
-        PyTypeError::new_err("a coefficient spec is a tuple (kind, *arrays)")
-    })?;
-    let kind: String = tuple.get_item(0)?.extract()?;
+    let bad_spec = || {
+        to_py(py, SprlError::InvalidArgument {
+            what: "coefficient spec".into(),
+            reason: "must be a tuple (kind, *arrays) with kind 'constant', 'polynomial' or 'piecewise_cubic'".into(),
+        })
+    };
+    let tuple = spec.cast::<PyTuple>().map_err(|_| bad_spec())?;
+    let needed = if tuple.len() > 0 && tuple.get_item(0)?.extract::<String>().ok().as_deref() == Some("piecewise_cubic") { 3 } else { 2 };
+    if tuple.len() != needed {
+        return Err(bad_spec());
+    }
+    let kind: String = tuple.get_item(0)?.extract().map_err(|_| bad_spec())?;
     let result = match kind.as_str() {
         "constant" => {
-            let m: Arr2<'_> = tuple.get_item(1)?.extract()?;
+            let m = arr2(py, &tuple.get_item(1)?, "constant coefficient")?;
             Coefficient::constant(mat2(&m))
         }
         "polynomial" => {
-            let c: PyArrayLike3<'_, f64, AllowTypeChange> = tuple.get_item(1)?.extract()?;
+            let item = tuple.get_item(1)?;
+            let c: PyArrayLike3<'_, f64, AllowTypeChange> = item
+                .extract()
+                .map_err(|_| shape_error(py, "polynomial coefficient", "(degree + 1, rows, cols) real array", &item))?;
             let c = c.as_array();
             let terms = (0..c.dim().0)
                 .map(|k| dmatrix(c.index_axis(numpy::ndarray::Axis(0), k)))
@@ -113,8 +161,11 @@ fn coefficient(py: Python<'_>, spec: &Bound<'_, PyAny>) -> PyResult<Coefficient>
             Coefficient::polynomial(terms)
         }
         "piecewise_cubic" => {
-            let breaks: Arr1<'_> = tuple.get_item(1)?.extract()?;
-            let c: PyArrayLike4<'_, f64, AllowTypeChange> = tuple.get_item(2)?.extract()?;
+            let breaks = arr1(py, &tuple.get_item(1)?, "piecewise cubic breakpoints")?;
+            let item = tuple.get_item(2)?;
+            let c: PyArrayLike4<'_, f64, AllowTypeChange> = item
+                .extract()
+                .map_err(|_| shape_error(py, "piecewise cubic coefficients", "(4, pieces, rows, cols) real array", &item))?;
             let c = c.as_array();
             let (deg, pieces, rows, cols) = c.dim();
             if deg != 4 {
@@ -193,16 +244,21 @@ fn collect<'py>(
     a: &Bound<'py, PyAny>,
     b: &Bound<'py, PyAny>,
     horizon: f64,
-    x0: Arr1<'py>,
+    x0: &Bound<'py, PyAny>,
     t0: f64,
     t1: f64,
     interval: f64,
     substeps: i64,
-    k0: Arr2<'py>,
-    frequencies: Arr2<'py>,
-    phases: Arr2<'py>,
-    amplitude: Arr1<'py>,
+    k0: &Bound<'py, PyAny>,
+    frequencies: &Bound<'py, PyAny>,
+    phases: &Bound<'py, PyAny>,
+    amplitude: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let x0 = arr1(py, x0, "x0")?;
+    let k0 = arr2(py, k0, "k0")?;
+    let frequencies = arr2(py, frequencies, "frequencies")?;
+    let phases = arr2(py, phases, "phases")?;
+    let amplitude = arr1(py, amplitude, "amplitude")?;
     let plant = plant(py, a, b, horizon)?;
     let substeps = usize::try_from(substeps).unwrap_or(0);
     let sampling = Sampling::over(t0, t1, interval, substeps).map_err(|e| to_py(py, e))?;
@@ -218,14 +274,21 @@ fn collect<'py>(
 #[allow(clippy::too_many_arguments)]
 fn rows_from_parts<'py>(
     py: Python<'py>,
-    t: Arr1<'py>,
-    x: Arr2<'py>,
-    u: Arr2<'py>,
-    ixx: Arr2<'py>,
-    ixu: Arr2<'py>,
-    ix: Arr2<'py>,
-    iu: Arr2<'py>,
+    t: &Bound<'py, PyAny>,
+    x: &Bound<'py, PyAny>,
+    u: &Bound<'py, PyAny>,
+    ixx: &Bound<'py, PyAny>,
+    ixu: &Bound<'py, PyAny>,
+    ix: &Bound<'py, PyAny>,
+    iu: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let t = arr1(py, t, "t")?;
+    let x = arr2(py, x, "x")?;
+    let u = arr2(py, u, "u")?;
+    let ixx = arr2(py, ixx, "ixx")?;
+    let ixu = arr2(py, ixu, "ixu")?;
+    let ix = arr2(py, ix, "ix")?;
+    let iu = arr2(py, iu, "iu")?;
     let (xv, _, n) = flat_rows(&x);
     let (uv, _, m) = flat_rows(&u);
     let parts = (vec1(&t), xv, uv, flat_rows(&ixx).0, flat_rows(&ixu).0, flat_rows(&ix).0, flat_rows(&iu).0);
@@ -240,15 +303,22 @@ fn rows_from_parts<'py>(
 #[allow(clippy::too_many_arguments)]
 fn reverse_rows<'py>(
     py: Python<'py>,
-    t: Arr1<'py>,
-    x: Arr2<'py>,
-    u: Arr2<'py>,
-    ixx: Arr2<'py>,
-    ixu: Arr2<'py>,
-    ix: Arr2<'py>,
-    iu: Arr2<'py>,
+    t: &Bound<'py, PyAny>,
+    x: &Bound<'py, PyAny>,
+    u: &Bound<'py, PyAny>,
+    ixx: &Bound<'py, PyAny>,
+    ixu: &Bound<'py, PyAny>,
+    ix: &Bound<'py, PyAny>,
+    iu: &Bound<'py, PyAny>,
     horizon: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let t = arr1(py, t, "t")?;
+    let x = arr2(py, x, "x")?;
+    let u = arr2(py, u, "u")?;
+    let ixx = arr2(py, ixx, "ixx")?;
+    let ixu = arr2(py, ixu, "ixu")?;
+    let ix = arr2(py, ix, "ix")?;
+    let iu = arr2(py, iu, "iu")?;
     let (xv, _, n) = flat_rows(&x);
     let (uv, _, m) = flat_rows(&u);
     let parts = (vec1(&t), xv, uv, flat_rows(&ixx).0, flat_rows(&ixu).0, flat_rows(&ix).0, flat_rows(&iu).0);
@@ -279,16 +349,22 @@ fn rows_for_learning(dxx: &Arr2<'_>, ixx: &Arr2<'_>, ixu: &Arr2<'_>, n: usize, m
 #[allow(clippy::too_many_arguments)]
 fn policy_iteration<'py>(
     py: Python<'py>,
-    dxx: Arr2<'py>,
-    ixx: Arr2<'py>,
-    ixu: Arr2<'py>,
-    q: Arr2<'py>,
-    r: Arr2<'py>,
-    k0: Arr2<'py>,
+    dxx: &Bound<'py, PyAny>,
+    ixx: &Bound<'py, PyAny>,
+    ixu: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+    r: &Bound<'py, PyAny>,
+    k0: &Bound<'py, PyAny>,
     tol: f64,
     max_iter: i64,
     rank_rtol: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let dxx = arr2(py, dxx, "dxx")?;
+    let ixx = arr2(py, ixx, "ixx")?;
+    let ixu = arr2(py, ixu, "ixu")?;
+    let q = arr2(py, q, "q")?;
+    let r = arr2(py, r, "r")?;
+    let k0 = arr2(py, k0, "k0")?;
     let (q, r, k0) = (mat2(&q), mat2(&r), mat2(&k0));
     let (n, m) = (q.nrows(), r.nrows());
     let rows = rows_for_learning(&dxx, &ixx, &ixu, n, m).map_err(|e| to_py(py, e))?;
@@ -310,12 +386,14 @@ fn policy_iteration<'py>(
 #[pyo3(signature = (ixx, ixu, n, m, *, rtol))]
 fn excitation_rank<'py>(
     py: Python<'py>,
-    ixx: Arr2<'py>,
-    ixu: Arr2<'py>,
+    ixx: &Bound<'py, PyAny>,
+    ixu: &Bound<'py, PyAny>,
     n: usize,
     m: usize,
     rtol: f64,
 ) -> PyResult<(usize, Bound<'py, numpy::PyArray1<f64>>)> {
+    let ixx = arr2(py, ixx, "ixx")?;
+    let ixu = arr2(py, ixu, "ixu")?;
     let rows = rows_for_learning(&ixx, &ixx, &ixu, n, m).map_err(|e| to_py(py, e))?;
     let (rank, sv) = run(py, || sprl_core::excitation_rank(&rows, rtol))?;
     Ok((rank, Array1::from_vec(sv).into_pyarray(py)))
@@ -336,21 +414,29 @@ fn simulate_feedback<'py>(
     q: &Bound<'py, PyAny>,
     r: &Bound<'py, PyAny>,
     horizon: f64,
-    gain: Arr2<'py>,
-    layers: Vec<(Arr2<'py>, Arr2<'py>, Arr1<'py>, bool)>,
-    x0: Arr1<'py>,
+    gain: &Bound<'py, PyAny>,
+    layers: Vec<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, bool)>,
+    x0: &Bound<'py, PyAny>,
     t0: f64,
     h: f64,
     steps: i64,
     record_every: i64,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let gain = arr2(py, gain, "gain")?;
+    let x0 = arr1(py, x0, "x0")?;
     let plant = plant(py, a, b, horizon)?;
     let (q, r) = (coefficient(py, q)?, coefficient(py, r)?);
     let gain = mat2(&gain);
-    let layers: Vec<Layer> = layers
-        .iter()
-        .map(|(f, e, w, backward)| Layer { f: mat2(f), e_half: mat2(e), w_start: vec1(w), backward: *backward })
-        .collect();
+    let mut converted = Vec::with_capacity(layers.len());
+    for (f, e, w, backward) in &layers {
+        converted.push(Layer {
+            f: mat2(&arr2(py, f, "layer F")?),
+            e_half: mat2(&arr2(py, e, "layer E")?),
+            w_start: vec1(&arr1(py, w, "layer w")?),
+            backward: *backward,
+        });
+    }
+    let layers = converted;
     let x0 = vec1(&x0);
     let steps = usize::try_from(steps).unwrap_or(0);
     let record_every = usize::try_from(record_every).unwrap_or(0);
@@ -366,6 +452,49 @@ fn simulate_feedback<'py>(
     d.set_item("x", Array2::from_shape_vec((len, n), traj.x).map_err(err)?.into_pyarray(py))?;
     d.set_item("u", Array2::from_shape_vec((len, m), traj.u).map_err(err)?.into_pyarray(py))?;
     d.set_item("cost", traj.cost)?;
+    Ok(d)
+}
+
+/// The exact optimum by the Riccati dichotomy on a uniform RK4 grid.
+#[pyfunction]
+#[pyo3(signature = (a, b, q, r, horizon, pa_end, pb_start, x0, xt, steps, record_every))]
+#[allow(clippy::too_many_arguments)]
+fn solve_dichotomy<'py>(
+    py: Python<'py>,
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+    r: &Bound<'py, PyAny>,
+    horizon: f64,
+    pa_end: &Bound<'py, PyAny>,
+    pb_start: &Bound<'py, PyAny>,
+    x0: &Bound<'py, PyAny>,
+    xt: &Bound<'py, PyAny>,
+    steps: i64,
+    record_every: i64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let pa_end = mat2(&arr2(py, pa_end, "pa_end")?);
+    let pb_start = mat2(&arr2(py, pb_start, "pb_start")?);
+    let x0 = vec1(&arr1(py, x0, "x0")?);
+    let xt = vec1(&arr1(py, xt, "xT")?);
+    let plant = plant(py, a, b, horizon)?;
+    let (q, r) = (coefficient(py, q)?, coefficient(py, r)?);
+    let (n, m) = (plant.states(), plant.inputs());
+    let steps = usize::try_from(steps).unwrap_or(0);
+    let record_every = usize::try_from(record_every).unwrap_or(0);
+    let res = run(py, || {
+        sprl_core::solve_dichotomy(&plant, &q, &r, &pa_end, &pb_start, &x0, &xt, steps, record_every)
+    })?;
+    let len = res.t.len();
+    let err = |e: numpy::ndarray::ShapeError| PyTypeError::new_err(e.to_string());
+    let d = PyDict::new(py);
+    d.set_item("t", Array1::from_vec(res.t).into_pyarray(py))?;
+    d.set_item("x", Array2::from_shape_vec((len, n), res.x).map_err(err)?.into_pyarray(py))?;
+    d.set_item("p", Array2::from_shape_vec((len, n), res.p).map_err(err)?.into_pyarray(py))?;
+    d.set_item("u", Array2::from_shape_vec((len, m), res.u).map_err(err)?.into_pyarray(py))?;
+    d.set_item("a", Array1::from_vec(res.a).into_pyarray(py))?;
+    d.set_item("b", Array1::from_vec(res.b).into_pyarray(py))?;
+    d.set_item("cost", res.cost)?;
     Ok(d)
 }
 
@@ -392,6 +521,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(excitation_rank, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_feedback, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_coefficient, m)?)?;
+    m.add_function(wrap_pyfunction!(solve_dichotomy, m)?)?;
     m.add("DEFAULT_RANK_RTOL", sprl_core::DEFAULT_RANK_RTOL)?;
     Ok(())
 }
