@@ -111,14 +111,110 @@ def main(argv=None):
     print(f"scipy   {t_base * 1e3:9.2f} ms   |K - K*|/|K*| = {abs(K_base - K_true).max() / abs(K_true).max():.1e}")
     print(f"ratio   {t_base / t_ours:9.1f}x")
 
-    print("\n## 2. exact optimum: Riccati dichotomy vs solve_bvp (paper example, n = 1)")
-    for T in ([10.0] if args.quick else [10.0, 100.0, 1000.0]):
-        p = sprl.paper_example(horizon=T)
+    print("\n## 2. exact optimum: Riccati dichotomy (Rust RK4) vs scipy solve_bvp")
+    cases = [(1, 10.0)] if args.quick else [(n, T) for n in (1, 4, 10) for T in (10.0, 100.0, 1000.0)]
+    for n, T in cases:
+        p = exact_problem(n, T)
         t_ex, ex = best(lambda: sprl.solve_exact(p, points=201), repeat)
-        t_bvp, ref = best(lambda: sprl.solve_bvp_reference(p, tol=1e-8), 1)
-        status = "ok" if ref.success else f"failed (status {ref.status}: {ref.message})"
-        print(f"T = {T:7g}: dichotomy {t_ex * 1e3:8.1f} ms, solve_bvp {t_bvp * 1e3:8.1f} ms [{status}], "
-              f"ratio {t_bvp / t_ex:6.1f}x")
+        t_bvp, ref = best(lambda: sprl.solve_bvp_reference(p, tol=1e-8, max_nodes=100_000), 1)
+        if ref.success:
+            xr, _ = ref.at(ex.t)
+            status = f"ok, max|dx| = {np.abs(ex.x - xr).max():.1e}"
+        else:
+            status = f"FAILED (status {ref.status}: {ref.message})"
+        print(f"n = {n:2d}, T = {T:6g}: dichotomy {t_ex * 1e3:9.1f} ms, solve_bvp {t_bvp * 1e3:9.1f} ms "
+              f"[{status}], ratio {t_bvp / t_ex:7.1f}x")
+
+    print("\n## 3. scaling of learning time (collection + policy iteration)")
+    rows_list = [250, 500] if args.quick else [500, 1000, 2000, 4000, 8000]
+    ts = []
+    for rows in rows_list:
+        p = lti_problem(2, 1)
+        o = sprl.LearningOptions()
+        t, _ = best(lambda: learn_once(p, o, rows * o.interval), repeat)
+        ts.append(t)
+        print(f"n = 2, m = 1, rows = {rows:5d}: {t * 1e3:8.2f} ms")
+    print(f"fitted slope d log(time) / d log(rows) = {np.polyfit(np.log(rows_list), np.log(ts), 1)[0]:.2f} (linear = 1)")
+    ns = [2, 4] if args.quick else [2, 4, 8, 12, 16, 20, 30]
+    tn = []
+    for n in ns:
+        m = max(1, n // 2)
+        p = lti_problem(n, m)
+        unknowns = n * (n + 1) // 2 + n * m
+        o = sprl.LearningOptions()
+        window = 3 * unknowns * o.interval
+        t, res = best(lambda: learn_once(p, o, window), 1 if n > 16 else repeat)
+        tn.append(t)
+        K = sprl.lqr(*[np.atleast_2d(v) for v in p.at(0.0)])[1]
+        print(f"n = {n:2d}, m = {m:2d}, {unknowns:4d} unknowns, {3 * unknowns:5d} rows: {t * 1e3:9.1f} ms, "
+              f"|K - K*|/|K*| = {np.abs(res.K - K).max() / np.abs(K).max():.1e}, iterations {res.iterations}")
+    print(f"fitted slope d log(time) / d log(n) = {np.polyfit(np.log(ns), np.log(tn), 1)[0]:.2f}")
+    p = lti_problem(20, 5)
+    o = sprl.LearningOptions()
+    t20, res = best(lambda: learn_once(p, o, 3 * 310 * o.interval), repeat)
+    print(f"n = 20, m = 5 (310 unknowns, 930 rows): {t20 * 1e3:.1f} ms (target < 1000 ms)")
+
+    print("\n## 4. efficiency of the RK4 collection")
+    for n, m in ((1, 1), (6, 2), (20, 5)):
+        p = lti_problem(n, m)
+        o = sprl.LearningOptions()
+        seconds = 2.0 if args.quick else 20.0
+        t, ep = best(lambda: sprl.explore(p, o, t1=seconds), repeat)
+        steps = ep.rows * o.substeps
+        flops = steps * collection_flops(n, m, o.sines, o.substeps)
+        print(f"n = {n:2d}, m = {m}: {steps} RK4 steps in {t * 1e3:.1f} ms, {flops / t / 1e9:.2f} GFLOP/s "
+              f"= {flops / t / peak_flops():.1%} of the measured single-core peak")
+
+
+def collection_flops(n, m, sines, substeps):
+    """Flops per RK4 step: 4 stages of A x + B u, -K x, the integrands, the update, and 2 half-steps of sines."""
+    nv = n * (n + 1) // 2
+    stage = 2 * n * (n + m) + 2 * m * n + 2 * nv + 2 * n * m + 2 * n + 2 * m + 2 * n
+    return 4 * stage + 5 * n + 2 * m * sines * 7
+
+
+_PEAK = None
+
+
+def peak_flops():
+    """Single-core float64 peak, measured as a large single-threaded matmul in a fresh process."""
+    global _PEAK
+    if _PEAK is None:
+        import os
+        import subprocess
+        import sys
+
+        env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+        env.pop("OPENBLAS_CORETYPE", None)
+        env.pop("OPENBLAS_L2_SIZE", None)
+        code = ("import numpy as np, time; a = np.random.rand(1500, 1500); a @ a; t = time.perf_counter(); "
+                "[a @ a for _ in range(3)]; print(3 * 2 * 1500**3 / (time.perf_counter() - t))")
+        _PEAK = float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env).stdout)
+    return _PEAK
+
+
+def exact_problem(n, T):
+    if n == 1:
+        return sprl.paper_example(horizon=T)
+    rng = np.random.default_rng(n)
+    A0 = rng.normal(size=(n, n)) / np.sqrt(n) - np.eye(n)
+    A1 = 0.3 * rng.normal(size=(n, n)) / np.sqrt(n)
+    B = rng.normal(size=(n, max(1, n // 2)))
+    return sprl.Problem.create({"polynomial": [A0, A1]}, B, np.eye(n), np.eye(B.shape[1]), horizon=T,
+                               x0=np.ones(n), xT=np.linspace(-1, 1, n))
+
+
+def lti_problem(n, m):
+    rng = np.random.default_rng(100 + n)
+    A = rng.normal(size=(n, n)) / np.sqrt(n) - 1.5 * np.eye(n)
+    B = rng.normal(size=(n, m))
+    return sprl.Problem.create(A, B, np.eye(n), np.eye(m), horizon=1000.0, x0=np.ones(n), xT=np.zeros(n))
+
+
+def learn_once(p, o, window):
+    ep = sprl.explore(p, o, t1=window)
+    _, _, Q, R = p.at(0.0)
+    return sprl.learn_regulator(ep, Q, R, initial_gain=np.zeros((p.inputs, p.states)), options=o)
 
 
 if __name__ == "__main__":

@@ -239,6 +239,57 @@ impl Rows {
     }
 }
 
+/// Returns Σ sn and, if `rotate`, advances every (sn, cs) pair by its angle,
+/// in one pass over the terms with four independent partial sums so the
+/// loop vectorizes.
+#[inline]
+fn sum_and_rotate(sn: &mut [f64], cs: &mut [f64], rs: &[f64], rc: &[f64], rotate: bool) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU supports the features the clone is compiled for.
+            return unsafe { sum_and_rotate_avx2(sn, cs, rs, rc, rotate) };
+        }
+    }
+    sum_and_rotate_portable(sn, cs, rs, rc, rotate)
+}
+
+/// The same loop compiled for AVX2 + FMA (4-wide), chosen at run time.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn sum_and_rotate_avx2(sn: &mut [f64], cs: &mut [f64], rs: &[f64], rc: &[f64], rotate: bool) -> f64 {
+    sum_and_rotate_portable(sn, cs, rs, rc, rotate)
+}
+
+#[inline(always)]
+fn sum_and_rotate_portable(sn: &mut [f64], cs: &mut [f64], rs: &[f64], rc: &[f64], rotate: bool) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let mut a4 = sn.chunks_exact_mut(4);
+    let mut b4 = cs.chunks_exact_mut(4);
+    let mut s4 = rs.chunks_exact(4);
+    let mut c4 = rc.chunks_exact(4);
+    for (((a, b), sd), cd) in (&mut a4).zip(&mut b4).zip(&mut s4).zip(&mut c4) {
+        for l in 0..4 {
+            let (sa, cb) = (a[l], b[l]);
+            acc[l] += sa;
+            if rotate {
+                a[l] = sa * cd[l] + cb * sd[l];
+                b[l] = cb * cd[l] - sa * sd[l];
+            }
+        }
+    }
+    let mut total = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (((a, b), sd), cd) in a4.into_remainder().iter_mut().zip(b4.into_remainder()).zip(s4.remainder()).zip(c4.remainder()) {
+        let (sa, cb) = (*a, *b);
+        total += sa;
+        if rotate {
+            *a = sa * cd + cb * sd;
+            *b = cb * cd - sa * sd;
+        }
+    }
+    total
+}
+
 fn fill_dxx(n: usize, x0: &[f64], x1: &[f64], out: &mut [f64]) {
     let mut idx = 0;
     for i in 0..n {
@@ -280,14 +331,16 @@ pub fn collect(
         iu: vec![0.0; rows * m],
     };
 
-    // Sinusoids by rotation recurrences over the half-step grid; re-seeded
-    // exactly at each interval start so the recurrence error cannot accumulate.
+    // Sinusoids by rotation recurrences over the half-step grid (two
+    // multiply-adds per term and step instead of a `sin`), re-seeded exactly
+    // every RESEED half-steps so rounding drift stays below ~1e-13.
+    const RESEED: usize = 1024;
     let half = 0.5 * h;
-    let rot: Vec<(f64, f64)> = exploration
-        .frequencies
-        .iter()
-        .map(|w| (w * half).sin_cos())
-        .collect();
+    // Row-major (channel, term) copies so each channel's terms are contiguous.
+    let freq: Vec<f64> = (0..m).flat_map(|j| (0..sines).map(move |l| (j, l))).map(|(j, l)| exploration.frequencies[(j, l)]).collect();
+    let phase: Vec<f64> = (0..m).flat_map(|j| (0..sines).map(move |l| (j, l))).map(|(j, l)| exploration.phases[(j, l)]).collect();
+    let rot_sin: Vec<f64> = freq.iter().map(|w| (w * half).sin()).collect();
+    let rot_cos: Vec<f64> = freq.iter().map(|w| (w * half).cos()).collect();
     let mut sn = vec![0.0; m * sines];
     let mut cs = vec![0.0; m * sines];
     let mut e = vec![0.0; (2 * s + 1) * m];
@@ -295,34 +348,33 @@ pub fn collect(
     let mut rk = Rk4::new(n, m);
     let mut x = x0.to_vec();
     let mut u_now = vec![0.0; m];
+    let mut since_seed = usize::MAX;
 
     for k in 0..=rows {
         let tk = sampling.t0 + k as f64 * sampling.interval;
-        // Column-major storage: entry (j, l) of the m × s matrices is at l*m + j.
-        for idx in 0..m * sines {
-            let th = exploration.frequencies.as_slice()[idx] * tk + exploration.phases.as_slice()[idx];
-            let (a, b) = th.sin_cos();
-            sn[idx] = a;
-            cs[idx] = b;
+        if since_seed >= RESEED {
+            for idx in 0..m * sines {
+                let (a, b) = (freq[idx] * tk + phase[idx]).sin_cos();
+                sn[idx] = a;
+                cs[idx] = b;
+            }
+            since_seed = 0;
         }
         let steps = if k == rows { 0 } else { 2 * s };
         for j in 0..=steps {
             for ch in 0..m {
-                let mut acc = 0.0;
-                for l in 0..sines {
-                    acc += sn[l * m + ch];
-                }
-                e[j * m + ch] = exploration.amplitude[ch] * acc;
-            }
-            if j < steps {
-                for idx in 0..m * sines {
-                    let (sd, cd) = rot[idx];
-                    let (a, b) = (sn[idx], cs[idx]);
-                    sn[idx] = a * cd + b * sd;
-                    cs[idx] = b * cd - a * sd;
-                }
+                let range = ch * sines..(ch + 1) * sines;
+                let total = sum_and_rotate(
+                    &mut sn[range.clone()],
+                    &mut cs[range.clone()],
+                    &rot_sin[range.clone()],
+                    &rot_cos[range],
+                    j < steps,
+                );
+                e[j * m + ch] = exploration.amplitude[ch] * total;
             }
         }
+        since_seed += steps;
         out.t.push(tk);
         out.x.extend_from_slice(&x);
         Rk4::control(k0, m, &x, &e[0..m], &mut u_now);

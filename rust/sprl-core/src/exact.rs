@@ -29,6 +29,7 @@ pub struct ExactTrajectory {
     pub cost: f64,
 }
 
+#[derive(Clone)]
 struct Frozen {
     a: DMatrix<f64>,
     s: DMatrix<f64>,
@@ -40,10 +41,28 @@ struct Model<'a> {
     plant: &'a Plant,
     q: &'a Coefficient,
     r: &'a Coefficient,
+    /// The frozen matrices when every coefficient is constant.
+    constant: Option<Frozen>,
 }
 
-impl Model<'_> {
-    fn at(&self, t: f64) -> Result<Frozen> {
+impl<'a> Model<'a> {
+    fn new(plant: &'a Plant, q: &'a Coefficient, r: &'a Coefficient) -> Result<Self> {
+        let mut model = Model { plant, q, r, constant: None };
+        let all_constant = [&plant.a, &plant.b, q, r].iter().all(|c| matches!(c, Coefficient::Constant(_)));
+        if all_constant {
+            model.constant = Some(model.evaluate(0.0)?);
+        }
+        Ok(model)
+    }
+
+    fn at(&self, t: f64) -> Result<std::borrow::Cow<'_, Frozen>> {
+        match &self.constant {
+            Some(f) => Ok(std::borrow::Cow::Borrowed(f)),
+            None => self.evaluate(t).map(std::borrow::Cow::Owned),
+        }
+    }
+
+    fn evaluate(&self, t: f64) -> Result<Frozen> {
         let tau = t / self.plant.horizon;
         let a = self.plant.a.eval(tau);
         let b = self.plant.b.eval(tau);
@@ -184,7 +203,7 @@ pub fn solve_dichotomy(
             reason: format!("needs 2 <= steps <= 5e7 and record_every >= 1 (got {steps}, {record_every})"),
         });
     }
-    let model = Model { plant, q, r };
+    let model = Model::new(plant, q, r)?;
     let horizon = plant.horizon;
     let h = horizon / steps as f64;
     let chunk = ((steps as f64).sqrt().ceil() as usize).max(1);
@@ -205,7 +224,7 @@ pub fn solve_dichotomy(
     while lo < steps {
         let hi = (lo + chunk).min(steps);
         let pa = riccati_chunk(&model, h, lo, hi, hi, &cp_a[cp_index(hi)])?;
-        let fr: Vec<Frozen> = (lo..=hi).map(|k| model.at(k as f64 * h)).collect::<Result<_>>()?;
+        let fr: Vec<_> = (lo..=hi).map(|k| model.at(k as f64 * h)).collect::<Result<_>>()?;
         let mats: Vec<DMatrix<f64>> = fr.iter().zip(&pa).map(|(f, p)| &f.a - &f.s * p).collect();
         let ders: Vec<DMatrix<f64>> = fr.iter().zip(&pa).map(|(f, p)| riccati_rhs(f, p)).collect();
         for k in lo..=hi {
@@ -235,7 +254,7 @@ pub fn solve_dichotomy(
     while hi > 0 {
         let lo = if hi == steps { (steps - 1) / chunk * chunk } else { hi - chunk };
         let pb = riccati_chunk(&model, h, lo, hi, lo, &cp_b[lo / chunk])?;
-        let fr: Vec<Frozen> = (lo..=hi).map(|k| model.at(k as f64 * h)).collect::<Result<_>>()?;
+        let fr: Vec<_> = (lo..=hi).map(|k| model.at(k as f64 * h)).collect::<Result<_>>()?;
         let mats: Vec<DMatrix<f64>> = fr.iter().zip(&pb).map(|(f, p)| &f.a - &f.s * p).collect();
         let ders: Vec<DMatrix<f64>> = fr.iter().zip(&pb).map(|(f, p)| riccati_rhs(f, p)).collect();
         if let Some(s) = slot(hi) {
@@ -291,7 +310,7 @@ pub fn solve_dichotomy(
         let xb = &psi_rec[s] * &b;
         let x = &xa + &xb;
         let p = &pa_rec[s] * &xa + &pb_rec[s] * &xb;
-        let u = -(model.at(t)?.ribt * &p);
+        let u = -(&model.at(t)?.ribt * &p);
         out.t.push(t);
         out.x.extend(x.iter());
         out.p.extend(p.iter());

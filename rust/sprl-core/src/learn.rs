@@ -87,6 +87,17 @@ pub fn excitation_rank(rows: &Rows, rtol: f64) -> Result<(usize, Vec<f64>)> {
     Ok((rank, sv))
 }
 
+/// Inverse of [`vech_index`]: the (i, j), i <= j, of a vech position.
+fn vech_pair(n: usize, idx: usize) -> (usize, usize) {
+    let mut i = 0;
+    let mut start = 0;
+    while idx >= start + (n - i) {
+        start += n - i;
+        i += 1;
+    }
+    (i, i + (idx - start))
+}
+
 /// Scales each column to unit 2-norm and returns the scales (zero columns keep scale 1).
 fn normalize_columns(a: &mut Mat<f64>) -> Vec<f64> {
     let mut scales = vec![1.0; a.ncols()];
@@ -193,44 +204,65 @@ pub fn policy_iteration(
         });
     }
 
-    // Full symmetric ∫x x' per row, reused by every iteration.
-    let ixx_full = |row: usize, a: usize, b: usize| rows.ixx[row * nv + vech_index(n, a, b)];
+    // One QR of the fixed data W = [w∘δxx, Ixx, Ixu] serves every iteration:
+    // Θ_k = W D_k and Γ_k = W g_k, so min‖Θ_k z − Γ_k‖ = min‖R D_k z − R g_k‖
+    // with R the (column-scaled) QR factor of W. The per-iteration cost no
+    // longer grows with the number of rows.
+    let weight = |idx: usize| -> f64 {
+        let (i, j) = vech_pair(n, idx);
+        if i == j { 1.0 } else { 2.0 }
+    };
+    let p_cols = 2 * nv + n * m;
+    let mut w_mat = Mat::<f64>::from_fn(nr, p_cols, |row, c| {
+        if c < nv {
+            weight(c) * rows.dxx[row * nv + c]
+        } else if c < 2 * nv {
+            rows.ixx[row * nv + (c - nv)]
+        } else {
+            rows.ixu[row * n * m + (c - 2 * nv)]
+        }
+    });
+    let w_scales = normalize_columns(&mut w_mat);
+    let r_w = w_mat.qr().thin_R().to_owned();
+    drop(w_mat);
 
     let mut k = k0.clone();
     let mut p_prev: Option<DMatrix<f64>> = None;
     let mut history = Vec::new();
-    let mut theta = Mat::<f64>::zeros(nr, unknowns);
-    let mut rhs = Mat::<f64>::zeros(nr, 1);
+    let mut d = Mat::<f64>::zeros(p_cols, unknowns);
+    let mut g = Mat::<f64>::zeros(p_cols, 1);
     let mut effective_tol = opts.tol;
 
     for iteration in 1..=opts.max_iter {
         let rk = r * &k; // m × n
         let qk = q + k.transpose() * &rk;
-        for row in 0..nr {
-            let mut idx = 0;
-            let mut g = 0.0;
-            for i in 0..n {
-                for j in i..n {
-                    let w = if i == j { 1.0 } else { 2.0 };
-                    theta[(row, idx)] = w * rows.dxx[row * nv + idx];
-                    g -= w * qk[(i, j)] * rows.ixx[row * nv + idx];
-                    idx += 1;
+        d.fill(0.0);
+        g.fill(0.0);
+        for idx in 0..nv {
+            d[(idx, idx)] = 1.0;
+            let (i, j) = vech_pair(n, idx);
+            g[(nv + idx, 0)] = -weight(idx) * qk[(i, j)];
+        }
+        for a in 0..m {
+            for b in 0..n {
+                let col = nv + a * n + b;
+                for c in 0..m {
+                    d[(2 * nv + b * m + c, col)] -= 2.0 * r[(a, c)];
                 }
-            }
-            rhs[(row, 0)] = g;
-            for a in 0..m {
-                for b in 0..n {
-                    let mut s = 0.0;
-                    for c in 0..m {
-                        s += r[(a, c)] * rows.ixu[row * n * m + b * m + c];
-                    }
-                    for c in 0..n {
-                        s += rk[(a, c)] * ixx_full(row, c, b);
-                    }
-                    theta[(row, nv + a * n + b)] = -2.0 * s;
+                for c in 0..n {
+                    d[(nv + vech_index(n, c, b), col)] -= 2.0 * rk[(a, c)];
                 }
             }
         }
+        for row in 0..p_cols {
+            let sw = w_scales[row];
+            for col in 0..unknowns {
+                d[(row, col)] *= sw;
+            }
+            g[(row, 0)] *= sw;
+        }
+        let theta = &r_w * &d;
+        let rhs = &r_w * &g;
         let mut scaled = theta.clone();
         let scales = normalize_columns(&mut scaled);
         let qr = scaled.col_piv_qr();

@@ -71,6 +71,53 @@ pub(crate) fn dmatrix_check(what: &str, m: &DMatrix<f64>, rows: usize, cols: usi
     crate::error::check_finite(what, m.as_slice())
 }
 
+/// `out = x + alpha * k` over the first `out.len()` entries.
+#[inline(always)]
+fn axpy(out: &mut [f64], x: &[f64], alpha: f64, k: &[f64]) {
+    let n = out.len();
+    let (x, k) = (&x[..n], &k[..n]);
+    for i in 0..n {
+        out[i] = x[i] + alpha * k[i];
+    }
+}
+
+/// `u = v - K x` with K column-major m × n.
+#[inline(always)]
+fn control_into(k_gain: &[f64], m: usize, n: usize, x: &[f64], v: &[f64], u: &mut [f64]) {
+    let (k_gain, x, v) = (&k_gain[..m * n], &x[..n], &v[..m]);
+    for j in 0..m {
+        let mut acc = v[j];
+        for c in 0..n {
+            acc -= k_gain[c * m + j] * x[c];
+        }
+        u[j] = acc;
+    }
+}
+
+/// `k = A x + B u` with A (n × n) and B (n × m) column-major.
+#[inline(always)]
+fn deriv(a: &[f64], b: &[f64], n: usize, m: usize, x: &[f64], u: &[f64], k: &mut [f64]) {
+    let (a, b, x, u, k) = (&a[..n * n], &b[..n * m], &x[..n], &u[..m], &mut k[..n]);
+    k.copy_from_slice(&a[..n]);
+    for v in k.iter_mut() {
+        *v *= x[0];
+    }
+    for c in 1..n {
+        let col = &a[c * n..(c + 1) * n];
+        let xc = x[c];
+        for i in 0..n {
+            k[i] += col[i] * xc;
+        }
+    }
+    for c in 0..m {
+        let col = &b[c * n..(c + 1) * n];
+        let uc = u[c];
+        for i in 0..n {
+            k[i] += col[i] * uc;
+        }
+    }
+}
+
 /// Buffers for one RK4 step of `x' = A x + B u`, `u = -K x + v(t)`.
 /// Created once per run; `step` never allocates.
 pub(crate) struct Rk4 {
@@ -81,7 +128,6 @@ pub(crate) struct Rk4 {
     stage_x: Vec<f64>,
     stage_u: Vec<f64>,
     k: [Vec<f64>; 4],
-    tmp: Vec<f64>,
     cached_end: Option<f64>,
 }
 
@@ -95,7 +141,6 @@ impl Rk4 {
             stage_x: vec![0.0; n],
             stage_u: vec![0.0; m],
             k: [vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]],
-            tmp: vec![0.0; n],
             cached_end: None,
         }
     }
@@ -140,31 +185,32 @@ impl Rk4 {
         plant.b.eval_into((t + h) * inv_t, &mut self.b[2]);
         self.cached_end = Some(t + h);
 
-        const OFFSET: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
         const COEF: [usize; 4] = [0, 1, 1, 2];
         const WEIGHT: [f64; 4] = [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0];
+        let [k1, k2, k3, k4] = &mut self.k;
+        let stage_x = &mut self.stage_x[..n];
+        let stage_u = &mut self.stage_u[..m];
         for s in 0..4 {
-            if s == 0 {
-                self.stage_x.copy_from_slice(x);
-            } else {
-                let (prev, _) = self.k.split_at(s);
-                let kp = &prev[s - 1];
-                for i in 0..n {
-                    self.stage_x[i] = x[i] + OFFSET[s] * h * kp[i];
-                }
+            match s {
+                0 => stage_x.copy_from_slice(&x[..n]),
+                1 => axpy(stage_x, x, 0.5 * h, k1),
+                2 => axpy(stage_x, x, 0.5 * h, k2),
+                _ => axpy(stage_x, x, h, k3),
             }
             let c = COEF[s];
-            Self::control(k_gain, m, &self.stage_x, v[c], &mut self.stage_u);
-            integrand(WEIGHT[s] * h, &self.stage_x, &self.stage_u, s);
-            matvec(&self.a[c], n, &self.stage_x, &mut self.k[s]);
-            matvec(&self.b[c], n, &self.stage_u, &mut self.tmp);
-            for i in 0..n {
-                self.k[s][i] += self.tmp[i];
-            }
+            control_into(k_gain, m, n, stage_x, v[c], stage_u);
+            integrand(WEIGHT[s] * h, stage_x, stage_u, s);
+            let out = match s {
+                0 => &mut *k1,
+                1 => &mut *k2,
+                2 => &mut *k3,
+                _ => &mut *k4,
+            };
+            deriv(&self.a[c], &self.b[c], n, m, stage_x, stage_u, out);
         }
+        let h6 = h / 6.0;
         for i in 0..n {
-            x[i] += h / 6.0
-                * (self.k[0][i] + 2.0 * self.k[1][i] + 2.0 * self.k[2][i] + self.k[3][i]);
+            x[i] += h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
         }
     }
 }

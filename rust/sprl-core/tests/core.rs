@@ -144,3 +144,29 @@ fn bad_arguments_are_typed_errors() {
     assert!(Plant::new(Coefficient::constant(DMatrix::zeros(2, 2)).unwrap(), Coefficient::constant(DMatrix::zeros(3, 1)).unwrap(), 1.0).is_err());
     assert!(Plant::new(Coefficient::constant(DMatrix::zeros(1, 1)).unwrap(), Coefficient::constant(DMatrix::zeros(1, 1)).unwrap(), 0.0).is_err());
 }
+
+#[test]
+fn dichotomy_matches_the_scalar_closed_form() {
+    // a = -1, b = q = r = 1: P_a = sqrt(2) - 1, P_b = -1 - sqrt(2) for all t, so
+    // x_a = e^{-√2 t} a, x_b = e^{√2 (t - T)} b with the 2 × 2 split for (a, b).
+    let horizon = 6.0;
+    let plant = Plant::new(Coefficient::constant(DMatrix::from_element(1, 1, -1.0)).unwrap(),
+                           Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap(), horizon).unwrap();
+    let one = Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap();
+    let s2 = 2f64.sqrt();
+    let pa = DMatrix::from_element(1, 1, s2 - 1.0);
+    let pb = DMatrix::from_element(1, 1, -1.0 - s2);
+    let (x0, xt) = (0.5, 0.9);
+    let res = solve_dichotomy(&plant, &one, &one, &pa, &pb, &[x0], &[xt], 600, 10).unwrap();
+    let e = (-s2 * horizon).exp();
+    let b = (xt - e * x0) / (1.0 - e * e);
+    let a = x0 - e * b;
+    assert!((res.a[0] - a).abs() < 1e-12 && (res.b[0] - b).abs() < 1e-12);
+    for (k, &t) in res.t.iter().enumerate() {
+        let x = a * (-s2 * t).exp() + b * (s2 * (t - horizon)).exp();
+        // RK4 at h = 0.01 on rates √2: global error ~ (√2 h)^4 / 120 ≈ 3e-11.
+        assert!((res.x[k] - x).abs() < 1e-9, "t = {t}: {} vs {x}", res.x[k]);
+    }
+    assert!((res.x[0] - x0).abs() < 1e-14);
+    assert!((res.x[res.x.len() - 1] - xt).abs() < 1e-14);
+}
