@@ -30,7 +30,7 @@ def best(f, repeat):
     return min(ts), out
 
 
-def baseline_learn(A, B, Q, R, K0, freqs, phases, amp, x0, window, dt):
+def baseline_learn(A, B, Q, R, K0, freqs, phases, amp, x0, window, dt, rtol=1e-10):
     """Augmented-state solve_ivp per interval plus lstsq policy iteration (plain numpy)."""
     n, m = B.shape
     iu = np.triu_indices(n)
@@ -50,7 +50,7 @@ def baseline_learn(A, B, Q, R, K0, freqs, phases, amp, x0, window, dt):
     dxx, ixx, ixu = [], [], []
     for k in range(rows):
         z0 = np.concatenate([x, np.zeros(nv + n * m)])
-        sol = solve_ivp(rhs, (k * dt, (k + 1) * dt), z0, method="DOP853", rtol=1e-10, atol=1e-12)
+        sol = solve_ivp(rhs, (k * dt, (k + 1) * dt), z0, method="DOP853", rtol=rtol, atol=rtol * 1e-2)
         z = sol.y[:, -1]
         x1 = z[:n]
         dxx.append((np.outer(x1, x1) - np.outer(x, x))[iu])
@@ -104,12 +104,14 @@ def main(argv=None):
         return sprl.learn_regulator(ep, Q, R, initial_gain=K0, options=opts).K
 
     t_ours, K_ours = best(ours, repeat)
-    t_base, K_base = best(lambda: baseline_learn(A, B, Q, R, K0, freqs, phases, opts.amplitude,
-                                                 prob.x0, window, opts.interval), 1)
     K_true = sprl.lqr(A, B, Q, R)[1]
-    print(f"sprl    {t_ours * 1e3:9.2f} ms   |K - K*|/|K*| = {abs(K_ours - K_true).max() / abs(K_true).max():.1e}")
-    print(f"scipy   {t_base * 1e3:9.2f} ms   |K - K*|/|K*| = {abs(K_base - K_true).max() / abs(K_true).max():.1e}")
-    print(f"ratio   {t_base / t_ours:9.1f}x")
+    print(f"sprl                  {t_ours * 1e3:9.2f} ms   |K - K*|/|K*| = {abs(K_ours - K_true).max() / abs(K_true).max():.1e}")
+    for rtol in (1e-10, 1e-8, 1e-6):
+        t_base, K_base = best(lambda: baseline_learn(A, B, Q, R, K0, freqs, phases, opts.amplitude,
+                                                     prob.x0, window, opts.interval, rtol), 1)
+        err = abs(K_base - K_true).max() / abs(K_true).max()
+        print(f"scipy DOP853 rtol {rtol:.0e} {t_base * 1e3:9.2f} ms   |K - K*|/|K*| = {err:.1e}   "
+              f"ratio {t_base / t_ours:7.1f}x")
 
     print("\n## 2. exact optimum: Riccati dichotomy (Rust RK4) vs scipy solve_bvp")
     cases = [(1, 10.0)] if args.quick else [(n, T) for n in (1, 4, 10) for T in (10.0, 100.0, 1000.0)]
@@ -126,7 +128,7 @@ def main(argv=None):
               f"[{status}], ratio {t_bvp / t_ex:7.1f}x")
 
     print("\n## 3. scaling of learning time (collection + policy iteration)")
-    rows_list = [250, 500] if args.quick else [500, 1000, 2000, 4000, 8000]
+    rows_list = [250, 500] if args.quick else [1000, 2000, 4000, 8000, 16000]
     ts = []
     for rows in rows_list:
         p = lti_problem(2, 1)
@@ -135,24 +137,27 @@ def main(argv=None):
         ts.append(t)
         print(f"n = 2, m = 1, rows = {rows:5d}: {t * 1e3:8.2f} ms")
     print(f"fitted slope d log(time) / d log(rows) = {np.polyfit(np.log(rows_list), np.log(ts), 1)[0]:.2f} (linear = 1)")
-    ns = [2, 4] if args.quick else [2, 4, 8, 12, 16, 20, 30]
+    ns = [2, 4] if args.quick else [2, 4, 8, 12, 16, 20, 24]
     tn = []
     for n in ns:
         m = max(1, n // 2)
         p = lti_problem(n, m)
         unknowns = n * (n + 1) // 2 + n * m
-        o = sprl.LearningOptions()
-        window = 3 * unknowns * o.interval
+        # Large n needs more rows and a looser rank tolerance (see BENCHMARKS.md).
+        o = sprl.LearningOptions(amplitude=1.0, rank_rtol=1e-9 if n >= 8 else 1e-6)
+        window = 7 * unknowns * o.interval
         t, res = best(lambda: learn_once(p, o, window), 1 if n > 16 else repeat)
         tn.append(t)
         K = sprl.lqr(*[np.atleast_2d(v) for v in p.at(0.0)])[1]
-        print(f"n = {n:2d}, m = {m:2d}, {unknowns:4d} unknowns, {3 * unknowns:5d} rows: {t * 1e3:9.1f} ms, "
+        print(f"n = {n:2d}, m = {m:2d}, {unknowns:4d} unknowns, {7 * unknowns:5d} rows: {t * 1e3:9.1f} ms, "
               f"|K - K*|/|K*| = {np.abs(res.K - K).max() / np.abs(K).max():.1e}, iterations {res.iterations}")
     print(f"fitted slope d log(time) / d log(n) = {np.polyfit(np.log(ns), np.log(tn), 1)[0]:.2f}")
     p = lti_problem(20, 5)
-    o = sprl.LearningOptions()
-    t20, res = best(lambda: learn_once(p, o, 3 * 310 * o.interval), repeat)
-    print(f"n = 20, m = 5 (310 unknowns, 930 rows): {t20 * 1e3:.1f} ms (target < 1000 ms)")
+    o = sprl.LearningOptions(amplitude=1.0, rank_rtol=1e-9)
+    t20, res = best(lambda: learn_once(p, o, 20.0), repeat)
+    K = sprl.lqr(*[np.atleast_2d(v) for v in p.at(0.0)])[1]
+    print(f"n = 20, m = 5 (310 unknowns, 2000 rows = 20 s of data): {t20 * 1e3:.1f} ms (target < 1000 ms), "
+          f"|K - K*|/|K*| = {np.abs(res.K - K).max() / np.abs(K).max():.1e}")
 
     print("\n## 4. efficiency of the RK4 collection")
     for n, m in ((1, 1), (6, 2), (20, 5)):
