@@ -269,6 +269,30 @@ fn collect<'py>(
     rows_dict(py, rows)
 }
 
+/// Converts recorded arrays into core rows (checking them), optionally read backwards.
+#[allow(clippy::too_many_arguments)]
+fn rows_from_arrays<'py>(
+    py: Python<'py>,
+    arrays: [&Bound<'py, PyAny>; 7],
+    reverse: Option<f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let [t, x, u, ixx, ixu, ix, iu] = arrays;
+    let t = vec1(&arr1(py, t, "t")?);
+    let (x, _, n) = flat_rows(&arr2(py, x, "x")?);
+    let (u, _, m) = flat_rows(&arr2(py, u, "u")?);
+    let [ixx, ixu, ix, iu] = [(ixx, "ixx"), (ixu, "ixu"), (ix, "ix"), (iu, "iu")]
+        .map(|(a, name)| arr2(py, a, name).map(|v| flat_rows(&v).0));
+    let (ixx, ixu, ix, iu) = (ixx?, ixu?, ix?, iu?);
+    let rows = run(py, move || {
+        let rows = Rows::from_parts(n, m, t, x, u, ixx, ixu, ix, iu)?;
+        Ok(match reverse {
+            Some(horizon) => rows.reversed(horizon),
+            None => rows,
+        })
+    })?;
+    rows_dict(py, rows)
+}
+
 /// Builds rows from recorded boundary states and interval integrals (computes δxx).
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
@@ -282,20 +306,7 @@ fn rows_from_parts<'py>(
     ix: &Bound<'py, PyAny>,
     iu: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let t = arr1(py, t, "t")?;
-    let x = arr2(py, x, "x")?;
-    let u = arr2(py, u, "u")?;
-    let ixx = arr2(py, ixx, "ixx")?;
-    let ixu = arr2(py, ixu, "ixu")?;
-    let ix = arr2(py, ix, "ix")?;
-    let iu = arr2(py, iu, "iu")?;
-    let (xv, _, n) = flat_rows(&x);
-    let (uv, _, m) = flat_rows(&u);
-    let parts = (vec1(&t), xv, uv, flat_rows(&ixx).0, flat_rows(&ixu).0, flat_rows(&ix).0, flat_rows(&iu).0);
-    let rows = run(py, move || {
-        Rows::from_parts(n, m, parts.0, parts.1, parts.2, parts.3, parts.4, parts.5, parts.6)
-    })?;
-    rows_dict(py, rows)
+    rows_from_arrays(py, [t, x, u, ixx, ixu, ix, iu], None)
 }
 
 /// The rows read backwards in time (β = T - t): the data of (-A, -B).
@@ -312,21 +323,7 @@ fn reverse_rows<'py>(
     iu: &Bound<'py, PyAny>,
     horizon: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let t = arr1(py, t, "t")?;
-    let x = arr2(py, x, "x")?;
-    let u = arr2(py, u, "u")?;
-    let ixx = arr2(py, ixx, "ixx")?;
-    let ixu = arr2(py, ixu, "ixu")?;
-    let ix = arr2(py, ix, "ix")?;
-    let iu = arr2(py, iu, "iu")?;
-    let (xv, _, n) = flat_rows(&x);
-    let (uv, _, m) = flat_rows(&u);
-    let parts = (vec1(&t), xv, uv, flat_rows(&ixx).0, flat_rows(&ixu).0, flat_rows(&ix).0, flat_rows(&iu).0);
-    let rows = run(py, move || {
-        Rows::from_parts(n, m, parts.0, parts.1, parts.2, parts.3, parts.4, parts.5, parts.6)
-            .map(|r| r.reversed(horizon))
-    })?;
-    rows_dict(py, rows)
+    rows_from_arrays(py, [t, x, u, ixx, ixu, ix, iu], Some(horizon))
 }
 
 fn rows_for_learning(dxx: &Arr2<'_>, ixx: &Arr2<'_>, ixu: &Arr2<'_>, n: usize, m: usize) -> Result<Rows, SprlError> {
