@@ -49,3 +49,13 @@ def test_rust_rk4_and_scipy_dichotomies_agree(T):
     # Two independent integrations of the same dichotomy (RK4 ~1e-9, DOP853 at rtol 1e-11).
     assert np.abs(a.x - b.x).max() < 1e-8 and np.abs(a.u - b.u).max() < 1e-8
     assert a.cost == pytest.approx(b.cost, rel=1e-9)
+
+
+def test_two_scale_grid_matches_a_uniform_fine_grid():
+    # T = 200 is long enough for the coarse middle (layers decay below e^-36 within ~25 time units).
+    prob = two_state(200.0)
+    coarse = solve_exact(prob)
+    fine = solve_exact(prob, step=0.005)
+    assert np.abs(coarse.x - fine.x).max() < 1e-9
+    assert np.abs(coarse.u - fine.u).max() < 1e-9
+    assert coarse.cost == pytest.approx(fine.cost, rel=1e-10)

@@ -111,14 +111,16 @@ def solve_exact(problem: Problem, *, points: int = 2001, method: str = "rk4", st
     points : int
         Size of the uniform output grid on [0, T].
     method : {"rk4", "solve_ivp"}
-        ``"rk4"`` (default): fixed-step RK4 in the Rust core, step
-        ``min(0.02/ρ, T/1000)`` where ρ is the largest ``|eig(M_H)|`` at
-        τ = 0, ½, 1 (global error ≈ (ρh)⁴/120 ≈ 1e-9), with cubic Hermite
-        interpolation between steps using the exact derivatives.
+        ``"rk4"`` (default): RK4 in the Rust core with step
+        ``min(0.02/ρ, T/1000)`` in the boundary layers, where ρ is the largest
+        ``|eig(M_H)|`` at τ = 0, ½, 1 (global error ≈ (ρh)⁴/120 ≈ 1e-9), and
+        ``0.5/ρ`` in the middle of long horizons once the layers have decayed
+        below e^-36; cubic Hermite interpolation between steps using the exact
+        derivatives.
         ``"solve_ivp"``: the same dichotomy with :func:`scipy.integrate.solve_ivp`
         (DOP853, ``rtol``/``atol``), an independent implementation.
     step : float, optional
-        RK4 step instead of the default.
+        A uniform RK4 step instead of the default grid.
 
     Returns
     -------
@@ -139,27 +141,52 @@ def _endpoint_roots(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
     return lqr(A1, B1, Q1, R1)[0], -lqr(-A0, -B0, Q0, R0)[0]
 
 
+def _grid(problem: Problem, step: float | None) -> np.ndarray:
+    """RK4 grid: step ``h = min(0.02/ρ, T/1000)`` inside the two boundary layers and,
+    when the horizon is long, ``0.5/ρ`` in between, where the layers have decayed
+    below e^-36 ≈ 2e-16 and P only follows the slow drift of the ARE root."""
+    T = problem.horizon
+    rho = max(np.abs(np.linalg.eigvals(problem.hamiltonian(tau))).max() for tau in (0.0, 0.5, 1.0))
+    rho = max(rho, 1e-12)
+    h = min(0.02 / rho, T / 1000) if step is None else float(step)
+    if not (np.isfinite(h) and h > 0):
+        raise InvalidArgumentError(f"step must be finite and > 0, got {step!r}")
+    if step is None:
+        A0, B0, Q0, R0 = problem.at(0.0)
+        A1, B1, Q1, R1 = problem.at(1.0)
+        Ka = lqr(A0, B0, Q0, R0)[1]
+        Kb = lqr(-A1, -B1, Q1, R1)[1]
+        mu = min(-np.linalg.eigvals(A0 - B0 @ Ka).real.max(), np.linalg.eigvals(A1 - B1 @ Kb).real.min())
+        layer = 36.0 / mu if mu > 0 else np.inf
+        coarse = 0.5 / rho
+        if T > 2 * layer + 100 * coarse and coarse > 2 * h:
+            n_f = int(np.ceil(layer / h))
+            n_c = int(np.ceil((T - 2 * n_f * h) / coarse))
+            left = np.linspace(0.0, n_f * h, n_f + 1)
+            mid = np.linspace(n_f * h, T - n_f * h, n_c + 1)
+            right = np.linspace(T - n_f * h, T, n_f + 1)
+            return np.concatenate([left, mid[1:], right[1:]])
+    steps = max(2, int(np.ceil(T / h - 1e-9)))
+    grid = np.linspace(0.0, T, steps + 1)
+    grid[-1] = T
+    return grid
+
+
 def _solve_rk4(problem: Problem, *, points: int, step: float | None) -> ExactSolution:
     T = problem.horizon
-    n = problem.states
-    if step is None:
-        rho = max(np.abs(np.linalg.eigvals(problem.hamiltonian(tau))).max() for tau in (0.0, 0.5, 1.0))
-        step = min(0.02 / max(rho, 1e-12), T / 1000)
-    step = float(step)
-    if not (np.isfinite(step) and step > 0):
-        raise InvalidArgumentError(f"step must be finite and > 0, got {step!r}")
-    steps = max(2, int(np.ceil(T / step - 1e-9)))
-    h = T / steps
+    grid = _grid(problem, step)
     Pa_T, Pb_0 = _endpoint_roots(problem)
     specs = (problem.A.spec, problem.B.spec, problem.Q.spec, problem.R.spec)
-    d = _core.solve_dichotomy(*specs, T, Pa_T, Pb_0, problem.x0, problem.xT, steps, 1)
+    d = _core.solve_dichotomy(*specs, T, Pa_T, Pb_0, problem.x0, problem.xT, grid, 1)
     tg, xg, pg = d["t"], d["x"], d["p"]
+    steps = tg.size - 1
     A, B, Q, R = problem.A, problem.B, problem.Q, problem.R
 
     def dense(ts: np.ndarray):
         ts = np.clip(ts, 0.0, T)
-        i = np.minimum((ts / h).astype(int), steps - 1)
-        s = (ts - tg[i]) / h
+        i = np.clip(np.searchsorted(tg, ts, side="right") - 1, 0, steps - 1)
+        h = (tg[i + 1] - tg[i])[:, None]
+        s = (ts - tg[i]) / h[:, 0]
         ends = np.concatenate([i, i + 1])
         tau = tg[ends] / T
         At, Bt, Qt, Rt = A(tau), B(tau), Q(tau), R(tau)

@@ -100,7 +100,7 @@ fn riccati_step(fr: [&Frozen; 3], p: &DMatrix<f64>, h: f64) -> DMatrix<f64> {
 /// at `start` (either end) toward the other.
 fn riccati_chunk(
     model: &Model<'_>,
-    h: f64,
+    ts: &[f64],
     k0: usize,
     k1: usize,
     start: usize,
@@ -111,20 +111,20 @@ fn riccati_chunk(
     let forward = start == k0;
     let mut p = p_start.clone();
     out[start - k0] = p.clone();
-    let dir = if forward { 1.0 } else { -1.0 };
     let mut k = start;
-    let mut f0 = model.at(k as f64 * h)?;
+    let mut f0 = model.at(ts[k])?;
     for _ in 0..len - 1 {
-        let t = k as f64 * h;
-        let fm = model.at(t + 0.5 * dir * h)?;
-        let f1 = model.at(t + dir * h)?;
-        p = riccati_step([&f0, &fm, &f1], &p, dir * h);
+        let next = if forward { k + 1 } else { k - 1 };
+        let (t, t1) = (ts[k], ts[next]);
+        let fm = model.at(0.5 * (t + t1))?;
+        let f1 = model.at(t1)?;
+        p = riccati_step([&f0, &fm, &f1], &p, t1 - t);
         if !p.iter().all(|v| v.is_finite()) {
             return Err(SprlError::NonFinite {
-                what: format!("Riccati solution at t = {:.6} (use a smaller step)", t + dir * h),
+                what: format!("Riccati solution at t = {t1:.6} (use a smaller step)"),
             });
         }
-        k = if forward { k + 1 } else { k - 1 };
+        k = next;
         out[k - k0] = p.clone();
         f0 = f1;
     }
@@ -132,7 +132,8 @@ fn riccati_chunk(
 }
 
 /// Riccati checkpoints every `chunk` steps over the whole grid.
-fn checkpoints(model: &Model<'_>, h: f64, steps: usize, chunk: usize, forward: bool, p_end: &DMatrix<f64>) -> Result<Vec<DMatrix<f64>>> {
+fn checkpoints(model: &Model<'_>, ts: &[f64], chunk: usize, forward: bool, p_end: &DMatrix<f64>) -> Result<Vec<DMatrix<f64>>> {
+    let steps = ts.len() - 1;
     let count = steps.div_ceil(chunk) + 1;
     let mut cps = vec![DMatrix::<f64>::zeros(0, 0); count];
     let idx = |k: usize| if k == steps { count - 1 } else { k / chunk };
@@ -146,7 +147,7 @@ fn checkpoints(model: &Model<'_>, h: f64, steps: usize, chunk: usize, forward: b
             let lo = if k == steps { (steps - 1) / chunk * chunk } else { k - chunk };
             (lo, k)
         };
-        let vals = riccati_chunk(model, h, lo, hi, k, &p)?;
+        let vals = riccati_chunk(model, ts, lo, hi, k, &p)?;
         k = if forward { hi } else { lo };
         p = vals[k - lo].clone();
         cps[idx(k)] = p.clone();
@@ -168,8 +169,8 @@ fn transition_step(m0: &DMatrix<f64>, mm: &DMatrix<f64>, m1: &DMatrix<f64>, z: &
     z + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
 }
 
-/// Solves the fixed-endpoint LQ problem on a uniform grid of `steps` RK4
-/// steps. `pa_end` is P_a(T) (the stabilizing ARE root at τ = 1), `pb_start`
+/// Solves the fixed-endpoint LQ problem with RK4 on `grid` (0 = t_0 < ... <
+/// t_N = T; any spacing, e.g. fine in the boundary layers and coarse between). `pa_end` is P_a(T) (the stabilizing ARE root at τ = 1), `pb_start`
 /// is P_b(0) (the anti-stabilizing root at τ = 0).
 #[allow(clippy::too_many_arguments)]
 pub fn solve_dichotomy(
@@ -180,7 +181,7 @@ pub fn solve_dichotomy(
     pb_start: &DMatrix<f64>,
     x0: &[f64],
     xt: &[f64],
-    steps: usize,
+    grid: &[f64],
     record_every: usize,
 ) -> Result<ExactTrajectory> {
     let (n, m) = (plant.states(), plant.inputs());
@@ -197,18 +198,30 @@ pub fn solve_dichotomy(
             found: format!("{:?} and {:?}", q.shape(), r.shape()),
         });
     }
-    if steps < 2 || steps > 50_000_000 || record_every == 0 {
+    let steps = grid.len().saturating_sub(1);
+    let horizon = plant.horizon;
+    let ends_ok = steps >= 2 && grid[0] == 0.0 && (grid[steps] - horizon).abs() <= 1e-12 * horizon;
+    if !ends_ok || steps > 50_000_000 || record_every == 0 {
         return Err(SprlError::InvalidArgument {
             what: "exact solver grid".into(),
-            reason: format!("needs 2 <= steps <= 5e7 and record_every >= 1 (got {steps}, {record_every})"),
+            reason: format!(
+                "needs 3 to 5e7 + 1 points from 0 to T = {horizon} and record_every >= 1 (got {} points, record_every {record_every})",
+                grid.len()
+            ),
+        });
+    }
+    check_finite("exact solver grid", grid)?;
+    if grid.windows(2).any(|w| w[1] <= w[0]) {
+        return Err(SprlError::InvalidArgument {
+            what: "exact solver grid".into(),
+            reason: "must be strictly increasing".into(),
         });
     }
     let model = Model::new(plant, q, r)?;
-    let horizon = plant.horizon;
-    let h = horizon / steps as f64;
+    let ts = grid;
     let chunk = ((steps as f64).sqrt().ceil() as usize).max(1);
-    let cp_a = checkpoints(&model, h, steps, chunk, false, pa_end)?;
-    let cp_b = checkpoints(&model, h, steps, chunk, true, pb_start)?;
+    let cp_a = checkpoints(&model, ts, chunk, false, pa_end)?;
+    let cp_b = checkpoints(&model, ts, chunk, true, pb_start)?;
     let cp_index = |k: usize| if k == steps { cp_a.len() - 1 } else { k / chunk };
 
     let recorded: Vec<usize> = (0..=steps).filter(|k| k % record_every == 0 || *k == steps).collect();
@@ -223,8 +236,8 @@ pub fn solve_dichotomy(
     let mut lo = 0;
     while lo < steps {
         let hi = (lo + chunk).min(steps);
-        let pa = riccati_chunk(&model, h, lo, hi, hi, &cp_a[cp_index(hi)])?;
-        let fr: Vec<_> = (lo..=hi).map(|k| model.at(k as f64 * h)).collect::<Result<_>>()?;
+        let pa = riccati_chunk(&model, ts, lo, hi, hi, &cp_a[cp_index(hi)])?;
+        let fr: Vec<_> = (lo..=hi).map(|k| model.at(ts[k])).collect::<Result<_>>()?;
         let mats: Vec<DMatrix<f64>> = fr.iter().zip(&pa).map(|(f, p)| &f.a - &f.s * p).collect();
         let ders: Vec<DMatrix<f64>> = fr.iter().zip(&pa).map(|(f, p)| riccati_rhs(f, p)).collect();
         for k in lo..=hi {
@@ -238,7 +251,8 @@ pub fn solve_dichotomy(
                 break;
             }
             let i = k - lo;
-            let fm = model.at((k as f64 + 0.5) * h)?;
+            let h = ts[k + 1] - ts[k];
+            let fm = model.at(0.5 * (ts[k] + ts[k + 1]))?;
             let pm = hermite_mid(&pa[i], &ders[i], &pa[i + 1], &ders[i + 1], h);
             let mm = &fm.a - &fm.s * pm;
             phi = transition_step(&mats[i], &mm, &mats[i + 1], &phi, h);
@@ -253,8 +267,8 @@ pub fn solve_dichotomy(
     let mut hi = steps;
     while hi > 0 {
         let lo = if hi == steps { (steps - 1) / chunk * chunk } else { hi - chunk };
-        let pb = riccati_chunk(&model, h, lo, hi, lo, &cp_b[lo / chunk])?;
-        let fr: Vec<_> = (lo..=hi).map(|k| model.at(k as f64 * h)).collect::<Result<_>>()?;
+        let pb = riccati_chunk(&model, ts, lo, hi, lo, &cp_b[lo / chunk])?;
+        let fr: Vec<_> = (lo..=hi).map(|k| model.at(ts[k])).collect::<Result<_>>()?;
         let mats: Vec<DMatrix<f64>> = fr.iter().zip(&pb).map(|(f, p)| &f.a - &f.s * p).collect();
         let ders: Vec<DMatrix<f64>> = fr.iter().zip(&pb).map(|(f, p)| riccati_rhs(f, p)).collect();
         if let Some(s) = slot(hi) {
@@ -265,7 +279,8 @@ pub fn solve_dichotomy(
         }
         for k in (lo + 1..=hi).rev() {
             let i = k - lo;
-            let fm = model.at((k as f64 - 0.5) * h)?;
+            let h = ts[k] - ts[k - 1];
+            let fm = model.at(0.5 * (ts[k - 1] + ts[k]))?;
             let pm = hermite_mid(&pb[i - 1], &ders[i - 1], &pb[i], &ders[i], h);
             let mm = &fm.a - &fm.s * pm;
             psi = transition_step(&mats[i], &mm, &mats[i - 1], &psi, -h);
@@ -305,7 +320,7 @@ pub fn solve_dichotomy(
         cost: 0.0,
     };
     for (s, &k) in recorded.iter().enumerate() {
-        let t = k as f64 * h;
+        let t = ts[k];
         let xa = &phi_rec[s] * &a;
         let xb = &psi_rec[s] * &b;
         let x = &xa + &xb;

@@ -157,7 +157,8 @@ fn dichotomy_matches_the_scalar_closed_form() {
     let pa = DMatrix::from_element(1, 1, s2 - 1.0);
     let pb = DMatrix::from_element(1, 1, -1.0 - s2);
     let (x0, xt) = (0.5, 0.9);
-    let res = solve_dichotomy(&plant, &one, &one, &pa, &pb, &[x0], &[xt], 600, 10).unwrap();
+    let grid: Vec<f64> = (0..=600).map(|k| k as f64 * horizon / 600.0).collect();
+    let res = solve_dichotomy(&plant, &one, &one, &pa, &pb, &[x0], &[xt], &grid, 10).unwrap();
     let e = (-s2 * horizon).exp();
     let b = (xt - e * x0) / (1.0 - e * e);
     let a = x0 - e * b;

@@ -454,7 +454,7 @@ fn simulate_feedback<'py>(
 
 /// The exact optimum by the Riccati dichotomy on a uniform RK4 grid.
 #[pyfunction]
-#[pyo3(signature = (a, b, q, r, horizon, pa_end, pb_start, x0, xt, steps, record_every))]
+#[pyo3(signature = (a, b, q, r, horizon, pa_end, pb_start, x0, xt, grid, record_every))]
 #[allow(clippy::too_many_arguments)]
 fn solve_dichotomy<'py>(
     py: Python<'py>,
@@ -467,9 +467,10 @@ fn solve_dichotomy<'py>(
     pb_start: &Bound<'py, PyAny>,
     x0: &Bound<'py, PyAny>,
     xt: &Bound<'py, PyAny>,
-    steps: i64,
+    grid: &Bound<'py, PyAny>,
     record_every: i64,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let grid = vec1(&arr1(py, grid, "grid")?);
     let pa_end = mat2(&arr2(py, pa_end, "pa_end")?);
     let pb_start = mat2(&arr2(py, pb_start, "pb_start")?);
     let x0 = vec1(&arr1(py, x0, "x0")?);
@@ -477,10 +478,9 @@ fn solve_dichotomy<'py>(
     let plant = plant(py, a, b, horizon)?;
     let (q, r) = (coefficient(py, q)?, coefficient(py, r)?);
     let (n, m) = (plant.states(), plant.inputs());
-    let steps = usize::try_from(steps).unwrap_or(0);
     let record_every = usize::try_from(record_every).unwrap_or(0);
     let res = run(py, || {
-        sprl_core::solve_dichotomy(&plant, &q, &r, &pa_end, &pb_start, &x0, &xt, steps, record_every)
+        sprl_core::solve_dichotomy(&plant, &q, &r, &pa_end, &pb_start, &x0, &xt, &grid, record_every)
     })?;
     let len = res.t.len();
     let err = |e: numpy::ndarray::ShapeError| PyTypeError::new_err(e.to_string());
