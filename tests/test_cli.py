@@ -73,9 +73,6 @@ def test_missing_file_exits_nonzero(tmp_path):
 
 
 def test_reproduce_writes_figures_and_report(tmp_path):
-    import time
-
-    t0 = time.perf_counter()
     assert main(["reproduce", "--out", str(tmp_path), "--quiet"]) == 0
     for name in ("figure1.png", "error_vs_epsilon.png", "report.md"):
         assert (tmp_path / name).stat().st_size > 500

@@ -9,7 +9,6 @@ import signal
 import contextlib
 
 import numpy as np
-import pytest
 
 import sprl
 from sprl import _core

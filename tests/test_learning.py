@@ -2,8 +2,7 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_are
 
-from sprl import (DivergenceError, ExcitationError, InvalidArgumentError, LearningOptions, Problem, _core,
-                  explore, initial_regulator, learn_from_recorded, learn_regulator, learn_regulators,
+from sprl import (DivergenceError, ExcitationError, InvalidArgumentError, LearningOptions, Problem, explore, initial_regulator, learn_from_recorded, learn_regulator, learn_regulators,
                   paper_example, terminal_regulator)
 
 

@@ -1,6 +1,5 @@
 """Property tests over random stabilizable time-invariant systems (n <= 6, m <= 3)."""
 import numpy as np
-import pytest
 from scipy.linalg import solve_continuous_lyapunov
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st

@@ -358,7 +358,6 @@ def learn_regulators(problem: Problem, options: LearningOptions = LearningOption
     the estimated frozen pairs are from the truth.
     """
     options.check()
-    n, m = problem.states, problem.inputs
     ep = explore(problem, options)
     rows_a = _window_rows(problem, options, ep, reverse=False)
     rows_b = _window_rows(problem, options, ep, reverse=True)
