@@ -145,13 +145,14 @@ def reproduce(out: str | Path = "reproduction", *, epsilons=(0.9, 0.5, 0.1),
     plt.close(fig)
 
     eps_arr = np.array(sorted(sweep, reverse=True), float)
-    err_model, err_learned, cost_gap = [], [], []
+    err_model, err_learned, cost_gap, miss = [], [], [], []
     for eps in eps_arr:
         say(f"error sweep: epsilon = {eps:.3g}")
         prob, exact, cm, cl, learned = run(float(eps))
         err_model.append(compare(cm, exact).max_state_error)
         err_learned.append(compare(cl, exact).max_state_error)
         cost_gap.append(compare(cl, exact).relative_cost_gap)
+        miss.append(cl.terminal_error)
     err_model, err_learned = np.array(err_model), np.array(err_learned)
     slope_model, slope_learned = _fit_slope(eps_arr, err_model), _fit_slope(eps_arr, err_learned)
     fig, ax = plt.subplots(figsize=(5.6, 4.2))
@@ -201,10 +202,13 @@ def reproduce(out: str | Path = "reproduction", *, epsilons=(0.9, 0.5, 0.1),
         "",
         "![error vs epsilon](error_vs_epsilon.png)",
         "",
-        "| ε | model-based max state error | learned max state error | learned relative cost gap |",
-        "|---|---|---|---|",
+        "| ε | model-based max state error | learned max state error | learned relative cost gap | learned terminal miss |",
+        "|---|---|---|---|---|",
     ]
-    lines += [f"| {e:.4g} | {a:.3e} | {b:.3e} | {c:.3e} |" for e, a, b, c in zip(eps_arr, err_model, err_learned, cost_gap)]
+    lines += [f"| {e:.4g} | {a:.3e} | {b:.3e} | {c:.3e} | {d:.2e} |"
+              for e, a, b, c, d in zip(eps_arr, err_model, err_learned, cost_gap, miss)]
+    lines += ["", "A composite's cost can fall below the optimum J* because it does not hit xT exactly: the "
+              "cost gap must be read together with the terminal miss |x(T) - xT|."]
     lines += ["", f"Fitted log-log slopes over ε ∈ [{eps_arr.min():.3g}, {eps_arr.max():.3g}]: model-based "
               f"{slope_model:.3f}, learned {slope_learned:.3f} (Theorem 2.1 predicts O(ε), slope 1).", ""]
     seconds = time.perf_counter() - start
