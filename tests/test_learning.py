@@ -119,3 +119,12 @@ def test_recorded_data_accuracy_against_sampling_rate(third_order, h, bound):
     res = learn_from_recorded(ep.t, ep.x, ep.u, np.eye(3), np.eye(1), interval=10 * h,
                               initial_gain=np.zeros((1, 3)))
     assert rel(res.K, are_gain(A, B, np.eye(3), np.eye(1))) < bound
+
+
+def test_default_window_is_capped_for_short_horizons():
+    p = paper_example(epsilon=0.9)
+    res = learn_regulators(p)
+    # 2.0 by default, T/2 when the horizon is shorter than 4 (rows are whole intervals).
+    assert res.initial.window == pytest.approx(p.horizon / 2, abs=0.01)
+    res = learn_regulators(paper_example(epsilon=0.1))
+    assert res.initial.window == pytest.approx(2.0)

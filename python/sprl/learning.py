@@ -24,7 +24,10 @@ from .errors import (DivergenceError, ExcitationError, InvalidArgumentError, Pro
 from .layers import lqr
 from .problem import Problem
 
-__all__ = ["LearningOptions", "Episode", "LearnedRegulator", "LearningResult", "explore", "learn_regulator",
+#: Default physical length of each learning window (capped at T/2 for short horizons).
+DEFAULT_WINDOW = 2.0
+
+__all__ = ["DEFAULT_WINDOW", "LearningOptions", "Episode", "LearnedRegulator", "LearningResult", "explore", "learn_regulator",
            "learn_regulators", "learn_from_recorded", "rows_from_samples", "estimate_pair"]
 
 
@@ -53,7 +56,7 @@ class LearningOptions:
         Policy-iteration stopping test and rank tolerance.
     """
 
-    window: float | str = 2.0
+    window: float | str | None = None
     interval: float = 0.01
     substeps: int = 10
     sines: int = 100
@@ -90,7 +93,9 @@ class LearningOptions:
         """Raises :class:`InvalidArgumentError` on out-of-range options."""
         def bad(msg):
             raise InvalidArgumentError(f"[learning] {msg}")
-        if isinstance(self.window, str):
+        if self.window is None:
+            pass
+        elif isinstance(self.window, str):
             if self.window != "auto":
                 bad(f"window must be a positive number or 'auto', got {self.window!r}")
         elif not (isinstance(self.window, (int, float)) and math.isfinite(self.window) and self.window > 0):
@@ -326,8 +331,9 @@ def _window_rows(problem: Problem, options: LearningOptions, ep: Episode, revers
     n, m = problem.states, problem.inputs
     total = ep.rows
     if options.window != "auto":
-        rows = int(math.floor(float(options.window) / options.interval + 1e-9))
-        if float(options.window) > problem.horizon * (1 + 1e-12):
+        window = min(DEFAULT_WINDOW, problem.horizon / 2) if options.window is None else float(options.window)
+        rows = int(math.floor(window / options.interval + 1e-9))
+        if window > problem.horizon * (1 + 1e-12):
             raise InvalidArgumentError(
                 f"[learning] window = {options.window} is longer than the horizon T = {problem.horizon:g}; "
                 "use a window <= T (or 'auto')")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -27,13 +27,6 @@ Progress = Callable[[str], None]
 
 def _m(a) -> list:
     return np.atleast_2d(np.asarray(a, float)).tolist()
-
-
-def _window_for(problem: Problem, options: LearningOptions) -> LearningOptions:
-    # Short horizons cannot hold two windows of the default length.
-    if options.window != "auto" and float(options.window) > problem.horizon / 2:
-        return replace(options, window=problem.horizon / 2)
-    return options
 
 
 def solve_problem(problem: Problem, *, options: LearningOptions | None = None, learning: bool = True,
@@ -114,7 +107,7 @@ def reproduce(out: str | Path = "reproduction", *, epsilons=(0.9, 0.5, 0.1),
         prob = paper_example(epsilon=eps)
         exact = solve_exact(prob, points=801)
         model = CompositeGains.from_regulators(initial_regulator(prob), terminal_regulator(prob))
-        learned = learn_regulators(prob, _window_for(prob, options))
+        learned = learn_regulators(prob, options)
         cm = simulate_composite(prob, model, points=801)
         cl = simulate_composite(prob, learned.composite_gains(), points=801)
         return prob, exact, cm, cl, learned
