@@ -224,25 +224,30 @@ def simulate_composite(problem: Problem, gains: CompositeGains, *, form: str = "
         if int(replan_every) < 1:
             raise InvalidArgumentError("replan_every must be >= 1")
         stop = 5 * h if stop_before is None else float(stop_before)
+        # Re-splitting matters only where the terminal layer is non-negligible:
+        # before T - 36/min Re eig(M_b) (x_b below e^-36 there) one split serves.
+        rate = float(np.linalg.eigvals(gains.Mb).real.min())
+        reach = 36.0 / rate if rate > 0 else T
         parts = []
         k, xk = 0, problem.x0
         while k < steps:
-            remaining = T - k * h
-            if remaining > stop or k == 0:
-                _, b = boundary_split(gains, remaining, xk, problem.xT)
-                seg = min(int(replan_every), steps - k)
-                # Re-split again only while more than `stop` remains afterwards.
-                if T - (k + seg) * h <= stop:
-                    seg = steps - k
+            _, b = boundary_split(gains, T - k * h, xk, problem.xT)
+            if k == 0 and T - reach > 0:
+                seg = max(1, min(steps - k, int((T - reach) / h)))
             else:
+                seg = min(int(replan_every), steps - k)
+            # No re-split within `stop` of T, where the split matrix becomes singular.
+            if T - (k + seg) * h <= stop:
                 seg = steps - k
             end = k + seg
-            # x_b at the segment end, from the split made at split_time.
-            w_end = expm(-gains.Mb * (T - end * h)) @ b
+            w_end = expm(-gains.Mb * (T - end * h)) @ b  # x_b at the segment end, from this split
             part = _run(problem, gains.Ka, [(gains.Ka - gains.Kb, Eb, w_end, True)], xk, k * h, h, seg, rec)
             parts.append(part)
             k, xk = end, part["x"][-1]
         t, x, u, cost = _join(parts)
+        # Segments of one step record every step; thin to about `points` samples, keeping T.
+        keep = np.unique(np.concatenate([np.arange(0, t.size, max(1, t.size // max(1, int(points) - 1))), [t.size - 1]]))
+        t, x, u = t[keep], x[keep], u[keep]
     return ClosedLoop(form, t, x, u, float(cost), float(np.linalg.norm(x[-1] - problem.xT)))
 
 
