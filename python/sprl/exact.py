@@ -135,13 +135,20 @@ def solve_exact(problem: Problem, *, points: int = 2001, method: str = "rk4", st
     return _solve_ivp(problem, points=int(points), rtol=rtol, atol=atol)
 
 
-def _endpoint_roots(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+def _endpoint_roots(problem: Problem) -> tuple[np.ndarray, np.ndarray, float]:
+    """``P_a(T)`` (stabilizing root at τ = 1), ``P_b(0)`` (anti-stabilizing root at τ = 0)
+    and the slowest decay rate μ of the two boundary layers."""
     A0, B0, Q0, R0 = problem.at(0.0)
     A1, B1, Q1, R1 = problem.at(1.0)
-    return lqr(A1, B1, Q1, R1)[0], -lqr(-A0, -B0, Q0, R0)[0]
+    Pa_T = lqr(A1, B1, Q1, R1)[0]
+    Pb_rev = lqr(-A0, -B0, Q0, R0)[0]
+    Ka = lqr(A0, B0, Q0, R0)[1]
+    Kb = lqr(-A1, -B1, Q1, R1)[1]
+    mu = min(-np.linalg.eigvals(A0 - B0 @ Ka).real.max(), np.linalg.eigvals(A1 - B1 @ Kb).real.min())
+    return Pa_T, -Pb_rev, float(mu)
 
 
-def _grid(problem: Problem, step: float | None) -> np.ndarray:
+def _grid(problem: Problem, step: float | None, mu: float) -> np.ndarray:
     """RK4 grid: step ``h = min(0.02/ρ, T/1000)`` inside the two boundary layers and,
     when the horizon is long, ``0.5/ρ`` in between, where the layers have decayed
     below e^-36 ≈ 2e-16 and P only follows the slow drift of the ARE root."""
@@ -152,11 +159,6 @@ def _grid(problem: Problem, step: float | None) -> np.ndarray:
     if not (np.isfinite(h) and h > 0):
         raise InvalidArgumentError(f"step must be finite and > 0, got {step!r}")
     if step is None:
-        A0, B0, Q0, R0 = problem.at(0.0)
-        A1, B1, Q1, R1 = problem.at(1.0)
-        Ka = lqr(A0, B0, Q0, R0)[1]
-        Kb = lqr(-A1, -B1, Q1, R1)[1]
-        mu = min(-np.linalg.eigvals(A0 - B0 @ Ka).real.max(), np.linalg.eigvals(A1 - B1 @ Kb).real.min())
         layer = 36.0 / mu if mu > 0 else np.inf
         coarse = 0.5 / rho
         if T > 2 * layer + 100 * coarse and coarse > 2 * h:
@@ -174,8 +176,8 @@ def _grid(problem: Problem, step: float | None) -> np.ndarray:
 
 def _solve_rk4(problem: Problem, *, points: int, step: float | None) -> ExactSolution:
     T = problem.horizon
-    grid = _grid(problem, step)
-    Pa_T, Pb_0 = _endpoint_roots(problem)
+    Pa_T, Pb_0, mu = _endpoint_roots(problem)
+    grid = _grid(problem, step, mu)
     specs = (problem.A.spec, problem.B.spec, problem.Q.spec, problem.R.spec)
     d = _core.solve_dichotomy(*specs, T, Pa_T, Pb_0, problem.x0, problem.xT, grid, 1)
     tg, xg, pg = d["t"], d["x"], d["p"]
@@ -217,7 +219,7 @@ def _solve_ivp(problem: Problem, *, points: int, rtol: float, atol: float, metho
     n = problem.states
     T = problem.horizon
     at = _frozen(problem)
-    Pa_T, Pb_0 = _endpoint_roots(problem)
+    Pa_T, Pb_0, _ = _endpoint_roots(problem)
     nn = n * n
 
     def riccati(t, y):

@@ -191,13 +191,7 @@ pub fn solve_dichotomy(
     crate::error::check_len("xT", xt, n)?;
     check_finite("x0", x0)?;
     check_finite("xT", xt)?;
-    if q.shape() != (n, n) || r.shape() != (m, m) {
-        return Err(SprlError::DimensionMismatch {
-            what: "Q, R".into(),
-            expected: format!("({n}, {n}) and ({m}, {m})"),
-            found: format!("{:?} and {:?}", q.shape(), r.shape()),
-        });
-    }
+    plant.check_weights(q, r)?;
     let steps = grid.len().saturating_sub(1);
     let horizon = plant.horizon;
     let ends_ok = steps >= 2 && grid[0] == 0.0 && (grid[steps] - horizon).abs() <= 1e-12 * horizon;

@@ -46,6 +46,19 @@ impl Plant {
     pub fn inputs(&self) -> usize {
         self.b.shape().1
     }
+
+    /// Checks that cost weights Q (n × n) and R (m × m) fit this plant.
+    pub fn check_weights(&self, q: &Coefficient, r: &Coefficient) -> Result<()> {
+        let (n, m) = (self.states(), self.inputs());
+        if q.shape() != (n, n) || r.shape() != (m, m) {
+            return Err(SprlError::DimensionMismatch {
+                what: "Q, R".into(),
+                expected: format!("({n}, {n}) and ({m}, {m})"),
+                found: format!("{:?} and {:?}", q.shape(), r.shape()),
+            });
+        }
+        Ok(())
+    }
 }
 
 /// `y = M x` for a column-major `rows × cols` matrix stored in `m`.

@@ -52,13 +52,7 @@ pub fn simulate_feedback(
     dmatrix_check("K", gain, m, n)?;
     crate::error::check_len("x0", x0, n)?;
     check_finite("x0", x0)?;
-    if q.shape() != (n, n) || r.shape() != (m, m) {
-        return Err(SprlError::DimensionMismatch {
-            what: "Q, R".into(),
-            expected: format!("({n}, {n}) and ({m}, {m})"),
-            found: format!("{:?} and {:?}", q.shape(), r.shape()),
-        });
-    }
+    plant.check_weights(q, r)?;
     if !(h.is_finite() && h > 0.0) || steps == 0 || record_every == 0 || !t0.is_finite() {
         return Err(SprlError::InvalidArgument {
             what: "simulation grid".into(),
