@@ -2,7 +2,7 @@
 //! for each data interval, the products Jiang & Jiang's off-policy iteration
 //! needs. The integrals are augmented RK4 states, not after-the-fact quadrature.
 use crate::error::{check_finite, Result, SprlError};
-use crate::plant::{dmatrix_check, Plant, Rk4};
+use crate::plant::{control_into, dmatrix_check, Plant, Rk4};
 use nalgebra::DMatrix;
 
 /// Number of distinct entries of a symmetric n × n matrix.
@@ -377,7 +377,7 @@ pub fn collect(
         since_seed += steps;
         out.t.push(tk);
         out.x.extend_from_slice(&x);
-        Rk4::control(k0, m, &x, &e[0..m], &mut u_now);
+        control_into(k0, m, n, &x, &e[0..m], &mut u_now);
         out.u.extend_from_slice(&u_now);
         if k == rows {
             break;

@@ -96,7 +96,7 @@ fn axpy(out: &mut [f64], x: &[f64], alpha: f64, k: &[f64]) {
 
 /// `u = v - K x` with K column-major m × n.
 #[inline(always)]
-fn control_into(k_gain: &[f64], m: usize, n: usize, x: &[f64], v: &[f64], u: &mut [f64]) {
+pub(crate) fn control_into(k_gain: &[f64], m: usize, n: usize, x: &[f64], v: &[f64], u: &mut [f64]) {
     let (k_gain, x, v) = (&k_gain[..m * n], &x[..n], &v[..m]);
     for j in 0..m {
         let mut acc = v[j];
@@ -155,15 +155,6 @@ impl Rk4 {
             stage_u: vec![0.0; m],
             k: [vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]],
             cached_end: None,
-        }
-    }
-
-    /// `u = -K x + v`, `K` column-major m × n.
-    #[inline]
-    pub(crate) fn control(k_gain: &[f64], m: usize, x: &[f64], v: &[f64], u: &mut [f64]) {
-        matvec(k_gain, m, x, u);
-        for (ui, vi) in u.iter_mut().zip(v) {
-            *ui = vi - *ui;
         }
     }
 

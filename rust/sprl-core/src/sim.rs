@@ -4,7 +4,7 @@
 //! `½∫ x'Qx + u'Ru dt` is an augmented RK4 state.
 use crate::coeff::Coefficient;
 use crate::error::{check_finite, Result, SprlError};
-use crate::plant::{dmatrix_check, matvec, Plant, Rk4};
+use crate::plant::{control_into, dmatrix_check, matvec, Plant, Rk4};
 use nalgebra::DMatrix;
 
 /// One exosystem layer `w` sampled on the half-step grid: `w_{j+1} = E w_j`
@@ -106,7 +106,7 @@ pub fn simulate_feedback(
     let inv_t = 1.0 / plant.horizon;
     let gain_s = gain.as_slice();
     let mut record = |i: usize, x: &[f64], out: &mut Trajectory| {
-        Rk4::control(gain_s, m, x, &v[2 * i * m..(2 * i + 1) * m], &mut u_now);
+        control_into(gain_s, m, n, x, &v[2 * i * m..(2 * i + 1) * m], &mut u_now);
         out.t.push(t0 + i as f64 * h);
         out.x.extend_from_slice(x);
         out.u.extend_from_slice(&u_now);

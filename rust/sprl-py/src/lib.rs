@@ -505,7 +505,17 @@ fn evaluate_coefficient<'py>(
     let c = coefficient(py, spec)?;
     let taus: Vec<f64> = tau.as_array().iter().copied().collect();
     let (r, cols) = c.shape();
-    let out = numpy::ndarray::Array3::from_shape_fn((taus.len(), r, cols), |(k, i, j)| c.eval(taus[k])[(i, j)]);
+    let mut out = numpy::ndarray::Array3::<f64>::zeros((taus.len(), r, cols));
+    let mut buf = vec![0.0; r * cols];
+    for (k, &tau) in taus.iter().enumerate() {
+        // One evaluation per τ (column-major buffer), not one per entry.
+        c.eval_into(tau, &mut buf);
+        for j in 0..cols {
+            for i in 0..r {
+                out[(k, i, j)] = buf[j * r + i];
+            }
+        }
+    }
     Ok(out.into_pyarray(py))
 }
 
