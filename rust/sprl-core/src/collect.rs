@@ -2,7 +2,9 @@
 //! for each data interval, the products Jiang & Jiang's off-policy iteration
 //! needs. The integrals are augmented RK4 states, not after-the-fact quadrature.
 use crate::error::{check_finite, Result, SprlError};
-use crate::plant::{control_into, dmatrix_check, Plant, Rk4};
+use crate::plant::{control_into, dmatrix_check, with_dims, Dims, Plant, Rk4};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::DMatrix;
 
 /// Number of distinct entries of a symmetric n × n matrix.
@@ -239,55 +241,194 @@ impl Rows {
     }
 }
 
-/// Returns Σ sn and, if `rotate`, advances every (sn, cs) pair by its angle,
-/// in one pass over the terms with four independent partial sums so the
-/// loop vectorizes.
-#[inline]
-fn sum_and_rotate(sn: &mut [f64], cs: &mut [f64], rs: &[f64], rc: &[f64], rotate: bool) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU supports the features the clone is compiled for.
-            return unsafe { sum_and_rotate_avx2(sn, cs, rs, rc, rotate) };
+/// The exploration signal on the RK4 half-step grid, a chunk of rows at a
+/// time. With θ_kl = ω_l (t_k + δt/2) + φ_l at the middle of row k, the
+/// half-step δ = h/2 and d = -s..s,
+///
+///   e(t_k + δt/2 + d δ) = a Σ_l [sin θ_kl cos(d ω_l δ) + cos θ_kl sin(d ω_l δ)],
+///
+/// an even part plus an odd part in d. Each is a matrix product of the
+/// CHUNK × L row seeds with a fixed L × (s+1) basis (d = 0..s), so a chunk of
+/// rows costs two faer products (half the flops of the one-sided form)
+/// instead of a rotation per term and half-step. The seeds advance by one
+/// rotation per row and are recomputed exactly every `RESEED` rows, so
+/// rounding drift stays below ~RESEED·ε.
+struct SignalGrid {
+    m: usize,
+    sines: usize,
+    substeps: usize,
+    t_mid0: f64,
+    interval: f64,
+    /// (channel, term) row-major.
+    freq: Vec<f64>,
+    phase: Vec<f64>,
+    amplitude: Vec<f64>,
+    /// Per-row rotation by ω δt.
+    rot_sin: Vec<f64>,
+    rot_cos: Vec<f64>,
+    /// sin θ, cos θ of the next row to seed.
+    sn: Vec<f64>,
+    cs: Vec<f64>,
+    /// Per channel, column-major L × (s+1): cos(d ω δ) and sin(d ω δ).
+    basis_even: Vec<Vec<f64>>,
+    basis_odd: Vec<Vec<f64>>,
+    /// Per channel, column-major 2L × CHUNK: column r = [sin θ; cos θ] of row r.
+    seeds: Vec<Vec<f64>>,
+    /// Per channel, column-major CHUNK × (s+1): even and odd parts.
+    even: Vec<Vec<f64>>,
+    odd: Vec<Vec<f64>>,
+    chunk_start: usize,
+    chunk_len: usize,
+    /// Rows that will be asked for (intervals + 1: the last boundary too).
+    total_rows: usize,
+}
+
+impl SignalGrid {
+    const CHUNK: usize = 64;
+    const RESEED: usize = 256;
+
+    fn new(exploration: &Exploration, sampling: &Sampling) -> Self {
+        let m = exploration.k0.nrows();
+        let sines = exploration.sines();
+        let s = sampling.substeps;
+        let delta = 0.5 * sampling.interval / s as f64;
+        let pick = |mat: &DMatrix<f64>| -> Vec<f64> {
+            (0..m).flat_map(|j| (0..sines).map(move |l| (j, l))).map(|(j, l)| mat[(j, l)]).collect()
+        };
+        let (freq, phase) = (pick(&exploration.frequencies), pick(&exploration.phases));
+        let mut basis_even = vec![vec![0.0; sines * (s + 1)]; m];
+        let mut basis_odd = vec![vec![0.0; sines * (s + 1)]; m];
+        for ch in 0..m {
+            for l in 0..sines {
+                // Rotation from d = 0; s steps keep the error at a few ε.
+                let (rs, rc) = (freq[ch * sines + l] * delta).sin_cos();
+                let (mut sd, mut cd) = (0.0f64, 1.0f64);
+                for d in 0..=s {
+                    basis_even[ch][d * sines + l] = cd;
+                    basis_odd[ch][d * sines + l] = sd;
+                    (sd, cd) = (sd * rc + cd * rs, cd * rc - sd * rs);
+                }
+            }
+        }
+        let (rot_sin, rot_cos) = freq.iter().map(|w| (w * sampling.interval).sin_cos()).unzip();
+        SignalGrid {
+            m,
+            sines,
+            substeps: s,
+            t_mid0: sampling.t0 + 0.5 * sampling.interval,
+            interval: sampling.interval,
+            amplitude: exploration.amplitude.clone(),
+            rot_sin,
+            rot_cos,
+            sn: vec![0.0; m * sines],
+            cs: vec![0.0; m * sines],
+            basis_even,
+            basis_odd,
+            seeds: vec![vec![0.0; 2 * sines * Self::CHUNK]; m],
+            even: vec![vec![0.0; Self::CHUNK * (s + 1)]; m],
+            odd: vec![vec![0.0; Self::CHUNK * (s + 1)]; m],
+            freq,
+            phase,
+            chunk_start: 0,
+            chunk_len: 0,
+            total_rows: sampling.intervals + 1,
         }
     }
-    sum_and_rotate_portable(sn, cs, rs, rc, rotate)
-}
 
-/// The same loop compiled for AVX2 + FMA (4-wide), chosen at run time.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn sum_and_rotate_avx2(sn: &mut [f64], cs: &mut [f64], rs: &[f64], rc: &[f64], rotate: bool) -> f64 {
-    sum_and_rotate_portable(sn, cs, rs, rc, rotate)
-}
-
-#[inline(always)]
-fn sum_and_rotate_portable(sn: &mut [f64], cs: &mut [f64], rs: &[f64], rc: &[f64], rotate: bool) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let mut a4 = sn.chunks_exact_mut(4);
-    let mut b4 = cs.chunks_exact_mut(4);
-    let mut s4 = rs.chunks_exact(4);
-    let mut c4 = rc.chunks_exact(4);
-    for (((a, b), sd), cd) in (&mut a4).zip(&mut b4).zip(&mut s4).zip(&mut c4) {
-        for l in 0..4 {
-            let (sa, cb) = (a[l], b[l]);
-            acc[l] += sa;
-            if rotate {
-                a[l] = sa * cd[l] + cb * sd[l];
-                b[l] = cb * cd[l] - sa * sd[l];
+    /// Writes e at the 2s + 1 half-step points of row `k` into `e`
+    /// (point-major: `e[j * m + channel]`). Rows must be asked for in order.
+    fn row(&mut self, k: usize, e: &mut [f64]) {
+        let (m, s) = (self.m, self.substeps);
+        if self.sines == 0 {
+            e.iter_mut().for_each(|v| *v = 0.0);
+            return;
+        }
+        if k >= self.chunk_start + self.chunk_len {
+            debug_assert_eq!(k, self.chunk_start + self.chunk_len);
+            self.fill_chunk(k);
+        }
+        let r = k - self.chunk_start;
+        for ch in 0..m {
+            let a = self.amplitude[ch];
+            let (even, odd) = (&self.even[ch], &self.odd[ch]);
+            for d in 0..=s {
+                let (ev, od) = (even[d * Self::CHUNK + r], odd[d * Self::CHUNK + r]);
+                e[(s + d) * m + ch] = a * (ev + od);
+                e[(s - d) * m + ch] = a * (ev - od);
             }
         }
     }
-    let mut total = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (((a, b), sd), cd) in a4.into_remainder().iter_mut().zip(b4.into_remainder()).zip(s4.remainder()).zip(c4.remainder()) {
-        let (sa, cb) = (*a, *b);
-        total += sa;
-        if rotate {
-            *a = sa * cd + cb * sd;
-            *b = cb * cd - sa * sd;
+
+    #[inline(never)]
+    fn fill_chunk(&mut self, k: usize) {
+        let (m, l_count, s) = (self.m, self.sines, self.substeps);
+        let len = Self::CHUNK.min(self.total_rows - k);
+        for r in 0..len {
+            let row = k + r;
+            if row.is_multiple_of(Self::RESEED) {
+                let t = self.t_mid0 + row as f64 * self.interval;
+                for idx in 0..m * l_count {
+                    (self.sn[idx], self.cs[idx]) = (self.freq[idx] * t + self.phase[idx]).sin_cos();
+                }
+            }
+            for ch in 0..m {
+                let terms = ch * l_count..(ch + 1) * l_count;
+                let col = &mut self.seeds[ch][2 * l_count * r..2 * l_count * (r + 1)];
+                let (col_s, col_c) = col.split_at_mut(l_count);
+                let (sn, cs) = (&mut self.sn[terms.clone()], &mut self.cs[terms.clone()]);
+                let (rs, rc) = (&self.rot_sin[terms.clone()], &self.rot_cos[terms]);
+                seed_and_rotate(col_s, col_c, sn, cs, rs, rc);
+            }
+        }
+        for ch in 0..m {
+            let seeds = MatRef::from_column_major_slice(&self.seeds[ch][..2 * l_count * len], 2 * l_count, len);
+            for (part, basis, out) in [
+                (0, &self.basis_even[ch], &mut self.even[ch]),
+                (l_count, &self.basis_odd[ch], &mut self.odd[ch]),
+            ] {
+                let lhs = seeds.subrows(part, l_count).transpose();
+                let rhs = MatRef::from_column_major_slice(basis, l_count, s + 1);
+                let dst = MatMut::from_column_major_slice_with_stride_mut(out, len, s + 1, Self::CHUNK);
+                matmul(dst, Accum::Replace, lhs, rhs, 1.0, Par::Seq);
+            }
+        }
+        self.chunk_start = k;
+        self.chunk_len = len;
+    }
+}
+
+/// Copies (sin θ, cos θ) out and advances each pair by its rotation.
+#[inline]
+fn seed_and_rotate(col_s: &mut [f64], col_c: &mut [f64], sn: &mut [f64], cs: &mut [f64], rs: &[f64], rc: &[f64]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports the feature the clone is compiled for.
+            return unsafe { seed_and_rotate_avx2(col_s, col_c, sn, cs, rs, rc) };
         }
     }
-    total
+    seed_and_rotate_portable(col_s, col_c, sn, cs, rs, rc)
+}
+
+/// The same loop compiled 4-wide. Without FMA contraction (Rust never
+/// contracts) it rounds exactly like the portable loop.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn seed_and_rotate_avx2(col_s: &mut [f64], col_c: &mut [f64], sn: &mut [f64], cs: &mut [f64], rs: &[f64], rc: &[f64]) {
+    seed_and_rotate_portable(col_s, col_c, sn, cs, rs, rc)
+}
+
+#[inline(always)]
+fn seed_and_rotate_portable(col_s: &mut [f64], col_c: &mut [f64], sn: &mut [f64], cs: &mut [f64], rs: &[f64], rc: &[f64]) {
+    let l_count = sn.len();
+    let (col_s, col_c, cs, rs, rc) = (&mut col_s[..l_count], &mut col_c[..l_count], &mut cs[..l_count], &rs[..l_count], &rc[..l_count]);
+    for l in 0..l_count {
+        let (sa, cb) = (sn[l], cs[l]);
+        col_s[l] = sa;
+        col_c[l] = cb;
+        sn[l] = sa * rc[l] + cb * rs[l];
+        cs[l] = cb * rc[l] - sa * rs[l];
+    }
 }
 
 fn fill_dxx(n: usize, x0: &[f64], x1: &[f64], out: &mut [f64]) {
@@ -312,11 +453,21 @@ pub fn collect(
     crate::error::check_len("x0", x0, n)?;
     check_finite("x0", x0)?;
     dmatrix_check("K0", &exploration.k0, m, n)?;
+    with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, sampling))
+}
+
+fn collect_with<D: Dims>(
+    d: D,
+    plant: &Plant,
+    exploration: &Exploration,
+    x0: &[f64],
+    sampling: &Sampling,
+) -> Result<Rows> {
+    let (n, m) = (d.n(), d.m());
     let nv = vech_len(n);
     let rows = sampling.intervals;
     let s = sampling.substeps;
     let h = sampling.interval / s as f64;
-    let sines = exploration.sines();
 
     let mut out = Rows {
         n,
@@ -331,61 +482,30 @@ pub fn collect(
         iu: vec![0.0; rows * m],
     };
 
-    // Sinusoids by rotation recurrences over the half-step grid (two
-    // multiply-adds per term and step instead of a `sin`), re-seeded exactly
-    // every RESEED half-steps so rounding drift stays below ~1e-13.
-    const RESEED: usize = 1024;
-    let half = 0.5 * h;
-    // Row-major (channel, term) copies so each channel's terms are contiguous.
-    let freq: Vec<f64> = (0..m).flat_map(|j| (0..sines).map(move |l| (j, l))).map(|(j, l)| exploration.frequencies[(j, l)]).collect();
-    let phase: Vec<f64> = (0..m).flat_map(|j| (0..sines).map(move |l| (j, l))).map(|(j, l)| exploration.phases[(j, l)]).collect();
-    let rot_sin: Vec<f64> = freq.iter().map(|w| (w * half).sin()).collect();
-    let rot_cos: Vec<f64> = freq.iter().map(|w| (w * half).cos()).collect();
-    let mut sn = vec![0.0; m * sines];
-    let mut cs = vec![0.0; m * sines];
+    let mut signal = SignalGrid::new(exploration, sampling);
     let mut e = vec![0.0; (2 * s + 1) * m];
     let k0 = exploration.k0.as_slice();
-    let mut rk = Rk4::new(n, m);
-    let mut x = x0.to_vec();
-    let mut u_now = vec![0.0; m];
-    let mut since_seed = usize::MAX;
+    let mut rk = Rk4::new(d, plant, k0);
+    let mut x = d.zeros_n();
+    x.as_mut().copy_from_slice(x0);
+    let mut u_now = d.zeros_m();
+    // Row accumulators (vech ∫xx' in the first nv entries of the n × n buffer).
+    let (mut ixx, mut ixu, mut ix, mut iu) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
 
     for k in 0..=rows {
         let tk = sampling.t0 + k as f64 * sampling.interval;
-        if since_seed >= RESEED {
-            for idx in 0..m * sines {
-                let (a, b) = (freq[idx] * tk + phase[idx]).sin_cos();
-                sn[idx] = a;
-                cs[idx] = b;
-            }
-            since_seed = 0;
-        }
-        let steps = if k == rows { 0 } else { 2 * s };
-        for j in 0..=steps {
-            for ch in 0..m {
-                let range = ch * sines..(ch + 1) * sines;
-                let total = sum_and_rotate(
-                    &mut sn[range.clone()],
-                    &mut cs[range.clone()],
-                    &rot_sin[range.clone()],
-                    &rot_cos[range],
-                    j < steps,
-                );
-                e[j * m + ch] = exploration.amplitude[ch] * total;
-            }
-        }
-        since_seed += steps;
+        signal.row(k, &mut e);
         out.t.push(tk);
-        out.x.extend_from_slice(&x);
-        control_into(k0, m, n, &x, &e[0..m], &mut u_now);
-        out.u.extend_from_slice(&u_now);
+        out.x.extend_from_slice(x.as_ref());
+        control_into(k0, m, n, x.as_ref(), &e[0..m], u_now.as_mut());
+        out.u.extend_from_slice(u_now.as_ref());
         if k == rows {
             break;
         }
-        let ixx = &mut out.ixx[k * nv..(k + 1) * nv];
-        let ixu = &mut out.ixu[k * n * m..(k + 1) * n * m];
-        let ix = &mut out.ix[k * n..(k + 1) * n];
-        let iu = &mut out.iu[k * m..(k + 1) * m];
+        let (ixx, ixu, ix, iu) = (&mut ixx.as_mut()[..nv], ixu.as_mut(), ix.as_mut(), iu.as_mut());
+        for buf in [&mut *ixx, &mut *ixu, &mut *ix, &mut *iu] {
+            buf.iter_mut().for_each(|v| *v = 0.0);
+        }
         for i in 0..s {
             let t = tk + i as f64 * h;
             let v = [
@@ -393,7 +513,7 @@ pub fn collect(
                 &e[(2 * i + 1) * m..(2 * i + 2) * m],
                 &e[(2 * i + 2) * m..(2 * i + 3) * m],
             ];
-            rk.step(plant, t, h, &mut x, k0, v, |w, xs, us, _| {
+            rk.step(plant, t, h, x.as_mut(), v, |w, xs, us, _| {
                 let mut idx = 0;
                 for a in 0..n {
                     let wa = w * xs[a];
@@ -411,7 +531,11 @@ pub fn collect(
                 }
             });
         }
-        if !x.iter().all(|v| v.is_finite()) {
+        out.ixx[k * nv..(k + 1) * nv].copy_from_slice(ixx);
+        out.ixu[k * n * m..(k + 1) * n * m].copy_from_slice(ixu);
+        out.ix[k * n..(k + 1) * n].copy_from_slice(ix);
+        out.iu[k * m..(k + 1) * m].copy_from_slice(iu);
+        if !x.as_ref().iter().all(|v| v.is_finite()) {
             return Err(SprlError::NonFinite {
                 what: format!(
                     "simulated state at t = {:.6} (the exploration episode blew up; \
@@ -426,4 +550,48 @@ pub fn collect(
         fill_dxx(n, x0k, x1k, &mut out.dxx[k * nv..(k + 1) * nv]);
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every half-step value of the chunked even/odd products against direct
+    /// sines, across chunk and re-seed boundaries, with two channels, a term
+    /// count that is not a multiple of the SIMD width and t0 != 0.
+    #[test]
+    fn signal_grid_matches_direct_sines_at_every_half_step() {
+        let (m, sines, substeps) = (2, 7, 3);
+        let freq = DMatrix::from_fn(m, sines, |j, l| 47.0 * ((j * sines + l) as f64 * 0.61).sin());
+        let phase = DMatrix::from_fn(m, sines, |j, l| 6.0 * ((j + 2 * l) as f64 * 0.37).cos().abs());
+        let exp = Exploration::new(DMatrix::zeros(m, 1), freq, phase, vec![0.7, 1.3]).unwrap();
+        let sampling = Sampling::over(0.37, 0.37 + 7.0, 0.01, substeps).unwrap();
+        let mut grid = SignalGrid::new(&exp, &sampling);
+        let mut e = vec![0.0; (2 * substeps + 1) * m];
+        let delta = 0.5 * sampling.interval / substeps as f64;
+        let mut worst = 0.0f64;
+        for k in 0..=sampling.intervals {
+            grid.row(k, &mut e);
+            for j in 0..=2 * substeps {
+                let t = sampling.t0 + k as f64 * sampling.interval + j as f64 * delta;
+                let direct = exp.signal(t);
+                for ch in 0..m {
+                    worst = worst.max((e[j * m + ch] - direct[ch]).abs());
+                }
+            }
+        }
+        assert!(sampling.intervals > 2 * SignalGrid::RESEED);
+        // |e| <= 1.3 * 7; products of ~14 terms and <= RESEED rotations: ~1e-13.
+        assert!(worst < 1e-12, "max |e - direct| = {worst:e}");
+    }
+
+    #[test]
+    fn no_sines_give_zero_signal() {
+        let exp = Exploration::new(DMatrix::zeros(1, 1), DMatrix::zeros(1, 0), DMatrix::zeros(1, 0), vec![1.0]).unwrap();
+        let sampling = Sampling::over(0.0, 1.0, 0.01, 2).unwrap();
+        let mut grid = SignalGrid::new(&exp, &sampling);
+        let mut e = vec![1.0; 5];
+        grid.row(0, &mut e);
+        assert!(e.iter().all(|v| *v == 0.0));
+    }
 }

@@ -107,54 +107,248 @@ pub(crate) fn control_into(k_gain: &[f64], m: usize, n: usize, x: &[f64], v: &[f
     }
 }
 
-/// `k = A x + B u` with A (n × n) and B (n × m) column-major.
+/// `y = M x` for a column-major `rows × x.len()` matrix; inlined so the
+/// loops unroll for compile-time sizes.
 #[inline(always)]
-fn deriv(a: &[f64], b: &[f64], n: usize, m: usize, x: &[f64], u: &[f64], k: &mut [f64]) {
-    let (a, b, x, u, k) = (&a[..n * n], &b[..n * m], &x[..n], &u[..m], &mut k[..n]);
-    k.copy_from_slice(&a[..n]);
-    for v in k.iter_mut() {
-        *v *= x[0];
-    }
-    for c in 1..n {
-        let col = &a[c * n..(c + 1) * n];
-        let xc = x[c];
-        for i in 0..n {
-            k[i] += col[i] * xc;
-        }
-    }
-    for c in 0..m {
-        let col = &b[c * n..(c + 1) * n];
-        let uc = u[c];
-        for i in 0..n {
-            k[i] += col[i] * uc;
+fn matvec_small(mat: &[f64], rows: usize, x: &[f64], y: &mut [f64]) {
+    let (mat, y) = (&mat[..rows * x.len()], &mut y[..rows]);
+    y.iter_mut().for_each(|v| *v = 0.0);
+    for (c, &xc) in x.iter().enumerate() {
+        let col = &mat[c * rows..(c + 1) * rows];
+        for i in 0..rows {
+            y[i] += col[i] * xc;
         }
     }
 }
+
+/// A scratch vector or matrix of one of the problem's sizes.
+pub(crate) trait Buf: AsRef<[f64]> + AsMut<[f64]> + Clone {}
+impl<T: AsRef<[f64]> + AsMut<[f64]> + Clone> Buf for T {}
+
+/// Problem dimensions, fixed at compile time for the small systems where the
+/// per-step loop overhead would dominate (the loops unroll and the RK4 stage
+/// buffers live in registers), or read at run time (heap buffers). See
+/// [`with_dims!`].
+pub(crate) trait Dims: Copy {
+    /// Length n, length m, n × n and n × m buffers.
+    type N: Buf;
+    type M: Buf;
+    type NN: Buf;
+    type NM: Buf;
+    fn n(self) -> usize;
+    fn m(self) -> usize;
+    fn zeros_n(self) -> Self::N;
+    fn zeros_m(self) -> Self::M;
+    fn zeros_nn(self) -> Self::NN;
+    fn zeros_nm(self) -> Self::NM;
+}
+
+/// A column-major R × C matrix on the stack.
+#[derive(Clone, Copy)]
+pub(crate) struct Grid<const R: usize, const C: usize>([[f64; R]; C]);
+
+impl<const R: usize, const C: usize> AsRef<[f64]> for Grid<R, C> {
+    #[inline(always)]
+    fn as_ref(&self) -> &[f64] {
+        self.0.as_flattened()
+    }
+}
+
+impl<const R: usize, const C: usize> AsMut<[f64]> for Grid<R, C> {
+    #[inline(always)]
+    fn as_mut(&mut self) -> &mut [f64] {
+        self.0.as_flattened_mut()
+    }
+}
+
+#[derive(Clone, Copy)]
+pub(crate) struct Fixed<const N: usize, const M: usize>;
+
+impl<const N: usize, const M: usize> Dims for Fixed<N, M> {
+    type N = [f64; N];
+    type M = [f64; M];
+    type NN = Grid<N, N>;
+    type NM = Grid<N, M>;
+    #[inline(always)]
+    fn n(self) -> usize {
+        N
+    }
+    #[inline(always)]
+    fn m(self) -> usize {
+        M
+    }
+    #[inline(always)]
+    fn zeros_n(self) -> [f64; N] {
+        [0.0; N]
+    }
+    #[inline(always)]
+    fn zeros_m(self) -> [f64; M] {
+        [0.0; M]
+    }
+    #[inline(always)]
+    fn zeros_nn(self) -> Grid<N, N> {
+        Grid([[0.0; N]; N])
+    }
+    #[inline(always)]
+    fn zeros_nm(self) -> Grid<N, M> {
+        Grid([[0.0; N]; M])
+    }
+}
+
+#[derive(Clone, Copy)]
+pub(crate) struct Dynamic {
+    pub n: usize,
+    pub m: usize,
+}
+
+impl Dims for Dynamic {
+    type N = Vec<f64>;
+    type M = Vec<f64>;
+    type NN = Vec<f64>;
+    type NM = Vec<f64>;
+    #[inline(always)]
+    fn n(self) -> usize {
+        self.n
+    }
+    #[inline(always)]
+    fn m(self) -> usize {
+        self.m
+    }
+    fn zeros_n(self) -> Vec<f64> {
+        vec![0.0; self.n]
+    }
+    fn zeros_m(self) -> Vec<f64> {
+        vec![0.0; self.m]
+    }
+    fn zeros_nn(self) -> Vec<f64> {
+        vec![0.0; self.n * self.n]
+    }
+    fn zeros_nm(self) -> Vec<f64> {
+        vec![0.0; self.n * self.m]
+    }
+}
+
+/// Runs `$body` with `$d` bound to a [`Dims`] value for `($n, $m)`: a
+/// compile-time one for n <= 4, m <= 2, a run-time one otherwise. The body is
+/// monomorphized once per arm.
+macro_rules! with_dims {
+    ($n:expr, $m:expr, |$d:ident| $body:expr) => {{
+        use $crate::plant::{Dynamic, Fixed};
+        match ($n, $m) {
+            (1, 1) => { let $d = Fixed::<1, 1>; $body }
+            (2, 1) => { let $d = Fixed::<2, 1>; $body }
+            (2, 2) => { let $d = Fixed::<2, 2>; $body }
+            (3, 1) => { let $d = Fixed::<3, 1>; $body }
+            (3, 2) => { let $d = Fixed::<3, 2>; $body }
+            (4, 1) => { let $d = Fixed::<4, 1>; $body }
+            (4, 2) => { let $d = Fixed::<4, 2>; $body }
+            (n, m) => { let $d = Dynamic { n, m }; $body }
+        }
+    }};
+}
+pub(crate) use with_dims;
 
 /// Buffers for one RK4 step of `x' = A x + B u`, `u = -K x + v(t)`.
 /// Created once per run; `step` never allocates.
-pub(crate) struct Rk4 {
-    n: usize,
-    m: usize,
-    a: [Vec<f64>; 3],
-    b: [Vec<f64>; 3],
-    stage_x: Vec<f64>,
-    stage_u: Vec<f64>,
-    k: [Vec<f64>; 4],
+pub(crate) struct Rk4<D: Dims> {
+    d: D,
+    coef: CoefCache<D>,
+    /// K, column-major m × n.
+    gain: D::NM,
+    /// B v at t, t + h/2, t + h.
+    forcing: [D::N; 3],
+    stage_x: D::N,
+    stage_u: D::M,
+    k: [D::N; 4],
+}
+
+/// A, B and the closed-loop matrix A - B K at t, t + h/2, t + h.
+/// Constant coefficients are evaluated once.
+struct CoefCache<D: Dims> {
+    d: D,
+    a: [D::NN; 3],
+    b: [D::NM; 3],
+    closed: [D::NN; 3],
+    a_varies: bool,
+    b_varies: bool,
     cached_end: Option<f64>,
 }
 
-impl Rk4 {
-    pub(crate) fn new(n: usize, m: usize) -> Self {
-        Rk4 {
-            n,
-            m,
-            a: [vec![0.0; n * n], vec![0.0; n * n], vec![0.0; n * n]],
-            b: [vec![0.0; n * m], vec![0.0; n * m], vec![0.0; n * m]],
-            stage_x: vec![0.0; n],
-            stage_u: vec![0.0; m],
-            k: [vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]],
+impl<D: Dims> CoefCache<D> {
+    /// `closed[c] = a[c] - b[c] K`, K column-major m × n.
+    fn close(&mut self, c: usize, k_gain: &[f64]) {
+        let (n, m) = (self.d.n(), self.d.m());
+        let (a, b, out) = (self.a[c].as_ref(), self.b[c].as_ref(), self.closed[c].as_mut());
+        for j in 0..n {
+            for i in 0..n {
+                let mut v = a[j * n + i];
+                for l in 0..m {
+                    v -= b[l * n + i] * k_gain[j * m + l];
+                }
+                out[j * n + i] = v;
+            }
+        }
+    }
+
+    /// Time-varying coefficients at t, t + h/2, t + h; the end value is
+    /// reused as the next step's start.
+    #[inline(never)]
+    fn update(&mut self, plant: &Plant, t: f64, h: f64, k_gain: &[f64]) {
+        let inv_t = 1.0 / plant.horizon;
+        let ends_here = self.cached_end == Some(t);
+        if ends_here {
+            self.a.swap(0, 2);
+            self.b.swap(0, 2);
+            self.closed.swap(0, 2);
+        }
+        for (c, off) in [(0, 0.0), (1, 0.5), (2, 1.0)] {
+            if c == 0 && ends_here {
+                continue;
+            }
+            let tau = (t + off * h) * inv_t;
+            if self.a_varies {
+                plant.a.eval_into(tau, self.a[c].as_mut());
+            }
+            if self.b_varies {
+                plant.b.eval_into(tau, self.b[c].as_mut());
+            }
+            self.close(c, k_gain);
+        }
+        self.cached_end = Some(t + h);
+    }
+}
+
+impl<D: Dims> Rk4<D> {
+    /// An RK4 stepper for `plant` under `u = -K x + v(t)`, K column-major
+    /// m × n. `d` must match the plant's dimensions.
+    pub(crate) fn new(d: D, plant: &Plant, k_gain: &[f64]) -> Self {
+        let (n, m) = (d.n(), d.m());
+        assert_eq!((n, m), (plant.states(), plant.inputs()));
+        assert_eq!(k_gain.len(), m * n);
+        let mut coef: CoefCache<D> = CoefCache {
+            d,
+            a: [d.zeros_nn(), d.zeros_nn(), d.zeros_nn()],
+            b: [d.zeros_nm(), d.zeros_nm(), d.zeros_nm()],
+            closed: [d.zeros_nn(), d.zeros_nn(), d.zeros_nn()],
+            a_varies: !matches!(plant.a, Coefficient::Constant(_)),
+            b_varies: !matches!(plant.b, Coefficient::Constant(_)),
             cached_end: None,
+        };
+        for c in 0..3 {
+            plant.a.eval_into(0.0, coef.a[c].as_mut());
+            plant.b.eval_into(0.0, coef.b[c].as_mut());
+            coef.close(c, k_gain);
+        }
+        let mut gain = d.zeros_nm();
+        gain.as_mut().copy_from_slice(k_gain);
+        Rk4 {
+            d,
+            coef,
+            gain,
+            forcing: [d.zeros_n(), d.zeros_n(), d.zeros_n()],
+            stage_x: d.zeros_n(),
+            stage_u: d.zeros_m(),
+            k: [d.zeros_n(), d.zeros_n(), d.zeros_n(), d.zeros_n()],
         }
     }
 
@@ -162,38 +356,34 @@ impl Rk4 {
     /// `t, t + h/2, t + h`. `integrand(weight, x_stage, u_stage, stage)` is
     /// called once per stage with the RK4 quadrature weight, so any running
     /// integral of (x, u) is carried exactly as an augmented RK4 state.
-    #[allow(clippy::too_many_arguments)]
+    ///
+    /// The stages use `k = (A - B K) X + B v`: the forcing `B v` is off the
+    /// step-to-step dependency chain, which for small n is the whole cost.
+    #[inline(always)]
     pub(crate) fn step<F: FnMut(f64, &[f64], &[f64], usize)>(
         &mut self,
         plant: &Plant,
         t: f64,
         h: f64,
         x: &mut [f64],
-        k_gain: &[f64],
         v: [&[f64]; 3],
         mut integrand: F,
     ) {
-        let (n, m) = (self.n, self.m);
-        let inv_t = 1.0 / plant.horizon;
-        // Coefficients at t, t + h/2, t + h; the end value is reused as the next start.
-        if self.cached_end == Some(t) {
-            self.a.swap(0, 2);
-            self.b.swap(0, 2);
-        } else {
-            plant.a.eval_into(t * inv_t, &mut self.a[0]);
-            plant.b.eval_into(t * inv_t, &mut self.b[0]);
+        let (n, m) = (self.d.n(), self.d.m());
+        if self.coef.a_varies || self.coef.b_varies {
+            self.coef.update(plant, t, h, self.gain.as_ref());
         }
-        plant.a.eval_into((t + 0.5 * h) * inv_t, &mut self.a[1]);
-        plant.b.eval_into((t + 0.5 * h) * inv_t, &mut self.b[1]);
-        plant.a.eval_into((t + h) * inv_t, &mut self.a[2]);
-        plant.b.eval_into((t + h) * inv_t, &mut self.b[2]);
-        self.cached_end = Some(t + h);
+        for ((b, f), vc) in self.coef.b.iter().zip(&mut self.forcing).zip(v) {
+            matvec_small(b.as_ref(), n, &vc[..m], f.as_mut());
+        }
 
         const COEF: [usize; 4] = [0, 1, 1, 2];
         const WEIGHT: [f64; 4] = [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0];
+        let k_gain = self.gain.as_ref();
         let [k1, k2, k3, k4] = &mut self.k;
-        let stage_x = &mut self.stage_x[..n];
-        let stage_u = &mut self.stage_u[..m];
+        let (k1, k2, k3, k4) = (k1.as_mut(), k2.as_mut(), k3.as_mut(), k4.as_mut());
+        let stage_x = &mut self.stage_x.as_mut()[..n];
+        let stage_u = &mut self.stage_u.as_mut()[..m];
         for s in 0..4 {
             match s {
                 0 => stage_x.copy_from_slice(&x[..n]),
@@ -202,15 +392,19 @@ impl Rk4 {
                 _ => axpy(stage_x, x, h, k3),
             }
             let c = COEF[s];
-            control_into(k_gain, m, n, stage_x, v[c], stage_u);
-            integrand(WEIGHT[s] * h, stage_x, stage_u, s);
             let out = match s {
                 0 => &mut *k1,
                 1 => &mut *k2,
                 2 => &mut *k3,
                 _ => &mut *k4,
             };
-            deriv(&self.a[c], &self.b[c], n, m, stage_x, stage_u, out);
+            matvec_small(self.coef.closed[c].as_ref(), n, stage_x, out);
+            let f = self.forcing[c].as_ref();
+            for i in 0..n {
+                out[i] += f[i];
+            }
+            control_into(k_gain, m, n, stage_x, v[c], stage_u);
+            integrand(WEIGHT[s] * h, stage_x, stage_u, s);
         }
         let h6 = h / 6.0;
         for i in 0..n {

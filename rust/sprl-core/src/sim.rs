@@ -4,7 +4,7 @@
 //! `½∫ x'Qx + u'Ru dt` is an augmented RK4 state.
 use crate::coeff::Coefficient;
 use crate::error::{check_finite, Result, SprlError};
-use crate::plant::{control_into, dmatrix_check, matvec, Plant, Rk4};
+use crate::plant::{control_into, dmatrix_check, matvec, Dynamic, Plant, Rk4};
 use nalgebra::DMatrix;
 
 /// One exosystem layer `w` sampled on the half-step grid: `w_{j+1} = E w_j`
@@ -89,7 +89,7 @@ pub fn simulate_feedback(
         }
     }
 
-    let mut rk = Rk4::new(n, m);
+    let mut rk = Rk4::new(Dynamic { n, m }, plant, gain.as_slice());
     let mut qbuf = [vec![0.0; n * n], vec![0.0; n * n], vec![0.0; n * n]];
     let mut rbuf = [vec![0.0; m * m], vec![0.0; m * m], vec![0.0; m * m]];
     let mut qx = vec![0.0; n];
@@ -123,7 +123,7 @@ pub fn simulate_feedback(
             &v[(2 * i + 1) * m..(2 * i + 2) * m],
             &v[(2 * i + 2) * m..(2 * i + 3) * m],
         ];
-        rk.step(plant, t, h, &mut x, gain_s, vs, |w, xs, us, s| {
+        rk.step(plant, t, h, &mut x, vs, |w, xs, us, s| {
             let c = [0, 1, 1, 2][s];
             matvec(&qbuf[c], n, xs, &mut qx);
             matvec(&rbuf[c], m, us, &mut ru);
