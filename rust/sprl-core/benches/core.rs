@@ -14,7 +14,7 @@ fn setup(n: usize, m: usize, seconds: f64) -> (Plant, Exploration, Vec<f64>, Sam
     let b = DMatrix::from_fn(n, m, |_, _| 2.0 * rnd() - 1.0);
     let plant = Plant::new(Coefficient::constant(a).unwrap(), Coefficient::constant(b).unwrap(), 100.0).unwrap();
     let f = DMatrix::from_fn(m, 100, |_, _| 100.0 * rnd() - 50.0);
-    let p = DMatrix::from_fn(m, 100, |_, _| 6.283 * rnd());
+    let p = DMatrix::from_fn(m, 100, |_, _| std::f64::consts::TAU * rnd());
     let exp = Exploration::new(DMatrix::zeros(m, n), f, p, vec![1.0; m]).unwrap();
     (plant, exp, vec![0.1; n], Sampling::over(0.0, seconds, 0.01, 10).unwrap())
 }

@@ -2,7 +2,7 @@
 //! for each data interval, the products Jiang & Jiang's off-policy iteration
 //! needs. The integrals are augmented RK4 states, not after-the-fact quadrature.
 use crate::error::{check_finite, Result, SprlError};
-use crate::plant::{control_into, dmatrix_check, with_dims, Dims, Plant, Rk4};
+use crate::plant::{control_into, dmatrix_check, with_dims, Dims, Plant, Rk4, RK4_WEIGHTS};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::DMatrix;
@@ -392,6 +392,10 @@ impl SignalGrid {
                 matmul(dst, Accum::Replace, lhs, rhs, 1.0, Par::Seq);
             }
         }
+        // faer's AVX-512 kernels return with dirty upper register halves;
+        // the SSE code after them would pay the transition penalty per
+        // instruction (measured: the n = 1 RK4 loop ran 2-3x slower).
+        crate::simd::clear_upper_state();
         self.chunk_start = k;
         self.chunk_len = len;
     }
@@ -513,12 +517,15 @@ fn collect_with<D: Dims>(
                 &e[(2 * i + 1) * m..(2 * i + 2) * m],
                 &e[(2 * i + 2) * m..(2 * i + 3) * m],
             ];
-            rk.step(plant, t, h, x.as_mut(), v, |w, xs, us, _| {
+            rk.step(plant, t, h, x.as_mut(), v);
+            for (stage, weight) in RK4_WEIGHTS.iter().enumerate() {
+                let (xs, us) = rk.stage(stage);
+                let w = weight * h;
                 let mut idx = 0;
                 for a in 0..n {
                     let wa = w * xs[a];
-                    for b in a..n {
-                        ixx[idx] += wa * xs[b];
+                    for &xb in &xs[a..n] {
+                        ixx[idx] += wa * xb;
                         idx += 1;
                     }
                     for c in 0..m {
@@ -529,7 +536,7 @@ fn collect_with<D: Dims>(
                 for c in 0..m {
                     iu[c] += w * us[c];
                 }
-            });
+            }
         }
         out.ixx[k * nv..(k + 1) * nv].copy_from_slice(ixx);
         out.ixu[k * n * m..(k + 1) * n * m].copy_from_slice(ixu);
@@ -595,3 +602,4 @@ mod tests {
         assert!(e.iter().all(|v| *v == 0.0));
     }
 }
+

@@ -78,6 +78,7 @@ pub fn excitation_rank(rows: &Rows, rtol: f64) -> Result<(usize, Vec<f64>)> {
     let sv = x.singular_values().map_err(|_| SprlError::NonFinite {
         what: "excitation matrix [Ixx, Ixu] (its SVD did not converge)".into(),
     })?;
+    crate::simd::clear_upper_state();
     let top = sv.first().copied().unwrap_or(0.0);
     let rank = if top > 0.0 {
         sv.iter().filter(|&&s| s > rtol * top).count()
@@ -225,6 +226,7 @@ pub fn policy_iteration(
     let w_scales = normalize_columns(&mut w_mat);
     let r_w = w_mat.qr().thin_R().to_owned();
     drop(w_mat);
+    crate::simd::clear_upper_state();
 
     let mut k = k0.clone();
     let mut p_prev: Option<DMatrix<f64>> = None;
@@ -282,6 +284,7 @@ pub fn policy_iteration(
         }
         effective_tol = opts.tol.max(100.0 * f64::EPSILON * dmax / dmin);
         let z = qr.solve_lstsq(&rhs);
+        crate::simd::clear_upper_state();
         let mut p = DMatrix::<f64>::zeros(n, n);
         let mut idx = 0;
         for i in 0..n {
@@ -347,7 +350,9 @@ pub fn policy_iteration(
 }
 
 fn condition_number(a: &Mat<f64>) -> f64 {
-    match a.singular_values() {
+    let sv = a.singular_values();
+    crate::simd::clear_upper_state();
+    match sv {
         Ok(sv) if !sv.is_empty() && sv[sv.len() - 1] > 0.0 => sv[0] / sv[sv.len() - 1],
         _ => f64::INFINITY,
     }

@@ -13,6 +13,7 @@ pub mod exact;
 pub mod learn;
 pub mod plant;
 pub mod sim;
+mod simd;
 
 pub use coeff::Coefficient;
 pub use collect::{collect, vech_index, vech_len, Exploration, Rows, Sampling};

@@ -121,6 +121,13 @@ fn matvec_small(mat: &[f64], rows: usize, x: &[f64], y: &mut [f64]) {
     }
 }
 
+/// `out = a b` for column-major n × n matrices.
+fn matmul_small(a: &[f64], b: &[f64], n: usize, out: &mut [f64]) {
+    for j in 0..n {
+        matvec_small(a, n, &b[j * n..(j + 1) * n], &mut out[j * n..(j + 1) * n]);
+    }
+}
+
 /// A scratch vector or matrix of one of the problem's sizes.
 pub(crate) trait Buf: AsRef<[f64]> + AsMut<[f64]> + Clone {}
 impl<T: AsRef<[f64]> + AsMut<[f64]> + Clone> Buf for T {}
@@ -130,6 +137,8 @@ impl<T: AsRef<[f64]> + AsMut<[f64]> + Clone> Buf for T {}
 /// buffers live in registers), or read at run time (heap buffers). See
 /// [`with_dims!`].
 pub(crate) trait Dims: Copy {
+    /// Whether n and m are compile-time constants.
+    const FIXED: bool;
     /// Length n, length m, n × n and n × m buffers.
     type N: Buf;
     type M: Buf;
@@ -165,6 +174,7 @@ impl<const R: usize, const C: usize> AsMut<[f64]> for Grid<R, C> {
 pub(crate) struct Fixed<const N: usize, const M: usize>;
 
 impl<const N: usize, const M: usize> Dims for Fixed<N, M> {
+    const FIXED: bool = true;
     type N = [f64; N];
     type M = [f64; M];
     type NN = Grid<N, N>;
@@ -202,6 +212,7 @@ pub(crate) struct Dynamic {
 }
 
 impl Dims for Dynamic {
+    const FIXED: bool = false;
     type N = Vec<f64>;
     type M = Vec<f64>;
     type NN = Vec<f64>;
@@ -248,8 +259,17 @@ macro_rules! with_dims {
 }
 pub(crate) use with_dims;
 
+/// RK4 quadrature weights of the four stages (times h).
+pub(crate) const RK4_WEIGHTS: [f64; 4] = [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0];
+
+/// Which of the three coefficient times (t, t + h/2, t + h) each stage uses.
+const STAGE_TIME: [usize; 4] = [0, 1, 1, 2];
+
 /// Buffers for one RK4 step of `x' = A x + B u`, `u = -K x + v(t)`.
-/// Created once per run; `step` never allocates.
+/// Created once per run; `step` never allocates. After a step, `stage(s)`
+/// gives the stage state and input, so any running integral of (x, u)
+/// weighted by `RK4_WEIGHTS[s] * h` is carried exactly as an augmented RK4
+/// state.
 pub(crate) struct Rk4<D: Dims> {
     d: D,
     coef: CoefCache<D>,
@@ -257,9 +277,25 @@ pub(crate) struct Rk4<D: Dims> {
     gain: D::NM,
     /// B v at t, t + h/2, t + h.
     forcing: [D::N; 3],
-    stage_x: D::N,
-    stage_u: D::M,
+    /// Stage slopes (stage recursion) or forcing-only stage states (affine map).
     k: [D::N; 4],
+    stage_x: [D::N; 4],
+    stage_u: [D::M; 4],
+    linear: Linear<D>,
+}
+
+/// For constant coefficients, the RK4 step is the affine map
+/// `x+ = Φ x + γ(v)` with stage states `X_s = P_s x + X_s(v)`, where
+/// M = A - B K, P_2 = I + h/2 M, P_3 = I + h/2 M P_2, P_4 = I + h M P_3 and
+/// Φ = I + h/6 M (I + 2 P_2 + 2 P_3 + P_4). The step-to-step dependency
+/// chain shrinks from four stage evaluations to one product with Φ; the
+/// forcing part runs off that chain. Used for compile-time dims only
+/// (for large n the stage recursion costs fewer flops).
+struct Linear<D: Dims> {
+    /// The step the matrices were built for.
+    h: Option<f64>,
+    /// P_2, P_3, P_4, Φ.
+    p: [D::NN; 4],
 }
 
 /// A, B and the closed-loop matrix A - B K at t, t + h/2, t + h.
@@ -341,57 +377,89 @@ impl<D: Dims> Rk4<D> {
         }
         let mut gain = d.zeros_nm();
         gain.as_mut().copy_from_slice(k_gain);
+        let vn = || [d.zeros_n(), d.zeros_n(), d.zeros_n(), d.zeros_n()];
         Rk4 {
             d,
             coef,
             gain,
             forcing: [d.zeros_n(), d.zeros_n(), d.zeros_n()],
-            stage_x: d.zeros_n(),
-            stage_u: d.zeros_m(),
-            k: [d.zeros_n(), d.zeros_n(), d.zeros_n(), d.zeros_n()],
+            k: vn(),
+            stage_x: vn(),
+            stage_u: [d.zeros_m(), d.zeros_m(), d.zeros_m(), d.zeros_m()],
+            linear: Linear { h: None, p: [d.zeros_nn(), d.zeros_nn(), d.zeros_nn(), d.zeros_nn()] },
         }
     }
 
-    /// One RK4 step from `t` to `t + h`. `v` holds the feedforward at
-    /// `t, t + h/2, t + h`. `integrand(weight, x_stage, u_stage, stage)` is
-    /// called once per stage with the RK4 quadrature weight, so any running
-    /// integral of (x, u) is carried exactly as an augmented RK4 state.
-    ///
-    /// The stages use `k = (A - B K) X + B v`: the forcing `B v` is off the
-    /// step-to-step dependency chain, which for small n is the whole cost.
+    /// State and input of stage `s` (0..4) of the last step.
     #[inline(always)]
-    pub(crate) fn step<F: FnMut(f64, &[f64], &[f64], usize)>(
-        &mut self,
-        plant: &Plant,
-        t: f64,
-        h: f64,
-        x: &mut [f64],
-        v: [&[f64]; 3],
-        mut integrand: F,
-    ) {
+    pub(crate) fn stage(&self, s: usize) -> (&[f64], &[f64]) {
+        (self.stage_x[s].as_ref(), self.stage_u[s].as_ref())
+    }
+
+    /// Builds the affine-map matrices of [`Linear`] for step `h`.
+    #[inline(never)]
+    fn build_linear(&mut self, h: f64) {
+        let n = self.d.n();
+        let mm = self.coef.closed[0].as_ref();
+        let identity_plus = |scale: f64, prod: &[f64], out: &mut [f64]| {
+            for j in 0..n {
+                for i in 0..n {
+                    out[j * n + i] = scale * prod[j * n + i] + if i == j { 1.0 } else { 0.0 };
+                }
+            }
+        };
+        let mut prod = self.d.zeros_nn();
+        let [p2, p3, p4, phi] = &mut self.linear.p;
+        identity_plus(0.5 * h, mm, p2.as_mut());
+        matmul_small(mm, p2.as_ref(), n, prod.as_mut());
+        identity_plus(0.5 * h, prod.as_ref(), p3.as_mut());
+        matmul_small(mm, p3.as_ref(), n, prod.as_mut());
+        identity_plus(h, prod.as_ref(), p4.as_mut());
+        // sum = I + 2 P_2 + 2 P_3 + P_4, then Φ = I + h/6 M sum.
+        let mut sum = self.d.zeros_nn();
+        for (idx, v) in sum.as_mut().iter_mut().enumerate() {
+            let eye = if idx % (n + 1) == 0 { 1.0 } else { 0.0 };
+            *v = eye + 2.0 * p2.as_ref()[idx] + 2.0 * p3.as_ref()[idx] + p4.as_ref()[idx];
+        }
+        matmul_small(mm, sum.as_ref(), n, prod.as_mut());
+        identity_plus(h / 6.0, prod.as_ref(), phi.as_mut());
+        self.linear.h = Some(h);
+    }
+
+    /// One RK4 step from `t` to `t + h`; `v` holds the feedforward at
+    /// `t, t + h/2, t + h`. The stages use `k = (A - B K) X + B v`, so the
+    /// forcing `B v` is off the step-to-step dependency chain, which for
+    /// small n is the whole cost.
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)]
+    pub(crate) fn step(&mut self, plant: &Plant, t: f64, h: f64, x: &mut [f64], v: [&[f64]; 3]) {
         let (n, m) = (self.d.n(), self.d.m());
-        if self.coef.a_varies || self.coef.b_varies {
+        let varies = self.coef.a_varies || self.coef.b_varies;
+        if varies {
             self.coef.update(plant, t, h, self.gain.as_ref());
         }
         for ((b, f), vc) in self.coef.b.iter().zip(&mut self.forcing).zip(v) {
             matvec_small(b.as_ref(), n, &vc[..m], f.as_mut());
         }
-
-        const COEF: [usize; 4] = [0, 1, 1, 2];
-        const WEIGHT: [f64; 4] = [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0];
-        let k_gain = self.gain.as_ref();
+        if D::FIXED && !varies {
+            if self.linear.h != Some(h) {
+                self.build_linear(h);
+            }
+            self.step_affine(h, x, v);
+            return;
+        }
         let [k1, k2, k3, k4] = &mut self.k;
         let (k1, k2, k3, k4) = (k1.as_mut(), k2.as_mut(), k3.as_mut(), k4.as_mut());
-        let stage_x = &mut self.stage_x.as_mut()[..n];
-        let stage_u = &mut self.stage_u.as_mut()[..m];
+        let k_gain = self.gain.as_ref();
         for s in 0..4 {
+            let stage_x = &mut self.stage_x[s].as_mut()[..n];
             match s {
                 0 => stage_x.copy_from_slice(&x[..n]),
                 1 => axpy(stage_x, x, 0.5 * h, k1),
                 2 => axpy(stage_x, x, 0.5 * h, k2),
                 _ => axpy(stage_x, x, h, k3),
             }
-            let c = COEF[s];
+            let c = STAGE_TIME[s];
             let out = match s {
                 0 => &mut *k1,
                 1 => &mut *k2,
@@ -403,12 +471,71 @@ impl<D: Dims> Rk4<D> {
             for i in 0..n {
                 out[i] += f[i];
             }
-            control_into(k_gain, m, n, stage_x, v[c], stage_u);
-            integrand(WEIGHT[s] * h, stage_x, stage_u, s);
+            control_into(k_gain, m, n, stage_x, v[c], self.stage_u[s].as_mut());
         }
         let h6 = h / 6.0;
         for i in 0..n {
             x[i] += h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+        }
+    }
+
+    /// The constant-coefficient step as the affine map of [`Linear`].
+    #[inline(always)]
+    fn step_affine(&mut self, h: f64, x: &mut [f64], v: [&[f64]; 3]) {
+        let (n, m) = (self.d.n(), self.d.m());
+        let mm = self.coef.closed[0].as_ref();
+        let [f0, f1, f2] = &self.forcing;
+        let (f0, f1, f2) = (f0.as_ref(), f1.as_ref(), f2.as_ref());
+        let [p2, p3, p4, phi] = &self.linear.p;
+        // Forcing-only stage recursion (x = 0): X_s(v) and γ(v).
+        let [kf, xf2, xf3, xf4] = &mut self.k;
+        let (kf, xf2, xf3, xf4) = (kf.as_mut(), xf2.as_mut(), xf3.as_mut(), xf4.as_mut());
+        let mut gamma = self.d.zeros_n();
+        let gamma = gamma.as_mut();
+        for i in 0..n {
+            xf2[i] = 0.5 * h * f0[i];
+        }
+        matvec_small(mm, n, xf2, kf);
+        for i in 0..n {
+            kf[i] += f1[i];
+            gamma[i] = f0[i] + 2.0 * kf[i];
+            xf3[i] = 0.5 * h * kf[i];
+        }
+        matvec_small(mm, n, xf3, kf);
+        for i in 0..n {
+            kf[i] += f1[i];
+            gamma[i] += 2.0 * kf[i];
+            xf4[i] = h * kf[i];
+        }
+        matvec_small(mm, n, xf4, kf);
+        for i in 0..n {
+            kf[i] += f2[i];
+            gamma[i] = h / 6.0 * (gamma[i] + kf[i]);
+        }
+        // Stages from the current state, then the state update.
+        let k_gain = self.gain.as_ref();
+        for s in 0..4 {
+            let stage = &mut self.stage_x[s].as_mut()[..n];
+            if s == 0 {
+                stage.copy_from_slice(&x[..n]);
+            } else {
+                let (p, xf) = match s {
+                    1 => (p2.as_ref(), &*xf2),
+                    2 => (p3.as_ref(), &*xf3),
+                    _ => (p4.as_ref(), &*xf4),
+                };
+                matvec_small(p, n, &x[..n], stage);
+                for i in 0..n {
+                    stage[i] += xf[i];
+                }
+            }
+            control_into(k_gain, m, n, stage, v[STAGE_TIME[s]], self.stage_u[s].as_mut());
+        }
+        let mut next = self.d.zeros_n();
+        let next = next.as_mut();
+        matvec_small(phi.as_ref(), n, &x[..n], next);
+        for i in 0..n {
+            x[i] = next[i] + gamma[i];
         }
     }
 }

@@ -4,7 +4,7 @@
 //! `½∫ x'Qx + u'Ru dt` is an augmented RK4 state.
 use crate::coeff::Coefficient;
 use crate::error::{check_finite, Result, SprlError};
-use crate::plant::{control_into, dmatrix_check, matvec, Dynamic, Plant, Rk4};
+use crate::plant::{control_into, dmatrix_check, matvec, Dynamic, Plant, Rk4, RK4_WEIGHTS};
 use nalgebra::DMatrix;
 
 /// One exosystem layer `w` sampled on the half-step grid: `w_{j+1} = E w_j`
@@ -123,14 +123,16 @@ pub fn simulate_feedback(
             &v[(2 * i + 1) * m..(2 * i + 2) * m],
             &v[(2 * i + 2) * m..(2 * i + 3) * m],
         ];
-        rk.step(plant, t, h, &mut x, vs, |w, xs, us, s| {
+        rk.step(plant, t, h, &mut x, vs);
+        for (s, weight) in RK4_WEIGHTS.iter().enumerate() {
+            let (xs, us) = rk.stage(s);
             let c = [0, 1, 1, 2][s];
             matvec(&qbuf[c], n, xs, &mut qx);
             matvec(&rbuf[c], m, us, &mut ru);
             let xqx: f64 = xs.iter().zip(&qx).map(|(a, b)| a * b).sum();
             let uru: f64 = us.iter().zip(&ru).map(|(a, b)| a * b).sum();
-            cost += 0.5 * w * (xqx + uru);
-        });
+            cost += 0.5 * weight * h * (xqx + uru);
+        }
         if !x.iter().all(|v| v.is_finite()) {
             return Err(SprlError::NonFinite {
                 what: format!("closed-loop state at t = {:.6} (the controller does not keep the plant bounded)", t + h),
