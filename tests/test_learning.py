@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_are
 
-from sprl import (DivergenceError, ExcitationError, InvalidArgumentError, LearningOptions, Problem, explore, initial_regulator, learn_from_recorded, learn_regulator, learn_regulators,
+from sprl import (DivergenceError, ExcitationError, InvalidArgumentError, LearningOptions, Problem, estimate_pair, explore, initial_regulator, learn_from_recorded, learn_regulator, learn_regulators,
                   paper_example, terminal_regulator)
 
 
@@ -128,3 +128,23 @@ def test_default_window_is_capped_for_short_horizons():
     assert res.initial.window == pytest.approx(p.horizon / 2, abs=0.01)
     res = learn_regulators(paper_example(epsilon=0.1))
     assert res.initial.window == pytest.approx(2.0)
+
+
+def test_estimate_pair_matches_numpy_lstsq_and_the_truth(third_order):
+    A, B = third_order
+    ep = explore(lti(A, B), LearningOptions(), t1=3.0)
+    A_est, B_est = estimate_pair(ep)
+    sol, *_ = np.linalg.lstsq(np.hstack([ep.ix, ep.iu]), ep.x[1:] - ep.x[:-1], rcond=None)
+    # Same least-squares problem, two solvers (pivoted QR vs SVD): rounding only (seen 1.7e-15).
+    np.testing.assert_allclose(np.hstack([A_est, B_est]), sol.T, rtol=0, atol=1e-12 * np.abs(sol).max())
+    # For constant A, B the RK4 step is x+ - x = A∫x + B∫u with the integrals taken by the same
+    # stage weights, so the data satisfy it to rounding and the estimate is exact (seen 5.5e-14).
+    assert rel(A_est, A) < 1e-11 and rel(B_est, B) < 1e-11
+
+
+def test_estimate_pair_is_nan_when_the_input_never_moves(third_order):
+    A, B = third_order
+    ep = explore(lti(A, B), LearningOptions(amplitude=0.0), t1=1.0)  # ∫u = 0: B is unidentifiable
+    A_est, B_est = estimate_pair(ep)
+    assert A_est.shape == (3, 3) and B_est.shape == (3, 1)
+    assert np.isnan(A_est).all() and np.isnan(B_est).all()

@@ -270,13 +270,23 @@ def explore(problem: Problem, options: LearningOptions = LearningOptions(), *, t
 
 
 def estimate_pair(ep: Episode) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares ``[A B]`` from ``x(t_{k+1}) - x(t_k) = A ∫x + B ∫u`` over the rows."""
-    n = ep.x.shape[1]
-    Z = np.hstack([ep.ix, ep.iu])
-    dX = ep.x[1:] - ep.x[:-1]
-    sol, *_ = np.linalg.lstsq(Z, dX, rcond=None)
-    AB = sol.T
-    return AB[:, :n], AB[:, n:]
+    """Least-squares frozen pair from ``x(t_{k+1}) - x(t_k) = A ∫x dt + B ∫u dt`` over the rows.
+
+    Solved in the Rust core by a column-pivoted QR of the column-scaled
+    ``Z = [∫x, ∫u]``.
+
+    Returns
+    -------
+    A : (n, n) ; B : (n, m)
+        All NaN when ``Z`` is numerically rank deficient (fewer than n + m
+        rows, or pivot ratio ≤ max(N, n+m)·ε as in ``numpy.linalg.lstsq``):
+        the data do not identify the pair.
+    """
+    n, m = ep.x.shape[1], ep.u.shape[1]
+    pair = _core.frozen_pair(ep.x, ep.ix, ep.iu)
+    if pair is None:
+        return np.full((n, n), np.nan), np.full((n, m), np.nan)
+    return pair
 
 
 def learn_regulator(ep: Episode, Q, R, *, initial_gain=None, options: LearningOptions = LearningOptions()
@@ -303,7 +313,7 @@ def learn_regulator(ep: Episode, Q, R, *, initial_gain=None, options: LearningOp
     n, m = ep.x.shape[1], ep.u.shape[1]
     Q = np.atleast_2d(np.asarray(Q, float))
     R = np.atleast_2d(np.asarray(R, float))
-    A_est, B_est = estimate_pair(ep) if ep.rows >= n + m else (np.full((n, n), np.nan), np.full((n, m), np.nan))
+    A_est, B_est = estimate_pair(ep)
     if initial_gain is not None:
         k0, source = _gain(initial_gain, m, n, "initial gain K0"), "given"
     else:

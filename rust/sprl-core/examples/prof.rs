@@ -6,7 +6,8 @@ use sprl_core::*;
 fn main() {
     let plant = Plant::new(Coefficient::constant(DMatrix::from_element(1, 1, -1.0)).unwrap(), Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap(), 10.0).unwrap();
     let sines: usize = std::env::args().nth(1).map(|s| s.parse().unwrap()).unwrap_or(0);
-    let pi = std::env::args().nth(2).is_some_and(|s| s == "pi");
+    let mode = std::env::args().nth(2).unwrap_or_default();
+    let pi = mode == "pi";
     let exp = Exploration::new(DMatrix::zeros(1, 1), DMatrix::from_fn(1, sines, |_, l| l as f64 * 0.37), DMatrix::zeros(1, sines), vec![std::env::var("AMP").map(|s| s.parse().unwrap()).unwrap_or(0.1)]).unwrap();
     let s = Sampling::over(0.0, 2.0, 0.01, 10).unwrap();
     let rows = collect(&plant, &exp, &[0.5], &s).unwrap();
@@ -14,7 +15,9 @@ fn main() {
     let t = std::time::Instant::now();
     let mut acc = 0.0;
     for _ in 0..1000 {
-        if pi {
+        if mode == "rank" {
+            acc += excitation_rank(&rows, 1e-6).unwrap().1[0];
+        } else if pi {
             acc += policy_iteration(&rows, &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap().k[0];
         } else {
             acc += collect(&plant, &exp, &[0.5], &s).unwrap().ixx[5];

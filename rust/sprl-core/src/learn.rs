@@ -75,7 +75,15 @@ pub fn excitation_rank(rows: &Rows, rtol: f64) -> Result<(usize, Vec<f64>)> {
         }
     });
     normalize_columns(&mut x);
-    let sv = x.singular_values().map_err(|_| SprlError::NonFinite {
+    // The singular values of the small triangular factor are those of the
+    // tall matrix, at a fraction of the cost of its SVD.
+    let r = if nr > cols { x.qr().thin_R().to_owned() } else { x };
+    rank_of(r.as_ref(), rtol)
+}
+
+/// Singular values of `a` and its numerical rank at relative tolerance `rtol`.
+fn rank_of(a: faer::MatRef<'_, f64>, rtol: f64) -> Result<(usize, Vec<f64>)> {
+    let sv = a.singular_values().map_err(|_| SprlError::NonFinite {
         what: "excitation matrix [Ixx, Ixu] (its SVD did not converge)".into(),
     })?;
     crate::simd::clear_upper_state();
@@ -86,6 +94,47 @@ pub fn excitation_rank(rows: &Rows, rtol: f64) -> Result<(usize, Vec<f64>)> {
         0
     };
     Ok((rank, sv))
+}
+
+/// The frozen pair `(A, B)` that best explains the rows in the least-squares
+/// sense: `x(t_{k+1}) − x(t_k) = A ∫x dt + B ∫u dt` for every row k, solved
+/// with one column-pivoted faer QR of the column-scaled `Z = [∫x, ∫u]`
+/// (N × (n+m)). `x` is (N+1) × n, `ix` N × n and `iu` N × m, row-major.
+/// Returns `None` when Z is numerically rank deficient (pivot ratio at or
+/// below max(N, n+m)·ε, numpy's `lstsq` default): the data cannot identify
+/// the pair.
+pub fn frozen_pair(n: usize, m: usize, x: &[f64], ix: &[f64], iu: &[f64]) -> Result<Option<(DMatrix<f64>, DMatrix<f64>)>> {
+    if n == 0 || m == 0 || ix.len() % n != 0 {
+        return Err(SprlError::InvalidArgument {
+            what: "frozen pair data".into(),
+            reason: "need n >= 1, m >= 1 and whole rows".into(),
+        });
+    }
+    let nr = ix.len() / n;
+    crate::error::check_len("x", x, (nr + 1) * n)?;
+    crate::error::check_len("iu", iu, nr * m)?;
+    for (what, v) in [("x", x), ("ix", ix), ("iu", iu)] {
+        check_finite(what, v)?;
+    }
+    let cols = n + m;
+    if nr < cols {
+        return Ok(None);
+    }
+    let mut z = Mat::<f64>::from_fn(nr, cols, |r, c| if c < n { ix[r * n + c] } else { iu[r * m + (c - n)] });
+    let scales = normalize_columns(&mut z);
+    let dx = Mat::<f64>::from_fn(nr, n, |r, i| x[(r + 1) * n + i] - x[r * n + i]);
+    let qr = z.col_piv_qr();
+    let rdiag: Vec<f64> = (0..cols).map(|i| qr.R()[(i, i)].abs()).collect();
+    let (dmax, dmin) = rdiag.iter().fold((0.0f64, f64::INFINITY), |(a, b), &d| (a.max(d), b.min(d)));
+    if !(dmax > 0.0 && dmin > nr.max(cols) as f64 * f64::EPSILON * dmax) {
+        crate::simd::clear_upper_state();
+        return Ok(None);
+    }
+    let sol = qr.solve_lstsq(&dx); // cols × n: row c is the coefficient of column c
+    crate::simd::clear_upper_state();
+    let a = DMatrix::from_fn(n, n, |i, j| sol[(j, i)] / scales[j]);
+    let b = DMatrix::from_fn(n, m, |i, j| sol[(n + j, i)] / scales[n + j]);
+    Ok(Some((a, b)))
 }
 
 /// Inverse of [`vech_index`]: the (i, j), i <= j, of a vech position.
@@ -195,38 +244,40 @@ pub fn policy_iteration(
     let nv = vech_len(n);
     let unknowns = nv + n * m;
     let nr = rows.len();
-    let (rank, _) = excitation_rank(rows, opts.rank_rtol)?;
-    if nr < unknowns || rank < unknowns {
-        return Err(SprlError::RankDeficient {
-            rank,
-            needed: unknowns,
-            rows: nr,
-            rtol: opts.rank_rtol,
-        });
+    if nr < unknowns {
+        let (rank, _) = excitation_rank(rows, opts.rank_rtol)?;
+        return Err(SprlError::RankDeficient { rank, needed: unknowns, rows: nr, rtol: opts.rank_rtol });
     }
 
-    // One QR of the fixed data W = [w∘δxx, Ixx, Ixu] serves every iteration:
+    // One QR of the fixed data W = [Ixx, Ixu, w∘δxx] serves every iteration:
     // Θ_k = W D_k and Γ_k = W g_k, so min‖Θ_k z − Γ_k‖ = min‖R D_k z − R g_k‖
     // with R the (column-scaled) QR factor of W. The per-iteration cost no
-    // longer grows with the number of rows.
+    // longer grows with the number of rows. The leading block of R is the
+    // factor of the normalized [Ixx, Ixu], so it also gives the rank test.
     let weight = |idx: usize| -> f64 {
         let (i, j) = vech_pair(n, idx);
         if i == j { 1.0 } else { 2.0 }
     };
+    // Row offsets of the Ixx, Ixu and δxx blocks in R (columns of W).
+    let (off_xx, off_xu, off_dxx) = (0, nv, unknowns);
     let p_cols = 2 * nv + n * m;
     let mut w_mat = Mat::<f64>::from_fn(nr, p_cols, |row, c| {
-        if c < nv {
-            weight(c) * rows.dxx[row * nv + c]
-        } else if c < 2 * nv {
-            rows.ixx[row * nv + (c - nv)]
+        if c < off_xu {
+            rows.ixx[row * nv + c]
+        } else if c < off_dxx {
+            rows.ixu[row * n * m + (c - off_xu)]
         } else {
-            rows.ixu[row * n * m + (c - 2 * nv)]
+            weight(c - off_dxx) * rows.dxx[row * nv + (c - off_dxx)]
         }
     });
     let w_scales = normalize_columns(&mut w_mat);
     let r_w = w_mat.qr().thin_R().to_owned();
     drop(w_mat);
     crate::simd::clear_upper_state();
+    let (rank, _) = rank_of(r_w.as_ref().submatrix(0, 0, unknowns, unknowns), opts.rank_rtol)?;
+    if rank < unknowns {
+        return Err(SprlError::RankDeficient { rank, needed: unknowns, rows: nr, rtol: opts.rank_rtol });
+    }
 
     let mut k = k0.clone();
     let mut p_prev: Option<DMatrix<f64>> = None;
@@ -241,18 +292,18 @@ pub fn policy_iteration(
         d.fill(0.0);
         g.fill(0.0);
         for idx in 0..nv {
-            d[(idx, idx)] = 1.0;
+            d[(off_dxx + idx, idx)] = 1.0;
             let (i, j) = vech_pair(n, idx);
-            g[(nv + idx, 0)] = -weight(idx) * qk[(i, j)];
+            g[(off_xx + idx, 0)] = -weight(idx) * qk[(i, j)];
         }
         for a in 0..m {
             for b in 0..n {
                 let col = nv + a * n + b;
                 for c in 0..m {
-                    d[(2 * nv + b * m + c, col)] -= 2.0 * r[(a, c)];
+                    d[(off_xu + b * m + c, col)] -= 2.0 * r[(a, c)];
                 }
                 for c in 0..n {
-                    d[(nv + vech_index(n, c, b), col)] -= 2.0 * rk[(a, c)];
+                    d[(off_xx + vech_index(n, c, b), col)] -= 2.0 * rk[(a, c)];
                 }
             }
         }

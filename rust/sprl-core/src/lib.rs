@@ -19,7 +19,7 @@ pub use coeff::Coefficient;
 pub use collect::{collect, vech_index, vech_len, Exploration, Rows, Sampling};
 pub use error::{Result, SprlError};
 pub use exact::{solve_dichotomy, ExactTrajectory};
-pub use learn::{excitation_rank, policy_iteration, PiOptions, PiResult, DEFAULT_RANK_RTOL};
+pub use learn::{excitation_rank, frozen_pair, policy_iteration, PiOptions, PiResult, DEFAULT_RANK_RTOL};
 pub use plant::Plant;
 pub use nalgebra;
 pub use sim::{simulate_feedback, Layer, Trajectory};

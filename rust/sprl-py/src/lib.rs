@@ -396,6 +396,33 @@ fn excitation_rank<'py>(
     Ok((rank, Array1::from_vec(sv).into_pyarray(py)))
 }
 
+/// Least-squares frozen pair (A, B) from x (N+1, n), ∫x (N, n), ∫u (N, m); None if unidentifiable.
+#[pyfunction]
+#[pyo3(signature = (x, ix, iu))]
+#[allow(clippy::type_complexity)]
+fn frozen_pair<'py>(
+    py: Python<'py>,
+    x: &Bound<'py, PyAny>,
+    ix: &Bound<'py, PyAny>,
+    iu: &Bound<'py, PyAny>,
+) -> PyResult<Option<(Bound<'py, numpy::PyArray2<f64>>, Bound<'py, numpy::PyArray2<f64>>)>> {
+    let (x, nx1, n) = flat_rows(&arr2(py, x, "x")?);
+    let (ix, nr, n2) = flat_rows(&arr2(py, ix, "ix")?);
+    let (iu, nr2, m) = flat_rows(&arr2(py, iu, "iu")?);
+    if n2 != n || nr2 != nr || nx1 != nr + 1 {
+        return Err(to_py(
+            py,
+            SprlError::DimensionMismatch {
+                what: "x, ix, iu".into(),
+                expected: "(N+1, n), (N, n), (N, m)".into(),
+                found: format!("({nx1}, {n}), ({nr}, {n2}), ({nr2}, {m})"),
+            },
+        ));
+    }
+    let pair = run(py, || sprl_core::frozen_pair(n, m, &x, &ix, &iu))?;
+    Ok(pair.map(|(a, b)| (to_array(&a).into_pyarray(py), to_array(&b).into_pyarray(py))))
+}
+
 fn to_array(m: &DMatrix<f64>) -> Array2<f64> {
     Array2::from_shape_fn(m.shape(), |(i, j)| m[(i, j)])
 }
@@ -526,6 +553,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(reverse_rows, m)?)?;
     m.add_function(wrap_pyfunction!(policy_iteration, m)?)?;
     m.add_function(wrap_pyfunction!(excitation_rank, m)?)?;
+    m.add_function(wrap_pyfunction!(frozen_pair, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_feedback, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_coefficient, m)?)?;
     m.add_function(wrap_pyfunction!(solve_dichotomy, m)?)?;
