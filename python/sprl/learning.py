@@ -11,6 +11,7 @@ runs in the Rust core.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
@@ -227,10 +228,20 @@ class LearningResult:
                                              A1, B1, source="learned")
 
 
+@functools.lru_cache(maxsize=64)
+def _sinusoids(seed: int, m: int, sines: int, max_frequency: float) -> tuple[np.ndarray, np.ndarray]:
+    # Seeding a Generator costs more than a short episode's whole RK4 run, and
+    # sweeps over horizons reuse one seed: cache the (read-only) draws.
+    rng = np.random.default_rng(seed)
+    freqs = rng.uniform(-max_frequency, max_frequency, (m, sines))
+    phases = rng.uniform(0.0, 2 * np.pi, (m, sines))
+    freqs.flags.writeable = False
+    phases.flags.writeable = False
+    return freqs, phases
+
+
 def _signal(n: int, m: int, opts: LearningOptions):
-    rng = np.random.default_rng(opts.seed)
-    freqs = rng.uniform(-opts.max_frequency, opts.max_frequency, (m, opts.sines))
-    phases = rng.uniform(0.0, 2 * np.pi, (m, opts.sines))
+    freqs, phases = _sinusoids(int(opts.seed), m, int(opts.sines), float(opts.max_frequency))
     return freqs, phases, np.full(m, float(opts.amplitude))
 
 

@@ -284,7 +284,7 @@ struct SignalGrid {
 }
 
 impl SignalGrid {
-    const CHUNK: usize = 64;
+    const CHUNK: usize = 32;
     const RESEED: usize = 256;
 
     fn new(exploration: &Exploration, sampling: &Sampling) -> Self {

@@ -104,6 +104,10 @@ fn arr2<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<A
 /// `numpy.asarray(obj)`, refusing complex, object, string and time dtypes:
 /// numpy's forced cast would silently drop an imaginary part.
 fn real_array<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str, expected: &str) -> PyResult<Bound<'py, PyAny>> {
+    // Fast path: already a float64 ndarray (the common case from sprl itself).
+    if obj.cast::<numpy::PyArrayDyn<f64>>().is_ok() {
+        return Ok(obj.clone());
+    }
     let arr = py
         .import("numpy")?
         .call_method1("asarray", (obj,))
