@@ -30,11 +30,18 @@ def best(f, repeat):
     return min(ts), out
 
 
-def baseline_learn(A, B, Q, R, K0, freqs, phases, amp, x0, window, dt, rtol=1e-10):
-    """Augmented-state solve_ivp per interval plus lstsq policy iteration (plain numpy)."""
+def baseline_learn(A, B, Q, R, K0, freqs, phases, amp, x0, window, dt, rtol=1e-10, one_call=False):
+    """Augmented-state solve_ivp plus lstsq policy iteration (plain numpy).
+
+    ``one_call=False`` integrates interval by interval, resetting the
+    integrals (the issue's baseline); ``one_call=True`` integrates the whole
+    window once with ``t_eval`` on the interval grid and differences the
+    running integrals, the cheaper way a Python user might write it.
+    """
     n, m = B.shape
     iu = np.triu_indices(n)
     nv = len(iu[0])
+    freqs, phases = np.atleast_2d(freqs), np.atleast_2d(phases)
 
     def e(t):
         return amp * np.sin(freqs * t + phases).sum(axis=1)
@@ -46,18 +53,28 @@ def baseline_learn(A, B, Q, R, K0, freqs, phases, amp, x0, window, dt, rtol=1e-1
         return np.concatenate([A @ x + B @ u, xx, np.outer(x, u).ravel()])
 
     rows = int(round(window / dt))
-    x = np.array(x0, float)
-    dxx, ixx, ixu = [], [], []
-    for k in range(rows):
-        z0 = np.concatenate([x, np.zeros(nv + n * m)])
-        sol = solve_ivp(rhs, (k * dt, (k + 1) * dt), z0, method="DOP853", rtol=rtol, atol=rtol * 1e-2)
-        z = sol.y[:, -1]
-        x1 = z[:n]
-        dxx.append((np.outer(x1, x1) - np.outer(x, x))[iu])
-        ixx.append(z[n:n + nv])
-        ixu.append(z[n + nv:])
-        x = x1
-    dxx, ixx, ixu = map(np.array, (dxx, ixx, ixu))
+    if one_call:
+        grid = np.arange(rows + 1) * dt
+        z0 = np.concatenate([np.asarray(x0, float), np.zeros(nv + n * m)])
+        sol = solve_ivp(rhs, (0.0, grid[-1]), z0, method="DOP853", rtol=rtol, atol=rtol * 1e-2, t_eval=grid)
+        Z = sol.y.T
+        X = Z[:, :n]
+        dxx = np.array([(np.outer(X[k + 1], X[k + 1]) - np.outer(X[k], X[k]))[iu] for k in range(rows)])
+        ixx = np.diff(Z[:, n:n + nv], axis=0)
+        ixu = np.diff(Z[:, n + nv:], axis=0)
+    else:
+        x = np.array(x0, float)
+        dxx, ixx, ixu = [], [], []
+        for k in range(rows):
+            z0 = np.concatenate([x, np.zeros(nv + n * m)])
+            sol = solve_ivp(rhs, (k * dt, (k + 1) * dt), z0, method="DOP853", rtol=rtol, atol=rtol * 1e-2)
+            z = sol.y[:, -1]
+            x1 = z[:n]
+            dxx.append((np.outer(x1, x1) - np.outer(x, x))[iu])
+            ixx.append(z[n:n + nv])
+            ixu.append(z[n + nv:])
+            x = x1
+        dxx, ixx, ixu = map(np.array, (dxx, ixx, ixu))
     w = np.where(iu[0] == iu[1], 1.0, 2.0)
     full = np.zeros((rows, n, n))
     full[:, iu[0], iu[1]] = ixx
@@ -70,15 +87,44 @@ def baseline_learn(A, B, Q, R, K0, freqs, phases, amp, x0, window, dt, rtol=1e-1
         Theta = np.hstack([dxx * w, cols_k.reshape(rows, m * n)])
         rhs_v = -(ixx * w) @ Qk[iu]
         z, *_ = np.linalg.lstsq(Theta, rhs_v, rcond=None)
-        P = np.zeros((n, n))
-        P[iu] = z[:nv]
-        P = P + P.T - np.diag(np.diag(P))
         Knew = z[nv:].reshape(m, n)
         if np.abs(Knew - K).max() < 1e-12 * max(1.0, np.abs(Knew).max()):
             K = Knew
             break
         K = Knew
     return K
+
+
+def learning_comparison(name, prob, opts, window, repeat, rtols, quick):
+    """Section 1 for one frozen (time-invariant) plant: sprl vs the solve_ivp baselines."""
+    A, B, Q, R = (np.atleast_2d(v) for v in prob.at(0.0))
+    n, m = B.shape
+    K0 = np.zeros((m, n))
+    rng = np.random.default_rng(opts.seed)
+    freqs = rng.uniform(-opts.max_frequency, opts.max_frequency, (m, opts.sines))
+    phases = rng.uniform(0, 2 * np.pi, (m, opts.sines))
+    lti = sprl.Problem.create(A, B, Q, R, horizon=prob.horizon, x0=prob.x0, xT=prob.xT)
+
+    def ours():
+        ep = sprl.explore(lti, opts, t1=window)
+        return sprl.learn_regulator(ep, Q, R, initial_gain=K0, options=opts).K
+
+    # Sub-millisecond: best of many runs; the baselines: best of 3 (1 in quick mode).
+    t_ours, K_ours = best(ours, 5 if quick else 200)
+    K_true = sprl.lqr(A, B, Q, R)[1]
+
+    def err(K):
+        return np.abs(K - K_true).max() / np.abs(K_true).max()
+
+    print(f"{name}: {int(round(window / opts.interval))} rows")
+    print(f"  sprl                          {t_ours * 1e3:9.3f} ms   |K - K*|/|K*| = {err(K_ours):.1e}")
+    for one_call in (False, True):
+        for rtol in rtols:
+            t_base, K_base = best(lambda: baseline_learn(A, B, Q, R, K0, freqs, phases, opts.amplitude, prob.x0,
+                                                         window, opts.interval, rtol, one_call), 1 if quick else 3)
+            label = ("one call" if one_call else "per interval") + f", rtol {rtol:.0e}"
+            print(f"  solve_ivp {label:20s} {t_base * 1e3:9.2f} ms   |K - K*|/|K*| = {err(K_base):.1e}   "
+                  f"ratio {t_base / t_ours:7.1f}x")
 
 
 def main(argv=None):
@@ -88,30 +134,12 @@ def main(argv=None):
     repeat = 1 if args.quick else 3
     window = 0.2 if args.quick else 2.0
 
-    print("## 1. collection + policy iteration, paper example initial window")
-    prob = sprl.paper_example(epsilon=0.1)
-    opts = sprl.LearningOptions(window=window)
-    A, B, Q, R = (np.atleast_2d(v) for v in prob.at(0.0))
-    K0 = np.zeros((1, 1))
-    rng = np.random.default_rng(opts.seed)
-    freqs = rng.uniform(-opts.max_frequency, opts.max_frequency, (1, opts.sines))
-    phases = rng.uniform(0, 2 * np.pi, (1, opts.sines))
-    # Time-invariant frozen plant so both sides learn the same ARE gain.
-    lti = sprl.Problem.create(A, B, Q, R, horizon=prob.horizon, x0=prob.x0, xT=prob.xT)
-
-    def ours():
-        ep = sprl.explore(lti, opts, t1=window)
-        return sprl.learn_regulator(ep, Q, R, initial_gain=K0, options=opts).K
-
-    t_ours, K_ours = best(ours, repeat)
-    K_true = sprl.lqr(A, B, Q, R)[1]
-    print(f"sprl                  {t_ours * 1e3:9.2f} ms   |K - K*|/|K*| = {abs(K_ours - K_true).max() / abs(K_true).max():.1e}")
-    for rtol in (1e-10, 1e-8, 1e-6):
-        t_base, K_base = best(lambda: baseline_learn(A, B, Q, R, K0, freqs, phases, opts.amplitude,
-                                                     prob.x0, window, opts.interval, rtol), 1)
-        err = abs(K_base - K_true).max() / abs(K_true).max()
-        print(f"scipy DOP853 rtol {rtol:.0e} {t_base * 1e3:9.2f} ms   |K - K*|/|K*| = {err:.1e}   "
-              f"ratio {t_base / t_ours:7.1f}x")
+    print("## 1. collection + policy iteration on frozen plants (K0 = 0)")
+    rtols = (1e-6,) if args.quick else (1e-10, 1e-8, 1e-6, 1e-4)
+    learning_comparison("paper example at tau = 0 (a = -1, b = 1)", sprl.paper_example(epsilon=0.1),
+                        sprl.LearningOptions(window=window), window, repeat, rtols, args.quick)
+    learning_comparison("n = 6, m = 2 random stable plant", lti_problem(6, 2),
+                        sprl.LearningOptions(amplitude=1.0), 1.0 if args.quick else 4.0, repeat, rtols, args.quick)
 
     print("\n## 2. exact optimum: Riccati dichotomy (Rust RK4) vs scipy solve_bvp")
     cases = [(1, 10.0)] if args.quick else [(n, T) for n in (1, 4, 10) for T in (10.0, 100.0, 1000.0)]

@@ -592,6 +592,35 @@ mod tests {
         assert!(worst < 1e-12, "max |e - direct| = {worst:e}");
     }
 
+    /// The compile-time path (the affine map for constant coefficients, the
+    /// register-resident stage recursion for varying ones) and the run-time
+    /// stage recursion are the same RK4 up to rounding.
+    #[test]
+    fn compile_time_and_run_time_dims_agree() {
+        use crate::coeff::Coefficient;
+        use crate::plant::{Dynamic, Fixed};
+        let (n, m) = (3, 2);
+        let a0 = DMatrix::from_fn(n, n, |i, j| if i == j { -1.2 } else { 0.3 * (i as f64 - j as f64) });
+        let a1 = DMatrix::from_fn(n, n, |i, j| 0.2 * ((i + 2 * j) as f64).sin());
+        let b = DMatrix::from_fn(n, m, |i, j| 1.0 + 0.5 * (i as f64) - 0.7 * (j as f64));
+        let k0 = DMatrix::from_fn(m, n, |i, j| 0.1 * (i + j) as f64);
+        let freq = DMatrix::from_fn(m, 9, |j, l| 40.0 * ((j * 9 + l) as f64 * 0.77).sin());
+        let exp = Exploration::new(k0, freq, DMatrix::from_element(m, 9, 0.4), vec![0.5, 0.8]).unwrap();
+        let sampling = Sampling::over(0.2, 1.7, 0.01, 4).unwrap();
+        let x0 = [0.3, -0.2, 0.5];
+        for a in [Coefficient::constant(a0.clone()).unwrap(), Coefficient::polynomial(vec![a0.clone(), a1.clone()]).unwrap()] {
+            let plant = Plant::new(a, Coefficient::constant(b.clone()).unwrap(), 3.0).unwrap();
+            let fixed = collect_with(Fixed::<3, 2>, &plant, &exp, &x0, &sampling).unwrap();
+            let dynamic = collect_with(Dynamic { n, m }, &plant, &exp, &x0, &sampling).unwrap();
+            for (what, f, d) in [("x", &fixed.x, &dynamic.x), ("ixx", &fixed.ixx, &dynamic.ixx), ("ixu", &fixed.ixu, &dynamic.ixu), ("iu", &fixed.iu, &dynamic.iu)] {
+                let scale = d.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+                let diff = f.iter().zip(d).fold(0.0f64, |s, (p, q)| s.max((p - q).abs()));
+                // 150 rows of 4 steps: rounding differences of the two factorings only.
+                assert!(diff <= 1e-12 * scale, "{what}: max diff {diff:e} vs scale {scale:e}");
+            }
+        }
+    }
+
     #[test]
     fn no_sines_give_zero_signal() {
         let exp = Exploration::new(DMatrix::zeros(1, 1), DMatrix::zeros(1, 0), DMatrix::zeros(1, 0), vec![1.0]).unwrap();
