@@ -135,11 +135,11 @@ def main(argv=None):
     window = 0.2 if args.quick else 2.0
 
     print("## 1. collection + policy iteration on frozen plants (K0 = 0)")
-    rtols = (1e-6,) if args.quick else (1e-10, 1e-8, 1e-6, 1e-4)
+    rtols = (1e-6,) if args.quick else (1e-10, 1e-9, 3e-9, 1e-8, 1e-6)
     learning_comparison("paper example at tau = 0 (a = -1, b = 1)", sprl.paper_example(epsilon=0.1),
                         sprl.LearningOptions(window=window), window, repeat, rtols, args.quick)
     learning_comparison("n = 6, m = 2 random stable plant", lti_problem(6, 2),
-                        sprl.LearningOptions(amplitude=1.0), 1.0 if args.quick else 4.0, repeat, rtols, args.quick)
+                        sprl.LearningOptions(amplitude=1.0), 2.0 if args.quick else 4.0, repeat, rtols, args.quick)
 
     print("\n## 2. exact optimum: Riccati dichotomy (Rust RK4) vs scipy solve_bvp")
     cases = [(1, 10.0)] if args.quick else [(n, T) for n in (1, 4, 10) for T in (10.0, 100.0, 1000.0)]
@@ -165,7 +165,7 @@ def main(argv=None):
         ts.append(t)
         print(f"n = 2, m = 1, rows = {rows:5d}: {t * 1e3:8.2f} ms")
     print(f"fitted slope d log(time) / d log(rows) = {np.polyfit(np.log(rows_list), np.log(ts), 1)[0]:.2f} (linear = 1)")
-    ns = [2, 4] if args.quick else [2, 4, 8, 12, 16, 20, 24]
+    ns = [2, 4] if args.quick else [2, 4, 8, 12, 16, 20, 24, 30]
     tn = []
     for n in ns:
         m = max(1, n // 2)
@@ -193,17 +193,31 @@ def main(argv=None):
         o = sprl.LearningOptions()
         seconds = 2.0 if args.quick else 20.0
         t, ep = best(lambda: sprl.explore(p, o, t1=seconds), repeat)
-        steps = ep.rows * o.substeps
-        flops = steps * collection_flops(n, m, o.sines, o.substeps)
-        print(f"n = {n:2d}, m = {m}: {steps} RK4 steps in {t * 1e3:.1f} ms, {flops / t / 1e9:.2f} GFLOP/s "
+        flops = ep.rows * collection_flops(n, m, o.sines, o.substeps)
+        print(f"n = {n:2d}, m = {m}: {ep.rows * o.substeps} RK4 steps in {t * 1e3:.2f} ms, {flops / t / 1e9:.2f} GFLOP/s "
               f"= {flops / t / peak_flops():.1%} of the measured single-core peak")
 
 
 def collection_flops(n, m, sines, substeps):
-    """Flops per RK4 step: 4 stages of A x + B u, -K x, the integrands, the update, and 2 half-steps of sines."""
+    """Flops per data row of the collection as implemented (constant coefficients).
+
+    Signal, per channel: the seed rotation (6 per term) and the two products of
+    the CHUNK x L seeds with the L x (s+1) bases (2 x 2 L (s+1)). Each RK4 step:
+    the forcing B v at three times; then either (n <= 6, m <= min(n, 3)) the
+    affine map -- a forcing-only stage recursion (3 matvecs), stage states
+    P_s x (3 matvecs), Φ x -- or the stage recursion (4 closed-loop matvecs and
+    3 axpys); the controls -K X; the integrands; the update.
+    """
     nv = n * (n + 1) // 2
-    stage = 2 * n * (n + m) + 2 * m * n + 2 * nv + 2 * n * m + 2 * n + 2 * m + 2 * n
-    return 4 * stage + 5 * n + 2 * m * sines * 7
+    signal = m * (6 * sines + 4 * sines * (substeps + 1) + 3 * (2 * substeps + 1))
+    forcing = 3 * 2 * n * m
+    if n <= 6 and m <= min(n, 3):
+        dynamics = 7 * 2 * n * n + 12 * n
+    else:
+        dynamics = 4 * (2 * n * n + n) + 3 * 2 * n + 5 * n
+    controls = 4 * 2 * n * m
+    integrands = 4 * (2 * nv + n + 2 * n * m + n + 2 * m)
+    return signal + substeps * (forcing + dynamics + controls + integrands)
 
 
 _PEAK = None
