@@ -104,7 +104,7 @@ fn rank_of(a: faer::MatRef<'_, f64>, rtol: f64) -> Result<(usize, Vec<f64>)> {
 /// below max(N, n+m)·ε, numpy's `lstsq` default): the data cannot identify
 /// the pair.
 pub fn frozen_pair(n: usize, m: usize, x: &[f64], ix: &[f64], iu: &[f64]) -> Result<Option<(DMatrix<f64>, DMatrix<f64>)>> {
-    if n == 0 || m == 0 || ix.len() % n != 0 {
+    if n == 0 || m == 0 || !ix.len().is_multiple_of(n) {
         return Err(SprlError::InvalidArgument {
             what: "frozen pair data".into(),
             reason: "need n >= 1, m >= 1 and whole rows".into(),

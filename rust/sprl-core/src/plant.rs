@@ -61,14 +61,16 @@ impl Plant {
     }
 }
 
-/// `y = M x` for a column-major `rows × cols` matrix stored in `m`.
-#[inline]
-pub(crate) fn matvec(m: &[f64], rows: usize, x: &[f64], y: &mut [f64]) {
+/// `y = M x` for a column-major `rows × x.len()` matrix; inlined so the
+/// loops unroll for compile-time sizes.
+#[inline(always)]
+pub(crate) fn matvec(mat: &[f64], rows: usize, x: &[f64], y: &mut [f64]) {
+    let (mat, y) = (&mat[..rows * x.len()], &mut y[..rows]);
     y.iter_mut().for_each(|v| *v = 0.0);
     for (c, &xc) in x.iter().enumerate() {
-        let col = &m[c * rows..(c + 1) * rows];
-        for (yr, &mrc) in y.iter_mut().zip(col) {
-            *yr += mrc * xc;
+        let col = &mat[c * rows..(c + 1) * rows];
+        for i in 0..rows {
+            y[i] += col[i] * xc;
         }
     }
 }
@@ -107,24 +109,10 @@ pub(crate) fn control_into(k_gain: &[f64], m: usize, n: usize, x: &[f64], v: &[f
     }
 }
 
-/// `y = M x` for a column-major `rows × x.len()` matrix; inlined so the
-/// loops unroll for compile-time sizes.
-#[inline(always)]
-fn matvec_small(mat: &[f64], rows: usize, x: &[f64], y: &mut [f64]) {
-    let (mat, y) = (&mat[..rows * x.len()], &mut y[..rows]);
-    y.iter_mut().for_each(|v| *v = 0.0);
-    for (c, &xc) in x.iter().enumerate() {
-        let col = &mat[c * rows..(c + 1) * rows];
-        for i in 0..rows {
-            y[i] += col[i] * xc;
-        }
-    }
-}
-
 /// `out = a b` for column-major n × n matrices.
 fn matmul_small(a: &[f64], b: &[f64], n: usize, out: &mut [f64]) {
     for j in 0..n {
-        matvec_small(a, n, &b[j * n..(j + 1) * n], &mut out[j * n..(j + 1) * n]);
+        matvec(a, n, &b[j * n..(j + 1) * n], &mut out[j * n..(j + 1) * n]);
     }
 }
 
@@ -448,7 +436,7 @@ impl<D: Dims> Rk4<D> {
             self.coef.update(plant, t, h, self.gain.as_ref());
         }
         for ((b, f), vc) in self.coef.b.iter().zip(&mut self.forcing).zip(v) {
-            matvec_small(b.as_ref(), n, &vc[..m], f.as_mut());
+            matvec(b.as_ref(), n, &vc[..m], f.as_mut());
         }
         if D::FIXED && !varies {
             if self.linear.h != Some(h) {
@@ -475,7 +463,7 @@ impl<D: Dims> Rk4<D> {
                 2 => &mut *k3,
                 _ => &mut *k4,
             };
-            matvec_small(self.coef.closed[c].as_ref(), n, stage_x, out);
+            matvec(self.coef.closed[c].as_ref(), n, stage_x, out);
             let f = self.forcing[c].as_ref();
             for i in 0..n {
                 out[i] += f[i];
@@ -504,19 +492,19 @@ impl<D: Dims> Rk4<D> {
         for i in 0..n {
             xf2[i] = 0.5 * h * f0[i];
         }
-        matvec_small(mm, n, xf2, kf);
+        matvec(mm, n, xf2, kf);
         for i in 0..n {
             kf[i] += f1[i];
             gamma[i] = f0[i] + 2.0 * kf[i];
             xf3[i] = 0.5 * h * kf[i];
         }
-        matvec_small(mm, n, xf3, kf);
+        matvec(mm, n, xf3, kf);
         for i in 0..n {
             kf[i] += f1[i];
             gamma[i] += 2.0 * kf[i];
             xf4[i] = h * kf[i];
         }
-        matvec_small(mm, n, xf4, kf);
+        matvec(mm, n, xf4, kf);
         for i in 0..n {
             kf[i] += f2[i];
             gamma[i] = h / 6.0 * (gamma[i] + kf[i]);
@@ -533,7 +521,7 @@ impl<D: Dims> Rk4<D> {
                     2 => (p3.as_ref(), &*xf3),
                     _ => (p4.as_ref(), &*xf4),
                 };
-                matvec_small(p, n, &x[..n], stage);
+                matvec(p, n, &x[..n], stage);
                 for i in 0..n {
                     stage[i] += xf[i];
                 }
@@ -542,7 +530,7 @@ impl<D: Dims> Rk4<D> {
         }
         let mut next = self.d.zeros_n();
         let next = next.as_mut();
-        matvec_small(phi.as_ref(), n, &x[..n], next);
+        matvec(phi.as_ref(), n, &x[..n], next);
         for i in 0..n {
             x[i] = next[i] + gamma[i];
         }
