@@ -1,10 +1,16 @@
 //! Ad-hoc profiling driver: `cargo run --release --example prof -- <sines> [pi]`
 //! times 1000 collections of the paper-sized episode (or 1000 policy
-//! iterations on one), for `perf record`.
+//! iterations on one), for `perf record`. `AMP` sets the amplitude.
 use sprl_core::nalgebra::DMatrix;
 use sprl_core::*;
 fn main() {
-    let plant = Plant::new(Coefficient::constant(DMatrix::from_element(1, 1, -1.0)).unwrap(), Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap(), 10.0).unwrap();
+    // PROF_LTV=1: A(τ) = -1 - τ² (polynomial), the time-varying path.
+    let a = if std::env::var_os("PROF_LTV").is_some() {
+        Coefficient::polynomial(vec![DMatrix::from_element(1, 1, -1.0), DMatrix::zeros(1, 1), DMatrix::from_element(1, 1, -1.0)]).unwrap()
+    } else {
+        Coefficient::constant(DMatrix::from_element(1, 1, -1.0)).unwrap()
+    };
+    let plant = Plant::new(a, Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap(), 10.0).unwrap();
     let sines: usize = std::env::args().nth(1).map(|s| s.parse().unwrap()).unwrap_or(0);
     let mode = std::env::args().nth(2).unwrap_or_default();
     let pi = mode == "pi";

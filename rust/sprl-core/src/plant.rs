@@ -66,9 +66,17 @@ impl Plant {
 #[inline(always)]
 pub(crate) fn matvec(mat: &[f64], rows: usize, x: &[f64], y: &mut [f64]) {
     let (mat, y) = (&mat[..rows * x.len()], &mut y[..rows]);
-    y.iter_mut().for_each(|v| *v = 0.0);
-    for (c, &xc) in x.iter().enumerate() {
-        let col = &mat[c * rows..(c + 1) * rows];
+    let Some((&x0, rest)) = x.split_first() else {
+        y.iter_mut().for_each(|v| *v = 0.0);
+        return;
+    };
+    // Start from the first column rather than from zero: `0.0 + a` cannot be
+    // folded (signed zeros), and the extra add would sit on the RK4 chain.
+    for i in 0..rows {
+        y[i] = mat[i] * x0;
+    }
+    for (c, &xc) in rest.iter().enumerate() {
+        let col = &mat[(c + 1) * rows..(c + 2) * rows];
         for i in 0..rows {
             y[i] += col[i] * xc;
         }
