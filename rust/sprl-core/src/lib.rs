@@ -5,7 +5,9 @@
 //! * [`collect`]: exploration episodes recording δxx, Ixx, Ixu, ∫x, ∫u as
 //!   augmented RK4 states, and their time reversal;
 //! * [`learn`]: off-policy policy iteration with faer least squares;
-//! * [`sim`]: closed-loop simulation of composite controllers.
+//! * [`exact`]: the exact fixed-endpoint optimum by the Riccati dichotomy;
+//! * [`sim`]: closed-loop simulation of composite controllers;
+//! * [`simd`]: clearing the vector-register state faer's kernels leave behind.
 pub mod coeff;
 pub mod collect;
 pub mod error;
@@ -13,7 +15,7 @@ pub mod exact;
 pub mod learn;
 pub mod plant;
 pub mod sim;
-mod simd;
+pub mod simd;
 
 pub use coeff::Coefficient;
 pub use collect::{collect, vech_index, vech_len, Exploration, Rows, Sampling};

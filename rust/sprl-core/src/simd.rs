@@ -1,4 +1,5 @@
-//! The one SIMD-state helper the core needs.
+//! The one SIMD-state helper the core needs (and its callers: the Python
+//! bindings clear once more after every core call, whatever path it returned by).
 
 /// Clears the upper halves of the vector registers (`vzeroupper`) after
 /// calls into faer, whose AVX / AVX-512 kernels can return with them dirty.
@@ -7,7 +8,7 @@
 /// here, the n = 1 RK4 loop after a faer product ran 2-3x slower. A no-op
 /// elsewhere.
 #[inline]
-pub(crate) fn clear_upper_state() {
+pub fn clear_upper_state() {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx") {

@@ -18,6 +18,8 @@ use sprl_core::{
 
 type Arr1<'py> = PyArrayLike1<'py, f64, AllowTypeChange>;
 type Arr2<'py> = PyArrayLike2<'py, f64, AllowTypeChange>;
+/// One exosystem layer from Python: (F, E_half, w_start, backward).
+type LayerSpec<'py> = (Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, bool);
 
 fn error_class(err: &SprlError) -> &'static str {
     match err {
@@ -60,7 +62,13 @@ fn to_py(py: Python<'_>, err: SprlError) -> PyErr {
 /// Runs `f` without the GIL; a panic becomes `sprl.errors.InternalError`
 /// instead of a `PanicException`.
 fn run<T: Send, F: FnOnce() -> Result<T, SprlError> + Send>(py: Python<'_>, f: F) -> PyResult<T> {
-    let out = py.detach(|| catch_unwind(AssertUnwindSafe(f)));
+    let out = py.detach(|| {
+        let out = catch_unwind(AssertUnwindSafe(f));
+        // Whatever path the core returned by, leave no dirty AVX state for
+        // the interpreter and numpy (see sprl_core::simd).
+        sprl_core::simd::clear_upper_state();
+        out
+    });
     match out {
         Ok(Ok(v)) => Ok(v),
         Ok(Err(e)) => Err(to_py(py, e)),
@@ -443,7 +451,7 @@ fn simulate_feedback<'py>(
     r: &Bound<'py, PyAny>,
     horizon: f64,
     gain: &Bound<'py, PyAny>,
-    layers: Vec<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, bool)>,
+    layers: Vec<LayerSpec<'py>>,
     x0: &Bound<'py, PyAny>,
     t0: f64,
     h: f64,
