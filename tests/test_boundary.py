@@ -84,3 +84,20 @@ def test_gil_released_results_are_deterministic():
     a, b = call_collect(), call_collect()
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_frozen_pair_boundary():
+    d = call_collect()
+    A, B = _core.frozen_pair(d["x"], d["ix"], d["iu"])
+    assert A.shape == (1, 1) and B.shape == (1, 1) and A.dtype == np.float64
+    # Non-contiguous and float32 views of the same data give the same pair (to float32 rounding).
+    x2 = np.repeat(d["x"], 2, axis=1)[:, ::2]
+    A2, B2 = _core.frozen_pair(x2, d["ix"].astype(np.float32), d["iu"])
+    np.testing.assert_allclose(A2, A, rtol=1e-5)
+    with pytest.raises(sprl.ShapeError):
+        _core.frozen_pair(d["x"][:-1], d["ix"], d["iu"])  # x must have one row more than ix
+    with pytest.raises(sprl.ShapeError):
+        _core.frozen_pair(d["x"], d["ix"], d["iu"] + 1j)
+    with pytest.raises(sprl.NonFiniteError):
+        _core.frozen_pair(d["x"], np.full_like(d["ix"], np.nan), d["iu"])
+    assert _core.frozen_pair(d["x"][:2], d["ix"][:1], d["iu"][:1]) is None  # 1 row < n + m unknowns
