@@ -2,13 +2,19 @@
 
 Run:  python benches/compare.py          (full)
       python benches/compare.py --quick  (CI smoke run; numbers are not meaningful)
+      python benches/compare.py --only exact scaling   (some sections)
 
-1. Collection + policy iteration on the paper's example (initial window, 2 s of
-   data, 100 sinusoids): sprl's Rust core against scipy ``solve_ivp`` (DOP853,
-   rtol 1e-10) on the augmented state [x, vech(x x'), x ⊗ u] plus ``numpy.linalg.lstsq``.
-2. The exact optimum: sprl's Riccati dichotomy against ``scipy.integrate.solve_bvp``.
+1. learning: collection + policy iteration on frozen plants (the paper's example
+   at tau = 0 and a random n = 6, m = 2 plant, 100 sinusoids per input): sprl's
+   public API against scipy ``solve_ivp`` (DOP853) on the augmented state
+   [x, vech(x x'), x ⊗ u] -- per interval, and in one call -- plus ``numpy.linalg.lstsq``.
+2. exact: sprl's Riccati dichotomy against ``scipy.integrate.solve_bvp``.
+3. scaling: learning time against the number of rows and against n.
+4. efficiency: the RK4 collection's flop rate against a measured single-core peak.
 
-Ratios are measured in one run, each the best of ``repeat`` runs.
+Ratios are measured side by side in one run. Section 1: sprl the best of 200
+runs, each baseline the best of 3; section 2: the dichotomy the best of 3,
+solve_bvp one run (quick mode: fewer of each).
 """
 from __future__ import annotations
 
@@ -130,10 +136,19 @@ def learning_comparison(name, prob, opts, window, repeat, rtols, quick):
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--only", nargs="+", choices=SECTIONS, default=SECTIONS, metavar="SECTION",
+                    help=f"run only these sections ({', '.join(SECTIONS)})")
     args = ap.parse_args(argv)
     repeat = 1 if args.quick else 3
     window = 0.2 if args.quick else 2.0
+    for name in args.only:
+        globals()[f"section_{name}"](args, repeat, window)
 
+
+SECTIONS = ["learning", "exact", "scaling", "efficiency"]
+
+
+def section_learning(args, repeat, window):
     print("## 1. collection + policy iteration on frozen plants (K0 = 0)")
     rtols = (1e-6,) if args.quick else (1e-10, 1e-9, 3e-9, 1e-8, 1e-6)
     learning_comparison("paper example at tau = 0 (a = -1, b = 1)", sprl.paper_example(epsilon=0.1),
@@ -141,6 +156,8 @@ def main(argv=None):
     learning_comparison("n = 6, m = 2 random stable plant", lti_problem(6, 2),
                         sprl.LearningOptions(amplitude=1.0), 2.0 if args.quick else 4.0, repeat, rtols, args.quick)
 
+
+def section_exact(args, repeat, window):
     print("\n## 2. exact optimum: Riccati dichotomy (Rust RK4) vs scipy solve_bvp")
     cases = [(1, 10.0)] if args.quick else [(n, T) for n in (1, 4, 10) for T in (10.0, 100.0, 1000.0)]
     for n, T in cases:
@@ -155,6 +172,8 @@ def main(argv=None):
         print(f"n = {n:2d}, T = {T:6g}: dichotomy {t_ex * 1e3:9.1f} ms, solve_bvp {t_bvp * 1e3:9.1f} ms "
               f"[{status}], ratio {t_bvp / t_ex:7.1f}x")
 
+
+def section_scaling(args, repeat, window):
     print("\n## 3. scaling of learning time (collection + policy iteration)")
     rows_list = [250, 500] if args.quick else [1000, 2000, 4000, 8000, 16000]
     ts = []
@@ -187,6 +206,8 @@ def main(argv=None):
     print(f"n = 20, m = 5 (310 unknowns, 2000 rows = 20 s of data): {t20 * 1e3:.1f} ms (target < 1000 ms), "
           f"|K - K*|/|K*| = {np.abs(res.K - K).max() / np.abs(K).max():.1e}")
 
+
+def section_efficiency(args, repeat, window):
     print("\n## 4. efficiency of the RK4 collection")
     for n, m in ((1, 1), (6, 2), (20, 5)):
         p = lti_problem(n, m)

@@ -5,13 +5,15 @@
 //! `Φ(t, 0)` of `x_a' = (A - SP_a) x_a` (forward, decaying) and `Ψ(t, T)` of
 //! `x_b' = (A - SP_b) x_b` (backward, decaying) are integrated with the same
 //! steps that later give the trajectory, so the endpoint conditions hold to
-//! rounding. Memory stays O(√N n²): the Riccati passes keep checkpoints and
-//! each chunk is recomputed when the transitions need it, with cubic Hermite
-//! values of P at the RK4 midpoints.
+//! rounding. P at the RK4 midpoints is the cubic Hermite interpolant. When a
+//! whole pass fits a memory budget it is kept; beyond that memory stays
+//! O(√N n²): the Riccati passes keep checkpoints and each chunk is recomputed
+//! when the transitions need it.
 use crate::coeff::Coefficient;
 use crate::error::{check_finite, Result, SprlError};
 use crate::plant::{dmatrix_check, Plant};
 use nalgebra::DMatrix;
+use std::borrow::Cow;
 
 /// The optimum sampled every `record_every` steps.
 #[derive(Debug, Clone)]
@@ -96,18 +98,29 @@ fn riccati_step(fr: [&Frozen; 3], p: &DMatrix<f64>, h: f64) -> DMatrix<f64> {
     next
 }
 
+/// The model along one chunk, ascending: at its grid points and at the
+/// midpoints of its steps (borrowed when the model is constant).
+struct ChunkModel<'m> {
+    points: Vec<Cow<'m, Frozen>>,
+    mids: Vec<Cow<'m, Frozen>>,
+}
+
 /// `P` at grid points `k0..=k1` (ascending index), integrating from `p_start`
-/// at `start` (either end) toward the other.
-fn riccati_chunk(
-    model: &Model<'_>,
+/// at `start` (either end) toward the other; with `keep`, also the model
+/// evaluations it used, so the transitions need not repeat them.
+fn riccati_chunk<'m>(
+    model: &'m Model<'_>,
     ts: &[f64],
     k0: usize,
     k1: usize,
     start: usize,
     p_start: &DMatrix<f64>,
-) -> Result<Vec<DMatrix<f64>>> {
+    keep: bool,
+) -> Result<(Vec<DMatrix<f64>>, Option<ChunkModel<'m>>)> {
     let len = k1 - k0 + 1;
     let mut out = vec![DMatrix::<f64>::zeros(0, 0); len];
+    let mut kept: Option<(Vec<Option<Cow<'m, Frozen>>>, Vec<Option<Cow<'m, Frozen>>>)> =
+        keep.then(|| ((0..len).map(|_| None).collect(), (0..len - 1).map(|_| None).collect()));
     let forward = start == k0;
     let mut p = p_start.clone();
     out[start - k0] = p.clone();
@@ -124,11 +137,24 @@ fn riccati_chunk(
                 what: format!("Riccati solution at t = {t1:.6} (use a smaller step)"),
             });
         }
+        out[next - k0] = p.clone();
+        match &mut kept {
+            Some((points, mids)) => {
+                mids[k.min(next) - k0] = Some(fm);
+                points[k - k0] = Some(std::mem::replace(&mut f0, f1));
+            }
+            None => f0 = f1,
+        }
         k = next;
-        out[k - k0] = p.clone();
-        f0 = f1;
     }
-    Ok(out)
+    let chunk_model = kept.map(|(mut points, mids)| {
+        points[k - k0] = Some(f0);
+        ChunkModel {
+            points: points.into_iter().map(|f| f.expect("every point visited")).collect(),
+            mids: mids.into_iter().map(|f| f.expect("every step visited")).collect(),
+        }
+    });
+    Ok((out, chunk_model))
 }
 
 /// Riccati checkpoints every `chunk` steps over the whole grid.
@@ -147,7 +173,7 @@ fn checkpoints(model: &Model<'_>, ts: &[f64], chunk: usize, forward: bool, p_end
             let lo = if k == steps { (steps - 1) / chunk * chunk } else { k - chunk };
             (lo, k)
         };
-        let vals = riccati_chunk(model, ts, lo, hi, k, &p)?;
+        let (vals, _) = riccati_chunk(model, ts, lo, hi, k, &p, false)?;
         k = if forward { hi } else { lo };
         p = vals[k - lo].clone();
         cps[idx(k)] = p.clone();
@@ -184,6 +210,25 @@ pub fn solve_dichotomy(
     grid: &[f64],
     record_every: usize,
 ) -> Result<ExactTrajectory> {
+    dichotomy_within(plant, q, r, pa_end, pb_start, x0, xt, grid, record_every, MEMORY_BUDGET)
+}
+
+/// Bytes one pass may keep before the solver switches to checkpoints.
+const MEMORY_BUDGET: usize = 64 << 20;
+
+#[allow(clippy::too_many_arguments)]
+fn dichotomy_within(
+    plant: &Plant,
+    q: &Coefficient,
+    r: &Coefficient,
+    pa_end: &DMatrix<f64>,
+    pb_start: &DMatrix<f64>,
+    x0: &[f64],
+    xt: &[f64],
+    grid: &[f64],
+    record_every: usize,
+    memory_budget: usize,
+) -> Result<ExactTrajectory> {
     let (n, m) = (plant.states(), plant.inputs());
     dmatrix_check("P_a(T)", pa_end, n, n)?;
     dmatrix_check("P_b(0)", pb_start, n, n)?;
@@ -213,9 +258,17 @@ pub fn solve_dichotomy(
     }
     let model = Model::new(plant, q, r)?;
     let ts = grid;
-    let chunk = ((steps as f64).sqrt().ceil() as usize).max(1);
-    let cp_a = checkpoints(&model, ts, chunk, false, pa_end)?;
-    let cp_b = checkpoints(&model, ts, chunk, true, pb_start)?;
+    // Checkpoint (O(√N n²) memory, every Riccati step taken twice) only when
+    // keeping a whole pass (P, its derivative, A - SP, and the model at each
+    // point and midpoint) would exceed the budget; otherwise one chunk, whose
+    // only checkpoints are the given end values.
+    let per_point = (9 * n * n + 2 * n * m) * std::mem::size_of::<f64>();
+    let (chunk, cp_a, cp_b) = if (steps + 1).saturating_mul(per_point) <= memory_budget {
+        (steps, vec![pa_end.clone()], vec![pb_start.clone()])
+    } else {
+        let chunk = ((steps as f64).sqrt().ceil() as usize).max(1);
+        (chunk, checkpoints(&model, ts, chunk, false, pa_end)?, checkpoints(&model, ts, chunk, true, pb_start)?)
+    };
     let cp_index = |k: usize| if k == steps { cp_a.len() - 1 } else { k / chunk };
 
     let recorded: Vec<usize> = (0..=steps).filter(|k| k % record_every == 0 || *k == steps).collect();
@@ -230,8 +283,8 @@ pub fn solve_dichotomy(
     let mut lo = 0;
     while lo < steps {
         let hi = (lo + chunk).min(steps);
-        let pa = riccati_chunk(&model, ts, lo, hi, hi, &cp_a[cp_index(hi)])?;
-        let fr: Vec<_> = (lo..=hi).map(|k| model.at(ts[k])).collect::<Result<_>>()?;
+        let (pa, along) = riccati_chunk(&model, ts, lo, hi, hi, &cp_a[cp_index(hi)], true)?;
+        let ChunkModel { points: fr, mids } = along.expect("kept");
         let mats: Vec<DMatrix<f64>> = fr.iter().zip(&pa).map(|(f, p)| &f.a - &f.s * p).collect();
         let ders: Vec<DMatrix<f64>> = fr.iter().zip(&pa).map(|(f, p)| riccati_rhs(f, p)).collect();
         for k in lo..=hi {
@@ -246,7 +299,7 @@ pub fn solve_dichotomy(
             }
             let i = k - lo;
             let h = ts[k + 1] - ts[k];
-            let fm = model.at(0.5 * (ts[k] + ts[k + 1]))?;
+            let fm = &mids[i];
             let pm = hermite_mid(&pa[i], &ders[i], &pa[i + 1], &ders[i + 1], h);
             let mm = &fm.a - &fm.s * pm;
             phi = transition_step(&mats[i], &mm, &mats[i + 1], &phi, h);
@@ -261,8 +314,8 @@ pub fn solve_dichotomy(
     let mut hi = steps;
     while hi > 0 {
         let lo = if hi == steps { (steps - 1) / chunk * chunk } else { hi - chunk };
-        let pb = riccati_chunk(&model, ts, lo, hi, lo, &cp_b[lo / chunk])?;
-        let fr: Vec<_> = (lo..=hi).map(|k| model.at(ts[k])).collect::<Result<_>>()?;
+        let (pb, along) = riccati_chunk(&model, ts, lo, hi, lo, &cp_b[lo / chunk], true)?;
+        let ChunkModel { points: fr, mids } = along.expect("kept");
         let mats: Vec<DMatrix<f64>> = fr.iter().zip(&pb).map(|(f, p)| &f.a - &f.s * p).collect();
         let ders: Vec<DMatrix<f64>> = fr.iter().zip(&pb).map(|(f, p)| riccati_rhs(f, p)).collect();
         if let Some(s) = slot(hi) {
@@ -274,7 +327,7 @@ pub fn solve_dichotomy(
         for k in (lo + 1..=hi).rev() {
             let i = k - lo;
             let h = ts[k] - ts[k - 1];
-            let fm = model.at(0.5 * (ts[k - 1] + ts[k]))?;
+            let fm = &mids[i - 1];
             let pm = hermite_mid(&pb[i - 1], &ders[i - 1], &pb[i], &ders[i], h);
             let mm = &fm.a - &fm.s * pm;
             psi = transition_step(&mats[i], &mm, &mats[i - 1], &psi, -h);
@@ -329,4 +382,34 @@ pub fn solve_dichotomy(
     let dot = |v: &[f64], w: &[f64]| v.iter().zip(w).map(|(a, b)| a * b).sum::<f64>();
     out.cost = 0.5 * (dot(&out.p[..n], &out.x[..n]) - dot(&out.p[last * n..], &out.x[last * n..]));
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The checkpointed passes (forced by a zero budget) take the same RK4
+    /// steps from the same values as the kept ones, so both give the same
+    /// trajectory to rounding; the grid is non-uniform and A varies in τ.
+    #[test]
+    fn checkpointed_and_kept_passes_agree() {
+        let a = Coefficient::polynomial(vec![
+            DMatrix::from_row_slice(2, 2, &[-1.0, 0.4, 0.0, 0.5]),
+            DMatrix::from_row_slice(2, 2, &[0.3, 0.0, -0.2, 0.1]),
+        ])
+        .unwrap();
+        let plant = Plant::new(a, Coefficient::constant(DMatrix::from_row_slice(2, 1, &[0.0, 1.0])).unwrap(), 6.0).unwrap();
+        let (q, r) = (Coefficient::constant(DMatrix::identity(2, 2)).unwrap(), Coefficient::constant(DMatrix::identity(1, 1)).unwrap());
+        let grid: Vec<f64> = (0..=600).map(|k| 6.0 * (k as f64 / 600.0).powf(1.3)).collect();
+        let (pa, pb) = (DMatrix::identity(2, 2) * 2.0, DMatrix::identity(2, 2) * -3.0);
+        let run = |budget| dichotomy_within(&plant, &q, &r, &pa, &pb, &[1.0, -1.0], &[0.5, 0.2], &grid, 7, budget).unwrap();
+        let (kept, checkpointed) = (run(MEMORY_BUDGET), run(0));
+        assert_eq!(kept.t, checkpointed.t);
+        for (what, u, v) in [("x", &kept.x, &checkpointed.x), ("p", &kept.p, &checkpointed.p), ("u", &kept.u, &checkpointed.u)] {
+            let diff = u.iter().zip(v).fold(0.0f64, |s, (a, b)| s.max((a - b).abs()));
+            assert!(diff <= 1e-13, "{what}: {diff:e}");
+        }
+        let last = kept.x.len() - 2;
+        assert!((kept.x[last] - 0.5).abs() < 1e-12 && (kept.x[last + 1] - 0.2).abs() < 1e-12);
+    }
 }
