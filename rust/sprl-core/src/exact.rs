@@ -98,16 +98,15 @@ fn riccati_step(fr: [&Frozen; 3], p: &DMatrix<f64>, h: f64) -> DMatrix<f64> {
     next
 }
 
-/// The model along one chunk, ascending: at its grid points and at the
-/// midpoints of its steps (borrowed when the model is constant).
+/// The model at a chunk's grid points, ascending (borrowed when the model
+/// is constant).
 struct ChunkModel<'m> {
     points: Vec<Cow<'m, Frozen>>,
-    mids: Vec<Cow<'m, Frozen>>,
 }
 
 /// `P` at grid points `k0..=k1` (ascending index), integrating from `p_start`
-/// at `start` (either end) toward the other; with `keep`, also the model
-/// evaluations it used, so the transitions need not repeat them.
+/// at `start` (either end) toward the other; with `keep`, also the model at
+/// the grid points, so the transitions need not evaluate it again.
 fn riccati_chunk<'m>(
     model: &'m Model<'_>,
     ts: &[f64],
@@ -119,8 +118,7 @@ fn riccati_chunk<'m>(
 ) -> Result<(Vec<DMatrix<f64>>, Option<ChunkModel<'m>>)> {
     let len = k1 - k0 + 1;
     let mut out = vec![DMatrix::<f64>::zeros(0, 0); len];
-    let mut kept: Option<(Vec<Option<Cow<'m, Frozen>>>, Vec<Option<Cow<'m, Frozen>>>)> =
-        keep.then(|| ((0..len).map(|_| None).collect(), (0..len - 1).map(|_| None).collect()));
+    let mut kept: Option<Vec<Option<Cow<'m, Frozen>>>> = keep.then(|| (0..len).map(|_| None).collect());
     let forward = start == k0;
     let mut p = p_start.clone();
     out[start - k0] = p.clone();
@@ -139,20 +137,14 @@ fn riccati_chunk<'m>(
         }
         out[next - k0] = p.clone();
         match &mut kept {
-            Some((points, mids)) => {
-                mids[k.min(next) - k0] = Some(fm);
-                points[k - k0] = Some(std::mem::replace(&mut f0, f1));
-            }
+            Some(points) => points[k - k0] = Some(std::mem::replace(&mut f0, f1)),
             None => f0 = f1,
         }
         k = next;
     }
-    let chunk_model = kept.map(|(mut points, mids)| {
+    let chunk_model = kept.map(|mut points| {
         points[k - k0] = Some(f0);
-        ChunkModel {
-            points: points.into_iter().map(|f| f.expect("every point visited")).collect(),
-            mids: mids.into_iter().map(|f| f.expect("every step visited")).collect(),
-        }
+        ChunkModel { points: points.into_iter().map(|f| f.expect("every point visited")).collect() }
     });
     Ok((out, chunk_model))
 }
@@ -213,8 +205,9 @@ pub fn solve_dichotomy(
     dichotomy_within(plant, q, r, pa_end, pb_start, x0, xt, grid, record_every, MEMORY_BUDGET)
 }
 
-/// Bytes one pass may keep before the solver switches to checkpoints.
-const MEMORY_BUDGET: usize = 64 << 20;
+/// Bytes one pass may keep before the solver switches to checkpoints
+/// (n = 10, m = 5: about 50 000 steps; n = 1: about 530 000).
+const MEMORY_BUDGET: usize = 256 << 20;
 
 #[allow(clippy::too_many_arguments)]
 fn dichotomy_within(
@@ -259,10 +252,11 @@ fn dichotomy_within(
     let model = Model::new(plant, q, r)?;
     let ts = grid;
     // Checkpoint (O(√N n²) memory, every Riccati step taken twice) only when
-    // keeping a whole pass (P, its derivative, A - SP, and the model at each
-    // point and midpoint) would exceed the budget; otherwise one chunk, whose
-    // only checkpoints are the given end values.
-    let per_point = (9 * n * n + 2 * n * m) * std::mem::size_of::<f64>();
+    // keeping a whole pass (P, its derivative, A - SP and the model at each
+    // point: seven matrices, each with its heap block's overhead) would exceed
+    // the budget; otherwise one chunk, whose only checkpoints are the given
+    // end values.
+    let per_point = (6 * n * n + n * m) * std::mem::size_of::<f64>() + 7 * 64;
     let (chunk, cp_a, cp_b) = if (steps + 1).saturating_mul(per_point) <= memory_budget {
         (steps, vec![pa_end.clone()], vec![pb_start.clone()])
     } else {
@@ -284,7 +278,7 @@ fn dichotomy_within(
     while lo < steps {
         let hi = (lo + chunk).min(steps);
         let (pa, along) = riccati_chunk(&model, ts, lo, hi, hi, &cp_a[cp_index(hi)], true)?;
-        let ChunkModel { points: fr, mids } = along.expect("kept");
+        let ChunkModel { points: fr } = along.expect("kept");
         let mats: Vec<DMatrix<f64>> = fr.iter().zip(&pa).map(|(f, p)| &f.a - &f.s * p).collect();
         let ders: Vec<DMatrix<f64>> = fr.iter().zip(&pa).map(|(f, p)| riccati_rhs(f, p)).collect();
         for k in lo..=hi {
@@ -299,7 +293,7 @@ fn dichotomy_within(
             }
             let i = k - lo;
             let h = ts[k + 1] - ts[k];
-            let fm = &mids[i];
+            let fm = model.at(0.5 * (ts[k] + ts[k + 1]))?;
             let pm = hermite_mid(&pa[i], &ders[i], &pa[i + 1], &ders[i + 1], h);
             let mm = &fm.a - &fm.s * pm;
             phi = transition_step(&mats[i], &mm, &mats[i + 1], &phi, h);
@@ -315,7 +309,7 @@ fn dichotomy_within(
     while hi > 0 {
         let lo = if hi == steps { (steps - 1) / chunk * chunk } else { hi - chunk };
         let (pb, along) = riccati_chunk(&model, ts, lo, hi, lo, &cp_b[lo / chunk], true)?;
-        let ChunkModel { points: fr, mids } = along.expect("kept");
+        let ChunkModel { points: fr } = along.expect("kept");
         let mats: Vec<DMatrix<f64>> = fr.iter().zip(&pb).map(|(f, p)| &f.a - &f.s * p).collect();
         let ders: Vec<DMatrix<f64>> = fr.iter().zip(&pb).map(|(f, p)| riccati_rhs(f, p)).collect();
         if let Some(s) = slot(hi) {
@@ -327,7 +321,7 @@ fn dichotomy_within(
         for k in (lo + 1..=hi).rev() {
             let i = k - lo;
             let h = ts[k] - ts[k - 1];
-            let fm = &mids[i - 1];
+            let fm = model.at(0.5 * (ts[k - 1] + ts[k]))?;
             let pm = hermite_mid(&pb[i - 1], &ders[i - 1], &pb[i], &ders[i], h);
             let mm = &fm.a - &fm.s * pm;
             psi = transition_step(&mats[i], &mm, &mats[i - 1], &psi, -h);
