@@ -98,15 +98,13 @@ fn riccati_step(fr: [&Frozen; 3], p: &DMatrix<f64>, h: f64) -> DMatrix<f64> {
     next
 }
 
-/// The model at a chunk's grid points, ascending (borrowed when the model
-/// is constant).
-struct ChunkModel<'m> {
-    points: Vec<Cow<'m, Frozen>>,
-}
+/// The model at consecutive grid points (borrowed when it is constant).
+type ModelAlong<'m> = Vec<Cow<'m, Frozen>>;
 
 /// `P` at grid points `k0..=k1` (ascending index), integrating from `p_start`
 /// at `start` (either end) toward the other; with `keep`, also the model at
-/// the grid points, so the transitions need not evaluate it again.
+/// those points (ascending; borrowed when it is constant), so the
+/// transitions need not evaluate it again.
 fn riccati_chunk<'m>(
     model: &'m Model<'_>,
     ts: &[f64],
@@ -115,10 +113,10 @@ fn riccati_chunk<'m>(
     start: usize,
     p_start: &DMatrix<f64>,
     keep: bool,
-) -> Result<(Vec<DMatrix<f64>>, Option<ChunkModel<'m>>)> {
+) -> Result<(Vec<DMatrix<f64>>, ModelAlong<'m>)> {
     let len = k1 - k0 + 1;
     let mut out = vec![DMatrix::<f64>::zeros(0, 0); len];
-    let mut kept: Option<Vec<Option<Cow<'m, Frozen>>>> = keep.then(|| (0..len).map(|_| None).collect());
+    let mut kept = Vec::with_capacity(if keep { len } else { 0 });
     let forward = start == k0;
     let mut p = p_start.clone();
     out[start - k0] = p.clone();
@@ -136,17 +134,20 @@ fn riccati_chunk<'m>(
             });
         }
         out[next - k0] = p.clone();
-        match &mut kept {
-            Some(points) => points[k - k0] = Some(std::mem::replace(&mut f0, f1)),
-            None => f0 = f1,
+        if keep {
+            kept.push(std::mem::replace(&mut f0, f1));
+        } else {
+            f0 = f1;
         }
         k = next;
     }
-    let chunk_model = kept.map(|mut points| {
-        points[k - k0] = Some(f0);
-        ChunkModel { points: points.into_iter().map(|f| f.expect("every point visited")).collect() }
-    });
-    Ok((out, chunk_model))
+    if keep {
+        kept.push(f0);
+        if !forward {
+            kept.reverse();
+        }
+    }
+    Ok((out, kept))
 }
 
 /// Riccati checkpoints every `chunk` steps over the whole grid.
@@ -277,8 +278,7 @@ fn dichotomy_within(
     let mut lo = 0;
     while lo < steps {
         let hi = (lo + chunk).min(steps);
-        let (pa, along) = riccati_chunk(&model, ts, lo, hi, hi, &cp_a[cp_index(hi)], true)?;
-        let ChunkModel { points: fr } = along.expect("kept");
+        let (pa, fr) = riccati_chunk(&model, ts, lo, hi, hi, &cp_a[cp_index(hi)], true)?;
         let mats: Vec<DMatrix<f64>> = fr.iter().zip(&pa).map(|(f, p)| &f.a - &f.s * p).collect();
         let ders: Vec<DMatrix<f64>> = fr.iter().zip(&pa).map(|(f, p)| riccati_rhs(f, p)).collect();
         for k in lo..=hi {
@@ -308,8 +308,7 @@ fn dichotomy_within(
     let mut hi = steps;
     while hi > 0 {
         let lo = if hi == steps { (steps - 1) / chunk * chunk } else { hi - chunk };
-        let (pb, along) = riccati_chunk(&model, ts, lo, hi, lo, &cp_b[lo / chunk], true)?;
-        let ChunkModel { points: fr } = along.expect("kept");
+        let (pb, fr) = riccati_chunk(&model, ts, lo, hi, lo, &cp_b[lo / chunk], true)?;
         let mats: Vec<DMatrix<f64>> = fr.iter().zip(&pb).map(|(f, p)| &f.a - &f.s * p).collect();
         let ders: Vec<DMatrix<f64>> = fr.iter().zip(&pb).map(|(f, p)| riccati_rhs(f, p)).collect();
         if let Some(s) = slot(hi) {

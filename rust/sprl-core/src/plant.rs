@@ -420,12 +420,12 @@ impl<D: Dims> Rk4<D> {
         identity_plus(0.5 * h, prod.as_ref(), p3.as_mut());
         matmul_small(mm, p3.as_ref(), n, prod.as_mut());
         identity_plus(h, prod.as_ref(), p4.as_mut());
-        // sum = I + 2 P_2 + 2 P_3 + P_4, then Φ = I + h/6 M sum.
-        let mut sum = self.d.zeros_nn();
-        for (idx, v) in sum.as_mut().iter_mut().enumerate() {
-            let eye = if idx % (n + 1) == 0 { 1.0 } else { 0.0 };
-            *v = eye + 2.0 * p2.as_ref()[idx] + 2.0 * p3.as_ref()[idx] + p4.as_ref()[idx];
+        // sum = I + (2 P_2 + 2 P_3 + P_4), then Φ = I + h/6 M sum.
+        let (mut weighted, mut sum) = (self.d.zeros_nn(), self.d.zeros_nn());
+        for (idx, v) in weighted.as_mut().iter_mut().enumerate() {
+            *v = 2.0 * p2.as_ref()[idx] + 2.0 * p3.as_ref()[idx] + p4.as_ref()[idx];
         }
+        identity_plus(1.0, weighted.as_ref(), sum.as_mut());
         matmul_small(mm, sum.as_ref(), n, prod.as_mut());
         identity_plus(h / 6.0, prod.as_ref(), phi.as_mut());
         self.linear.h = Some(h);
