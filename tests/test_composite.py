@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from sprl import (CompositeGains, ShapeError, compare, initial_regulator, paper_example, simulate_composite,
+from sprl import (CompositeGains, NonFiniteError, ShapeError, compare, initial_regulator, paper_example, simulate_composite,
                   solve_exact, terminal_regulator)
 
 
@@ -46,3 +46,9 @@ def test_switching_needs_scalar():
     # The general forms work for n > 1.
     m = compare(simulate_composite(p, model_gains(p), form="feedback"), solve_exact(p))
     assert m.max_state_error < 0.05
+
+
+def test_unidentified_estimates_are_a_typed_error_not_a_nan_run():
+    nan = np.full((1, 1), np.nan)
+    with pytest.raises(NonFiniteError, match="longer window"):
+        CompositeGains.from_estimates([[0.4]], [[-2.7]], nan, nan, [[-1.0]], [[1.0]])

@@ -32,7 +32,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from . import _core
-from .errors import InvalidArgumentError, ShapeError
+from .errors import InvalidArgumentError, NonFiniteError, ShapeError
 from .exact import ExactSolution
 from .layers import Regulator
 from .problem import Problem
@@ -68,8 +68,20 @@ class CompositeGains:
 
     @classmethod
     def from_estimates(cls, Ka, Kb, A0, B0, A1, B1, *, source: str = "learned") -> "CompositeGains":
-        """From gains and (estimated) frozen pairs ``(A0, B0)`` at τ = 0 and ``(A1, B1)`` at τ = 1."""
+        """From gains and (estimated) frozen pairs ``(A0, B0)`` at τ = 0 and ``(A1, B1)`` at τ = 1.
+
+        Raises
+        ------
+        NonFiniteError
+            Any input is NaN or infinite, e.g. a pair :func:`sprl.estimate_pair`
+            could not identify from its rows.
+        """
         Ka, Kb, A0, B0, A1, B1 = (np.asarray(v, dtype=float) for v in (Ka, Kb, A0, B0, A1, B1))
+        for name, v in (("Ka", Ka), ("Kb", Kb), ("A0", A0), ("B0", B0), ("A1", A1), ("B1", B1)):
+            if not np.isfinite(v).all():
+                raise NonFiniteError(
+                    f"{name} contains NaN or infinity; an estimated frozen pair is NaN when the window's "
+                    "[∫x, ∫u] does not identify it: use a longer window or a larger exploration amplitude")
         return cls(Ka, Kb, A0 - B0 @ Ka, A1 - B1 @ Kb, source)
 
 
