@@ -25,7 +25,7 @@ fn benches(c: &mut Criterion) {
     let rows = collect(&plant, &exp, &x0, &s).unwrap();
     let id = DMatrix::identity(1, 1);
     c.bench_function("learn_paper_2s", |b| {
-        b.iter(|| policy_iteration(&rows, &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap())
+        b.iter(|| policy_iteration(&rows.regressors(), &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap())
     });
     let (plant, exp, x0, s) = setup(6, 2, 10.0);
     c.bench_function("collect_n6_m2_10s", |b| b.iter(|| collect(&plant, &exp, black_box(&x0), &s).unwrap()));
@@ -34,12 +34,12 @@ fn benches(c: &mut Criterion) {
     c.bench_function("collect_and_learn_n6_m2_10s", |b| {
         b.iter(|| {
             let rows = collect(&plant, &exp, black_box(&x0), &s).unwrap();
-            policy_iteration(&rows, &q, &r, &DMatrix::zeros(2, 6), &PiOptions::default()).unwrap()
+            policy_iteration(&rows.regressors(), &q, &r, &DMatrix::zeros(2, 6), &PiOptions::default()).unwrap()
         })
     });
     let one = PiOptions { max_iter: 2, tol: 1e300, ..PiOptions::default() };
     c.bench_function("pi_two_solves_n6_m2", |b| {
-        b.iter(|| policy_iteration(&rows, &q, &r, &DMatrix::zeros(2, 6), &one).unwrap())
+        b.iter(|| policy_iteration(&rows.regressors(), &q, &r, &DMatrix::zeros(2, 6), &one).unwrap())
     });
 }
 

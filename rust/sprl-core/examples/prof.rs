@@ -22,9 +22,9 @@ fn main() {
     let mut acc = 0.0;
     for _ in 0..1000 {
         if mode == "rank" {
-            acc += excitation_rank(&rows, 1e-6).unwrap().1[0];
+            acc += excitation_rank(&rows.regressors(), 1e-6).unwrap().1[0];
         } else if pi {
-            acc += policy_iteration(&rows, &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap().k[0];
+            acc += policy_iteration(&rows.regressors(), &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap().k[0];
         } else {
             acc += collect(&plant, &exp, &[0.5], &s).unwrap().ixx[5];
         }

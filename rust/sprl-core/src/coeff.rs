@@ -87,6 +87,54 @@ impl Coefficient {
         })
     }
 
+    /// Whether the coefficient is the same matrix at every τ.
+    pub fn is_constant(&self) -> bool {
+        matches!(self, Coefficient::Constant(_))
+    }
+
+    /// The symmetric part `(C + C')/2` (square coefficients only). Linear in
+    /// the representation, so every form keeps its kind.
+    pub fn symmetric_part(&self) -> Coefficient {
+        let sym = |m: &DMatrix<f64>| (m + m.transpose()) * 0.5;
+        match self {
+            Coefficient::Constant(m) => Coefficient::Constant(sym(m)),
+            Coefficient::Polynomial(terms) => Coefficient::Polynomial(terms.iter().map(sym).collect()),
+            Coefficient::PiecewiseCubic { breaks, coeffs, rows, cols } => {
+                let (r, len) = (*rows, rows * cols);
+                let mut out = coeffs.clone();
+                for block in out.chunks_exact_mut(len) {
+                    let copy = block.to_vec();
+                    for j in 0..*cols {
+                        for i in 0..r {
+                            block[j * r + i] = 0.5 * (copy[j * r + i] + copy[i * r + j]);
+                        }
+                    }
+                }
+                Coefficient::PiecewiseCubic { breaks: breaks.clone(), coeffs: out, rows: *rows, cols: *cols }
+            }
+        }
+    }
+
+    /// τ points that exercise the coefficient on [0, 1]: τ = 0 for a
+    /// constant; otherwise a uniform grid of `points`, plus, for a piecewise
+    /// cubic, every breakpoint and piece midpoint inside [0, 1] (where a
+    /// spline's features live).
+    pub fn sample_taus(&self, points: usize) -> Vec<f64> {
+        if self.is_constant() {
+            return vec![0.0];
+        }
+        let points = points.max(2);
+        let mut taus: Vec<f64> = (0..points).map(|k| k as f64 / (points - 1) as f64).collect();
+        if let Coefficient::PiecewiseCubic { breaks, .. } = self {
+            for w in breaks.windows(2) {
+                taus.extend([w[0], 0.5 * (w[0] + w[1]), w[1]].into_iter().filter(|t| (0.0..=1.0).contains(t)));
+            }
+            taus.sort_by(f64::total_cmp);
+            taus.dedup();
+        }
+        taus
+    }
+
     pub fn shape(&self) -> (usize, usize) {
         match self {
             Coefficient::Constant(m) => m.shape(),

@@ -1,62 +1,43 @@
 //! Typed errors of the numerical core. User input never panics: every
-//! failure that data can cause is one of these variants.
+//! failure that data can cause is one of these variants, and each maps to
+//! one Python exception class in the bindings.
+use nalgebra::DMatrix;
 use std::fmt;
 
 /// Every way a core computation can fail.
 #[derive(Debug, Clone, PartialEq)]
 pub enum SprlError {
     /// An array has the wrong shape.
-    DimensionMismatch {
-        what: String,
-        expected: String,
-        found: String,
-    },
-    /// An input holds NaN or infinity.
+    DimensionMismatch { what: String, expected: String, found: String },
+    /// An input holds NaN or infinity, or a simulation left the finite numbers.
     NonFinite { what: String },
     /// A scalar option is out of range (a zero substep count, a negative interval, ...).
     InvalidArgument { what: String, reason: String },
     /// A matrix that must be symmetric positive definite (R) is not.
     NotPositiveDefinite { what: String, detail: String },
     /// The excitation is not rich enough: Assumption 3 fails.
-    RankDeficient {
-        rank: usize,
-        needed: usize,
-        rows: usize,
-        rtol: f64,
-    },
+    RankDeficient { rank: usize, needed: usize, rows: usize, rtol: f64 },
     /// Policy iteration left the set of stabilizing gains.
     Divergence { iteration: usize, reason: String },
     /// Policy iteration did not meet its tolerance within `max_iter`.
-    NoConvergence {
-        iterations: usize,
-        last_change: f64,
-        tol: f64,
-    },
+    NoConvergence { iterations: usize, last_change: f64, tol: f64 },
 }
 
 impl fmt::Display for SprlError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            SprlError::DimensionMismatch {
-                what,
-                expected,
-                found,
-            } => write!(f, "{what} has shape {found}, expected {expected}"),
-            SprlError::NonFinite { what } => write!(
-                f,
-                "{what} contains NaN or infinity; pass finite values only"
-            ),
+            SprlError::DimensionMismatch { what, expected, found } => {
+                write!(f, "{what} has shape {found}, expected {expected}")
+            }
+            SprlError::NonFinite { what } => {
+                write!(f, "{what} contains NaN or infinity; pass finite values only")
+            }
             SprlError::InvalidArgument { what, reason } => write!(f, "{what}: {reason}"),
             SprlError::NotPositiveDefinite { what, detail } => write!(
                 f,
                 "{what} must be symmetric positive definite ({detail}); use a symmetric matrix with positive eigenvalues"
             ),
-            SprlError::RankDeficient {
-                rank,
-                needed,
-                rows,
-                rtol,
-            } => write!(
+            SprlError::RankDeficient { rank, needed, rows, rtol } => write!(
                 f,
                 "insufficient excitation: rank[Ixx, Ixu] = {rank} from {rows} data rows, \
                  but n(n+1)/2 + mn = {needed} is needed (Assumption 3, relative singular-value \
@@ -69,11 +50,7 @@ impl fmt::Display for SprlError {
                  the initial gain K0 must stabilize the frozen plant (for the terminal \
                  regulator, the reversed pair (-A(1), -B(1)))"
             ),
-            SprlError::NoConvergence {
-                iterations,
-                last_change,
-                tol,
-            } => write!(
+            SprlError::NoConvergence { iterations, last_change, tol } => write!(
                 f,
                 "policy iteration did not converge in {iterations} iterations: last relative \
                  change |P_k - P_(k-1)|/|P_k| = {last_change:.3e} > tol = {tol:.1e}; raise max_iter \
@@ -87,13 +64,16 @@ impl std::error::Error for SprlError {}
 
 pub type Result<T> = std::result::Result<T, SprlError>;
 
+/// `InvalidArgument` with the given field and reason.
+pub(crate) fn invalid(what: &str, reason: impl Into<String>) -> SprlError {
+    SprlError::InvalidArgument { what: what.to_string(), reason: reason.into() }
+}
+
 pub(crate) fn check_finite(what: &str, values: &[f64]) -> Result<()> {
     if values.iter().all(|v| v.is_finite()) {
         Ok(())
     } else {
-        Err(SprlError::NonFinite {
-            what: what.to_string(),
-        })
+        Err(SprlError::NonFinite { what: what.to_string() })
     }
 }
 
@@ -106,5 +86,32 @@ pub(crate) fn check_len(what: &str, values: &[f64], expected: usize) -> Result<(
             expected: format!("({expected},)"),
             found: format!("({},)", values.len()),
         })
+    }
+}
+
+/// A finite vector of length `len`.
+pub(crate) fn check_vector(what: &str, values: &[f64], len: usize) -> Result<()> {
+    check_len(what, values, len)?;
+    check_finite(what, values)
+}
+
+/// A finite `rows × cols` matrix.
+pub(crate) fn check_matrix(what: &str, m: &DMatrix<f64>, rows: usize, cols: usize) -> Result<()> {
+    if m.shape() != (rows, cols) {
+        return Err(SprlError::DimensionMismatch {
+            what: what.into(),
+            expected: format!("({rows}, {cols})"),
+            found: format!("{:?}", m.shape()),
+        });
+    }
+    check_finite(what, m.as_slice())
+}
+
+/// A finite number strictly above `lower` (and finite).
+pub(crate) fn check_positive(what: &str, value: f64) -> Result<()> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(what, format!("must be finite and > 0, got {value}")))
     }
 }

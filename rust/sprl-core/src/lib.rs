@@ -2,26 +2,36 @@
 //!
 //! * [`coeff`]: coefficient functions of normalized time τ = t/T;
 //! * [`plant`]: the LTV plant and its allocation-free RK4 step;
-//! * [`collect`]: exploration episodes recording δxx, Ixx, Ixu, ∫x, ∫u as
-//!   augmented RK4 states, and their time reversal;
-//! * [`learn`]: off-policy policy iteration with faer least squares;
+//! * [`problem`]: the validated fixed-endpoint LQ problem (plant, weights, endpoints);
+//! * [`explore`]: exploration episodes recording δxx, Ixx, Ixu, ∫x, ∫u as
+//!   augmented RK4 states, their time reversal, and the regressor view;
+//! * [`learn`]: off-policy policy iteration with faer least squares, the
+//!   rank test, the least-squares frozen pair;
 //! * [`exact`]: the exact fixed-endpoint optimum by the Riccati dichotomy;
-//! * [`sim`]: closed-loop simulation of composite controllers;
+//! * [`layers`]: the boundary layers' split of the endpoint conditions and reach;
+//! * [`sim`]: closed-loop runs of the composite controllers;
+//! * [`linalg`]: small dense kernels and the vech layout;
 //! * [`simd`]: clearing the vector-register state faer's kernels leave behind.
 pub mod coeff;
-pub mod collect;
 pub mod error;
 pub mod exact;
+pub mod explore;
+pub mod layers;
 pub mod learn;
+pub mod linalg;
 pub mod plant;
+pub mod problem;
 pub mod sim;
 pub mod simd;
 
 pub use coeff::Coefficient;
-pub use collect::{collect, vech_index, vech_len, Exploration, Rows, Sampling};
 pub use error::{Result, SprlError};
 pub use exact::{solve_dichotomy, ExactTrajectory};
-pub use learn::{excitation_rank, frozen_pair, policy_iteration, PiOptions, PiResult, DEFAULT_RANK_RTOL};
-pub use plant::Plant;
+pub use explore::{collect, Exploration, Regressors, Rows, Sampling};
+pub use layers::{layer_split, solve_split, switching_time, CompositeGains, LAYER_CUTOFF};
+pub use learn::{excitation_rank, frozen_pair, policy_iteration, require_excitation, PiOptions, PiResult, DEFAULT_RANK_RTOL};
+pub use linalg::{unknowns, vech_index, vech_len};
 pub use nalgebra;
-pub use sim::{simulate_feedback, Layer, Trajectory};
+pub use plant::Plant;
+pub use problem::LqProblem;
+pub use sim::{simulate_composite, Form, SimGrid, Trajectory};

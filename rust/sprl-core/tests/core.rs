@@ -57,7 +57,7 @@ fn scalar_gain_matches_closed_form() {
     let exp = exploration(1, 1, 20, 0.5, DMatrix::zeros(1, 1), 1);
     let rows = collect(&plant, &exp, &[0.5], &Sampling::over(0.0, 2.0, 0.01, 10).unwrap()).unwrap();
     let id = DMatrix::identity(1, 1);
-    let res = policy_iteration(&rows, &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap();
+    let res = policy_iteration(&rows.regressors(), &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap();
     let truth = 2f64.sqrt() - 1.0;
     assert!((res.k[(0, 0)] - truth).abs() < 1e-8 * truth, "K = {}", res.k[(0, 0)]);
     assert!((res.p[(0, 0)] - truth).abs() < 1e-8 * truth);
@@ -71,7 +71,7 @@ fn third_order_gain_matches_kleinman_to_1e_7() {
     let exp = exploration(1, 3, 100, 0.1, DMatrix::zeros(1, 3), 7);
     let rows = collect(&plant, &exp, &[0.0, 0.0, 0.0], &Sampling::over(0.0, 5.0, 0.01, 10).unwrap()).unwrap();
     let (q, r) = (DMatrix::identity(3, 3), DMatrix::identity(1, 1));
-    let res = policy_iteration(&rows, &q, &r, &DMatrix::zeros(1, 3), &PiOptions::default()).unwrap();
+    let res = policy_iteration(&rows.regressors(), &q, &r, &DMatrix::zeros(1, 3), &PiOptions::default()).unwrap();
     let truth = kleinman(&a, &b, &q, &r, DMatrix::zeros(1, 3));
     assert!(rel(&res.k, &truth) < 1e-7, "learned {} truth {}", res.k, truth);
     assert_eq!(res.rank, 9);
@@ -89,7 +89,7 @@ fn reversed_rows_learn_the_terminal_regulator() {
     assert_eq!(back.x[..1], rows.x[rows.x.len() - 1..]);
     let id = DMatrix::identity(1, 1);
     // K0 must stabilize -A + B K0 = 1.2 + K0: K0 = -3.
-    let res = policy_iteration(&back, &id, &id, &DMatrix::from_element(1, 1, -3.0), &PiOptions::default()).unwrap();
+    let res = policy_iteration(&back.regressors(), &id, &id, &DMatrix::from_element(1, 1, -3.0), &PiOptions::default()).unwrap();
     let truth = -1.2 - 2.44f64.sqrt();
     assert!((res.k[(0, 0)] - truth).abs() < 1e-8 * truth.abs(), "K_b = {}", res.k[(0, 0)]);
 }
@@ -112,7 +112,7 @@ fn zero_excitation_is_rank_deficient() {
     let exp = exploration(1, 1, 10, 0.0, DMatrix::from_element(1, 1, 0.5), 5);
     let rows = collect(&plant, &exp, &[1.0], &Sampling::over(0.0, 2.0, 0.01, 10).unwrap()).unwrap();
     let id = DMatrix::identity(1, 1);
-    let err = policy_iteration(&rows, &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap_err();
+    let err = policy_iteration(&rows.regressors(), &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap_err();
     assert!(matches!(err, SprlError::RankDeficient { needed: 2, .. }), "{err}");
 }
 
@@ -123,7 +123,7 @@ fn non_stabilizing_k0_diverges() {
     let exp = exploration(1, 1, 20, 0.5, DMatrix::from_element(1, 1, 3.0), 9);
     let rows = collect(&plant, &exp, &[0.2], &Sampling::over(0.0, 2.0, 0.01, 10).unwrap()).unwrap();
     let id = DMatrix::identity(1, 1);
-    let err = policy_iteration(&rows, &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap_err();
+    let err = policy_iteration(&rows.regressors(), &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap_err();
     assert!(matches!(err, SprlError::Divergence { iteration: 1, .. }), "{err}");
 }
 
@@ -139,7 +139,7 @@ fn bad_arguments_are_typed_errors() {
     assert!(matches!(collect(&plant, &exp, &[1.0, 2.0], &s), Err(SprlError::DimensionMismatch { .. })));
     let rows = collect(&plant, &exploration(1, 1, 20, 0.5, DMatrix::zeros(1, 1), 2), &[0.3], &s).unwrap();
     let id = DMatrix::identity(1, 1);
-    let err = policy_iteration(&rows, &id, &DMatrix::from_element(1, 1, -1.0), &DMatrix::zeros(1, 1), &PiOptions::default());
+    let err = policy_iteration(&rows.regressors(), &id, &DMatrix::from_element(1, 1, -1.0), &DMatrix::zeros(1, 1), &PiOptions::default());
     assert!(matches!(err, Err(SprlError::NotPositiveDefinite { .. })));
     assert!(Plant::new(Coefficient::constant(DMatrix::zeros(2, 2)).unwrap(), Coefficient::constant(DMatrix::zeros(3, 1)).unwrap(), 1.0).is_err());
     assert!(Plant::new(Coefficient::constant(DMatrix::zeros(1, 1)).unwrap(), Coefficient::constant(DMatrix::zeros(1, 1)).unwrap(), 0.0).is_err());
@@ -158,7 +158,8 @@ fn dichotomy_matches_the_scalar_closed_form() {
     let pb = DMatrix::from_element(1, 1, -1.0 - s2);
     let (x0, xt) = (0.5, 0.9);
     let grid: Vec<f64> = (0..=600).map(|k| k as f64 * horizon / 600.0).collect();
-    let res = solve_dichotomy(&plant, &one, &one, &pa, &pb, &[x0], &[xt], &grid, 10).unwrap();
+    let problem = LqProblem::new(plant, one.clone(), one, vec![x0], vec![xt]).unwrap();
+    let res = solve_dichotomy(&problem, &pa, &pb, &grid, 10).unwrap();
     let e = (-s2 * horizon).exp();
     let b = (xt - e * x0) / (1.0 - e * e);
     let a = x0 - e * b;
@@ -170,4 +171,34 @@ fn dichotomy_matches_the_scalar_closed_form() {
     }
     assert!((res.x[0] - x0).abs() < 1e-14);
     assert!((res.x[res.x.len() - 1] - xt).abs() < 1e-14);
+}
+
+#[test]
+fn composite_forms_are_exact_on_a_scalar_lti_plant() {
+    // a = -1, b = q = r = 1: K_a = √2 - 1, K_b = -1 - √2, M_a = -√2, M_b = √2.
+    // With the ARE gains the composite of an LTI plant is the optimum itself:
+    // x = a e^{-√2 t} + b e^{√2 (t - T)} with the exact 2 × 2 split.
+    let horizon = 8.0;
+    let plant = Plant::new(Coefficient::constant(DMatrix::from_element(1, 1, -1.0)).unwrap(),
+                           Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap(), horizon).unwrap();
+    let one = Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap();
+    let (x0, xt) = (0.5, 0.9);
+    let problem = LqProblem::new(plant, one.clone(), one, vec![x0], vec![xt]).unwrap();
+    let s2 = 2f64.sqrt();
+    let m = |v: f64| DMatrix::from_element(1, 1, v);
+    let gains = CompositeGains::new(m(s2 - 1.0), m(-1.0 - s2), m(-s2), m(s2)).unwrap();
+    let e = (-s2 * horizon).exp();
+    let b = (xt - e * x0) / (1.0 - e * e);
+    let a = x0 - e * b;
+    let grid = SimGrid { h: 0.01, steps: 800, record_every: 10 };
+    for form in [Form::Additive, Form::Feedback, Form::Replanned { every: 1, stop_before: 0.05 }, Form::Replanned { every: 7, stop_before: 0.05 }] {
+        let run = simulate_composite(&problem, &gains, form, &grid).unwrap();
+        for (k, &t) in run.t.iter().enumerate() {
+            let x = a * (-s2 * t).exp() + b * (s2 * (t - horizon)).exp();
+            // RK4 at h = 0.01 on rates √2: ~(√2 h)^4 / 120 per unit time, 1e-10 at most.
+            assert!((run.x[k] - x).abs() < 1e-9, "{form:?} t = {t}: {} vs {x}", run.x[k]);
+        }
+        let last = *run.x.last().unwrap();
+        assert!((last - xt).abs() < 1e-9, "{form:?}: x(T) = {last}");
+    }
 }

@@ -1,0 +1,244 @@
+//! Exploration episodes: RK4 simulation under `u = -K0 x + e(t)` that records,
+//! for each data interval, the products Jiang & Jiang's off-policy iteration
+//! needs. The integrals are augmented RK4 states, not after-the-fact quadrature.
+mod multisine;
+mod rows;
+
+use crate::error::{check_matrix, check_vector, invalid, Result, SprlError};
+use crate::linalg::{control_into, vech_len};
+use crate::plant::{with_dims, Dims, Plant, Rk4, RK4_WEIGHTS};
+use multisine::ProbeGrid;
+use nalgebra::DMatrix;
+pub use rows::{Regressors, Rows};
+use rows::fill_dxx;
+
+/// The exploration input `e_j(t) = amplitude_j Σ_l sin(ω_jl t + φ_jl)` plus an
+/// optional linear feedback, so the behaviour input is `u = -K0 x + e(t)`.
+#[derive(Debug, Clone)]
+pub struct Exploration {
+    /// m × n feedback gain K0.
+    pub k0: DMatrix<f64>,
+    /// m × s frequencies ω in rad/s (one row per input channel).
+    pub frequencies: DMatrix<f64>,
+    /// m × s phases φ in rad.
+    pub phases: DMatrix<f64>,
+    /// Per-channel amplitude, length m.
+    pub amplitude: Vec<f64>,
+}
+
+impl Exploration {
+    pub fn new(
+        k0: DMatrix<f64>,
+        frequencies: DMatrix<f64>,
+        phases: DMatrix<f64>,
+        amplitude: Vec<f64>,
+    ) -> Result<Self> {
+        let (m, n) = k0.shape();
+        check_matrix("K0", &k0, m, n)?;
+        let s = frequencies.ncols();
+        check_matrix("frequencies", &frequencies, m, s)?;
+        check_matrix("phases", &phases, m, s)?;
+        check_vector("amplitude", &amplitude, m)?;
+        Ok(Exploration { k0, frequencies, phases, amplitude })
+    }
+
+    pub fn sines(&self) -> usize {
+        self.frequencies.ncols()
+    }
+
+    /// e(t) evaluated directly (reference for the recurrences).
+    pub fn signal(&self, t: f64) -> Vec<f64> {
+        (0..self.k0.nrows())
+            .map(|j| {
+                self.amplitude[j]
+                    * (0..self.sines())
+                        .map(|l| (self.frequencies[(j, l)] * t + self.phases[(j, l)]).sin())
+                        .sum::<f64>()
+            })
+            .collect()
+    }
+}
+
+/// How an episode is cut into data rows.
+#[derive(Debug, Clone, Copy)]
+pub struct Sampling {
+    /// Physical start time.
+    pub t0: f64,
+    /// Number of data intervals (rows).
+    pub intervals: usize,
+    /// Interval length δt.
+    pub interval: f64,
+    /// RK4 substeps per interval.
+    pub substeps: usize,
+}
+
+impl Sampling {
+    /// Rows covering `[t0, t1]`; `(t1 - t0)/interval` is rounded down.
+    pub fn over(t0: f64, t1: f64, interval: f64, substeps: usize) -> Result<Self> {
+        crate::error::check_positive("interval", interval)?;
+        if substeps == 0 {
+            return Err(invalid("substeps", "must be >= 1 (RK4 steps per data interval)"));
+        }
+        if !(t0.is_finite() && t1.is_finite()) || t1 <= t0 {
+            return Err(invalid("time span", format!("needs finite t0 < t1, got [{t0}, {t1}]")));
+        }
+        let intervals = ((t1 - t0) / interval + 1e-9).floor();
+        if intervals < 1.0 {
+            return Err(invalid(
+                "time span",
+                format!("[{t0}, {t1}] is shorter than one interval of {interval}; lengthen the window"),
+            ));
+        }
+        if intervals > 1e9 {
+            return Err(invalid("time span", format!("{intervals} intervals is too many; use a larger interval")));
+        }
+        Ok(Sampling { t0, intervals: intervals as usize, interval, substeps })
+    }
+}
+
+/// Simulates one exploration episode from `x0` at `sampling.t0` and records
+/// `sampling.intervals` rows.
+pub fn collect(
+    plant: &Plant,
+    exploration: &Exploration,
+    x0: &[f64],
+    sampling: &Sampling,
+) -> Result<Rows> {
+    let (n, m) = (plant.states(), plant.inputs());
+    check_vector("x0", x0, n)?;
+    check_matrix("K0", &exploration.k0, m, n)?;
+    with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, sampling))
+}
+
+fn collect_with<D: Dims>(
+    d: D,
+    plant: &Plant,
+    exploration: &Exploration,
+    x0: &[f64],
+    sampling: &Sampling,
+) -> Result<Rows> {
+    let (n, m) = (d.n(), d.m());
+    let nv = vech_len(n);
+    let rows = sampling.intervals;
+    let s = sampling.substeps;
+    let h = sampling.interval / s as f64;
+
+    let mut out = Rows {
+        n,
+        m,
+        t: Vec::with_capacity(rows + 1),
+        x: Vec::with_capacity((rows + 1) * n),
+        u: Vec::with_capacity((rows + 1) * m),
+        dxx: vec![0.0; rows * nv],
+        ixx: vec![0.0; rows * nv],
+        ixu: vec![0.0; rows * n * m],
+        ix: vec![0.0; rows * n],
+        iu: vec![0.0; rows * m],
+    };
+
+    let mut signal = ProbeGrid::new(exploration, sampling);
+    let mut e = vec![0.0; (2 * s + 1) * m];
+    let k0 = exploration.k0.as_slice();
+    let mut rk = Rk4::new(d, plant, k0);
+    let mut x = d.zeros_n();
+    x.as_mut().copy_from_slice(x0);
+    let mut u_now = d.zeros_m();
+    // Row accumulators (vech ∫xx' in the first nv entries of the n × n buffer).
+    let (mut ixx, mut ixu, mut ix, mut iu) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
+
+    for k in 0..=rows {
+        let tk = sampling.t0 + k as f64 * sampling.interval;
+        signal.row(k, &mut e);
+        out.t.push(tk);
+        out.x.extend_from_slice(x.as_ref());
+        control_into(k0, m, n, x.as_ref(), &e[0..m], u_now.as_mut());
+        out.u.extend_from_slice(u_now.as_ref());
+        if k == rows {
+            break;
+        }
+        let (ixx, ixu, ix, iu) = (&mut ixx.as_mut()[..nv], ixu.as_mut(), ix.as_mut(), iu.as_mut());
+        for buf in [&mut *ixx, &mut *ixu, &mut *ix, &mut *iu] {
+            buf.iter_mut().for_each(|v| *v = 0.0);
+        }
+        for i in 0..s {
+            let t = tk + i as f64 * h;
+            let v = [
+                &e[2 * i * m..(2 * i + 1) * m],
+                &e[(2 * i + 1) * m..(2 * i + 2) * m],
+                &e[(2 * i + 2) * m..(2 * i + 3) * m],
+            ];
+            rk.step(plant, t, h, x.as_mut(), v);
+            for (stage, weight) in RK4_WEIGHTS.iter().enumerate() {
+                let (xs, us) = rk.stage(stage);
+                let w = weight * h;
+                let mut idx = 0;
+                for a in 0..n {
+                    let wa = w * xs[a];
+                    for &xb in &xs[a..n] {
+                        ixx[idx] += wa * xb;
+                        idx += 1;
+                    }
+                    for c in 0..m {
+                        ixu[a * m + c] += wa * us[c];
+                    }
+                    ix[a] += wa;
+                }
+                for c in 0..m {
+                    iu[c] += w * us[c];
+                }
+            }
+        }
+        out.ixx[k * nv..(k + 1) * nv].copy_from_slice(ixx);
+        out.ixu[k * n * m..(k + 1) * n * m].copy_from_slice(ixu);
+        out.ix[k * n..(k + 1) * n].copy_from_slice(ix);
+        out.iu[k * m..(k + 1) * m].copy_from_slice(iu);
+        if !x.as_ref().iter().all(|v| v.is_finite()) {
+            return Err(SprlError::NonFinite {
+                what: format!(
+                    "simulated state at t = {:.6} (the exploration episode blew up; \
+                     use a stabilizing K0, a smaller amplitude or a shorter window)",
+                    tk + sampling.interval
+                ),
+            });
+        }
+    }
+    for k in 0..rows {
+        let (x0k, x1k) = (&out.x[k * n..(k + 1) * n], &out.x[(k + 1) * n..(k + 2) * n]);
+        fill_dxx(n, x0k, x1k, &mut out.dxx[k * nv..(k + 1) * nv]);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The compile-time path (the affine map for constant coefficients, the
+    /// register-resident stage recursion for varying ones) and the run-time
+    /// stage recursion are the same RK4 up to rounding.
+    #[test]
+    fn compile_time_and_run_time_dims_agree() {
+        use crate::coeff::Coefficient;
+        use crate::plant::dims::{Dynamic, Fixed};
+        let (n, m) = (3, 2);
+        let a0 = DMatrix::from_fn(n, n, |i, j| if i == j { -1.2 } else { 0.3 * (i as f64 - j as f64) });
+        let a1 = DMatrix::from_fn(n, n, |i, j| 0.2 * ((i + 2 * j) as f64).sin());
+        let b = DMatrix::from_fn(n, m, |i, j| 1.0 + 0.5 * (i as f64) - 0.7 * (j as f64));
+        let k0 = DMatrix::from_fn(m, n, |i, j| 0.1 * (i + j) as f64);
+        let freq = DMatrix::from_fn(m, 9, |j, l| 40.0 * ((j * 9 + l) as f64 * 0.77).sin());
+        let exp = Exploration::new(k0, freq, DMatrix::from_element(m, 9, 0.4), vec![0.5, 0.8]).unwrap();
+        let sampling = Sampling::over(0.2, 1.7, 0.01, 4).unwrap();
+        let x0 = [0.3, -0.2, 0.5];
+        for a in [Coefficient::constant(a0.clone()).unwrap(), Coefficient::polynomial(vec![a0.clone(), a1.clone()]).unwrap()] {
+            let plant = Plant::new(a, Coefficient::constant(b.clone()).unwrap(), 3.0).unwrap();
+            let fixed = collect_with(Fixed::<3, 2>, &plant, &exp, &x0, &sampling).unwrap();
+            let dynamic = collect_with(Dynamic { n, m }, &plant, &exp, &x0, &sampling).unwrap();
+            for (what, f, d) in [("x", &fixed.x, &dynamic.x), ("ixx", &fixed.ixx, &dynamic.ixx), ("ixu", &fixed.ixu, &dynamic.ixu), ("iu", &fixed.iu, &dynamic.iu)] {
+                let scale = d.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+                let diff = f.iter().zip(d).fold(0.0f64, |s, (p, q)| s.max((p - q).abs()));
+                // 150 rows of 4 steps: rounding differences of the two factorings only.
+                assert!(diff <= 1e-12 * scale, "{what}: max diff {diff:e} vs scale {scale:e}");
+            }
+        }
+    }
+}

@@ -1,0 +1,167 @@
+//! The recorded data of an episode, its time reversal, and the borrowed
+//! view of the regressors that learning reads.
+use crate::error::{check_finite, check_len, invalid, Result, SprlError};
+use crate::linalg::vech_len;
+
+/// The recorded data of one episode. Row k covers `[t[k], t[k+1]]`.
+/// All arrays are row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rows {
+    pub n: usize,
+    pub m: usize,
+    /// Interval boundary times, length N + 1.
+    pub t: Vec<f64>,
+    /// States at the boundaries, (N + 1) × n.
+    pub x: Vec<f64>,
+    /// Behaviour input at the boundaries, (N + 1) × m.
+    pub u: Vec<f64>,
+    /// vech(x x')|_{t_k}^{t_{k+1}}, N × n(n+1)/2.
+    pub dxx: Vec<f64>,
+    /// vech(∫ x x' dt), N × n(n+1)/2.
+    pub ixx: Vec<f64>,
+    /// ∫ x ⊗ u dt, entry (i, j) at i*m + j, N × nm.
+    pub ixu: Vec<f64>,
+    /// ∫ x dt, N × n.
+    pub ix: Vec<f64>,
+    /// ∫ u dt, N × m.
+    pub iu: Vec<f64>,
+}
+
+impl Rows {
+    pub fn len(&self) -> usize {
+        self.t.len().saturating_sub(1)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The regressor blocks, borrowed.
+    pub fn regressors(&self) -> Regressors<'_> {
+        Regressors { n: self.n, m: self.m, dxx: &self.dxx, ixx: &self.ixx, ixu: &self.ixu }
+    }
+
+    /// Builds rows from externally computed data (for example recorded on a
+    /// real plant), checking every shape and value.
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_parts(
+        n: usize,
+        m: usize,
+        t: Vec<f64>,
+        x: Vec<f64>,
+        u: Vec<f64>,
+        ixx: Vec<f64>,
+        ixu: Vec<f64>,
+        ix: Vec<f64>,
+        iu: Vec<f64>,
+    ) -> Result<Self> {
+        if n == 0 || m == 0 || t.len() < 2 {
+            return Err(invalid("rows", "need n >= 1, m >= 1 and at least two boundary times"));
+        }
+        let rows = t.len() - 1;
+        let nv = vech_len(n);
+        for (what, v, len) in [
+            ("x", &x, (rows + 1) * n),
+            ("u", &u, (rows + 1) * m),
+            ("ixx", &ixx, rows * nv),
+            ("ixu", &ixu, rows * n * m),
+            ("ix", &ix, rows * n),
+            ("iu", &iu, rows * m),
+        ] {
+            check_len(what, v, len)?;
+            check_finite(what, v)?;
+        }
+        check_finite("t", &t)?;
+        let mut dxx = vec![0.0; rows * nv];
+        for k in 0..rows {
+            let (x0, x1) = (&x[k * n..(k + 1) * n], &x[(k + 1) * n..(k + 2) * n]);
+            fill_dxx(n, x0, x1, &mut dxx[k * nv..(k + 1) * nv]);
+        }
+        Ok(Rows {
+            n,
+            m,
+            t,
+            x,
+            u,
+            dxx,
+            ixx,
+            ixu,
+            ix,
+            iu,
+        })
+    }
+
+    /// The same data read backwards in time, β = T - t. Rows run in reverse
+    /// order, each interval's endpoints swap so δxx changes sign, and every
+    /// integral keeps its value: exactly the data of the reversed pair (-A, -B).
+    pub fn reversed(&self, horizon: f64) -> Rows {
+        let (n, m) = (self.n, self.m);
+        let nv = vech_len(n);
+        let rev_blocks = |v: &[f64], w: usize| -> Vec<f64> {
+            v.chunks_exact(w).rev().flatten().copied().collect()
+        };
+        Rows {
+            n,
+            m,
+            t: self.t.iter().rev().map(|t| horizon - t).collect(),
+            x: rev_blocks(&self.x, n),
+            u: rev_blocks(&self.u, m),
+            dxx: rev_blocks(&self.dxx, nv).into_iter().map(|v| -v).collect(),
+            ixx: rev_blocks(&self.ixx, nv),
+            ixu: rev_blocks(&self.ixu, n * m),
+            ix: rev_blocks(&self.ix, n),
+            iu: rev_blocks(&self.iu, m),
+        }
+    }
+}
+
+pub(super) fn fill_dxx(n: usize, x0: &[f64], x1: &[f64], out: &mut [f64]) {
+    let mut idx = 0;
+    for i in 0..n {
+        for j in i..n {
+            out[idx] = x1[i] * x1[j] - x0[i] * x0[j];
+            idx += 1;
+        }
+    }
+}
+
+
+/// The three regressor blocks of policy iteration, borrowed: `δxx` and `Ixx`
+/// (N × n(n+1)/2, vech order of [`crate::linalg::vech_index`]) and `Ixu`
+/// (N × nm, entry (i, j) at i*m + j), row-major.
+#[derive(Debug, Clone, Copy)]
+pub struct Regressors<'a> {
+    pub n: usize,
+    pub m: usize,
+    pub dxx: &'a [f64],
+    pub ixx: &'a [f64],
+    pub ixu: &'a [f64],
+}
+
+impl<'a> Regressors<'a> {
+    /// Checks that the blocks have the same number of rows, the right widths
+    /// and finite values.
+    pub fn new(n: usize, m: usize, dxx: &'a [f64], ixx: &'a [f64], ixu: &'a [f64]) -> Result<Self> {
+        if n == 0 || m == 0 {
+            return Err(invalid("regressors", "need n >= 1 states and m >= 1 inputs"));
+        }
+        let nv = vech_len(n);
+        let rows = ixx.len() / nv;
+        if ixx.len() != rows * nv || dxx.len() != rows * nv || ixu.len() != rows * n * m {
+            return Err(SprlError::DimensionMismatch {
+                what: "dxx, ixx, ixu".into(),
+                expected: format!("(N, {nv}), (N, {nv}), (N, {}) with the same N for n = {n}, m = {m}", n * m),
+                found: format!("{}, {} and {} values", dxx.len(), ixx.len(), ixu.len()),
+            });
+        }
+        for (what, v) in [("dxx", dxx), ("ixx", ixx), ("ixu", ixu)] {
+            check_finite(what, v)?;
+        }
+        Ok(Regressors { n, m, dxx, ixx, ixu })
+    }
+
+    /// Number of data rows N.
+    pub fn rows(&self) -> usize {
+        self.ixx.len() / vech_len(self.n)
+    }
+}

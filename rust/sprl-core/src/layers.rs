@@ -1,0 +1,126 @@
+//! The two boundary layers of a composite controller: the split of the
+//! endpoint conditions between them, and how far each one reaches.
+//!
+//! With `M_a = A(0) - B(0) K_a` (Hurwitz) and `M_b = A(1) - B(1) K_b`
+//! (anti-Hurwitz), the layers are `x_a(t) = e^{M_a t} a`, decaying forward,
+//! and `x_b(t) = e^{M_b (t - T)} b`, decaying backward from T.
+use crate::error::{check_matrix, check_vector, Result, SprlError};
+use nalgebra::DMatrix;
+
+/// A layer counts as decayed once it is below `e^{-LAYER_CUTOFF}` ≈ 2.3e-16
+/// of its end value: under double-precision rounding.
+pub const LAYER_CUTOFF: f64 = 36.0;
+
+/// `e^{-LAYER_CUTOFF}`.
+pub fn layer_tolerance() -> f64 {
+    (-LAYER_CUTOFF).exp()
+}
+
+/// Gains and layer matrices of a composite controller.
+#[derive(Debug, Clone)]
+pub struct CompositeGains {
+    /// K_a and K_b, m × n.
+    pub ka: DMatrix<f64>,
+    pub kb: DMatrix<f64>,
+    /// M_a = A(0) - B(0) K_a and M_b = A(1) - B(1) K_b, n × n.
+    pub ma: DMatrix<f64>,
+    pub mb: DMatrix<f64>,
+}
+
+impl CompositeGains {
+    /// Checks shapes and finiteness (a learned pair the data could not
+    /// identify is NaN, and so is its layer matrix).
+    pub fn new(ka: DMatrix<f64>, kb: DMatrix<f64>, ma: DMatrix<f64>, mb: DMatrix<f64>) -> Result<Self> {
+        let (m, n) = ka.shape();
+        for (what, mat, rows, cols) in [("Kb", &kb, m, n), ("Ma", &ma, n, n), ("Mb", &mb, n, n), ("Ka", &ka, m, n)] {
+            check_matrix(what, mat, rows, cols).map_err(|e| match e {
+                SprlError::NonFinite { what } => SprlError::NonFinite {
+                    what: format!(
+                        "composite {what} (for learned gains, an estimated frozen pair is NaN when the window's \
+                         [∫x, ∫u] does not identify it: use a longer window or a larger exploration amplitude)"
+                    ),
+                },
+                other => other,
+            })?;
+        }
+        Ok(CompositeGains { ka, kb, ma, mb })
+    }
+
+    pub fn states(&self) -> usize {
+        self.ma.nrows()
+    }
+}
+
+/// Solves the layer split `[[I, Ψ], [Φ, I]] [a; b] = [x0; xT]` for
+/// `a = x_a(0)` and `b = x_b(T)`, with `Φ = x_a`'s transition over the
+/// horizon and `Ψ = x_b`'s transition back over it. Its off-diagonal
+/// blocks are small for long horizons, so it is well conditioned.
+pub fn solve_split(phi: &DMatrix<f64>, psi: &DMatrix<f64>, x0: &[f64], xt: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
+    let n = phi.nrows();
+    check_matrix("layer transition Φ", phi, n, n)?;
+    check_matrix("layer transition Ψ", psi, n, n)?;
+    check_vector("x0", x0, n)?;
+    check_vector("xT", xt, n)?;
+    let mut big = DMatrix::<f64>::identity(2 * n, 2 * n);
+    big.view_mut((0, n), (n, n)).copy_from(psi);
+    big.view_mut((n, 0), (n, n)).copy_from(phi);
+    let rhs = DMatrix::from_iterator(2 * n, 1, x0.iter().chain(xt).copied());
+    let ab = big.lu().solve(&rhs).filter(|v| v.iter().all(|x| x.is_finite())).ok_or_else(|| {
+        crate::error::invalid(
+            "layer split",
+            "singular: the layers do not separate over this horizon (check the Hamiltonian assumption or use a longer horizon)",
+        )
+    })?;
+    Ok((ab.as_slice()[..n].to_vec(), ab.as_slice()[n..].to_vec()))
+}
+
+/// The split of the composite's frozen layers over `horizon`:
+/// `Φ = e^{M_a T}`, `Ψ = e^{-M_b T}`.
+pub fn layer_split(gains: &CompositeGains, horizon: f64, x0: &[f64], xt: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
+    crate::error::check_positive("horizon", horizon)?;
+    let phi = (&gains.ma * horizon).exp();
+    let psi = (&gains.mb * -horizon).exp();
+    solve_split(&phi, &psi, x0, xt)
+}
+
+/// `t_c` with `x_a(t_c) = x_b(t_c)`: the paper's switching time, which
+/// exists for scalar plants only.
+pub fn switching_time(gains: &CompositeGains, horizon: f64, x0: &[f64], xt: &[f64]) -> Result<f64> {
+    if gains.states() != 1 {
+        return Err(SprlError::DimensionMismatch {
+            what: "the switching form".into(),
+            expected: "a scalar system (n = 1): x_a(t_c) = x_b(t_c) has no solution otherwise; use form='feedback' or 'additive' for n > 1".into(),
+            found: format!("n = {}", gains.states()),
+        });
+    }
+    let (a, b) = layer_split(gains, horizon, x0, xt)?;
+    let (ma, mb) = (gains.ma[(0, 0)], gains.mb[(0, 0)]);
+    if a[0] * b[0] <= 0.0 {
+        return Err(crate::error::invalid(
+            "switching form",
+            "x_a and x_b have opposite signs, so x_a(t_c) = x_b(t_c) has no solution; use form='feedback'",
+        ));
+    }
+    let tc = ((b[0] / a[0]).ln() - mb * horizon) / (ma - mb);
+    if !(tc > 0.0 && tc < horizon) {
+        return Err(crate::error::invalid(
+            "switching form",
+            format!("the switching time t_c = {tc:.4} lies outside (0, T); use form='feedback'"),
+        ));
+    }
+    Ok(tc)
+}
+
+/// The number of half-steps of length `h/2` after which `e^{-M_b s}` has
+/// fallen below [`layer_tolerance`] (a power of two, found by squaring), or
+/// `cap` if it has not by then. Counts transient growth of a non-normal M_b.
+pub fn terminal_reach(mb: &DMatrix<f64>, h: f64, cap: usize) -> usize {
+    let mut e = (mb * (-0.5 * h)).exp();
+    let mut j = 1usize;
+    let tol = layer_tolerance();
+    while j < cap && e.norm() > tol {
+        e = &e * &e;
+        j = j.saturating_mul(2);
+    }
+    j.min(cap)
+}

@@ -1,0 +1,37 @@
+//! Model-free learning from recorded rows.
+//!
+//! * `policy_iteration`: off-policy policy iteration (Jiang & Jiang 2012; the
+//!   paper's eqs. iterationeq1–compacted2) on the n(n+1)/2 distinct entries of P;
+//! * `excitation`: the rank test of Assumption 3;
+//! * `frozen_pair`: the least-squares frozen pair (A, B) of a window;
+//! * `regressor`: the one QR of the fixed data that every iteration reuses.
+mod excitation;
+mod frozen_pair;
+mod policy_iteration;
+mod regressor;
+
+pub use excitation::{excitation_rank, require_excitation, DEFAULT_RANK_RTOL};
+pub use frozen_pair::frozen_pair;
+pub use policy_iteration::{policy_iteration, PiOptions, PiResult};
+
+use faer::Mat;
+
+/// Scales each column to unit 2-norm and returns the scales (zero columns keep scale 1).
+pub(crate) fn normalize_columns(a: &mut Mat<f64>) -> Vec<f64> {
+    let mut scales = vec![1.0; a.ncols()];
+    for (c, scale) in scales.iter_mut().enumerate() {
+        let norm = (0..a.nrows()).map(|r| a[(r, c)] * a[(r, c)]).sum::<f64>().sqrt();
+        if norm > 0.0 && norm.is_finite() {
+            *scale = norm;
+            for r in 0..a.nrows() {
+                a[(r, c)] /= norm;
+            }
+        }
+    }
+    scales
+}
+
+/// The diagonal of a pivoted QR's R factor: (largest, smallest) magnitude.
+pub(crate) fn pivot_range(rdiag: impl Iterator<Item = f64>) -> (f64, f64) {
+    rdiag.fold((0.0f64, f64::INFINITY), |(hi, lo), d| (hi.max(d.abs()), lo.min(d.abs())))
+}
