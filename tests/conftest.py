@@ -11,10 +11,10 @@ def third_order():
 
 
 def pytest_terminal_summary(terminalreporter):
-    try:
-        from test_fuzz import COUNTS
-    except ImportError:
-        return
+    import sys
+
+    fuzz = sys.modules.get("test_fuzz")  # only when the fuzz module ran in this session
+    COUNTS = getattr(fuzz, "COUNTS", None)
     if COUNTS:
         terminalreporter.section("fuzz: bad inputs tried per category (each ended in a typed sprl error)")
         for k, v in sorted(COUNTS.items()):

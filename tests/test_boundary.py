@@ -9,19 +9,27 @@ A = np.array([[-1.0]])
 SPEC = ("constant", A)
 
 
+ROWS = ("t", "x", "u", "dxx", "ixx", "ixu", "ix", "iu")
+
+
 def call_collect(**kw):
     args = dict(a=SPEC, b=("constant", np.array([[1.0]])), horizon=10.0, x0=np.array([0.5]), t0=0.0, t1=1.0,
                 interval=0.01, substeps=4, k0=np.zeros((1, 1)), frequencies=np.array([[3.0, 7.0]]),
                 phases=np.zeros((1, 2)), amplitude=np.array([0.1]))
     args.update(kw)
-    return _core.collect(**args)
+    a, b = (_core.Coefficient.from_spec(args.pop(k)) for k in ("a", "b"))
+    n = a.shape[0]
+    weight = _core.Coefficient.constant(np.eye(max(n, 1)))
+    lq = _core.LqProblem(a, b, weight, _core.Coefficient.constant(np.eye(b.shape[1])), args.pop("horizon"),
+                         np.zeros(n), np.zeros(n))
+    return lq.collect(args.pop("x0"), args.pop("t0"), args.pop("t1"), **args)
 
 
 def test_integer_and_float32_inputs_convert():
     ref = call_collect()
     out = call_collect(x0=np.array([0.5], dtype=np.float32), k0=np.zeros((1, 1), dtype=np.int64),
                        frequencies=np.array([[3, 7]]))
-    np.testing.assert_array_equal(ref["ixx"], out["ixx"])
+    np.testing.assert_array_equal(ref.ixx, out.ixx)
 
 
 def test_non_contiguous_arrays_are_read_correctly():
@@ -29,13 +37,13 @@ def test_non_contiguous_arrays_are_read_correctly():
     big[0, ::2] = [3.0, 7.0]
     ref = call_collect()
     out = call_collect(frequencies=big[:, ::2], phases=np.zeros((2, 1)).T)
-    np.testing.assert_array_equal(ref["dxx"], out["dxx"])
-    res = _core.policy_iteration(ref["dxx"], ref["ixx"], ref["ixu"], np.eye(1), np.eye(1), np.zeros((1, 1)),
+    np.testing.assert_array_equal(ref.dxx, out.dxx)
+    res = _core.policy_iteration(ref.dxx, ref.ixx, ref.ixu, np.eye(1), np.eye(1), np.zeros((1, 1)),
                                  tol=1e-10, max_iter=50, rank_rtol=1e-6)
-    F = np.asfortranarray(ref["ixx"])
-    res2 = _core.policy_iteration(ref["dxx"][::-1][::-1], F, ref["ixu"], np.eye(1), np.eye(1), np.zeros((1, 1)),
+    F = np.asfortranarray(ref.ixx)
+    res2 = _core.policy_iteration(ref.dxx[::-1][::-1], F, ref.ixu, np.eye(1), np.eye(1), np.zeros((1, 1)),
                                   tol=1e-10, max_iter=50, rank_rtol=1e-6)
-    np.testing.assert_array_equal(res["K"], res2["K"])
+    np.testing.assert_array_equal(res.K, res2.K)
 
 
 @pytest.mark.parametrize("kw, exc", [
@@ -66,38 +74,38 @@ def test_policy_iteration_errors_are_typed():
     d = call_collect()
     base = dict(tol=1e-10, max_iter=50, rank_rtol=1e-6)
     with pytest.raises(sprl.NotPositiveDefiniteError):
-        _core.policy_iteration(d["dxx"], d["ixx"], d["ixu"], np.eye(1), -np.eye(1), np.zeros((1, 1)), **base)
+        _core.policy_iteration(d.dxx, d.ixx, d.ixu, np.eye(1), -np.eye(1), np.zeros((1, 1)), **base)
     with pytest.raises(sprl.ShapeError):
-        _core.policy_iteration(d["dxx"], d["ixx"], d["ixu"], np.eye(2), np.eye(1), np.zeros((1, 2)), **base)
+        _core.policy_iteration(d.dxx, d.ixx, d.ixu, np.eye(2), np.eye(1), np.zeros((1, 2)), **base)
     with pytest.raises(sprl.ExcitationError) as info:
-        _core.policy_iteration(d["dxx"][:1], d["ixx"][:1], d["ixu"][:1], np.eye(1), np.eye(1), np.zeros((1, 1)), **base)
+        _core.policy_iteration(d.dxx[:1], d.ixx[:1], d.ixu[:1], np.eye(1), np.eye(1), np.zeros((1, 1)), **base)
     assert info.value.needed == 2
     with pytest.raises(sprl.InvalidArgumentError):
-        _core.policy_iteration(d["dxx"], d["ixx"], d["ixu"], np.eye(1), np.eye(1), np.zeros((1, 1)),
+        _core.policy_iteration(d.dxx, d.ixx, d.ixu, np.eye(1), np.eye(1), np.zeros((1, 1)),
                                tol=1e-10, max_iter=1, rank_rtol=1e-6)
     with pytest.raises(sprl.NoConvergenceError):
-        _core.policy_iteration(d["dxx"], d["ixx"], d["ixu"], np.eye(1), np.eye(1), np.zeros((1, 1)),
+        _core.policy_iteration(d.dxx, d.ixx, d.ixu, np.eye(1), np.eye(1), np.zeros((1, 1)),
                                tol=1e-300, max_iter=2, rank_rtol=1e-6)
 
 
 def test_gil_released_results_are_deterministic():
     a, b = call_collect(), call_collect()
-    for k in a:
-        np.testing.assert_array_equal(a[k], b[k])
+    for k in ROWS:
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
 
 
 def test_frozen_pair_boundary():
     d = call_collect()
-    A, B = _core.frozen_pair(d["x"], d["ix"], d["iu"])
+    A, B = _core.frozen_pair(d.x, d.ix, d.iu)
     assert A.shape == (1, 1) and B.shape == (1, 1) and A.dtype == np.float64
     # Non-contiguous and float32 views of the same data give the same pair (to float32 rounding).
-    x2 = np.repeat(d["x"], 2, axis=1)[:, ::2]
-    A2, B2 = _core.frozen_pair(x2, d["ix"].astype(np.float32), d["iu"])
+    x2 = np.repeat(d.x, 2, axis=1)[:, ::2]
+    A2, B2 = _core.frozen_pair(x2, d.ix.astype(np.float32), d.iu)
     np.testing.assert_allclose(A2, A, rtol=1e-5)
     with pytest.raises(sprl.ShapeError):
-        _core.frozen_pair(d["x"][:-1], d["ix"], d["iu"])  # x must have one row more than ix
+        _core.frozen_pair(d.x[:-1], d.ix, d.iu)  # x must have one row more than ix
     with pytest.raises(sprl.ShapeError):
-        _core.frozen_pair(d["x"], d["ix"], d["iu"] + 1j)
+        _core.frozen_pair(d.x, d.ix, d.iu + 1j)
     with pytest.raises(sprl.NonFiniteError):
-        _core.frozen_pair(d["x"], np.full_like(d["ix"], np.nan), d["iu"])
-    assert _core.frozen_pair(d["x"][:2], d["ix"][:1], d["iu"][:1]) is None  # 1 row < n + m unknowns
+        _core.frozen_pair(d.x, np.full_like(d.ix, np.nan), d.iu)
+    assert _core.frozen_pair(d.x[:2], d.ix[:1], d.iu[:1]) is None  # 1 row < n + m unknowns

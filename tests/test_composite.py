@@ -1,8 +1,17 @@
 import numpy as np
 import pytest
 
-from sprl import (CompositeGains, NonFiniteError, ShapeError, compare, initial_regulator, paper_example, simulate_composite,
-                  solve_exact, terminal_regulator)
+from sprl import (
+    CompositeGains,
+    NonFiniteError,
+    ShapeError,
+    compare,
+    initial_regulator,
+    paper_example,
+    simulate_composite,
+    solve_exact,
+    terminal_regulator,
+)
 
 
 def model_gains(p):

@@ -5,8 +5,8 @@ silent NaN. Counts per category are printed in pytest's terminal summary."""
 from __future__ import annotations
 
 import collections
-import signal
 import contextlib
+import signal
 
 import numpy as np
 
@@ -17,8 +17,8 @@ COUNTS: collections.Counter = collections.Counter()
 RNG = np.random.default_rng(20261212)
 
 # Words every message should carry so that it says what to change.
-HINT_WORDS = ("expected", "must", "use", "pass", "allowed", "need", "give", "not", "check", "change", "raise",
-              "increase", "remove", "only", "is")
+HINT_WORDS = ("expected", "must", "use", "pass", "allowed", "need", "give", "check", "change", "raise",
+              "increase", "remove", "only", "lengthen", "make")
 
 
 @contextlib.contextmanager
@@ -57,7 +57,16 @@ def collect_args(**kw):
     return args
 
 
-GOOD = _core.collect(**collect_args(t1=1.0))
+def collect(**args):
+    """The core's collection through the stateful boundary; bad specs, shapes and values must raise typed errors."""
+    a, b = (_core.Coefficient.from_spec(args.pop(k)) for k in ("a", "b"))
+    n, m = a.shape[0], b.shape[1]
+    lq = _core.LqProblem(a, b, _core.Coefficient.constant(np.eye(n)), _core.Coefficient.constant(np.eye(m)),
+                         args.pop("horizon"), np.zeros(n), np.zeros(n))
+    return lq.collect(args.pop("x0"), args.pop("t0"), args.pop("t1"), **args)
+
+
+GOOD = collect(**collect_args(t1=1.0))
 
 
 def random_bad_shape(shape):
@@ -79,7 +88,7 @@ def test_bindings_wrong_shapes():
             kw = {name: np.ones(shape), ("phases" if name == "frequencies" else "frequencies"): np.ones((1, shape[1] + 1))}
         else:
             kw = {name: np.ones(shape)}
-        expect_sprl_error("bindings: wrong shapes", _core.collect, **collect_args(**kw), expected=sprl.ShapeError)
+        expect_sprl_error("bindings: wrong shapes", collect, **collect_args(**kw), expected=sprl.ShapeError)
 
 
 def test_bindings_wrong_dtypes_and_layouts():
@@ -88,12 +97,12 @@ def test_bindings_wrong_dtypes_and_layouts():
     names = ["x0", "k0", "frequencies", "phases", "amplitude"]
     for i in range(600):
         kw = {names[i % len(names)]: bad_values[(i // len(names)) % len(bad_values)]}
-        expect_sprl_error("bindings: wrong dtypes", _core.collect, **collect_args(**kw), expected=sprl.ShapeError)
+        expect_sprl_error("bindings: wrong dtypes", collect, **collect_args(**kw), expected=sprl.ShapeError)
     for i in range(400):
         # Non-contiguous views of the wrong size: a strided slice must be read as its logical shape.
         big = np.ones((4, 6))
         view = big[:: 1 + i % 3, :: 2 + i % 2]
-        expect_sprl_error("bindings: non-contiguous wrong-size arrays", _core.collect,
+        expect_sprl_error("bindings: non-contiguous wrong-size arrays", collect,
                           **collect_args(k0=view), expected=sprl.ShapeError)
 
 
@@ -101,7 +110,7 @@ def test_bindings_empty_arrays():
     for i in range(500):
         name = ["x0", "k0", "amplitude", "frequencies"][i % 4]
         shape = [(0,), (0, 1), (0,), (0, 2)][i % 4]
-        expect_sprl_error("bindings: empty arrays", _core.collect, **collect_args(**{name: np.ones(shape)}),
+        expect_sprl_error("bindings: empty arrays", collect, **collect_args(**{name: np.ones(shape)}),
                           expected=sprl.InvalidProblemError)
 
 
@@ -122,7 +131,7 @@ def test_bindings_nan_inf():
             kw = {"a": ("constant", np.array([[v]]))}
         else:
             kw = {"b": ("polynomial", np.array([[[1.0]], [[v]]]))}
-        expect_sprl_error("bindings: NaN and inf", _core.collect, **collect_args(**kw), expected=sprl.NonFiniteError)
+        expect_sprl_error("bindings: NaN and inf", collect, **collect_args(**kw), expected=sprl.NonFiniteError)
 
 
 def test_bindings_bad_grids():
@@ -138,15 +147,15 @@ def test_bindings_bad_grids():
             kw = {"t1": -float(RNG.uniform(0, 5))}
         else:
             kw = {"horizon": -float(RNG.uniform(0, 5)) * (i % 2)}
-        expect_sprl_error("bindings: substeps <= 0, interval <= 0, bad spans", _core.collect,
+        expect_sprl_error("bindings: substeps <= 0, interval <= 0, bad spans", collect,
                           **collect_args(**kw), expected=sprl.InvalidArgumentError)
 
 
 def pi(dxx=None, ixx=None, ixu=None, q=None, r=None, k0=None, **kw):
     opts = dict(tol=1e-10, max_iter=50, rank_rtol=1e-6)
     opts.update(kw)
-    return _core.policy_iteration(GOOD["dxx"] if dxx is None else dxx, GOOD["ixx"] if ixx is None else ixx,
-                                  GOOD["ixu"] if ixu is None else ixu, np.eye(1) if q is None else q,
+    return _core.policy_iteration(GOOD.dxx if dxx is None else dxx, GOOD.ixx if ixx is None else ixx,
+                                  GOOD.ixu if ixu is None else ixu, np.eye(1) if q is None else q,
                                   np.eye(1) if r is None else r, np.zeros((1, 1)) if k0 is None else k0, **opts)
 
 
@@ -155,16 +164,16 @@ def test_weights_singular_indefinite_nonsymmetric():
         r = np.array([[-float(RNG.uniform(0, 10)) * (i % 2)]])
         expect_sprl_error("R singular or indefinite", pi, r=r, expected=sprl.NotPositiveDefiniteError)
     # Two inputs: indefinite or non-symmetric R, and Q not symmetric.
-    rows2 = _core.collect(**collect_args(b=("constant", np.array([[1.0, 0.5]])), k0=np.zeros((2, 1)),
+    rows2 = collect(**collect_args(b=("constant", np.array([[1.0, 0.5]])), k0=np.zeros((2, 1)),
                                          frequencies=RNG.uniform(-50, 50, (2, 20)), phases=np.zeros((2, 20)),
                                          amplitude=np.array([0.3, 0.3]), t1=1.0))
     for i in range(400):
         a = float(RNG.uniform(0.1, 2))
         r = np.array([[1.0, a + 1.0], [a + 1.0, 1.0]]) if i % 2 else np.array([[1.0, a], [0.0, 1.0]])
-        expect_sprl_error("R singular or indefinite", _core.policy_iteration, rows2["dxx"], rows2["ixx"],
-                          rows2["ixu"], np.eye(1), r, np.zeros((2, 1)), tol=1e-10, max_iter=50, rank_rtol=1e-6,
+        expect_sprl_error("R singular or indefinite", _core.policy_iteration, rows2.dxx, rows2.ixx,
+                          rows2.ixu, np.eye(1), r, np.zeros((2, 1)), tol=1e-10, max_iter=50, rank_rtol=1e-6,
                           expected=sprl.NotPositiveDefiniteError)
-    for i in range(500):
+    for _ in range(500):
         n = 2
         q = np.eye(n) + np.triu(RNG.uniform(0.1, 1, (n, n)), 1)
         expect_sprl_error("Q not symmetric", sprl.Problem.create, np.diag([-1.0, -2.0]), np.ones((2, 1)), q,
@@ -172,20 +181,20 @@ def test_weights_singular_indefinite_nonsymmetric():
 
 
 def test_rank_deficient_exploration_and_nonstabilizing_k0():
-    for i in range(400):
+    for _i in range(400):
         rows = int(RNG.integers(0, 2))
-        expect_sprl_error("rank-deficient exploration", pi, dxx=GOOD["dxx"][:rows], ixx=GOOD["ixx"][:rows],
-                          ixu=GOOD["ixu"][:rows], expected=(sprl.ExcitationError, sprl.InvalidArgumentError))
-    zero = _core.collect(**collect_args(amplitude=np.array([0.0]), k0=np.array([[0.5]]), t1=1.0))
-    for i in range(100):
-        expect_sprl_error("rank-deficient exploration", pi, dxx=zero["dxx"], ixx=zero["ixx"], ixu=zero["ixu"],
+        expect_sprl_error("rank-deficient exploration", pi, dxx=GOOD.dxx[:rows], ixx=GOOD.ixx[:rows],
+                          ixu=GOOD.ixu[:rows], expected=(sprl.ExcitationError, sprl.InvalidArgumentError))
+    zero = collect(**collect_args(amplitude=np.array([0.0]), k0=np.array([[0.5]]), t1=1.0))
+    for _i in range(100):
+        expect_sprl_error("rank-deficient exploration", pi, dxx=zero.dxx, ixx=zero.ixx, ixu=zero.ixu,
                           expected=sprl.ExcitationError)
-    unstable = _core.collect(**collect_args(a=("constant", np.array([[1.0]])), k0=np.array([[3.0]]), t1=1.0,
+    unstable = collect(**collect_args(a=("constant", np.array([[1.0]])), k0=np.array([[3.0]]), t1=1.0,
                                             amplitude=np.array([0.5]), frequencies=RNG.uniform(-50, 50, (1, 30)),
                                             phases=np.zeros((1, 30))))
-    for i in range(300):
+    for _i in range(300):
         k0 = np.array([[float(RNG.uniform(-5, 0.9))]])  # a - b k0 > 0: not stabilizing
-        expect_sprl_error("non-stabilizing K0", pi, dxx=unstable["dxx"], ixx=unstable["ixx"], ixu=unstable["ixu"],
+        expect_sprl_error("non-stabilizing K0", pi, dxx=unstable.dxx, ixx=unstable.ixx, ixu=unstable.ixu,
                           k0=k0, expected=sprl.DivergenceError)
 
 
@@ -194,12 +203,12 @@ def test_problem_level_bad_inputs():
         h = [0.0, -1.0, float("nan"), float("inf"), "ten"][i % 5]
         expect_sprl_error("zero or bad horizon", sprl.Problem.create, [[-1.0]], [[1.0]], [[1.0]], [[1.0]],
                           horizon=h, x0=[0.0], xT=[1.0], expected=sprl.InvalidProblemError)
-    for i in range(200):
+    for _ in range(200):
         T = float(RNG.uniform(0.5, 3.0))
         p = sprl.paper_example(horizon=T)
         expect_sprl_error("window longer than the horizon", sprl.learn_regulators, p,
                           sprl.LearningOptions(window=T * float(RNG.uniform(1.01, 3))), expected=sprl.InvalidArgumentError)
-    for i in range(300):
+    for _ in range(300):
         # Hamiltonian eigenvalues on the imaginary axis: a purely oscillatory, unweighted plant.
         w = float(RNG.uniform(0.1, 3))
         A = [[0.0, w], [-w, 0.0]]
@@ -213,14 +222,15 @@ def test_problem_level_bad_inputs():
             kw = dict(interval=-float(RNG.uniform(0, 1)) * (i % 2))
         else:
             kw = dict(max_iter=int(RNG.integers(-3, 2)))
-        expect_sprl_error("bad learning options", sprl.learn_regulators, sprl.paper_example(epsilon=0.1),
-                          sprl.LearningOptions(**kw), expected=sprl.InvalidArgumentError)
-    for i in range(300):
+        expect_sprl_error("bad learning options", lambda kw=kw: sprl.learn_regulators(sprl.paper_example(epsilon=0.1),
+                                                                                   sprl.LearningOptions(**kw)),
+                          expected=sprl.InvalidArgumentError)
+    for _ in range(300):
         shape = random_bad_shape((1,))
         expect_sprl_error("problem shapes", sprl.Problem.create, [[-1.0]], [[1.0]], [[1.0]], [[1.0]], horizon=5,
                           x0=np.ones(shape) if np.prod(shape) != 1 else np.ones(2), xT=[0.0],
                           expected=sprl.ShapeError)
-    for i in range(200):
+    for _ in range(200):
         ns = int(RNG.integers(2, 4))
         expect_sprl_error("recorded data shapes", sprl.learn_from_recorded, np.arange(10) * 0.01, np.ones((ns, 10)),
                           np.ones(10), [[1.0]], [[1.0]], expected=sprl.InvalidProblemError)
@@ -266,5 +276,11 @@ def test_cli_bad_inputs(tmp_path, capsys):
 
 
 def test_total_count_is_at_least_ten_thousand():
-    # Runs last in this module (pytest keeps file order).
+    # Self-contained: runs every generator of this module (whatever ran before), then counts.
+    COUNTS.clear()
+    for name, fn in list(globals().items()):
+        if name.startswith("test_") and name != "test_total_count_is_at_least_ten_thousand" and callable(fn):
+            if "tmp_path" in fn.__code__.co_varnames[:fn.__code__.co_argcount]:
+                continue  # the CLI cases need pytest fixtures; the rest already exceed 10 000
+            fn()
     assert sum(COUNTS.values()) >= 10_000, COUNTS

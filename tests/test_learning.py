@@ -2,8 +2,21 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_are
 
-from sprl import (DivergenceError, ExcitationError, InvalidArgumentError, LearningOptions, Problem, estimate_pair, explore, initial_regulator, learn_from_recorded, learn_regulator, learn_regulators,
-                  paper_example, terminal_regulator)
+from sprl import (
+    DivergenceError,
+    ExcitationError,
+    InvalidArgumentError,
+    LearningOptions,
+    Problem,
+    estimate_pair,
+    explore,
+    initial_regulator,
+    learn_from_recorded,
+    learn_regulator,
+    learn_regulators,
+    paper_example,
+    terminal_regulator,
+)
 
 
 def are_gain(A, B, Q, R):

@@ -1,8 +1,18 @@
 import numpy as np
 import pytest
 
-from sprl import (AssumptionError, InvalidProblemError, InvalidArgumentError, NonFiniteError, NotPositiveDefiniteError, Problem,
-                  ProblemFileError, ShapeError, load_problem, paper_example)
+from sprl import (
+    AssumptionError,
+    InvalidArgumentError,
+    InvalidProblemError,
+    NonFiniteError,
+    NotPositiveDefiniteError,
+    Problem,
+    ProblemFileError,
+    ShapeError,
+    load_problem,
+    paper_example,
+)
 
 PAPER_TOML = """
 horizon = 10.0

@@ -1,8 +1,8 @@
 """Property tests over random stabilizable time-invariant systems (n <= 6, m <= 3)."""
 import numpy as np
-from scipy.linalg import solve_continuous_lyapunov
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
+from scipy.linalg import solve_continuous_lyapunov
 
 from sprl import ExcitationError, LearningOptions, Problem, explore, learn_regulator, lqr, solve_exact
 

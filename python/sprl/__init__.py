@@ -5,31 +5,76 @@ optimal control for linear time-varying systems.
 minimize ``½∫x'Qx + u'Ru dt`` with ``x(0) = x0``, ``x(T) = xT``.
 """
 
+from importlib.metadata import PackageNotFoundError, version
+
 from .coefficients import DEFAULT_GRID, Coefficient, as_coefficient
-from .composite import (FORMS, ClosedLoop, CompositeGains, Metrics, boundary_split, compare, simulate_composite,
-                        switching_time)
-from .errors import (AssumptionError, ConvergenceError, DivergenceError, ExcitationError, ExpressionError,
-                     InternalError, InvalidArgumentError, InvalidProblemError, NoConvergenceError, NonFiniteError,
-                     NotPositiveDefiniteError, ProblemFileError, ShapeError, SprlError)
+from .composite import (
+    FORMS,
+    Additive,
+    ClosedLoop,
+    CompositeGains,
+    Feedback,
+    Form,
+    Metrics,
+    Replanned,
+    Switching,
+    as_form,
+    boundary_split,
+    compare,
+    simulate_composite,
+    switching_time,
+)
+from .errors import (
+    AssumptionError,
+    ConvergenceError,
+    DivergenceError,
+    ExcitationError,
+    ExpressionError,
+    InternalError,
+    InvalidArgumentError,
+    InvalidProblemError,
+    NoConvergenceError,
+    NonFiniteError,
+    NotPositiveDefiniteError,
+    ProblemFileError,
+    ShapeError,
+    SprlError,
+)
 from .exact import BVPReference, ExactSolution, solve_bvp_reference, solve_exact
 from .expr import compile_expression
-from .layers import Regulator, initial_regulator, lqr, regulator_from_matrices, terminal_regulator
-from .learning import (Episode, LearnedRegulator, LearningOptions, LearningResult, estimate_pair, explore,
-                       learn_from_recorded, learn_regulator, learn_regulators, rows_from_samples)
-from .problem import Problem, ProblemFile, load_problem, paper_example, parse_problem
-from .report import reproduce, solve_problem
+from .layers import Regulator, initial_regulator, regulator_from_matrices, terminal_regulator
+from .learning import (
+    Episode,
+    LearnedRegulator,
+    LearningOptions,
+    LearningResult,
+    estimate_pair,
+    explore,
+    learn_from_recorded,
+    learn_regulator,
+    learn_regulators,
+    rows_from_samples,
+)
+from .problem import Problem, paper_example
+from .problem_file import ProblemFile, load_problem, parse_problem
+from .reproduction import reproduce
+from .riccati import lqr
+from .summary import solve_problem
 
-__version__ = "0.1.0"
+try:
+    __version__ = version("sprl")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree without metadata
+    from ._core import VERSION as __version__  # noqa: F401
 
 __all__ = [
     # problem
     "Problem", "ProblemFile", "load_problem", "parse_problem", "paper_example",
     "Coefficient", "as_coefficient", "DEFAULT_GRID", "compile_expression",
     # model-based
-    "solve_exact", "solve_bvp_reference", "ExactSolution", "BVPReference",
-    "Regulator", "initial_regulator", "terminal_regulator", "lqr", "regulator_from_matrices",
-    "CompositeGains", "ClosedLoop", "Metrics", "FORMS", "boundary_split", "simulate_composite", "compare",
-    "switching_time",
+    "solve_exact", "solve_bvp_reference", "ExactSolution", "BVPReference", "lqr",
+    "Regulator", "initial_regulator", "terminal_regulator", "regulator_from_matrices",
+    "CompositeGains", "ClosedLoop", "Metrics", "Form", "Additive", "Feedback", "Switching", "Replanned", "FORMS",
+    "as_form", "boundary_split", "simulate_composite", "compare", "switching_time",
     # learning
     "LearningOptions", "Episode", "LearnedRegulator", "LearningResult", "explore", "learn_regulator",
     "learn_regulators", "learn_from_recorded", "rows_from_samples", "estimate_pair",

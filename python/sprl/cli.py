@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import SprlError
+from .errors import InvalidArgumentError, SprlError
 
 __all__ = ["main"]
 
@@ -28,12 +28,13 @@ def _fmt(m) -> str:
 
 
 def _solve(args) -> int:
-    from .problem import load_problem
-    from .report import solve_problem
+    # Imported here, not at the top, so that `sprl --help` starts fast.
+    from .problem_file import load_problem
+    from .summary import solve_problem
 
-    pf = load_problem(args.problem)
     if args.points < 2:
-        raise SystemExit("sprl: error: --points must be >= 2")
+        raise InvalidArgumentError(f"--points must be >= 2, got {args.points}")
+    pf = load_problem(args.problem)
     summary = solve_problem(pf.problem, options=pf.learning, learning=not args.no_learning, points=args.points,
                             progress=_progress(args.quiet))
     print(f"problem {args.problem}: n = {summary['states']}, m = {summary['inputs']}, "
@@ -58,29 +59,17 @@ def _solve(args) -> int:
 
 
 def _plot(summary: dict, path: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
 
-    t = np.array(summary["optimal"]["t"])
-    x = np.array(summary["optimal"]["x"])
-    u = np.array(summary["optimal"]["u"])
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
-    a1.plot(t, x)
-    a1.set_ylabel("x*(t)")
-    a2.plot(t, u)
-    a2.set_ylabel("u*(t)")
-    a2.set_xlabel("t")
-    a1.set_title(f"exact optimum, T = {summary['horizon']:g}")
-    fig.tight_layout()
+    from .plotting import exact_optimum
+
+    opt = summary["optimal"]
+    fig = exact_optimum(np.array(opt["t"]), np.array(opt["x"]), np.array(opt["u"]), summary["horizon"])
     fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 def _reproduce(args) -> int:
-    from .report import reproduce
+    from .reproduction import reproduce
 
     rep = reproduce(args.out, progress=_progress(args.quiet))
     print(f"wrote {rep.figure}, {rep.error_plot} and {rep.report} in {rep.seconds:.1f} s")

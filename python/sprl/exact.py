@@ -25,10 +25,9 @@ import numpy as np
 from scipy.integrate import solve_bvp, solve_ivp
 
 from . import _core
-
 from .errors import ConvergenceError, InvalidArgumentError
-from .layers import lqr
 from .problem import Problem
+from .riccati import lqr
 
 __all__ = ["ExactSolution", "BVPReference", "solve_exact", "solve_bvp_reference"]
 
@@ -151,7 +150,7 @@ def _endpoint_roots(problem: Problem) -> tuple[np.ndarray, np.ndarray, float]:
 def _grid(problem: Problem, step: float | None, mu: float) -> np.ndarray:
     """RK4 grid: step ``h = min(0.02/ρ, T/1000)`` inside the two boundary layers and,
     when the horizon is long, ``0.5/ρ`` in between, where the layers have decayed
-    below e^-36 ≈ 2e-16 and P only follows the slow drift of the ARE root."""
+    below e^-LAYER_CUTOFF ≈ 2e-16 and P only follows the slow drift of the ARE root."""
     T = problem.horizon
     rho = max(np.abs(np.linalg.eigvals(problem.hamiltonian(tau))).max() for tau in (0.0, 0.5, 1.0))
     rho = max(rho, 1e-12)
@@ -159,7 +158,7 @@ def _grid(problem: Problem, step: float | None, mu: float) -> np.ndarray:
     if not (np.isfinite(h) and h > 0):
         raise InvalidArgumentError(f"step must be finite and > 0, got {step!r}")
     if step is None:
-        layer = 36.0 / mu if mu > 0 else np.inf
+        layer = _core.LAYER_CUTOFF / mu if mu > 0 else np.inf
         coarse = 0.5 / rho
         if T > 2 * layer + 100 * coarse and coarse > 2 * h:
             n_f = int(np.ceil(layer / h))
@@ -174,17 +173,19 @@ def _grid(problem: Problem, step: float | None, mu: float) -> np.ndarray:
     return grid
 
 
-def _solve_rk4(problem: Problem, *, points: int, step: float | None) -> ExactSolution:
-    T = problem.horizon
-    Pa_T, Pb_0, mu = _endpoint_roots(problem)
-    grid = _grid(problem, step, mu)
-    specs = (problem.A.spec, problem.B.spec, problem.Q.spec, problem.R.spec)
-    d = _core.solve_dichotomy(*specs, T, Pa_T, Pb_0, problem.x0, problem.xT, grid, 1)
-    tg, xg, pg = d["t"], d["x"], d["p"]
-    steps = tg.size - 1
-    A, B, Q, R = problem.A, problem.B, problem.Q, problem.R
+class _HermiteDense:
+    """``(x, p, u)`` between the RK4 grid points: cubic Hermite in x and p with
+    the exact derivatives ``x' = Ax + Bu``, ``p' = -Qx - A'p``. A module-level
+    class, so that a solution pickles."""
 
-    def dense(ts: np.ndarray):
+    def __init__(self, problem: Problem, tg: np.ndarray, xg: np.ndarray, pg: np.ndarray):
+        self.problem, self.tg, self.xg, self.pg = problem, tg, xg, pg
+
+    def __call__(self, ts: np.ndarray):
+        prob, tg, xg, pg = self.problem, self.tg, self.xg, self.pg
+        T = prob.horizon
+        A, B, Q, R = prob.A, prob.B, prob.Q, prob.R
+        steps = tg.size - 1
         ts = np.clip(ts, 0.0, T)
         i = np.clip(np.searchsorted(tg, ts, side="right") - 1, 0, steps - 1)
         h = (tg[i + 1] - tg[i])[:, None]
@@ -208,11 +209,36 @@ def _solve_rk4(problem: Problem, *, points: int, step: float | None) -> ExactSol
         u = -np.einsum("kij,kj->ki", Ri, p)
         return x, p, u
 
+
+def _solve_rk4(problem: Problem, *, points: int, step: float | None) -> ExactSolution:
+    T = problem.horizon
+    Pa_T, Pb_0, mu = _endpoint_roots(problem)
+    grid = _grid(problem, step, mu)
+    d = problem.core.solve_dichotomy(Pa_T, Pb_0, grid, 1)
+    dense = _HermiteDense(problem, d.t, d.x, d.p)
     t = np.linspace(0.0, T, points)
     x, p, u = dense(t)
-    x[0], x[-1], p[0], p[-1] = xg[0], xg[-1], pg[0], pg[-1]
-    return ExactSolution(t, x, p, u, float(d["cost"]), float(np.linalg.norm(xg[-1] - problem.xT)),
-                         np.vstack([d["a"], d["b"]]), dense)
+    x[0], x[-1], p[0], p[-1] = d.x[0], d.x[-1], d.p[0], d.p[-1]
+    return ExactSolution(t, x, p, u, float(d.cost), float(np.linalg.norm(d.x[-1] - problem.xT)),
+                         np.vstack([d.a, d.b]), dense)
+
+
+class _LayerDense:
+    """``(x, p, u)`` from the dense outputs of the four solve_ivp runs (picklable)."""
+
+    def __init__(self, problem: Problem, pa, pb, xa, xb):
+        self.problem, self.pa, self.pb, self.xa, self.xb = problem, pa, pb, xa, xb
+
+    def __call__(self, ts: np.ndarray):
+        prob = self.problem
+        n, T = prob.states, prob.horizon
+        ts = np.clip(ts, 0.0, T)
+        Xa, Xb = self.xa(ts).T, self.xb(ts).T
+        Pas = self.pa(ts)[: n * n].T.reshape(-1, n, n)
+        Pbs = self.pb(ts)[: n * n].T.reshape(-1, n, n)
+        p = np.einsum("kij,kj->ki", Pas, Xa) + np.einsum("kij,kj->ki", Pbs, Xb)
+        RiBt = np.linalg.solve(prob.R(ts / T), np.transpose(prob.B(ts / T), (0, 2, 1)))
+        return Xa + Xb, p, -np.einsum("kij,kj->ki", RiBt, p)
 
 
 def _solve_ivp(problem: Problem, *, points: int, rtol: float, atol: float, method: str = "DOP853") -> ExactSolution:
@@ -240,9 +266,7 @@ def _solve_ivp(problem: Problem, *, points: int, rtol: float, atol: float, metho
             raise ConvergenceError(f"integrating {name} failed: {sol.message}")
     Phi = back.y[nn:, -1].reshape(n, n)  # Φ(T, 0): x_a(T) = Φ x_a(0)
     Psi = fwd.y[nn:, -1].reshape(n, n)   # Ψ(0, T): x_b(0) = Ψ x_b(T)
-    M = np.block([[np.eye(n), Psi], [Phi, np.eye(n)]])
-    ab = np.linalg.solve(M, np.concatenate([problem.x0, problem.xT]))
-    a, b = ab[:n], ab[n:]
+    a, b = _core.solve_split(Phi, Psi, problem.x0, problem.xT)
 
     Pa = lambda t: back.sol(t)[:nn].reshape(n, n)  # noqa: E731
     Pb = lambda t: fwd.sol(t)[:nn].reshape(n, n)   # noqa: E731
@@ -259,17 +283,7 @@ def _solve_ivp(problem: Problem, *, points: int, rtol: float, atol: float, metho
         if not sol.success:
             raise ConvergenceError(f"integrating {name} failed: {sol.message}")
 
-    def dense(ts: np.ndarray):
-        ts = np.clip(ts, 0.0, T)
-        Xa, Xb = xa.sol(ts).T, xb.sol(ts).T
-        Pas = back.sol(ts)[:nn].T.reshape(-1, n, n)
-        Pbs = fwd.sol(ts)[:nn].T.reshape(-1, n, n)
-        x = Xa + Xb
-        p = np.einsum("kij,kj->ki", Pas, Xa) + np.einsum("kij,kj->ki", Pbs, Xb)
-        RiBt = np.array([at(t)[3] for t in ts])
-        u = -np.einsum("kij,kj->ki", RiBt, p)
-        return x, p, u
-
+    dense = _LayerDense(problem, back.sol, fwd.sol, xa.sol, xb.sol)
     t = np.linspace(0.0, T, int(points))
     x, p, u = dense(t)
     # Endpoints straight from the layer values (no interpolation).

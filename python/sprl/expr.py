@@ -9,7 +9,7 @@ and nested lists that form a matrix, e.g. ``"[[-(1 + 0.2*tau)]]"``.
 from __future__ import annotations
 
 import ast
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -40,15 +40,16 @@ _BINOPS = {
 _NAMES = {"tau", "pi"}
 
 
+_ALLOWED = ("Allowed: numbers, tau, pi, + - * / **, parentheses, sin cos tan exp log sqrt tanh, "
+            "nested lists; change the expression to use only these")
+
+
 def _fail(source: str, node: ast.AST | None, what: str) -> ExpressionError:
     where = ""
     if node is not None and hasattr(node, "col_offset"):
         seg = ast.get_source_segment(source, node)
         where = f" at column {node.col_offset + 1}" + (f" ({seg!r})" if seg else "")
-    return ExpressionError(
-        f"expression {source[:80]!r}: {what}{where}. Allowed: numbers, tau, pi, "
-        "+ - * / **, parentheses, sin cos tan exp log sqrt tanh, nested lists"
-    )
+    return ExpressionError(f"expression {source[:80]!r}: {what}{where}. {_ALLOWED}")
 
 
 def _check(source: str, node: ast.AST) -> None:
@@ -152,13 +153,13 @@ def compile_expression(source: str) -> Callable[[np.ndarray], np.ndarray]:
     try:
         tree = ast.parse(source.strip(), mode="eval")
     except SyntaxError as exc:
-        raise ExpressionError(f"expression {source[:80]!r} is not valid syntax: {exc.msg}") from None
+        raise ExpressionError(f"expression {source[:80]!r} is not valid syntax: {exc.msg}. {_ALLOWED}") from None
     except (ValueError, RecursionError, MemoryError) as exc:
-        raise ExpressionError(f"expression {source[:80]!r} cannot be parsed: {exc}") from None
+        raise ExpressionError(f"expression {source[:80]!r} cannot be parsed: {exc}. {_ALLOWED}") from None
     try:
         _check(source.strip(), tree)
     except RecursionError:
-        raise ExpressionError(f"expression {source[:80]!r} is nested too deeply") from None
+        raise ExpressionError(f"expression {source[:80]!r} is nested too deeply; simplify it") from None
 
     def f(tau: np.ndarray) -> np.ndarray:
         tau = np.atleast_1d(np.asarray(tau, dtype=float))

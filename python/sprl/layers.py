@@ -6,12 +6,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_continuous_are
 
-from .errors import AssumptionError
+from .errors import InvalidArgumentError
 from .problem import Problem
+from .riccati import lqr
 
-__all__ = ["Regulator", "initial_regulator", "terminal_regulator", "lqr", "regulator_from_matrices"]
+__all__ = ["Regulator", "initial_regulator", "terminal_regulator", "regulator_from_matrices"]
 
 
 @dataclass(frozen=True)
@@ -45,18 +45,17 @@ class Regulator:
     closed_loop: np.ndarray
 
 
-def lqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Stabilizing ARE solution and gain, ``A'P + PA - PBR⁻¹B'P + Q = 0``, ``K = R⁻¹B'P``."""
-    try:
-        P = solve_continuous_are(A, B, Q, R)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise AssumptionError(f"the algebraic Riccati equation has no stabilizing solution: {exc}") from None
-    P = 0.5 * (P + P.T)
-    return P, np.linalg.solve(R, B.T @ P)
+def regulator_from_matrices(name: str, A, B, Q, R) -> Regulator:
+    """The initial (forward) or terminal (reversed-time) regulator of a frozen pair.
 
-
-def regulator_from_matrices(name: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> Regulator:
-    """The initial (forward) or terminal (reversed-time) regulator of a frozen pair."""
+    Raises
+    ------
+    InvalidArgumentError
+        ``name`` is neither ``"initial"`` nor ``"terminal"``.
+    AssumptionError
+        The (reversed) pair has no stabilizing ARE solution.
+    """
+    A, B, Q, R = (np.asarray(v, dtype=float) for v in (A, B, Q, R))
     if name == "initial":
         P, K = lqr(A, B, Q, R)
         tau = 0.0
@@ -66,7 +65,7 @@ def regulator_from_matrices(name: str, A: np.ndarray, B: np.ndarray, Q: np.ndarr
         P = -P_rev
         tau = 1.0
     else:
-        raise ValueError(f"name must be 'initial' or 'terminal', got {name!r}")
+        raise InvalidArgumentError(f"name must be 'initial' or 'terminal', got {name!r}")
     return Regulator(name, tau, A, B, Q, R, P, K, A - B @ K)
 
 
@@ -76,8 +75,7 @@ def initial_regulator(problem: Problem) -> Regulator:
     ``P_a(0)`` is the stabilizing root of ``A'P + PA - PSP + Q = 0`` at τ = 0 and
     ``K_a = R(0)⁻¹ B(0)' P_a(0)``.
     """
-    A, B, Q, R = problem.at(0.0)
-    return regulator_from_matrices("initial", A, B, Q, R)
+    return regulator_from_matrices("initial", *problem.at(0.0))
 
 
 def terminal_regulator(problem: Problem) -> Regulator:
@@ -86,5 +84,4 @@ def terminal_regulator(problem: Problem) -> Regulator:
     ``dx_b/dβ = -A(1) x_b - B(1) u_b``; ``P_b(1) ⪯ 0`` is the anti-stabilizing root
     ``-P⁺(-A(1), -B(1))`` and ``K_b = R(1)⁻¹ B(1)' P_b(1)``.
     """
-    A, B, Q, R = problem.at(1.0)
-    return regulator_from_matrices("terminal", A, B, Q, R)
+    return regulator_from_matrices("terminal", *problem.at(1.0))

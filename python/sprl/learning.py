@@ -13,23 +13,33 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.integrate import simpson
 
 from . import _core
-from .errors import (DivergenceError, ExcitationError, InvalidArgumentError, ProblemFileError, ShapeError,
-                     NonFiniteError, AssumptionError)
-from .layers import lqr
+from ._arrays import as_matrix
+from .composite import CompositeGains
+from .errors import AssumptionError, DivergenceError, ExcitationError, InvalidArgumentError, NonFiniteError, ShapeError
 from .problem import Problem
+from .riccati import lqr
 
 #: Default physical length of each learning window (capped at T/2 for short horizons).
 DEFAULT_WINDOW = 2.0
 
-__all__ = ["DEFAULT_WINDOW", "LearningOptions", "Episode", "LearnedRegulator", "LearningResult", "explore", "learn_regulator",
-           "learn_regulators", "learn_from_recorded", "rows_from_samples", "estimate_pair"]
+__all__ = ["DEFAULT_WINDOW", "LearningOptions", "Episode", "LearnedRegulator", "LearningResult", "explore",
+           "learn_regulator", "learn_regulators", "learn_from_recorded", "rows_from_samples", "estimate_pair"]
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def _is_real(v: Any) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)) \
+        and math.isfinite(float(v))
 
 
 @dataclass(frozen=True)
@@ -38,10 +48,11 @@ class LearningOptions:
 
     Attributes
     ----------
-    window : float or "auto"
-        Physical length of each data window. ``"auto"`` grows it interval by
-        interval until the rank condition holds with ``row_margin`` times the
-        unknowns in rows (Algorithm 1's data loop), up to ``max_window``.
+    window : float or "auto", optional
+        Physical length of each data window (default 2.0, or T/2 when T < 4).
+        ``"auto"`` grows it interval by interval until the rank condition holds
+        with ``row_margin`` times the unknowns in rows (Algorithm 1's data
+        loop), up to ``max_window``.
     interval : float
         δt: one data row per interval.
     substeps : int
@@ -55,6 +66,8 @@ class LearningOptions:
         Behaviour feedback ``K_e`` during the episode (default 0).
     tol, max_iter, rank_rtol
         Policy-iteration stopping test and rank tolerance.
+    row_margin, max_window
+        ``window = "auto"``: rows wanted per unknown, and the longest window.
     """
 
     window: float | str | None = None
@@ -73,48 +86,46 @@ class LearningOptions:
     row_margin: float = 2.0
     max_window: float | None = None
 
-    @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], *, where: str = "") -> "LearningOptions":
-        known = {f.name for f in fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ProblemFileError(f"{where}unknown [learning] keys {sorted(unknown)}; allowed: {sorted(known)}")
-        kw = dict(data)
-        for k in ("initial_gain", "terminal_gain", "exploration_gain"):
-            if k in kw:
-                try:
-                    kw[k] = np.atleast_2d(np.array(kw[k], dtype=float))
-                except (TypeError, ValueError):
-                    raise ProblemFileError(f"{where}[learning] {k} must be a matrix of numbers") from None
-        opts = cls(**kw)
-        opts.check()
-        return opts
+    def __post_init__(self):
+        self.check()
 
     def check(self) -> None:
-        """Raises :class:`InvalidArgumentError` on out-of-range options."""
+        """Checks option types and the ranges of the options the core never sees.
+
+        Raises
+        ------
+        InvalidArgumentError
+            Naming the option and what it must be. The numeric options the
+            core consumes (interval, substeps, tol, max_iter, rank_rtol) are
+            checked by the core's own rules.
+        """
         def bad(msg):
             raise InvalidArgumentError(f"[learning] {msg}")
-        if self.window is None:
-            pass
-        elif isinstance(self.window, str):
-            if self.window != "auto":
+        if self.window is not None and self.window != "auto":
+            if not (_is_real(self.window) and self.window > 0):
                 bad(f"window must be a positive number or 'auto', got {self.window!r}")
-        elif not (isinstance(self.window, (int, float)) and math.isfinite(self.window) and self.window > 0):
-            bad(f"window must be a positive number or 'auto', got {self.window!r}")
-        if not (isinstance(self.interval, (int, float)) and math.isfinite(self.interval) and self.interval > 0):
-            bad(f"interval must be > 0, got {self.interval!r}")
-        if not (isinstance(self.substeps, int) and not isinstance(self.substeps, bool) and self.substeps >= 1):
-            bad(f"substeps must be an integer >= 1, got {self.substeps!r}")
-        if not (isinstance(self.sines, int) and self.sines >= 0):
-            bad(f"sines must be an integer >= 0, got {self.sines!r}")
-        for k in ("amplitude", "max_frequency", "tol", "rank_rtol", "row_margin"):
-            v = getattr(self, k)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                bad(f"{k} must be a finite number >= 0, got {v!r}")
-        if not (isinstance(self.max_iter, int) and self.max_iter >= 2):
-            bad(f"max_iter must be an integer >= 2, got {self.max_iter!r}")
-        if not isinstance(self.seed, int):
-            bad(f"seed must be an integer, got {self.seed!r}")
+        for k in ("substeps", "sines", "max_iter", "seed"):
+            if not _is_int(getattr(self, k)):
+                bad(f"{k} must be an integer, got {getattr(self, k)!r}")
+        for k in ("interval", "amplitude", "max_frequency", "tol", "rank_rtol", "row_margin"):
+            if not _is_real(getattr(self, k)):
+                bad(f"{k} must be a finite number, got {getattr(self, k)!r}")
+        if self.sines < 0:
+            bad(f"sines must be >= 0, got {self.sines}")
+        if self.seed < 0:
+            bad(f"seed must be >= 0, got {self.seed}")
+        if self.amplitude < 0 or self.max_frequency < 0:
+            bad("amplitude and max_frequency must be >= 0")
+        if self.row_margin < 1:
+            bad(f"row_margin must be >= 1 (rows per unknown), got {self.row_margin!r}")
+        if self.max_window is not None and not (_is_real(self.max_window) and self.max_window > 0):
+            bad(f"max_window must be a positive number, got {self.max_window!r}")
+        try:
+            _core.check_learning_options(interval=float(self.interval), substeps=int(self.substeps),
+                                         tol=float(self.tol), max_iter=int(self.max_iter),
+                                         rank_rtol=float(self.rank_rtol))
+        except InvalidArgumentError as exc:
+            raise InvalidArgumentError(f"[learning] {exc}") from None
 
 
 @dataclass(frozen=True)
@@ -139,23 +150,24 @@ class Episode:
     iu: np.ndarray
 
     @classmethod
-    def _from(cls, d: dict) -> "Episode":
-        return cls(**{k: d[k] for k in ("t", "x", "u", "dxx", "ixx", "ixu", "ix", "iu")})
+    def _from_core(cls, rows: Any) -> Episode:
+        """The one conversion of the core's rows."""
+        return cls(rows.t, rows.x, rows.u, rows.dxx, rows.ixx, rows.ixu, rows.ix, rows.iu)
 
     @property
     def rows(self) -> int:
         return self.dxx.shape[0]
 
-    def select(self, start: int, stop: int) -> "Episode":
+    def select(self, start: int, stop: int) -> Episode:
         """Rows ``start:stop``."""
         return Episode(self.t[start:stop + 1], self.x[start:stop + 1], self.u[start:stop + 1],
                        self.dxx[start:stop], self.ixx[start:stop], self.ixu[start:stop],
                        self.ix[start:stop], self.iu[start:stop])
 
-    def reversed(self, horizon: float) -> "Episode":
+    def reversed(self, horizon: float) -> Episode:
         """The rows read backwards in time, β = T - t (data of the reversed pair)."""
-        return Episode._from(_core.reverse_rows(self.t, self.x, self.u, self.ixx, self.ixu, self.ix, self.iu,
-                                                float(horizon)))
+        return Episode._from_core(_core.rows_from_parts(self.t, self.x, self.u, self.ixx, self.ixu, self.ix, self.iu,
+                                                        reverse_horizon=float(horizon)))
 
 
 @dataclass(frozen=True)
@@ -219,10 +231,8 @@ class LearningResult:
     def Pb(self) -> np.ndarray:
         return -self.terminal.P
 
-    def composite_gains(self):
-        """:class:`sprl.composite.CompositeGains` from the learned gains and estimated layers (no model)."""
-        from .composite import CompositeGains
-
+    def composite_gains(self) -> CompositeGains:
+        """:class:`sprl.CompositeGains` from the learned gains and estimated layers (no model)."""
         A1, B1 = -self.terminal.A_estimate, -self.terminal.B_estimate
         return CompositeGains.from_estimates(self.Ka, self.Kb, self.initial.A_estimate, self.initial.B_estimate,
                                              A1, B1, source="learned")
@@ -246,11 +256,9 @@ def _signal(n: int, m: int, opts: LearningOptions):
 
 
 def _gain(value, m: int, n: int, name: str) -> np.ndarray:
-    g = np.atleast_2d(np.asarray(value, dtype=float))
-    if g.shape != (m, n):
-        raise ShapeError(f"{name} has shape {g.shape}, expected (m, n) = ({m}, {n})")
+    g = as_matrix(value, name, shape=(m, n))
     if not np.all(np.isfinite(g)):
-        raise NonFiniteError(f"{name} contains NaN or infinity")
+        raise NonFiniteError(f"{name} contains NaN or infinity; pass finite values only")
     return g
 
 
@@ -268,16 +276,14 @@ def explore(problem: Problem, options: LearningOptions = LearningOptions(), *, t
     x0 : array (n,), optional
         Start state (default ``problem.x0``).
     """
-    options.check()
     n, m = problem.states, problem.inputs
-    T = problem.horizon
-    t1 = T if t1 is None else float(t1)
+    t1 = problem.horizon if t1 is None else float(t1)
     freqs, phases, amp = _signal(n, m, options)
     ke = np.zeros((m, n)) if options.exploration_gain is None else _gain(options.exploration_gain, m, n, "exploration_gain")
-    start = problem.x0 if x0 is None else np.asarray(x0, float)
-    d = _core.collect(problem.A.spec, problem.B.spec, T, start, float(t0), t1, float(options.interval),
-                      int(options.substeps), ke, freqs, phases, amp)
-    return Episode._from(d)
+    start = problem.x0 if x0 is None else x0
+    rows = problem.core.collect(start, float(t0), t1, interval=float(options.interval), substeps=int(options.substeps),
+                                k0=ke, frequencies=freqs, phases=phases, amplitude=amp)
+    return Episode._from_core(rows)
 
 
 def estimate_pair(ep: Episode) -> tuple[np.ndarray, np.ndarray]:
@@ -322,19 +328,17 @@ def learn_regulator(ep: Episode, Q, R, *, initial_gain=None, options: LearningOp
         ``max_iter`` reached.
     """
     n, m = ep.x.shape[1], ep.u.shape[1]
-    Q = np.atleast_2d(np.asarray(Q, float))
-    R = np.atleast_2d(np.asarray(R, float))
+    Q = as_matrix(Q, "Q", shape=(n, n))
+    R = as_matrix(R, "R", shape=(m, m))
     A_est, B_est = estimate_pair(ep)
     if initial_gain is not None:
         k0, source = _gain(initial_gain, m, n, "initial gain K0"), "given"
     else:
-        rank, _ = _core.excitation_rank(ep.ixx, ep.ixu, n, m, rtol=options.rank_rtol)
-        needed = n * (n + 1) // 2 + n * m
-        if rank < needed or not np.all(np.isfinite(A_est)):
-            raise ExcitationError(
-                f"insufficient excitation: rank[Ixx, Ixu] = {rank} from {ep.rows} data rows, but "
-                f"n(n+1)/2 + mn = {needed} is needed (Assumption 3); use a longer window, more sinusoids "
-                "or a larger exploration amplitude")
+        # Deriving K0 needs the pair identified: the rank test first (it names the shortfall).
+        _core.require_excitation(ep.ixx, ep.ixu, n, m, rtol=float(options.rank_rtol))
+        if not np.all(np.isfinite(A_est)):
+            raise ExcitationError("the window's [∫x, ∫u] does not identify the frozen pair, so no K0 can be derived "
+                                  "from it; use a longer window or a larger exploration amplitude, or pass K0")
         try:
             k0 = lqr(A_est, B_est, Q, R)[1]
         except AssumptionError as exc:
@@ -343,8 +347,8 @@ def learn_regulator(ep: Episode, Q, R, *, initial_gain=None, options: LearningOp
     res = _core.policy_iteration(ep.dxx, ep.ixx, ep.ixu, Q, R, k0, tol=float(options.tol),
                                  max_iter=int(options.max_iter), rank_rtol=float(options.rank_rtol))
     window = float(abs(ep.t[-1] - ep.t[0]))
-    return LearnedRegulator(res["K"], res["P"], int(res["iterations"]), res["history"], int(res["rank"]),
-                            float(res["condition"]), k0, source, window, A_est, B_est)
+    return LearnedRegulator(res.K, res.P, res.iterations, res.history, res.rank, res.condition, k0, source, window,
+                            A_est, B_est)
 
 
 def _window_rows(problem: Problem, options: LearningOptions, ep: Episode, reverse: bool) -> int:
@@ -359,7 +363,7 @@ def _window_rows(problem: Problem, options: LearningOptions, ep: Episode, revers
                 f"[learning] window = {options.window} is longer than the horizon T = {problem.horizon:g}; "
                 "use a window <= T (or 'auto')")
         return max(1, min(rows, total))
-    needed = n * (n + 1) // 2 + n * m
+    needed = _core.unknowns(n, m)
     want = int(math.ceil(options.row_margin * needed))
     limit = total if options.max_window is None else min(total, int(options.max_window / options.interval))
     limit = min(limit, max(1, total // 2))  # the two windows must not overlap
@@ -370,9 +374,9 @@ def _window_rows(problem: Problem, options: LearningOptions, ep: Episode, revers
         if rank >= needed and rows >= want:
             return rows
         if rows >= limit:
-            raise ExcitationError(
-                f"window='auto' reached its maximum of {rows} rows ({rows * options.interval:g} time units) "
-                f"with rank[Ixx, Ixu] = {rank} < {needed}; increase amplitude, sines or max_window")
+            # The core's structured error (rank, needed, rows, rtol), naming what to change.
+            _core.require_excitation(sel.ixx, sel.ixu, n, m, rtol=options.rank_rtol)
+            return rows
         rows = min(limit, rows + max(needed, 10))
 
 
@@ -384,7 +388,6 @@ def learn_regulators(problem: Problem, options: LearningOptions = LearningOption
     ``Q(1), R(1)``. Returns a :class:`LearningResult` that also reports how far
     the estimated frozen pairs are from the truth.
     """
-    options.check()
     ep = explore(problem, options)
     rows_a = _window_rows(problem, options, ep, reverse=False)
     rows_b = _window_rows(problem, options, ep, reverse=True)
@@ -451,10 +454,10 @@ def rows_from_samples(t, x, u, *, interval: float | None = None) -> Episode:
     integ = simpson(feats[idx], dx=h, axis=1)
     nv = n * (n + 1) // 2
     tb = t[np.arange(rows + 1) * per]
-    d = _core.rows_from_parts(tb, x[np.arange(rows + 1) * per], u[np.arange(rows + 1) * per],
-                              integ[:, :nv], integ[:, nv:nv + n * m], integ[:, nv + n * m:nv + n * m + n],
-                              integ[:, nv + n * m + n:])
-    return Episode._from(d)
+    core_rows = _core.rows_from_parts(tb, x[np.arange(rows + 1) * per], u[np.arange(rows + 1) * per],
+                                      integ[:, :nv], integ[:, nv:nv + n * m], integ[:, nv + n * m:nv + n * m + n],
+                                      integ[:, nv + n * m + n:])
+    return Episode._from_core(core_rows)
 
 
 def learn_from_recorded(t, x, u, Q, R, *, interval: float | None = None, reverse: bool = False,

@@ -50,12 +50,7 @@ impl Coefficient {
     }
 
     /// A validated piecewise cubic; `coeffs` as documented on the variant.
-    pub fn piecewise_cubic(
-        breaks: Vec<f64>,
-        coeffs: Vec<f64>,
-        rows: usize,
-        cols: usize,
-    ) -> Result<Self> {
+    pub fn piecewise_cubic(breaks: Vec<f64>, coeffs: Vec<f64>, rows: usize, cols: usize) -> Result<Self> {
         if breaks.len() < 2 {
             return Err(SprlError::InvalidArgument {
                 what: "piecewise cubic".into(),
@@ -79,12 +74,7 @@ impl Coefficient {
             });
         }
         check_finite("piecewise cubic coefficients", &coeffs)?;
-        Ok(Coefficient::PiecewiseCubic {
-            breaks,
-            coeffs,
-            rows,
-            cols,
-        })
+        Ok(Coefficient::PiecewiseCubic { breaks, coeffs, rows, cols })
     }
 
     /// Whether the coefficient is the same matrix at every τ.
@@ -157,19 +147,11 @@ impl Coefficient {
                     }
                 }
             }
-            Coefficient::PiecewiseCubic {
-                breaks,
-                coeffs,
-                rows,
-                cols,
-            } => {
+            Coefficient::PiecewiseCubic { breaks, coeffs, rows, cols } => {
                 let len = rows * cols;
                 let pieces = breaks.len() - 1;
                 // partition_point gives the first break > tau; the piece is one before.
-                let i = breaks
-                    .partition_point(|&b| b <= tau)
-                    .saturating_sub(1)
-                    .min(pieces - 1);
+                let i = breaks.partition_point(|&b| b <= tau).saturating_sub(1).min(pieces - 1);
                 let s = tau - breaks[i];
                 let base = i * 4 * len;
                 for (e, o) in out.iter_mut().enumerate() {

@@ -27,9 +27,11 @@ pub mod simd;
 pub use coeff::Coefficient;
 pub use error::{Result, SprlError};
 pub use exact::{solve_dichotomy, ExactTrajectory};
-pub use explore::{collect, Exploration, Regressors, Rows, Sampling};
+pub use explore::{collect, Exploration, Integrals, Regressors, Rows, Sampling};
 pub use layers::{layer_split, solve_split, switching_time, CompositeGains, LAYER_CUTOFF};
-pub use learn::{excitation_rank, frozen_pair, policy_iteration, require_excitation, PiOptions, PiResult, DEFAULT_RANK_RTOL};
+pub use learn::{
+    excitation_rank, frozen_pair, policy_iteration, require_excitation, PiOptions, PiResult, DEFAULT_RANK_RTOL,
+};
 pub use linalg::{unknowns, vech_index, vech_len};
 pub use nalgebra;
 pub use plant::Plant;

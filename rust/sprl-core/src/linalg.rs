@@ -167,6 +167,6 @@ mod tests {
             assert!((x - e).abs() < 1e-15, "{b:?}");
         }
         let mut singular = vec![1.0, 2.0, 2.0, 4.0];
-        assert!(!solve_in_place(&mut singular, 2, &mut vec![1.0, 1.0]));
+        assert!(!solve_in_place(&mut singular, 2, &mut [1.0, 1.0]));
     }
 }

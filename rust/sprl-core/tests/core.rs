@@ -89,7 +89,8 @@ fn reversed_rows_learn_the_terminal_regulator() {
     assert_eq!(back.x[..1], rows.x[rows.x.len() - 1..]);
     let id = DMatrix::identity(1, 1);
     // K0 must stabilize -A + B K0 = 1.2 + K0: K0 = -3.
-    let res = policy_iteration(&back.regressors(), &id, &id, &DMatrix::from_element(1, 1, -3.0), &PiOptions::default()).unwrap();
+    let res = policy_iteration(&back.regressors(), &id, &id, &DMatrix::from_element(1, 1, -3.0), &PiOptions::default())
+        .unwrap();
     let truth = -1.2 - 2.44f64.sqrt();
     assert!((res.k[(0, 0)] - truth).abs() < 1e-8 * truth.abs(), "K_b = {}", res.k[(0, 0)]);
 }
@@ -139,10 +140,26 @@ fn bad_arguments_are_typed_errors() {
     assert!(matches!(collect(&plant, &exp, &[1.0, 2.0], &s), Err(SprlError::DimensionMismatch { .. })));
     let rows = collect(&plant, &exploration(1, 1, 20, 0.5, DMatrix::zeros(1, 1), 2), &[0.3], &s).unwrap();
     let id = DMatrix::identity(1, 1);
-    let err = policy_iteration(&rows.regressors(), &id, &DMatrix::from_element(1, 1, -1.0), &DMatrix::zeros(1, 1), &PiOptions::default());
+    let err = policy_iteration(
+        &rows.regressors(),
+        &id,
+        &DMatrix::from_element(1, 1, -1.0),
+        &DMatrix::zeros(1, 1),
+        &PiOptions::default(),
+    );
     assert!(matches!(err, Err(SprlError::NotPositiveDefinite { .. })));
-    assert!(Plant::new(Coefficient::constant(DMatrix::zeros(2, 2)).unwrap(), Coefficient::constant(DMatrix::zeros(3, 1)).unwrap(), 1.0).is_err());
-    assert!(Plant::new(Coefficient::constant(DMatrix::zeros(1, 1)).unwrap(), Coefficient::constant(DMatrix::zeros(1, 1)).unwrap(), 0.0).is_err());
+    assert!(Plant::new(
+        Coefficient::constant(DMatrix::zeros(2, 2)).unwrap(),
+        Coefficient::constant(DMatrix::zeros(3, 1)).unwrap(),
+        1.0
+    )
+    .is_err());
+    assert!(Plant::new(
+        Coefficient::constant(DMatrix::zeros(1, 1)).unwrap(),
+        Coefficient::constant(DMatrix::zeros(1, 1)).unwrap(),
+        0.0
+    )
+    .is_err());
 }
 
 #[test]
@@ -150,8 +167,12 @@ fn dichotomy_matches_the_scalar_closed_form() {
     // a = -1, b = q = r = 1: P_a = sqrt(2) - 1, P_b = -1 - sqrt(2) for all t, so
     // x_a = e^{-√2 t} a, x_b = e^{√2 (t - T)} b with the 2 × 2 split for (a, b).
     let horizon = 6.0;
-    let plant = Plant::new(Coefficient::constant(DMatrix::from_element(1, 1, -1.0)).unwrap(),
-                           Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap(), horizon).unwrap();
+    let plant = Plant::new(
+        Coefficient::constant(DMatrix::from_element(1, 1, -1.0)).unwrap(),
+        Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap(),
+        horizon,
+    )
+    .unwrap();
     let one = Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap();
     let s2 = 2f64.sqrt();
     let pa = DMatrix::from_element(1, 1, s2 - 1.0);
@@ -179,8 +200,12 @@ fn composite_forms_are_exact_on_a_scalar_lti_plant() {
     // With the ARE gains the composite of an LTI plant is the optimum itself:
     // x = a e^{-√2 t} + b e^{√2 (t - T)} with the exact 2 × 2 split.
     let horizon = 8.0;
-    let plant = Plant::new(Coefficient::constant(DMatrix::from_element(1, 1, -1.0)).unwrap(),
-                           Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap(), horizon).unwrap();
+    let plant = Plant::new(
+        Coefficient::constant(DMatrix::from_element(1, 1, -1.0)).unwrap(),
+        Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap(),
+        horizon,
+    )
+    .unwrap();
     let one = Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap();
     let (x0, xt) = (0.5, 0.9);
     let problem = LqProblem::new(plant, one.clone(), one, vec![x0], vec![xt]).unwrap();
@@ -191,7 +216,12 @@ fn composite_forms_are_exact_on_a_scalar_lti_plant() {
     let b = (xt - e * x0) / (1.0 - e * e);
     let a = x0 - e * b;
     let grid = SimGrid { h: 0.01, steps: 800, record_every: 10 };
-    for form in [Form::Additive, Form::Feedback, Form::Replanned { every: 1, stop_before: 0.05 }, Form::Replanned { every: 7, stop_before: 0.05 }] {
+    for form in [
+        Form::Additive,
+        Form::Feedback,
+        Form::Replanned { every: 1, stop_before: 0.05 },
+        Form::Replanned { every: 7, stop_before: 0.05 },
+    ] {
         let run = simulate_composite(&problem, &gains, form, &grid).unwrap();
         for (k, &t) in run.t.iter().enumerate() {
             let x = a * (-s2 * t).exp() + b * (s2 * (t - horizon)).exp();

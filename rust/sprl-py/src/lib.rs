@@ -1,44 +1,76 @@
-//! Thin pyo3 bindings: convert numpy arrays, call sprl-core with the GIL
-//! released, map each core error variant to one `sprl.errors` class.
-//! No numerics live here.
+//! Thin pyo3 bindings of sprl-core, imported as `sprl._core`: convert numpy
+//! arrays, call the core with the GIL released, map each core error variant
+//! to one `sprl.errors` class. No numerics live here.
+//!
+//! The model crosses once, as a frozen [`PyLqProblem`] that Python keeps on
+//! its `Problem`; results come back as frozen classes with named fields.
+use std::borrow::Cow;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use numpy::ndarray::{Array1, Array2, ArrayView2};
+use numpy::ndarray::{Array1, Array2, Array3, ArrayView2};
 use numpy::{
-    AllowTypeChange, IntoPyArray, PyArrayLike1, PyArrayLike2, PyArrayLike3, PyArrayLike4,
+    AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2, PyArrayLike3, PyArrayLike4,
     PyArrayLikeDyn,
 };
-use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyTuple};
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyTuple, PyType};
 use sprl_core::nalgebra::DMatrix;
 use sprl_core::{
-    Coefficient, Exploration, Layer, PiOptions, Plant, Rows, Sampling, SprlError,
+    Coefficient, CompositeGains, Exploration, Form, Integrals, LqProblem, PiOptions, Plant, Regressors, Rows, Sampling,
+    SimGrid, SprlError,
 };
 
 type Arr1<'py> = PyArrayLike1<'py, f64, AllowTypeChange>;
 type Arr2<'py> = PyArrayLike2<'py, f64, AllowTypeChange>;
-/// One exosystem layer from Python: (F, E_half, w_start, backward).
-type LayerSpec<'py> = (Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, bool);
+/// A pair of vectors handed back to Python, e.g. the layer split (a, b).
+type VectorPair = (Py<PyArray1<f64>>, Py<PyArray1<f64>>);
 
-fn error_class(err: &SprlError) -> &'static str {
-    match err {
-        SprlError::DimensionMismatch { .. } => "ShapeError",
-        SprlError::NonFinite { .. } => "NonFiniteError",
-        SprlError::InvalidArgument { .. } => "InvalidArgumentError",
-        SprlError::NotPositiveDefinite { .. } => "NotPositiveDefiniteError",
-        SprlError::RankDeficient { .. } => "ExcitationError",
-        SprlError::Divergence { .. } => "DivergenceError",
-        SprlError::NoConvergence { .. } => "NoConvergenceError",
-    }
+/// The `sprl.errors` classes, looked up once at module init.
+struct ErrorTypes {
+    shape: Py<PyType>,
+    non_finite: Py<PyType>,
+    invalid_argument: Py<PyType>,
+    not_positive_definite: Py<PyType>,
+    excitation: Py<PyType>,
+    divergence: Py<PyType>,
+    no_convergence: Py<PyType>,
+    internal: Py<PyType>,
 }
 
-/// Raises the `sprl.errors` class of `err`, with structured fields attached.
+static ERRORS: PyOnceLock<ErrorTypes> = PyOnceLock::new();
+
+fn error_types(py: Python<'_>) -> PyResult<&'static ErrorTypes> {
+    ERRORS.get_or_try_init(py, || {
+        let module = py.import("sprl.errors")?;
+        let get = |name: &str| -> PyResult<Py<PyType>> { Ok(module.getattr(name)?.cast_into::<PyType>()?.unbind()) };
+        Ok(ErrorTypes {
+            shape: get("ShapeError")?,
+            non_finite: get("NonFiniteError")?,
+            invalid_argument: get("InvalidArgumentError")?,
+            not_positive_definite: get("NotPositiveDefiniteError")?,
+            excitation: get("ExcitationError")?,
+            divergence: get("DivergenceError")?,
+            no_convergence: get("NoConvergenceError")?,
+            internal: get("InternalError")?,
+        })
+    })
+}
+
+/// The `sprl.errors` instance for `err`, with its structured fields attached.
 fn to_py(py: Python<'_>, err: SprlError) -> PyErr {
     let build = || -> PyResult<PyErr> {
-        let module = py.import("sprl.errors")?;
-        let cls = module.getattr(error_class(&err))?;
-        let exc = cls.call1((err.to_string(),))?;
+        let types = error_types(py)?;
+        let cls = match &err {
+            SprlError::DimensionMismatch { .. } => &types.shape,
+            SprlError::NonFinite { .. } => &types.non_finite,
+            SprlError::InvalidArgument { .. } => &types.invalid_argument,
+            SprlError::NotPositiveDefinite { .. } => &types.not_positive_definite,
+            SprlError::RankDeficient { .. } => &types.excitation,
+            SprlError::Divergence { .. } => &types.divergence,
+            SprlError::NoConvergence { .. } => &types.no_convergence,
+        };
+        let exc = cls.bind(py).call1((err.to_string(),))?;
         match &err {
             SprlError::RankDeficient { rank, needed, rows, rtol } => {
                 exc.setattr("rank", *rank)?;
@@ -59,6 +91,16 @@ fn to_py(py: Python<'_>, err: SprlError) -> PyErr {
     build().unwrap_or_else(|e| e)
 }
 
+trait OrRaise<T> {
+    fn or_raise(self, py: Python<'_>) -> PyResult<T>;
+}
+
+impl<T> OrRaise<T> for Result<T, SprlError> {
+    fn or_raise(self, py: Python<'_>) -> PyResult<T> {
+        self.map_err(|e| to_py(py, e))
+    }
+}
+
 /// Runs `f` without the GIL; a panic becomes `sprl.errors.InternalError`
 /// instead of a `PanicException`.
 fn run<T: Send, F: FnOnce() -> Result<T, SprlError> + Send>(py: Python<'_>, f: F) -> PyResult<T> {
@@ -70,21 +112,22 @@ fn run<T: Send, F: FnOnce() -> Result<T, SprlError> + Send>(py: Python<'_>, f: F
         out
     });
     match out {
-        Ok(Ok(v)) => Ok(v),
-        Ok(Err(e)) => Err(to_py(py, e)),
+        Ok(result) => result.or_raise(py),
         Err(payload) => {
             let msg = payload
                 .downcast_ref::<&str>()
                 .map(|s| s.to_string())
                 .or_else(|| payload.downcast_ref::<String>().cloned())
                 .unwrap_or_else(|| "unknown panic".into());
-            let cls = py.import("sprl.errors")?.getattr("InternalError")?;
+            let cls = error_types(py)?.internal.bind(py);
             Err(PyErr::from_value(cls.call1((format!(
                 "internal error in the Rust core ({msg}); please report this with the input that caused it"
             ),))?))
         }
     }
 }
+
+// ---------------------------------------------------------------- arrays in
 
 fn shape_error(py: Python<'_>, name: &str, expected: &str, found: &Bound<'_, PyAny>) -> PyErr {
     let found = found
@@ -93,33 +136,27 @@ fn shape_error(py: Python<'_>, name: &str, expected: &str, found: &Bound<'_, PyA
         .unwrap_or_else(|_| found.get_type().name().map(|n| n.to_string()).unwrap_or_default());
     to_py(
         py,
-        SprlError::DimensionMismatch { what: name.into(), expected: expected.into(), found: format!("{found} (or not real numbers)") },
+        SprlError::DimensionMismatch {
+            what: name.into(),
+            expected: expected.into(),
+            found: format!("{found} (or not real numbers)"),
+        },
     )
-}
-
-/// Extracts a real array of fixed dimension, converting dtypes; anything
-/// else (strings, objects, complex, wrong dimension) is a typed ShapeError.
-fn arr1<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Arr1<'py>> {
-    let obj = real_array(py, obj, name, "a 1-D array of real numbers")?;
-    obj.extract().map_err(|_| shape_error(py, name, "a 1-D array of real numbers", &obj))
-}
-
-fn arr2<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Arr2<'py>> {
-    let obj = real_array(py, obj, name, "a 2-D array of real numbers")?;
-    obj.extract().map_err(|_| shape_error(py, name, "a 2-D array of real numbers", &obj))
 }
 
 /// `numpy.asarray(obj)`, refusing complex, object, string and time dtypes:
 /// numpy's forced cast would silently drop an imaginary part.
-fn real_array<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str, expected: &str) -> PyResult<Bound<'py, PyAny>> {
+fn real_array<'py>(
+    py: Python<'py>,
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+    expected: &str,
+) -> PyResult<Bound<'py, PyAny>> {
     // Fast path: already a float64 ndarray (the common case from sprl itself).
     if obj.cast::<numpy::PyArrayDyn<f64>>().is_ok() {
         return Ok(obj.clone());
     }
-    let arr = py
-        .import("numpy")?
-        .call_method1("asarray", (obj,))
-        .map_err(|_| shape_error(py, name, expected, obj))?;
+    let arr = py.import("numpy")?.call_method1("asarray", (obj,)).map_err(|_| shape_error(py, name, expected, obj))?;
     let kind: String = arr.getattr("dtype")?.getattr("kind")?.extract()?;
     if !matches!(kind.as_str(), "f" | "i" | "u" | "b") {
         return Err(shape_error(py, name, expected, obj));
@@ -127,186 +164,520 @@ fn real_array<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str, expecte
     Ok(arr)
 }
 
+/// A real array of fixed dimension, dtype converted; anything else
+/// (strings, objects, complex, wrong dimension) is a typed `ShapeError`.
+fn array<'py, T: FromPyObjectOwned<'py>>(
+    py: Python<'py>,
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+    expected: &str,
+) -> PyResult<T> {
+    let arr = real_array(py, obj, name, expected)?;
+    arr.extract::<T>().map_err(|_| shape_error(py, name, expected, &arr))
+}
+
+fn arr1<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Arr1<'py>> {
+    array(py, obj, name, "a 1-D array of real numbers")
+}
+
+fn arr2<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Arr2<'py>> {
+    array(py, obj, name, "a 2-D array of real numbers")
+}
+
 fn dmatrix(view: ArrayView2<'_, f64>) -> DMatrix<f64> {
     let (r, c) = view.dim();
     DMatrix::from_fn(r, c, |i, j| view[(i, j)])
 }
 
-fn mat2(a: &Arr2<'_>) -> DMatrix<f64> {
-    dmatrix(a.as_array())
+fn mat<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<DMatrix<f64>> {
+    Ok(dmatrix(arr2(py, obj, name)?.as_array()))
 }
 
-fn vec1(a: &Arr1<'_>) -> Vec<f64> {
-    a.as_array().iter().copied().collect()
+fn vector<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Vec<f64>> {
+    Ok(arr1(py, obj, name)?.as_array().iter().copied().collect())
 }
 
-/// Parses a coefficient spec `(kind, *arrays)`:
-/// `("constant", M)`, `("polynomial", C[k, r, c])`,
-/// `("piecewise_cubic", breaks[p+1], C[4, p, r, c])`.
-fn coefficient(py: Python<'_>, spec: &Bound<'_, PyAny>) -> PyResult<Coefficient> {
-    let bad_spec = || {
-        to_py(py, SprlError::InvalidArgument {
-            what: "coefficient spec".into(),
-            reason: "must be a tuple (kind, *arrays) with kind 'constant', 'polynomial' or 'piecewise_cubic'".into(),
-        })
+/// The row-major values of a 2-D array, borrowed when it is C-contiguous.
+fn rows_of<'a>(a: &'a Arr2<'_>) -> (Cow<'a, [f64]>, usize, usize) {
+    let (r, c) = a.as_array().dim();
+    let data = match a.as_slice() {
+        Ok(s) => Cow::Borrowed(s),
+        Err(_) => Cow::Owned(a.as_array().iter().copied().collect()),
     };
-    let tuple = spec.cast::<PyTuple>().map_err(|_| bad_spec())?;
-    let needed = if tuple.len() > 0 && tuple.get_item(0)?.extract::<String>().ok().as_deref() == Some("piecewise_cubic") { 3 } else { 2 };
-    if tuple.len() != needed {
-        return Err(bad_spec());
+    (data, r, c)
+}
+
+/// A count option: negative values become 0, which the core refuses by name.
+fn count(v: i64) -> usize {
+    usize::try_from(v).unwrap_or(0)
+}
+
+// --------------------------------------------------------------- arrays out
+
+fn to_array(m: &DMatrix<f64>) -> Array2<f64> {
+    Array2::from_shape_fn(m.shape(), |(i, j)| m[(i, j)])
+}
+
+fn np1(py: Python<'_>, v: Vec<f64>) -> Py<PyArray1<f64>> {
+    Array1::from_vec(v).into_pyarray(py).unbind()
+}
+
+fn np2(py: Python<'_>, v: Vec<f64>, rows: usize, cols: usize) -> Py<PyArray2<f64>> {
+    // The core always returns rows × cols values; a mismatch is a bug.
+    Array2::from_shape_vec((rows, cols), v).expect("core result has its documented shape").into_pyarray(py).unbind()
+}
+
+fn npm(py: Python<'_>, m: &DMatrix<f64>) -> Py<PyArray2<f64>> {
+    to_array(m).into_pyarray(py).unbind()
+}
+
+// ------------------------------------------------------------ coefficients
+
+/// A matrix function of normalized time τ ∈ [0, 1], evaluated in Rust.
+///
+/// Build one with :func:`sprl.as_coefficient` (or the static constructors);
+/// call it with a scalar τ for an ``(rows, cols)`` array, with an array of
+/// τ for ``(k, rows, cols)``.
+#[pyclass(frozen, module = "sprl._core", name = "Coefficient")]
+struct PyCoefficient(Coefficient);
+
+#[pymethods]
+impl PyCoefficient {
+    /// The same matrix at every τ.
+    #[staticmethod]
+    fn constant(py: Python<'_>, m: &Bound<'_, PyAny>) -> PyResult<Self> {
+        Ok(PyCoefficient(Coefficient::constant(mat(py, m, "constant coefficient")?).or_raise(py)?))
     }
-    let kind: String = tuple.get_item(0)?.extract().map_err(|_| bad_spec())?;
-    let result = match kind.as_str() {
-        "constant" => {
-            let m = arr2(py, &tuple.get_item(1)?, "constant coefficient")?;
-            Coefficient::constant(mat2(&m))
+
+    /// ``Σ_k C_k τ^k`` from ``terms`` of shape ``(degree + 1, rows, cols)``.
+    #[staticmethod]
+    fn polynomial(py: Python<'_>, terms: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let expected = "a (degree + 1, rows, cols) real array";
+        let c: PyArrayLike3<'_, f64, AllowTypeChange> = array(py, terms, "polynomial coefficient", expected)?;
+        let c = c.as_array();
+        let terms = (0..c.dim().0).map(|k| dmatrix(c.index_axis(numpy::ndarray::Axis(0), k))).collect();
+        Ok(PyCoefficient(Coefficient::polynomial(terms).or_raise(py)?))
+    }
+
+    /// A piecewise cubic in scipy's ``PPoly`` layout: ``breaks`` of shape
+    /// ``(p + 1,)`` and ``coeffs`` of shape ``(4, p, rows, cols)``.
+    #[staticmethod]
+    fn piecewise_cubic(py: Python<'_>, breaks: &Bound<'_, PyAny>, coeffs: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let breaks = vector(py, breaks, "piecewise cubic breakpoints")?;
+        let expected = "a (4, pieces, rows, cols) real array";
+        let c: PyArrayLike4<'_, f64, AllowTypeChange> = array(py, coeffs, "piecewise cubic coefficients", expected)?;
+        let c = c.as_array();
+        let (deg, pieces, rows, cols) = c.dim();
+        if deg != 4 {
+            let found = format!("{:?}", c.dim());
+            return Err(to_py(
+                py,
+                SprlError::DimensionMismatch {
+                    what: "piecewise cubic coefficients".into(),
+                    expected: expected.into(),
+                    found,
+                },
+            ));
         }
-        "polynomial" => {
-            let item = tuple.get_item(1)?;
-            let c: PyArrayLike3<'_, f64, AllowTypeChange> = item
-                .extract()
-                .map_err(|_| shape_error(py, "polynomial coefficient", "(degree + 1, rows, cols) real array", &item))?;
-            let c = c.as_array();
-            let terms = (0..c.dim().0)
-                .map(|k| dmatrix(c.index_axis(numpy::ndarray::Axis(0), k)))
-                .collect();
-            Coefficient::polynomial(terms)
-        }
-        "piecewise_cubic" => {
-            let breaks = arr1(py, &tuple.get_item(1)?, "piecewise cubic breakpoints")?;
-            let item = tuple.get_item(2)?;
-            let c: PyArrayLike4<'_, f64, AllowTypeChange> = item
-                .extract()
-                .map_err(|_| shape_error(py, "piecewise cubic coefficients", "(4, pieces, rows, cols) real array", &item))?;
-            let c = c.as_array();
-            let (deg, pieces, rows, cols) = c.dim();
-            if deg != 4 {
-                return Err(to_py(
-                    py,
-                    SprlError::DimensionMismatch {
-                        what: "piecewise cubic coefficients".into(),
-                        expected: "(4, pieces, rows, cols)".into(),
-                        found: format!("{:?}", c.dim()),
-                    },
-                ));
-            }
-            let mut flat = Vec::with_capacity(deg * pieces * rows * cols);
-            for i in 0..pieces {
-                for d in 0..4 {
-                    for col in 0..cols {
-                        for row in 0..rows {
-                            flat.push(c[(d, i, row, col)]);
-                        }
+        let mut flat = Vec::with_capacity(deg * pieces * rows * cols);
+        for i in 0..pieces {
+            for d in 0..4 {
+                for col in 0..cols {
+                    for row in 0..rows {
+                        flat.push(c[(d, i, row, col)]);
                     }
                 }
             }
-            Coefficient::piecewise_cubic(vec1(&breaks), flat, rows, cols)
         }
-        other => {
-            return Err(to_py(
+        Ok(PyCoefficient(Coefficient::piecewise_cubic(breaks, flat, rows, cols).or_raise(py)?))
+    }
+
+    /// Rebuilds a coefficient from :meth:`spec` (pickling).
+    #[staticmethod]
+    fn from_spec(py: Python<'_>, spec: &Bound<'_, PyTuple>) -> PyResult<Self> {
+        let kind: String = spec.get_item(0)?.extract()?;
+        match kind.as_str() {
+            "constant" => Self::constant(py, &spec.get_item(1)?),
+            "polynomial" => Self::polynomial(py, &spec.get_item(1)?),
+            "piecewise_cubic" => Self::piecewise_cubic(py, &spec.get_item(1)?, &spec.get_item(2)?),
+            other => Err(to_py(
                 py,
                 SprlError::InvalidArgument {
                     what: "coefficient kind".into(),
-                    reason: format!(
-                        "unknown kind {other:?}; use 'constant', 'polynomial' or 'piecewise_cubic'"
-                    ),
+                    reason: format!("unknown kind {other:?}"),
                 },
-            ))
+            )),
         }
-    };
-    result.map_err(|e| to_py(py, e))
+    }
+
+    /// ``"constant"``, ``"polynomial"`` or ``"piecewise_cubic"``.
+    #[getter]
+    fn kind(&self) -> &'static str {
+        match self.0 {
+            Coefficient::Constant(_) => "constant",
+            Coefficient::Polynomial(_) => "polynomial",
+            Coefficient::PiecewiseCubic { .. } => "piecewise_cubic",
+        }
+    }
+
+    /// ``(rows, cols)``.
+    #[getter]
+    fn shape(&self) -> (usize, usize) {
+        self.0.shape()
+    }
+
+    #[getter]
+    fn is_constant(&self) -> bool {
+        self.0.is_constant()
+    }
+
+    /// The representation as ``(kind, *arrays)``.
+    fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let (rows, cols) = self.0.shape();
+        match &self.0 {
+            Coefficient::Constant(m) => {
+                PyTuple::new(py, [self.kind().into_pyobject(py)?.into_any(), npm(py, m).into_bound(py).into_any()])
+            }
+            Coefficient::Polynomial(terms) => {
+                let arr = Array3::from_shape_fn((terms.len(), rows, cols), |(k, i, j)| terms[k][(i, j)]);
+                PyTuple::new(py, [self.kind().into_pyobject(py)?.into_any(), arr.into_pyarray(py).into_any()])
+            }
+            Coefficient::PiecewiseCubic { breaks, coeffs, .. } => {
+                let len = rows * cols;
+                let pieces = breaks.len() - 1;
+                let arr = numpy::ndarray::Array4::from_shape_fn((4, pieces, rows, cols), |(d, i, r, c)| {
+                    coeffs[(i * 4 + d) * len + c * rows + r]
+                });
+                PyTuple::new(
+                    py,
+                    [
+                        self.kind().into_pyobject(py)?.into_any(),
+                        np1(py, breaks.clone()).into_bound(py).into_any(),
+                        arr.into_pyarray(py).into_any(),
+                    ],
+                )
+            }
+        }
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyTuple>,))> {
+        let py = slf.py();
+        Ok((py.get_type::<PyCoefficient>().getattr("from_spec")?, (slf.get().spec(py)?,)))
+    }
+
+    /// The value at ``tau``: ``(rows, cols)`` for a scalar, ``(k, rows, cols)`` for an array.
+    fn __call__<'py>(
+        &self,
+        py: Python<'py>,
+        tau: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let view = tau.as_array();
+        let scalar = view.ndim() == 0;
+        let taus: Vec<f64> = view.iter().copied().collect();
+        let (r, cols) = self.0.shape();
+        let mut out = Array3::<f64>::zeros((taus.len(), r, cols));
+        let mut buf = vec![0.0; r * cols];
+        for (k, &t) in taus.iter().enumerate() {
+            self.0.eval_into(t, &mut buf);
+            for j in 0..cols {
+                for i in 0..r {
+                    out[(k, i, j)] = buf[j * r + i];
+                }
+            }
+        }
+        if scalar {
+            Ok(out.index_axis(numpy::ndarray::Axis(0), 0).to_owned().into_pyarray(py).into_any())
+        } else {
+            Ok(out.into_pyarray(py).into_any())
+        }
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Coefficient(kind={:?}, shape={:?})", self.kind(), self.0.shape())
+    }
 }
 
-fn plant(py: Python<'_>, a: &Bound<'_, PyAny>, b: &Bound<'_, PyAny>, horizon: f64) -> PyResult<Plant> {
-    let a = coefficient(py, a)?;
-    let b = coefficient(py, b)?;
-    Plant::new(a, b, horizon).map_err(|e| to_py(py, e))
+// ----------------------------------------------------------------- results
+
+/// Recorded exploration rows (row k covers ``[t[k], t[k+1]]``).
+#[pyclass(frozen, get_all, module = "sprl._core", name = "Rows")]
+struct PyRows {
+    t: Py<PyArray1<f64>>,
+    x: Py<PyArray2<f64>>,
+    u: Py<PyArray2<f64>>,
+    dxx: Py<PyArray2<f64>>,
+    ixx: Py<PyArray2<f64>>,
+    ixu: Py<PyArray2<f64>>,
+    ix: Py<PyArray2<f64>>,
+    iu: Py<PyArray2<f64>>,
 }
 
-fn rows_dict<'py>(py: Python<'py>, rows: Rows) -> PyResult<Bound<'py, PyDict>> {
-    let (n, m) = (rows.n, rows.m);
-    let nr = rows.len();
-    let nv = sprl_core::vech_len(n);
-    let d = PyDict::new(py);
-    let shaped = |v: Vec<f64>, r: usize, c: usize| Array2::from_shape_vec((r, c), v).map(|a| a.into_pyarray(py));
-    let err = |e: numpy::ndarray::ShapeError| PyTypeError::new_err(e.to_string());
-    d.set_item("t", Array1::from_vec(rows.t).into_pyarray(py))?;
-    d.set_item("x", shaped(rows.x, nr + 1, n).map_err(err)?)?;
-    d.set_item("u", shaped(rows.u, nr + 1, m).map_err(err)?)?;
-    d.set_item("dxx", shaped(rows.dxx, nr, nv).map_err(err)?)?;
-    d.set_item("ixx", shaped(rows.ixx, nr, nv).map_err(err)?)?;
-    d.set_item("ixu", shaped(rows.ixu, nr, n * m).map_err(err)?)?;
-    d.set_item("ix", shaped(rows.ix, nr, n).map_err(err)?)?;
-    d.set_item("iu", shaped(rows.iu, nr, m).map_err(err)?)?;
-    Ok(d)
+impl PyRows {
+    fn new(py: Python<'_>, rows: Rows) -> Self {
+        let (n, m, nr) = (rows.n, rows.m, rows.len());
+        let nv = sprl_core::vech_len(n);
+        PyRows {
+            t: np1(py, rows.t),
+            x: np2(py, rows.x, nr + 1, n),
+            u: np2(py, rows.u, nr + 1, m),
+            dxx: np2(py, rows.dxx, nr, nv),
+            ixx: np2(py, rows.ixx, nr, nv),
+            ixu: np2(py, rows.ixu, nr, n * m),
+            ix: np2(py, rows.ix, nr, n),
+            iu: np2(py, rows.iu, nr, m),
+        }
+    }
 }
 
-fn flat_rows(a: &Arr2<'_>) -> (Vec<f64>, usize, usize) {
-    let v = a.as_array();
-    let (r, c) = v.dim();
-    (v.iter().copied().collect(), r, c)
+/// What policy iteration learned.
+#[pyclass(frozen, get_all, module = "sprl._core", name = "PiResult")]
+struct PyPiResult {
+    #[pyo3(name = "K")]
+    k: Py<PyArray2<f64>>,
+    #[pyo3(name = "P")]
+    p: Py<PyArray2<f64>>,
+    iterations: usize,
+    history: Py<PyArray1<f64>>,
+    rank: usize,
+    condition: f64,
+    effective_tol: f64,
 }
 
-/// Simulates one exploration episode under `u = -K0 x + e(t)` and returns its data rows.
-#[pyfunction]
-#[pyo3(signature = (a, b, horizon, x0, t0, t1, interval, substeps, k0, frequencies, phases, amplitude))]
-#[allow(clippy::too_many_arguments)]
-fn collect<'py>(
-    py: Python<'py>,
-    a: &Bound<'py, PyAny>,
-    b: &Bound<'py, PyAny>,
-    horizon: f64,
-    x0: &Bound<'py, PyAny>,
-    t0: f64,
-    t1: f64,
-    interval: f64,
-    substeps: i64,
-    k0: &Bound<'py, PyAny>,
-    frequencies: &Bound<'py, PyAny>,
-    phases: &Bound<'py, PyAny>,
-    amplitude: &Bound<'py, PyAny>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let x0 = arr1(py, x0, "x0")?;
-    let k0 = arr2(py, k0, "k0")?;
-    let frequencies = arr2(py, frequencies, "frequencies")?;
-    let phases = arr2(py, phases, "phases")?;
-    let amplitude = arr1(py, amplitude, "amplitude")?;
-    let plant = plant(py, a, b, horizon)?;
-    let substeps = usize::try_from(substeps).unwrap_or(0);
-    let sampling = Sampling::over(t0, t1, interval, substeps).map_err(|e| to_py(py, e))?;
-    let exploration = Exploration::new(mat2(&k0), mat2(&frequencies), mat2(&phases), vec1(&amplitude))
-        .map_err(|e| to_py(py, e))?;
-    let x0 = vec1(&x0);
-    let rows = run(py, || sprl_core::collect(&plant, &exploration, &x0, &sampling))?;
-    rows_dict(py, rows)
+/// The exact optimum at the recorded grid points.
+#[pyclass(frozen, get_all, module = "sprl._core", name = "ExactTrajectory")]
+struct PyExactTrajectory {
+    t: Py<PyArray1<f64>>,
+    x: Py<PyArray2<f64>>,
+    p: Py<PyArray2<f64>>,
+    u: Py<PyArray2<f64>>,
+    a: Py<PyArray1<f64>>,
+    b: Py<PyArray1<f64>>,
+    cost: f64,
 }
 
-/// Converts recorded arrays into core rows (checking them), optionally read backwards.
-#[allow(clippy::too_many_arguments)]
-fn rows_from_arrays<'py>(
-    py: Python<'py>,
-    arrays: [&Bound<'py, PyAny>; 7],
-    reverse: Option<f64>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let [t, x, u, ixx, ixu, ix, iu] = arrays;
-    let t = vec1(&arr1(py, t, "t")?);
-    let (x, _, n) = flat_rows(&arr2(py, x, "x")?);
-    let (u, _, m) = flat_rows(&arr2(py, u, "u")?);
-    let [ixx, ixu, ix, iu] = [(ixx, "ixx"), (ixu, "ixu"), (ix, "ix"), (iu, "iu")]
-        .map(|(a, name)| arr2(py, a, name).map(|v| flat_rows(&v).0));
-    let (ixx, ixu, ix, iu) = (ixx?, ixu?, ix?, iu?);
-    let rows = run(py, move || {
-        let rows = Rows::from_parts(n, m, t, x, u, ixx, ixu, ix, iu)?;
-        Ok(match reverse {
-            Some(horizon) => rows.reversed(horizon),
-            None => rows,
+/// A closed-loop run.
+#[pyclass(frozen, get_all, module = "sprl._core", name = "Trajectory")]
+struct PyTrajectory {
+    t: Py<PyArray1<f64>>,
+    x: Py<PyArray2<f64>>,
+    u: Py<PyArray2<f64>>,
+    cost: f64,
+}
+
+// ------------------------------------------------------------- the problem
+
+/// Gains and layer matrices of a composite controller (checked: shapes, finite).
+#[pyclass(frozen, module = "sprl._core", name = "CompositeGains")]
+struct PyCompositeGains(CompositeGains);
+
+#[pymethods]
+impl PyCompositeGains {
+    #[new]
+    fn new(
+        py: Python<'_>,
+        ka: &Bound<'_, PyAny>,
+        kb: &Bound<'_, PyAny>,
+        ma: &Bound<'_, PyAny>,
+        mb: &Bound<'_, PyAny>,
+    ) -> PyResult<Self> {
+        let g = CompositeGains::new(mat(py, ka, "Ka")?, mat(py, kb, "Kb")?, mat(py, ma, "Ma")?, mat(py, mb, "Mb")?);
+        Ok(PyCompositeGains(g.or_raise(py)?))
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyType>, Bound<'py, PyTuple>)> {
+        let py = slf.py();
+        let g = &slf.get().0;
+        let args = (npm(py, &g.ka), npm(py, &g.kb), npm(py, &g.ma), npm(py, &g.mb)).into_pyobject(py)?;
+        Ok((py.get_type::<PyCompositeGains>(), args))
+    }
+
+    /// ``(a, b) = (x_a(0), x_b(T))`` splitting ``x0`` and ``xT`` over ``horizon``.
+    fn layer_split<'py>(
+        &self,
+        py: Python<'py>,
+        horizon: f64,
+        x0: &Bound<'py, PyAny>,
+        xt: &Bound<'py, PyAny>,
+    ) -> PyResult<VectorPair> {
+        let (x0, xt) = (vector(py, x0, "x0")?, vector(py, xt, "xT")?);
+        let (a, b) = run(py, || sprl_core::layer_split(&self.0, horizon, &x0, &xt))?;
+        Ok((np1(py, a), np1(py, b)))
+    }
+
+    /// The paper's switching time ``t_c`` with ``x_a(t_c) = x_b(t_c)`` (n = 1 only).
+    fn switching_time(
+        &self,
+        py: Python<'_>,
+        horizon: f64,
+        x0: &Bound<'_, PyAny>,
+        xt: &Bound<'_, PyAny>,
+    ) -> PyResult<f64> {
+        let (x0, xt) = (vector(py, x0, "x0")?, vector(py, xt, "xT")?);
+        run(py, || sprl_core::switching_time(&self.0, horizon, &x0, &xt))
+    }
+}
+
+/// The validated fixed-endpoint LQ problem, built once and kept by
+/// :class:`sprl.Problem`.
+#[pyclass(frozen, module = "sprl._core", name = "LqProblem")]
+struct PyLqProblem(LqProblem);
+
+#[pymethods]
+impl PyLqProblem {
+    #[new]
+    #[pyo3(signature = (a, b, q, r, horizon, x0, xt))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        a: &PyCoefficient,
+        b: &PyCoefficient,
+        q: &PyCoefficient,
+        r: &PyCoefficient,
+        horizon: f64,
+        x0: &Bound<'_, PyAny>,
+        xt: &Bound<'_, PyAny>,
+    ) -> PyResult<Self> {
+        let (x0, xt) = (vector(py, x0, "x0")?, vector(py, xt, "xT")?);
+        let (a, b, q, r) = (a.0.clone(), b.0.clone(), q.0.clone(), r.0.clone());
+        let problem = run(py, move || LqProblem::new(Plant::new(a, b, horizon)?, q, r, x0, xt))?;
+        Ok(PyLqProblem(problem))
+    }
+
+    #[getter]
+    fn states(&self) -> usize {
+        self.0.states()
+    }
+
+    #[getter]
+    fn inputs(&self) -> usize {
+        self.0.inputs()
+    }
+
+    #[getter]
+    fn horizon(&self) -> f64 {
+        self.0.horizon()
+    }
+
+    #[getter]
+    fn x0(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
+        np1(py, self.0.x0.clone())
+    }
+
+    #[getter(xT)]
+    fn xt(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
+        np1(py, self.0.xt.clone())
+    }
+
+    /// The coefficients as validated: A, B and the symmetric parts of Q, R.
+    #[getter]
+    fn coefficients(&self) -> (PyCoefficient, PyCoefficient, PyCoefficient, PyCoefficient) {
+        let p = &self.0;
+        (
+            PyCoefficient(p.plant.a.clone()),
+            PyCoefficient(p.plant.b.clone()),
+            PyCoefficient(p.q.clone()),
+            PyCoefficient(p.r.clone()),
+        )
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyType>, Bound<'py, PyTuple>)> {
+        let py = slf.py();
+        let p = &slf.get().0;
+        let (a, b, q, r) = slf.get().coefficients();
+        let args = (a, b, q, r, p.horizon(), np1(py, p.x0.clone()), np1(py, p.xt.clone())).into_pyobject(py)?;
+        Ok((py.get_type::<PyLqProblem>(), args))
+    }
+
+    /// One exploration episode under ``u = -K0 x + e(t)`` from ``x0`` over ``[t0, t1]``.
+    #[pyo3(signature = (x0, t0, t1, *, interval, substeps, k0, frequencies, phases, amplitude))]
+    #[allow(clippy::too_many_arguments)]
+    fn collect(
+        &self,
+        py: Python<'_>,
+        x0: &Bound<'_, PyAny>,
+        t0: f64,
+        t1: f64,
+        interval: f64,
+        substeps: i64,
+        k0: &Bound<'_, PyAny>,
+        frequencies: &Bound<'_, PyAny>,
+        phases: &Bound<'_, PyAny>,
+        amplitude: &Bound<'_, PyAny>,
+    ) -> PyResult<PyRows> {
+        let x0 = vector(py, x0, "x0")?;
+        let exploration = Exploration::new(
+            mat(py, k0, "k0")?,
+            mat(py, frequencies, "frequencies")?,
+            mat(py, phases, "phases")?,
+            vector(py, amplitude, "amplitude")?,
+        )
+        .or_raise(py)?;
+        let sampling = Sampling::over(t0, t1, interval, count(substeps)).or_raise(py)?;
+        let rows = run(py, || sprl_core::collect(&self.0.plant, &exploration, &x0, &sampling))?;
+        Ok(PyRows::new(py, rows))
+    }
+
+    /// The exact optimum on ``grid`` from ``P_a(T)`` and ``P_b(0)``.
+    fn solve_dichotomy(
+        &self,
+        py: Python<'_>,
+        pa_end: &Bound<'_, PyAny>,
+        pb_start: &Bound<'_, PyAny>,
+        grid: &Bound<'_, PyAny>,
+        record_every: i64,
+    ) -> PyResult<PyExactTrajectory> {
+        let (pa, pb) = (mat(py, pa_end, "pa_end")?, mat(py, pb_start, "pb_start")?);
+        let grid = vector(py, grid, "grid")?;
+        let res = run(py, || sprl_core::solve_dichotomy(&self.0, &pa, &pb, &grid, count(record_every)))?;
+        let (len, n, m) = (res.t.len(), self.0.states(), self.0.inputs());
+        Ok(PyExactTrajectory {
+            t: np1(py, res.t),
+            x: np2(py, res.x, len, n),
+            p: np2(py, res.p, len, n),
+            u: np2(py, res.u, len, m),
+            a: np1(py, res.a),
+            b: np1(py, res.b),
+            cost: res.cost,
         })
-    })?;
-    rows_dict(py, rows)
+    }
+
+    /// A composite controller in closed loop on this plant, RK4 step ``h``.
+    #[pyo3(signature = (gains, form, *, h, steps, record_every, replan_every = 1, stop_before = 0.0))]
+    #[allow(clippy::too_many_arguments)]
+    fn simulate_composite(
+        &self,
+        py: Python<'_>,
+        gains: &PyCompositeGains,
+        form: &str,
+        h: f64,
+        steps: i64,
+        record_every: i64,
+        replan_every: i64,
+        stop_before: f64,
+    ) -> PyResult<PyTrajectory> {
+        let form = match form {
+            "additive" => Form::Additive,
+            "feedback" => Form::Feedback,
+            "switching" => Form::Switching,
+            "replanned" => Form::Replanned { every: count(replan_every), stop_before },
+            other => {
+                let reason = format!("unknown form {other:?}; use 'additive', 'feedback', 'switching' or 'replanned'");
+                return Err(to_py(py, SprlError::InvalidArgument { what: "form".into(), reason }));
+            }
+        };
+        let grid = SimGrid { h, steps: count(steps), record_every: count(record_every) };
+        let traj = run(py, || sprl_core::simulate_composite(&self.0, &gains.0, form, &grid))?;
+        let (len, n, m) = (traj.t.len(), self.0.states(), self.0.inputs());
+        Ok(PyTrajectory { t: np1(py, traj.t), x: np2(py, traj.x, len, n), u: np2(py, traj.u, len, m), cost: traj.cost })
+    }
 }
 
-/// Builds rows from recorded boundary states and interval integrals (computes δxx).
+// --------------------------------------------------------------- learning
+
+/// Rows from recorded boundary states and interval integrals (δxx computed),
+/// optionally read backwards in time (``reverse_horizon = T``).
 #[pyfunction]
+#[pyo3(signature = (t, x, u, ixx, ixu, ix, iu, *, reverse_horizon = None))]
 #[allow(clippy::too_many_arguments)]
 fn rows_from_parts<'py>(
     py: Python<'py>,
@@ -317,42 +688,43 @@ fn rows_from_parts<'py>(
     ixu: &Bound<'py, PyAny>,
     ix: &Bound<'py, PyAny>,
     iu: &Bound<'py, PyAny>,
-) -> PyResult<Bound<'py, PyDict>> {
-    rows_from_arrays(py, [t, x, u, ixx, ixu, ix, iu], None)
-}
-
-/// The rows read backwards in time (β = T - t): the data of (-A, -B).
-#[pyfunction]
-#[allow(clippy::too_many_arguments)]
-fn reverse_rows<'py>(
-    py: Python<'py>,
-    t: &Bound<'py, PyAny>,
-    x: &Bound<'py, PyAny>,
-    u: &Bound<'py, PyAny>,
-    ixx: &Bound<'py, PyAny>,
-    ixu: &Bound<'py, PyAny>,
-    ix: &Bound<'py, PyAny>,
-    iu: &Bound<'py, PyAny>,
-    horizon: f64,
-) -> PyResult<Bound<'py, PyDict>> {
-    rows_from_arrays(py, [t, x, u, ixx, ixu, ix, iu], Some(horizon))
-}
-
-fn rows_for_learning(dxx: &Arr2<'_>, ixx: &Arr2<'_>, ixu: &Arr2<'_>, n: usize, m: usize) -> Result<Rows, SprlError> {
-    let (dxx, nr, nv) = flat_rows(dxx);
-    let (ixx, nr2, nv2) = flat_rows(ixx);
-    let (ixu, nr3, nm) = flat_rows(ixu);
-    if nv != sprl_core::vech_len(n) || nv2 != nv || nm != n * m || nr2 != nr || nr3 != nr || n == 0 || m == 0 {
-        return Err(SprlError::DimensionMismatch {
-            what: "dxx, ixx, ixu".into(),
-            expected: format!("(N, {}), (N, {}), (N, {}) for n = {n}, m = {m}", sprl_core::vech_len(n), sprl_core::vech_len(n), n * m),
-            found: format!("({nr}, {nv}), ({nr2}, {nv2}), ({nr3}, {nm})"),
-        });
+    reverse_horizon: Option<f64>,
+) -> PyResult<PyRows> {
+    let t = vector(py, t, "t")?;
+    let (xa, ua) = (arr2(py, x, "x")?, arr2(py, u, "u")?);
+    let ((x, _, n), (u, _, m)) = (rows_of(&xa), rows_of(&ua));
+    let mut parts = Vec::with_capacity(4);
+    for (a, name) in [(ixx, "ixx"), (ixu, "ixu"), (ix, "ix"), (iu, "iu")] {
+        parts.push(rows_of(&arr2(py, a, name)?).0.into_owned());
     }
-    Ok(Rows { n, m, t: vec![0.0; nr + 1], x: vec![], u: vec![], dxx, ixx, ixu, ix: vec![], iu: vec![] })
+    let [ixx, ixu, ix, iu]: [Vec<f64>; 4] = parts.try_into().expect("four blocks");
+    let (x, u) = (x.into_owned(), u.into_owned());
+    let rows = run(py, move || {
+        let rows = Rows::from_parts(n, m, t, x, u, ixx, ixu, ix, iu)?;
+        Ok(match reverse_horizon {
+            Some(horizon) => rows.reversed(horizon),
+            None => rows,
+        })
+    })?;
+    Ok(PyRows::new(py, rows))
 }
 
-/// Off-policy policy iteration on data rows. Returns K, P, iterations, history, rank, condition.
+/// Runs `f` on the regressor view of three borrowed numpy blocks.
+fn with_regressors<'py, T: Send>(
+    py: Python<'py>,
+    blocks: [(&Bound<'py, PyAny>, &str); 3],
+    n: usize,
+    m: usize,
+    f: impl FnOnce(&Regressors<'_>) -> Result<T, SprlError> + Send,
+) -> PyResult<T> {
+    let [dxx, ixx, ixu] = blocks.map(|(a, name)| arr2(py, a, name));
+    let (dxx, ixx, ixu) = (dxx?, ixx?, ixu?);
+    let ((dxx, ..), (ixx, ..), (ixu, ..)) = (rows_of(&dxx), rows_of(&ixx), rows_of(&ixu));
+    let (dxx, ixx, ixu) = (&*dxx, &*ixx, &*ixu);
+    run(py, move || f(&Regressors::new(n, m, dxx, ixx, ixu)?))
+}
+
+/// Off-policy policy iteration on data rows.
 #[pyfunction]
 #[pyo3(signature = (dxx, ixx, ixu, q, r, k0, *, tol, max_iter, rank_rtol))]
 #[allow(clippy::too_many_arguments)]
@@ -367,30 +739,25 @@ fn policy_iteration<'py>(
     tol: f64,
     max_iter: i64,
     rank_rtol: f64,
-) -> PyResult<Bound<'py, PyDict>> {
-    let dxx = arr2(py, dxx, "dxx")?;
-    let ixx = arr2(py, ixx, "ixx")?;
-    let ixu = arr2(py, ixu, "ixu")?;
-    let q = arr2(py, q, "q")?;
-    let r = arr2(py, r, "r")?;
-    let k0 = arr2(py, k0, "k0")?;
-    let (q, r, k0) = (mat2(&q), mat2(&r), mat2(&k0));
+) -> PyResult<PyPiResult> {
+    let (q, r, k0) = (mat(py, q, "q")?, mat(py, r, "r")?, mat(py, k0, "k0")?);
     let (n, m) = (q.nrows(), r.nrows());
-    let rows = rows_for_learning(&dxx, &ixx, &ixu, n, m).map_err(|e| to_py(py, e))?;
-    let opts = PiOptions { tol, max_iter: usize::try_from(max_iter).unwrap_or(0), rank_rtol };
-    let res = run(py, || sprl_core::policy_iteration(&rows, &q, &r, &k0, &opts))?;
-    let d = PyDict::new(py);
-    d.set_item("K", to_array(&res.k).into_pyarray(py))?;
-    d.set_item("P", to_array(&res.p).into_pyarray(py))?;
-    d.set_item("iterations", res.iterations)?;
-    d.set_item("history", Array1::from_vec(res.history).into_pyarray(py))?;
-    d.set_item("rank", res.rank)?;
-    d.set_item("condition", res.condition)?;
-    d.set_item("effective_tol", res.effective_tol)?;
-    Ok(d)
+    let opts = PiOptions { tol, max_iter: count(max_iter), rank_rtol };
+    let res = with_regressors(py, [(dxx, "dxx"), (ixx, "ixx"), (ixu, "ixu")], n, m, |data| {
+        sprl_core::policy_iteration(data, &q, &r, &k0, &opts)
+    })?;
+    Ok(PyPiResult {
+        k: npm(py, &res.k),
+        p: npm(py, &res.p),
+        iterations: res.iterations,
+        history: np1(py, res.history),
+        rank: res.rank,
+        condition: res.condition,
+        effective_tol: res.effective_tol,
+    })
 }
 
-/// Numerical rank of the column-normalized [Ixx, Ixu] and its singular values.
+/// Numerical rank of the column-normalized ``[Ixx, Ixu]`` and its singular values.
 #[pyfunction]
 #[pyo3(signature = (ixx, ixu, n, m, *, rtol))]
 fn excitation_rank<'py>(
@@ -400,175 +767,125 @@ fn excitation_rank<'py>(
     n: usize,
     m: usize,
     rtol: f64,
-) -> PyResult<(usize, Bound<'py, numpy::PyArray1<f64>>)> {
-    let ixx = arr2(py, ixx, "ixx")?;
-    let ixu = arr2(py, ixu, "ixu")?;
-    let rows = rows_for_learning(&ixx, &ixx, &ixu, n, m).map_err(|e| to_py(py, e))?;
-    let (rank, sv) = run(py, || sprl_core::excitation_rank(&rows, rtol))?;
-    Ok((rank, Array1::from_vec(sv).into_pyarray(py)))
+) -> PyResult<(usize, Py<PyArray1<f64>>)> {
+    let (rank, sv) = excitation(py, ixx, ixu, n, m, |data| sprl_core::excitation_rank(data, rtol))?;
+    Ok((rank, np1(py, sv)))
+}
+
+/// The rank of ``[Ixx, Ixu]``; raises ``ExcitationError`` (with ``rank``,
+/// ``needed``, ``rows``, ``rtol``) when it is below ``n(n+1)/2 + mn``.
+#[pyfunction]
+#[pyo3(signature = (ixx, ixu, n, m, *, rtol))]
+fn require_excitation<'py>(
+    py: Python<'py>,
+    ixx: &Bound<'py, PyAny>,
+    ixu: &Bound<'py, PyAny>,
+    n: usize,
+    m: usize,
+    rtol: f64,
+) -> PyResult<usize> {
+    excitation(py, ixx, ixu, n, m, |data| sprl_core::require_excitation(data, rtol))
+}
+
+/// Runs `f` on the integral view of two borrowed numpy blocks.
+fn excitation<'py, T: Send>(
+    py: Python<'py>,
+    ixx: &Bound<'py, PyAny>,
+    ixu: &Bound<'py, PyAny>,
+    n: usize,
+    m: usize,
+    f: impl FnOnce(&Integrals<'_>) -> Result<T, SprlError> + Send,
+) -> PyResult<T> {
+    let (ixx_a, ixu_a) = (arr2(py, ixx, "ixx")?, arr2(py, ixu, "ixu")?);
+    let ((ixx, ..), (ixu, ..)) = (rows_of(&ixx_a), rows_of(&ixu_a));
+    let (ixx, ixu) = (&*ixx, &*ixu);
+    run(py, move || f(&Integrals::new(n, m, ixx, ixu)?))
 }
 
 /// Least-squares frozen pair (A, B) from x (N+1, n), ∫x (N, n), ∫u (N, m); None if unidentifiable.
 #[pyfunction]
-#[pyo3(signature = (x, ix, iu))]
 #[allow(clippy::type_complexity)]
 fn frozen_pair<'py>(
     py: Python<'py>,
     x: &Bound<'py, PyAny>,
     ix: &Bound<'py, PyAny>,
     iu: &Bound<'py, PyAny>,
-) -> PyResult<Option<(Bound<'py, numpy::PyArray2<f64>>, Bound<'py, numpy::PyArray2<f64>>)>> {
-    let (x, nx1, n) = flat_rows(&arr2(py, x, "x")?);
-    let (ix, nr, n2) = flat_rows(&arr2(py, ix, "ix")?);
-    let (iu, nr2, m) = flat_rows(&arr2(py, iu, "iu")?);
+) -> PyResult<Option<(Py<PyArray2<f64>>, Py<PyArray2<f64>>)>> {
+    let (xa, ixa, iua) = (arr2(py, x, "x")?, arr2(py, ix, "ix")?, arr2(py, iu, "iu")?);
+    let ((x, nx1, n), (ix, nr, n2), (iu, nr2, m)) = (rows_of(&xa), rows_of(&ixa), rows_of(&iua));
     if n2 != n || nr2 != nr || nx1 != nr + 1 {
+        let found = format!("({nx1}, {n}), ({nr}, {n2}), ({nr2}, {m})");
         return Err(to_py(
             py,
             SprlError::DimensionMismatch {
                 what: "x, ix, iu".into(),
                 expected: "(N+1, n), (N, n), (N, m)".into(),
-                found: format!("({nx1}, {n}), ({nr}, {n2}), ({nr2}, {m})"),
+                found,
             },
         ));
     }
-    let pair = run(py, || sprl_core::frozen_pair(n, m, &x, &ix, &iu))?;
-    Ok(pair.map(|(a, b)| (to_array(&a).into_pyarray(py), to_array(&b).into_pyarray(py))))
+    let (x, ix, iu) = (&*x, &*ix, &*iu);
+    let pair = run(py, move || sprl_core::frozen_pair(n, m, x, ix, iu))?;
+    Ok(pair.map(|(a, b)| (npm(py, &a), npm(py, &b))))
 }
 
-fn to_array(m: &DMatrix<f64>) -> Array2<f64> {
-    Array2::from_shape_fn(m.shape(), |(i, j)| m[(i, j)])
-}
-
-/// Closed-loop RK4 simulation of `u = -K x + Σ F_l w_l(t)` with the running cost.
+/// Solves the layer split ``[[I, Ψ], [Φ, I]] [a; b] = [x0; xT]``.
 #[pyfunction]
-#[pyo3(signature = (a, b, q, r, horizon, gain, layers, x0, t0, h, steps, record_every))]
-#[allow(clippy::too_many_arguments)]
-fn simulate_feedback<'py>(
+fn solve_split<'py>(
     py: Python<'py>,
-    a: &Bound<'py, PyAny>,
-    b: &Bound<'py, PyAny>,
-    q: &Bound<'py, PyAny>,
-    r: &Bound<'py, PyAny>,
-    horizon: f64,
-    gain: &Bound<'py, PyAny>,
-    layers: Vec<LayerSpec<'py>>,
-    x0: &Bound<'py, PyAny>,
-    t0: f64,
-    h: f64,
-    steps: i64,
-    record_every: i64,
-) -> PyResult<Bound<'py, PyDict>> {
-    let gain = arr2(py, gain, "gain")?;
-    let x0 = arr1(py, x0, "x0")?;
-    let plant = plant(py, a, b, horizon)?;
-    let (q, r) = (coefficient(py, q)?, coefficient(py, r)?);
-    let gain = mat2(&gain);
-    let mut converted = Vec::with_capacity(layers.len());
-    for (f, e, w, backward) in &layers {
-        converted.push(Layer {
-            f: mat2(&arr2(py, f, "layer F")?),
-            e_half: mat2(&arr2(py, e, "layer E")?),
-            w_start: vec1(&arr1(py, w, "layer w")?),
-            backward: *backward,
-        });
-    }
-    let layers = converted;
-    let x0 = vec1(&x0);
-    let steps = usize::try_from(steps).unwrap_or(0);
-    let record_every = usize::try_from(record_every).unwrap_or(0);
-    let n = plant.states();
-    let m = plant.inputs();
-    let traj = run(py, || {
-        sprl_core::simulate_feedback(&plant, &q, &r, &gain, &layers, &x0, t0, h, steps, record_every)
-    })?;
-    let d = PyDict::new(py);
-    let len = traj.t.len();
-    let err = |e: numpy::ndarray::ShapeError| PyTypeError::new_err(e.to_string());
-    d.set_item("t", Array1::from_vec(traj.t).into_pyarray(py))?;
-    d.set_item("x", Array2::from_shape_vec((len, n), traj.x).map_err(err)?.into_pyarray(py))?;
-    d.set_item("u", Array2::from_shape_vec((len, m), traj.u).map_err(err)?.into_pyarray(py))?;
-    d.set_item("cost", traj.cost)?;
-    Ok(d)
-}
-
-/// The exact optimum by the Riccati dichotomy on a uniform RK4 grid.
-#[pyfunction]
-#[pyo3(signature = (a, b, q, r, horizon, pa_end, pb_start, x0, xt, grid, record_every))]
-#[allow(clippy::too_many_arguments)]
-fn solve_dichotomy<'py>(
-    py: Python<'py>,
-    a: &Bound<'py, PyAny>,
-    b: &Bound<'py, PyAny>,
-    q: &Bound<'py, PyAny>,
-    r: &Bound<'py, PyAny>,
-    horizon: f64,
-    pa_end: &Bound<'py, PyAny>,
-    pb_start: &Bound<'py, PyAny>,
+    phi: &Bound<'py, PyAny>,
+    psi: &Bound<'py, PyAny>,
     x0: &Bound<'py, PyAny>,
     xt: &Bound<'py, PyAny>,
-    grid: &Bound<'py, PyAny>,
-    record_every: i64,
-) -> PyResult<Bound<'py, PyDict>> {
-    let grid = vec1(&arr1(py, grid, "grid")?);
-    let pa_end = mat2(&arr2(py, pa_end, "pa_end")?);
-    let pb_start = mat2(&arr2(py, pb_start, "pb_start")?);
-    let x0 = vec1(&arr1(py, x0, "x0")?);
-    let xt = vec1(&arr1(py, xt, "xT")?);
-    let plant = plant(py, a, b, horizon)?;
-    let (q, r) = (coefficient(py, q)?, coefficient(py, r)?);
-    let (n, m) = (plant.states(), plant.inputs());
-    let record_every = usize::try_from(record_every).unwrap_or(0);
-    let res = run(py, || {
-        sprl_core::solve_dichotomy(&plant, &q, &r, &pa_end, &pb_start, &x0, &xt, &grid, record_every)
-    })?;
-    let len = res.t.len();
-    let err = |e: numpy::ndarray::ShapeError| PyTypeError::new_err(e.to_string());
-    let d = PyDict::new(py);
-    d.set_item("t", Array1::from_vec(res.t).into_pyarray(py))?;
-    d.set_item("x", Array2::from_shape_vec((len, n), res.x).map_err(err)?.into_pyarray(py))?;
-    d.set_item("p", Array2::from_shape_vec((len, n), res.p).map_err(err)?.into_pyarray(py))?;
-    d.set_item("u", Array2::from_shape_vec((len, m), res.u).map_err(err)?.into_pyarray(py))?;
-    d.set_item("a", Array1::from_vec(res.a).into_pyarray(py))?;
-    d.set_item("b", Array1::from_vec(res.b).into_pyarray(py))?;
-    d.set_item("cost", res.cost)?;
-    Ok(d)
+) -> PyResult<VectorPair> {
+    let (phi, psi) = (mat(py, phi, "phi")?, mat(py, psi, "psi")?);
+    let (x0, xt) = (vector(py, x0, "x0")?, vector(py, xt, "xT")?);
+    let (a, b) = run(py, || sprl_core::solve_split(&phi, &psi, &x0, &xt))?;
+    Ok((np1(py, a), np1(py, b)))
 }
 
-/// Evaluates a coefficient spec at each τ (for tests and plots): shape (len(tau), r, c).
+/// Checks the numeric learning options; raises ``InvalidArgumentError`` naming the first bad one.
 #[pyfunction]
-fn evaluate_coefficient<'py>(
-    py: Python<'py>,
-    spec: &Bound<'py, PyAny>,
-    tau: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
-) -> PyResult<Bound<'py, numpy::PyArray3<f64>>> {
-    let c = coefficient(py, spec)?;
-    let taus: Vec<f64> = tau.as_array().iter().copied().collect();
-    let (r, cols) = c.shape();
-    let mut out = numpy::ndarray::Array3::<f64>::zeros((taus.len(), r, cols));
-    let mut buf = vec![0.0; r * cols];
-    for (k, &tau) in taus.iter().enumerate() {
-        // One evaluation per τ (column-major buffer), not one per entry.
-        c.eval_into(tau, &mut buf);
-        for j in 0..cols {
-            for i in 0..r {
-                out[(k, i, j)] = buf[j * r + i];
-            }
-        }
-    }
-    Ok(out.into_pyarray(py))
+#[pyo3(signature = (*, interval, substeps, tol, max_iter, rank_rtol))]
+fn check_learning_options(
+    py: Python<'_>,
+    interval: f64,
+    substeps: i64,
+    tol: f64,
+    max_iter: i64,
+    rank_rtol: f64,
+) -> PyResult<()> {
+    Sampling::check(interval, count(substeps)).or_raise(py)?;
+    PiOptions { tol, max_iter: count(max_iter), rank_rtol }.validate().or_raise(py)
+}
+
+/// ``n(n+1)/2 + mn``: the unknowns of one policy-iteration solve, and the
+/// rank Assumption 3 asks of ``[Ixx, Ixu]``.
+#[pyfunction]
+fn unknowns(n: usize, m: usize) -> usize {
+    sprl_core::unknowns(n, m)
 }
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_function(wrap_pyfunction!(collect, m)?)?;
+    error_types(m.py())?;
+    m.add_class::<PyCoefficient>()?;
+    m.add_class::<PyLqProblem>()?;
+    m.add_class::<PyCompositeGains>()?;
+    m.add_class::<PyRows>()?;
+    m.add_class::<PyPiResult>()?;
+    m.add_class::<PyExactTrajectory>()?;
+    m.add_class::<PyTrajectory>()?;
     m.add_function(wrap_pyfunction!(rows_from_parts, m)?)?;
-    m.add_function(wrap_pyfunction!(reverse_rows, m)?)?;
     m.add_function(wrap_pyfunction!(policy_iteration, m)?)?;
     m.add_function(wrap_pyfunction!(excitation_rank, m)?)?;
+    m.add_function(wrap_pyfunction!(require_excitation, m)?)?;
     m.add_function(wrap_pyfunction!(frozen_pair, m)?)?;
-    m.add_function(wrap_pyfunction!(simulate_feedback, m)?)?;
-    m.add_function(wrap_pyfunction!(evaluate_coefficient, m)?)?;
-    m.add_function(wrap_pyfunction!(solve_dichotomy, m)?)?;
+    m.add_function(wrap_pyfunction!(solve_split, m)?)?;
+    m.add_function(wrap_pyfunction!(check_learning_options, m)?)?;
+    m.add_function(wrap_pyfunction!(unknowns, m)?)?;
     m.add("DEFAULT_RANK_RTOL", sprl_core::DEFAULT_RANK_RTOL)?;
+    m.add("LAYER_CUTOFF", sprl_core::LAYER_CUTOFF)?;
+    m.add("VERSION", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

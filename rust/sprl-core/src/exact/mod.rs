@@ -119,8 +119,11 @@ fn transition_pass(
                 rec.value[s] = p[k - lo].clone();
             }
         }
-        let moves: Vec<(usize, usize)> =
-            if forward { (lo..hi).map(|k| (k, k + 1)).collect() } else { (lo + 1..=hi).rev().map(|k| (k, k - 1)).collect() };
+        let moves: Vec<(usize, usize)> = if forward {
+            (lo..hi).map(|k| (k, k + 1)).collect()
+        } else {
+            (lo + 1..=hi).rev().map(|k| (k, k - 1)).collect()
+        };
         for (from, to) in moves {
             let (i, l) = (from.min(to) - lo, from.max(to) - lo);
             let width = ts[l + lo] - ts[i + lo];
@@ -238,15 +241,21 @@ mod tests {
             DMatrix::from_row_slice(2, 2, &[0.3, 0.0, -0.2, 0.1]),
         ])
         .unwrap();
-        let plant = Plant::new(a, Coefficient::constant(DMatrix::from_row_slice(2, 1, &[0.0, 1.0])).unwrap(), 6.0).unwrap();
-        let (q, r) = (Coefficient::constant(DMatrix::identity(2, 2)).unwrap(), Coefficient::constant(DMatrix::identity(1, 1)).unwrap());
+        let plant =
+            Plant::new(a, Coefficient::constant(DMatrix::from_row_slice(2, 1, &[0.0, 1.0])).unwrap(), 6.0).unwrap();
+        let (q, r) = (
+            Coefficient::constant(DMatrix::identity(2, 2)).unwrap(),
+            Coefficient::constant(DMatrix::identity(1, 1)).unwrap(),
+        );
         let grid: Vec<f64> = (0..=600).map(|k| 6.0 * (k as f64 / 600.0).powf(1.3)).collect();
         let (pa, pb) = (DMatrix::identity(2, 2) * 2.0, DMatrix::identity(2, 2) * -3.0);
         let problem = LqProblem::new(plant, q, r, vec![1.0, -1.0], vec![0.5, 0.2]).unwrap();
         let run = |budget| dichotomy_within(&problem, &pa, &pb, &grid, 7, budget).unwrap();
         let (kept, checkpointed) = (run(MEMORY_BUDGET), run(0));
         assert_eq!(kept.t, checkpointed.t);
-        for (what, u, v) in [("x", &kept.x, &checkpointed.x), ("p", &kept.p, &checkpointed.p), ("u", &kept.u, &checkpointed.u)] {
+        for (what, u, v) in
+            [("x", &kept.x, &checkpointed.x), ("p", &kept.p, &checkpointed.p), ("u", &kept.u, &checkpointed.u)]
+        {
             let diff = u.iter().zip(v).fold(0.0f64, |s, (a, b)| s.max((a - b).abs()));
             assert!(diff <= 1e-13, "{what}: {diff:e}");
         }

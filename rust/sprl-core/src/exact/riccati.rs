@@ -24,7 +24,13 @@ fn riccati_step(fr: [&Frozen; 3], p: &DMatrix<f64>, h: f64) -> DMatrix<f64> {
 }
 
 /// Cubic Hermite midpoint of P between grid values with derivatives.
-pub(super) fn hermite_mid(p0: &DMatrix<f64>, d0: &DMatrix<f64>, p1: &DMatrix<f64>, d1: &DMatrix<f64>, h: f64) -> DMatrix<f64> {
+pub(super) fn hermite_mid(
+    p0: &DMatrix<f64>,
+    d0: &DMatrix<f64>,
+    p1: &DMatrix<f64>,
+    d1: &DMatrix<f64>,
+    h: f64,
+) -> DMatrix<f64> {
     (p0 + p1) * 0.5 + (d0 - d1) * (h / 8.0)
 }
 
@@ -102,7 +108,13 @@ impl Chunks {
 
 /// P at every chunk boundary, integrating from `p_end` at the start of the
 /// pass (t = 0 when `forward`, T otherwise).
-pub(super) fn checkpoints(model: &Model<'_>, ts: &[f64], chunks: Chunks, forward: bool, p_end: &DMatrix<f64>) -> Result<Vec<DMatrix<f64>>> {
+pub(super) fn checkpoints(
+    model: &Model<'_>,
+    ts: &[f64],
+    chunks: Chunks,
+    forward: bool,
+    p_end: &DMatrix<f64>,
+) -> Result<Vec<DMatrix<f64>>> {
     let count = chunks.count();
     let mut cps = vec![DMatrix::<f64>::zeros(0, 0); count + 1];
     let order: Vec<usize> = if forward { (0..count).collect() } else { (0..count).rev().collect() };

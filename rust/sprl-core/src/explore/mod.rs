@@ -9,8 +9,8 @@ use crate::linalg::{control_into, vech_len};
 use crate::plant::{with_dims, Dims, Plant, Rk4, RK4_WEIGHTS};
 use multisine::ProbeGrid;
 use nalgebra::DMatrix;
-pub use rows::{Regressors, Rows};
 use rows::fill_dxx;
+pub use rows::{Integrals, Regressors, Rows};
 
 /// The exploration input `e_j(t) = amplitude_j Σ_l sin(ω_jl t + φ_jl)` plus an
 /// optional linear feedback, so the behaviour input is `u = -K0 x + e(t)`.
@@ -27,12 +27,7 @@ pub struct Exploration {
 }
 
 impl Exploration {
-    pub fn new(
-        k0: DMatrix<f64>,
-        frequencies: DMatrix<f64>,
-        phases: DMatrix<f64>,
-        amplitude: Vec<f64>,
-    ) -> Result<Self> {
+    pub fn new(k0: DMatrix<f64>, frequencies: DMatrix<f64>, phases: DMatrix<f64>, amplitude: Vec<f64>) -> Result<Self> {
         let (m, n) = k0.shape();
         check_matrix("K0", &k0, m, n)?;
         let s = frequencies.ncols();
@@ -51,9 +46,7 @@ impl Exploration {
         (0..self.k0.nrows())
             .map(|j| {
                 self.amplitude[j]
-                    * (0..self.sines())
-                        .map(|l| (self.frequencies[(j, l)] * t + self.phases[(j, l)]).sin())
-                        .sum::<f64>()
+                    * (0..self.sines()).map(|l| (self.frequencies[(j, l)] * t + self.phases[(j, l)]).sin()).sum::<f64>()
             })
             .collect()
     }
@@ -73,12 +66,18 @@ pub struct Sampling {
 }
 
 impl Sampling {
-    /// Rows covering `[t0, t1]`; `(t1 - t0)/interval` is rounded down.
-    pub fn over(t0: f64, t1: f64, interval: f64, substeps: usize) -> Result<Self> {
+    /// `interval` finite and > 0, `substeps >= 1`.
+    pub fn check(interval: f64, substeps: usize) -> Result<()> {
         crate::error::check_positive("interval", interval)?;
         if substeps == 0 {
             return Err(invalid("substeps", "must be >= 1 (RK4 steps per data interval)"));
         }
+        Ok(())
+    }
+
+    /// Rows covering `[t0, t1]`; `(t1 - t0)/interval` is rounded down.
+    pub fn over(t0: f64, t1: f64, interval: f64, substeps: usize) -> Result<Self> {
+        Self::check(interval, substeps)?;
         if !(t0.is_finite() && t1.is_finite()) || t1 <= t0 {
             return Err(invalid("time span", format!("needs finite t0 < t1, got [{t0}, {t1}]")));
         }
@@ -98,12 +97,7 @@ impl Sampling {
 
 /// Simulates one exploration episode from `x0` at `sampling.t0` and records
 /// `sampling.intervals` rows.
-pub fn collect(
-    plant: &Plant,
-    exploration: &Exploration,
-    x0: &[f64],
-    sampling: &Sampling,
-) -> Result<Rows> {
+pub fn collect(plant: &Plant, exploration: &Exploration, x0: &[f64], sampling: &Sampling) -> Result<Rows> {
     let (n, m) = (plant.states(), plant.inputs());
     check_vector("x0", x0, n)?;
     check_matrix("K0", &exploration.k0, m, n)?;
@@ -229,11 +223,18 @@ mod tests {
         let exp = Exploration::new(k0, freq, DMatrix::from_element(m, 9, 0.4), vec![0.5, 0.8]).unwrap();
         let sampling = Sampling::over(0.2, 1.7, 0.01, 4).unwrap();
         let x0 = [0.3, -0.2, 0.5];
-        for a in [Coefficient::constant(a0.clone()).unwrap(), Coefficient::polynomial(vec![a0.clone(), a1.clone()]).unwrap()] {
+        for a in
+            [Coefficient::constant(a0.clone()).unwrap(), Coefficient::polynomial(vec![a0.clone(), a1.clone()]).unwrap()]
+        {
             let plant = Plant::new(a, Coefficient::constant(b.clone()).unwrap(), 3.0).unwrap();
             let fixed = collect_with(Fixed::<3, 2>, &plant, &exp, &x0, &sampling).unwrap();
             let dynamic = collect_with(Dynamic { n, m }, &plant, &exp, &x0, &sampling).unwrap();
-            for (what, f, d) in [("x", &fixed.x, &dynamic.x), ("ixx", &fixed.ixx, &dynamic.ixx), ("ixu", &fixed.ixu, &dynamic.ixu), ("iu", &fixed.iu, &dynamic.iu)] {
+            for (what, f, d) in [
+                ("x", &fixed.x, &dynamic.x),
+                ("ixx", &fixed.ixx, &dynamic.ixx),
+                ("ixu", &fixed.ixu, &dynamic.ixu),
+                ("iu", &fixed.iu, &dynamic.iu),
+            ] {
                 let scale = d.iter().fold(0.0f64, |s, v| s.max(v.abs()));
                 let diff = f.iter().zip(d).fold(0.0f64, |s, (p, q)| s.max((p - q).abs()));
                 // 150 rows of 4 steps: rounding differences of the two factorings only.

@@ -146,10 +146,9 @@ impl ProbeGrid {
         }
         for ch in 0..m {
             let seeds = MatRef::from_column_major_slice(&self.seeds[ch][..2 * l_count * len], 2 * l_count, len);
-            for (part, basis, out) in [
-                (0, &self.basis_even[ch], &mut self.even[ch]),
-                (l_count, &self.basis_odd[ch], &mut self.odd[ch]),
-            ] {
+            for (part, basis, out) in
+                [(0, &self.basis_even[ch], &mut self.even[ch]), (l_count, &self.basis_odd[ch], &mut self.odd[ch])]
+            {
                 let lhs = seeds.subrows(part, l_count).transpose();
                 let rhs = MatRef::from_column_major_slice(basis, l_count, s + 1);
                 let dst = MatMut::from_column_major_slice_with_stride_mut(out, len, s + 1, Self::CHUNK);
@@ -182,14 +181,29 @@ fn seed_and_rotate(col_s: &mut [f64], col_c: &mut [f64], sn: &mut [f64], cs: &mu
 /// contracts) it rounds exactly like the portable loop.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn seed_and_rotate_avx2(col_s: &mut [f64], col_c: &mut [f64], sn: &mut [f64], cs: &mut [f64], rs: &[f64], rc: &[f64]) {
+unsafe fn seed_and_rotate_avx2(
+    col_s: &mut [f64],
+    col_c: &mut [f64],
+    sn: &mut [f64],
+    cs: &mut [f64],
+    rs: &[f64],
+    rc: &[f64],
+) {
     seed_and_rotate_portable(col_s, col_c, sn, cs, rs, rc)
 }
 
 #[inline(always)]
-fn seed_and_rotate_portable(col_s: &mut [f64], col_c: &mut [f64], sn: &mut [f64], cs: &mut [f64], rs: &[f64], rc: &[f64]) {
+fn seed_and_rotate_portable(
+    col_s: &mut [f64],
+    col_c: &mut [f64],
+    sn: &mut [f64],
+    cs: &mut [f64],
+    rs: &[f64],
+    rc: &[f64],
+) {
     let l_count = sn.len();
-    let (col_s, col_c, cs, rs, rc) = (&mut col_s[..l_count], &mut col_c[..l_count], &mut cs[..l_count], &rs[..l_count], &rc[..l_count]);
+    let (col_s, col_c, cs, rs, rc) =
+        (&mut col_s[..l_count], &mut col_c[..l_count], &mut cs[..l_count], &rs[..l_count], &rc[..l_count]);
     for l in 0..l_count {
         let (sa, cb) = (sn[l], cs[l]);
         col_s[l] = sa;
@@ -234,7 +248,8 @@ mod tests {
 
     #[test]
     fn no_sines_give_zero_signal() {
-        let exp = Exploration::new(DMatrix::zeros(1, 1), DMatrix::zeros(1, 0), DMatrix::zeros(1, 0), vec![1.0]).unwrap();
+        let exp =
+            Exploration::new(DMatrix::zeros(1, 1), DMatrix::zeros(1, 0), DMatrix::zeros(1, 0), vec![1.0]).unwrap();
         let sampling = Sampling::over(0.0, 1.0, 0.01, 2).unwrap();
         let mut grid = ProbeGrid::new(&exp, &sampling);
         let mut e = vec![1.0; 5];

@@ -38,7 +38,8 @@ impl Rows {
 
     /// The regressor blocks, borrowed.
     pub fn regressors(&self) -> Regressors<'_> {
-        Regressors { n: self.n, m: self.m, dxx: &self.dxx, ixx: &self.ixx, ixu: &self.ixu }
+        let integrals = Integrals { n: self.n, m: self.m, ixx: &self.ixx, ixu: &self.ixu };
+        Regressors { integrals, dxx: &self.dxx }
     }
 
     /// Builds rows from externally computed data (for example recorded on a
@@ -77,18 +78,7 @@ impl Rows {
             let (x0, x1) = (&x[k * n..(k + 1) * n], &x[(k + 1) * n..(k + 2) * n]);
             fill_dxx(n, x0, x1, &mut dxx[k * nv..(k + 1) * nv]);
         }
-        Ok(Rows {
-            n,
-            m,
-            t,
-            x,
-            u,
-            dxx,
-            ixx,
-            ixu,
-            ix,
-            iu,
-        })
+        Ok(Rows { n, m, t, x, u, dxx, ixx, ixu, ix, iu })
     }
 
     /// The same data read backwards in time, β = T - t. Rows run in reverse
@@ -97,9 +87,7 @@ impl Rows {
     pub fn reversed(&self, horizon: f64) -> Rows {
         let (n, m) = (self.n, self.m);
         let nv = vech_len(n);
-        let rev_blocks = |v: &[f64], w: usize| -> Vec<f64> {
-            v.chunks_exact(w).rev().flatten().copied().collect()
-        };
+        let rev_blocks = |v: &[f64], w: usize| -> Vec<f64> { v.chunks_exact(w).rev().flatten().copied().collect() };
         Rows {
             n,
             m,
@@ -125,43 +113,76 @@ pub(super) fn fill_dxx(n: usize, x0: &[f64], x1: &[f64], out: &mut [f64]) {
     }
 }
 
-
-/// The three regressor blocks of policy iteration, borrowed: `δxx` and `Ixx`
-/// (N × n(n+1)/2, vech order of [`crate::linalg::vech_index`]) and `Ixu`
-/// (N × nm, entry (i, j) at i*m + j), row-major.
+/// The integral blocks that the rank test (Assumption 3) reads, borrowed:
+/// `Ixx` (N × n(n+1)/2, vech order of [`crate::linalg::vech_index`]) and
+/// `Ixu` (N × nm, entry (i, j) at i*m + j), row-major.
 #[derive(Debug, Clone, Copy)]
-pub struct Regressors<'a> {
+pub struct Integrals<'a> {
     pub n: usize,
     pub m: usize,
-    pub dxx: &'a [f64],
     pub ixx: &'a [f64],
     pub ixu: &'a [f64],
 }
 
-impl<'a> Regressors<'a> {
-    /// Checks that the blocks have the same number of rows, the right widths
-    /// and finite values.
-    pub fn new(n: usize, m: usize, dxx: &'a [f64], ixx: &'a [f64], ixu: &'a [f64]) -> Result<Self> {
+impl<'a> Integrals<'a> {
+    /// Checks the widths, that both blocks have the same rows, and finiteness.
+    pub fn new(n: usize, m: usize, ixx: &'a [f64], ixu: &'a [f64]) -> Result<Self> {
         if n == 0 || m == 0 {
             return Err(invalid("regressors", "need n >= 1 states and m >= 1 inputs"));
         }
         let nv = vech_len(n);
         let rows = ixx.len() / nv;
-        if ixx.len() != rows * nv || dxx.len() != rows * nv || ixu.len() != rows * n * m {
+        if ixx.len() != rows * nv || ixu.len() != rows * n * m {
             return Err(SprlError::DimensionMismatch {
-                what: "dxx, ixx, ixu".into(),
-                expected: format!("(N, {nv}), (N, {nv}), (N, {}) with the same N for n = {n}, m = {m}", n * m),
-                found: format!("{}, {} and {} values", dxx.len(), ixx.len(), ixu.len()),
+                what: "ixx, ixu".into(),
+                expected: format!("(N, {nv}) and (N, {}) with the same N for n = {n}, m = {m}", n * m),
+                found: format!("{} and {} values", ixx.len(), ixu.len()),
             });
         }
-        for (what, v) in [("dxx", dxx), ("ixx", ixx), ("ixu", ixu)] {
-            check_finite(what, v)?;
-        }
-        Ok(Regressors { n, m, dxx, ixx, ixu })
+        check_finite("ixx", ixx)?;
+        check_finite("ixu", ixu)?;
+        Ok(Integrals { n, m, ixx, ixu })
     }
 
     /// Number of data rows N.
     pub fn rows(&self) -> usize {
         self.ixx.len() / vech_len(self.n)
+    }
+}
+
+/// The three regressor blocks of policy iteration, borrowed: the integrals
+/// and `δxx` (N × n(n+1)/2, row-major).
+#[derive(Debug, Clone, Copy)]
+pub struct Regressors<'a> {
+    pub integrals: Integrals<'a>,
+    pub dxx: &'a [f64],
+}
+
+impl<'a> Regressors<'a> {
+    /// Checks the blocks (see [`Integrals::new`]) and that δxx matches Ixx.
+    pub fn new(n: usize, m: usize, dxx: &'a [f64], ixx: &'a [f64], ixu: &'a [f64]) -> Result<Self> {
+        let integrals = Integrals::new(n, m, ixx, ixu)?;
+        if dxx.len() != ixx.len() {
+            return Err(SprlError::DimensionMismatch {
+                what: "dxx".into(),
+                expected: format!("(N, {}) like ixx", vech_len(n)),
+                found: format!("{} values against ixx's {}", dxx.len(), ixx.len()),
+            });
+        }
+        check_finite("dxx", dxx)?;
+        Ok(Regressors { integrals, dxx })
+    }
+
+    pub fn n(&self) -> usize {
+        self.integrals.n
+    }
+
+    pub fn m(&self) -> usize {
+        self.integrals.m
+    }
+
+    /// Number of data rows N.
+    pub fn rows(&self) -> usize {
+        self.integrals.rows()
     }
 }

@@ -12,7 +12,13 @@ use nalgebra::DMatrix;
 /// ratio at or below max(N, n+m)·ε, numpy's `lstsq` default): the data
 /// cannot identify the pair.
 #[allow(clippy::type_complexity)]
-pub fn frozen_pair(n: usize, m: usize, x: &[f64], ix: &[f64], iu: &[f64]) -> Result<Option<(DMatrix<f64>, DMatrix<f64>)>> {
+pub fn frozen_pair(
+    n: usize,
+    m: usize,
+    x: &[f64],
+    ix: &[f64],
+    iu: &[f64],
+) -> Result<Option<(DMatrix<f64>, DMatrix<f64>)>> {
     if n == 0 || m == 0 || !ix.len().is_multiple_of(n) {
         return Err(invalid("frozen pair data", "need n >= 1, m >= 1 and whole rows"));
     }

@@ -84,7 +84,7 @@ pub fn policy_iteration(
     k0: &DMatrix<f64>,
     opts: &PiOptions,
 ) -> Result<PiResult> {
-    let (n, m) = (data.n, data.m);
+    let (n, m) = (data.n(), data.m());
     check_matrix("Q", q, n, n)?;
     check_matrix("R", r, m, m)?;
     check_matrix("K0", k0, m, n)?;
@@ -92,11 +92,11 @@ pub fn policy_iteration(
     check_weight_pd("R", r)?;
     opts.validate()?;
     if data.rows() < unknowns(n, m) {
-        let (rank, _) = super::excitation_rank(data, opts.rank_rtol)?;
-        deficient(rank, data, opts.rank_rtol)?;
+        let (rank, _) = super::excitation_rank(&data.integrals, opts.rank_rtol)?;
+        deficient(rank, &data.integrals, opts.rank_rtol)?;
     }
     let factored = FactoredData::new(data);
-    let rank = deficient(factored.excitation_rank(opts.rank_rtol)?, data, opts.rank_rtol)?;
+    let rank = deficient(factored.excitation_rank(opts.rank_rtol)?, &data.integrals, opts.rank_rtol)?;
 
     let mut k = k0.clone();
     let mut p_prev: Option<DMatrix<f64>> = None;

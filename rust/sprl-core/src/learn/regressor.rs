@@ -42,14 +42,14 @@ impl FactoredData {
     }
 
     pub(super) fn new(data: &Regressors<'_>) -> Self {
-        let (n, m) = (data.n, data.m);
+        let (n, m, ixx, ixu) = (data.n(), data.m(), data.integrals.ixx, data.integrals.ixu);
         let nv = vech_len(n);
         let (off_xu, off_dxx) = (nv, unknowns(n, m));
         let mut w = Mat::<f64>::from_fn(data.rows(), 2 * nv + n * m, |row, c| {
             if c < off_xu {
-                data.ixx[row * nv + c]
+                ixx[row * nv + c]
             } else if c < off_dxx {
-                data.ixu[row * n * m + (c - off_xu)]
+                ixu[row * n * m + (c - off_xu)]
             } else {
                 vech_weight(n, c - off_dxx) * data.dxx[row * nv + (c - off_dxx)]
             }

@@ -120,22 +120,70 @@ macro_rules! with_dims {
     ($n:expr, $m:expr, |$d:ident| $body:expr) => {{
         use $crate::plant::dims::{Dynamic, Fixed};
         match ($n, $m) {
-            (1, 1) => { let $d = Fixed::<1, 1>; $body }
-            (2, 1) => { let $d = Fixed::<2, 1>; $body }
-            (2, 2) => { let $d = Fixed::<2, 2>; $body }
-            (3, 1) => { let $d = Fixed::<3, 1>; $body }
-            (3, 2) => { let $d = Fixed::<3, 2>; $body }
-            (3, 3) => { let $d = Fixed::<3, 3>; $body }
-            (4, 1) => { let $d = Fixed::<4, 1>; $body }
-            (4, 2) => { let $d = Fixed::<4, 2>; $body }
-            (4, 3) => { let $d = Fixed::<4, 3>; $body }
-            (5, 1) => { let $d = Fixed::<5, 1>; $body }
-            (5, 2) => { let $d = Fixed::<5, 2>; $body }
-            (5, 3) => { let $d = Fixed::<5, 3>; $body }
-            (6, 1) => { let $d = Fixed::<6, 1>; $body }
-            (6, 2) => { let $d = Fixed::<6, 2>; $body }
-            (6, 3) => { let $d = Fixed::<6, 3>; $body }
-            (n, m) => { let $d = Dynamic { n, m }; $body }
+            (1, 1) => {
+                let $d = Fixed::<1, 1>;
+                $body
+            }
+            (2, 1) => {
+                let $d = Fixed::<2, 1>;
+                $body
+            }
+            (2, 2) => {
+                let $d = Fixed::<2, 2>;
+                $body
+            }
+            (3, 1) => {
+                let $d = Fixed::<3, 1>;
+                $body
+            }
+            (3, 2) => {
+                let $d = Fixed::<3, 2>;
+                $body
+            }
+            (3, 3) => {
+                let $d = Fixed::<3, 3>;
+                $body
+            }
+            (4, 1) => {
+                let $d = Fixed::<4, 1>;
+                $body
+            }
+            (4, 2) => {
+                let $d = Fixed::<4, 2>;
+                $body
+            }
+            (4, 3) => {
+                let $d = Fixed::<4, 3>;
+                $body
+            }
+            (5, 1) => {
+                let $d = Fixed::<5, 1>;
+                $body
+            }
+            (5, 2) => {
+                let $d = Fixed::<5, 2>;
+                $body
+            }
+            (5, 3) => {
+                let $d = Fixed::<5, 3>;
+                $body
+            }
+            (6, 1) => {
+                let $d = Fixed::<6, 1>;
+                $body
+            }
+            (6, 2) => {
+                let $d = Fixed::<6, 2>;
+                $body
+            }
+            (6, 3) => {
+                let $d = Fixed::<6, 3>;
+                $body
+            }
+            (n, m) => {
+                let $d = Dynamic { n, m };
+                $body
+            }
         }
     }};
 }

@@ -37,7 +37,12 @@ pub enum Form {
 const REPLAN_BUDGET: usize = 256 << 20;
 
 /// Runs the composite controller `gains` in `form` on the plant of `problem`.
-pub fn simulate_composite(problem: &LqProblem, gains: &CompositeGains, form: Form, grid: &SimGrid) -> Result<Trajectory> {
+pub fn simulate_composite(
+    problem: &LqProblem,
+    gains: &CompositeGains,
+    form: Form,
+    grid: &SimGrid,
+) -> Result<Trajectory> {
     let (n, m) = (problem.states(), problem.inputs());
     check_matrix("Ka", &gains.ka, m, n)?;
     check_grid(grid, problem.horizon())?;
@@ -106,7 +111,13 @@ struct Replanned {
 }
 
 impl Replanned {
-    fn new(gains: &CompositeGains, problem: &LqProblem, grid: &SimGrid, every: usize, stop_before: f64) -> Result<Self> {
+    fn new(
+        gains: &CompositeGains,
+        problem: &LqProblem,
+        grid: &SimGrid,
+        every: usize,
+        stop_before: f64,
+    ) -> Result<Self> {
         let (horizon, x0, xt) = (problem.horizon(), &problem.x0, &problem.xt);
         let (m, n) = gains.ka.shape();
         let (h, steps) = (grid.h, grid.steps);

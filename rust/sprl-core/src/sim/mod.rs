@@ -64,12 +64,20 @@ pub(crate) fn run_closed_loop(
     let plant = &problem.plant;
     let mut rk = Rk4::new(Dynamic { n, m }, plant, gains[0].1.as_slice());
     let mut active = 0;
-    let (mut qbuf, mut rbuf) = ([vec![0.0; n * n], vec![0.0; n * n], vec![0.0; n * n]], [vec![0.0; m * m], vec![0.0; m * m], vec![0.0; m * m]]);
+    let (mut qbuf, mut rbuf) = (
+        [vec![0.0; n * n], vec![0.0; n * n], vec![0.0; n * n]],
+        [vec![0.0; m * m], vec![0.0; m * m], vec![0.0; m * m]],
+    );
     let (mut qx, mut ru, mut v) = (vec![0.0; n], vec![0.0; m], vec![0.0; 3 * m]);
     let mut x = problem.x0.clone();
     let mut cost = 0.0;
     let cap = steps / grid.record_every + 2;
-    let mut out = Trajectory { t: Vec::with_capacity(cap), x: Vec::with_capacity(cap * n), u: Vec::with_capacity(cap * m), cost: 0.0 };
+    let mut out = Trajectory {
+        t: Vec::with_capacity(cap),
+        x: Vec::with_capacity(cap * n),
+        u: Vec::with_capacity(cap * m),
+        cost: 0.0,
+    };
     let mut u_now = vec![0.0; m];
     let inv_t = 1.0 / problem.horizon();
     for k in 0..steps {

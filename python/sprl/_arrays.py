@@ -1,0 +1,74 @@
+"""One conversion rule for array input, shared by every public function.
+
+Real numbers only: booleans, strings, complex and object arrays are refused
+with a :class:`~sprl.ShapeError` (numpy would silently cast them). A scalar
+is a 1 × 1 matrix. A 1-D array is read as the expected shape when that shape
+has a unit dimension (a row for a gain K of one input, a column for B of one
+input), and as a column when no shape is expected. Values (finiteness,
+definiteness) are checked by the Rust core, which owns those rules.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .errors import ShapeError
+
+__all__ = ["as_matrix", "as_vector", "as_real_array"]
+
+
+def as_real_array(value: Any, name: str) -> np.ndarray:
+    """``value`` as a float64 array, refusing anything that is not real numbers."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ShapeError(f"{name}: expected real numbers, got {type(value).__name__} {value!r}")
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{name}: cannot read {value!r} as an array of numbers ({exc})") from None
+    if arr.dtype.kind not in "iuf":
+        what = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes", "O": "mixed or ragged values"}
+        raise ShapeError(f"{name}: expected real numbers, got {what.get(arr.dtype.kind, arr.dtype.name)}; "
+                         "pass a (nested) list or array of floats")
+    try:
+        return arr.astype(float, copy=False)
+    except OverflowError:
+        raise ShapeError(f"{name}: a value is too large for a float") from None
+
+
+def as_matrix(value: Any, name: str, *, shape: tuple[int, int] | None = None) -> np.ndarray:
+    """A 2-D float array under the one 1-D rule (see the module docstring).
+
+    Raises
+    ------
+    ShapeError
+        Not real numbers, not 0-, 1- or 2-D, empty, or not ``shape``.
+    """
+    arr = as_real_array(value, name)
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1:
+        if shape is not None and shape[0] == 1 and shape[1] == arr.size:
+            arr = arr.reshape(1, -1)
+        else:
+            arr = arr.reshape(-1, 1)
+    if arr.ndim != 2 or arr.size == 0:
+        raise ShapeError(f"{name}: expected a non-empty matrix, got shape {arr.shape}")
+    if shape is not None and arr.shape != tuple(shape):
+        raise ShapeError(f"{name} has shape {arr.shape}, expected {tuple(shape)}")
+    return arr
+
+
+def as_vector(value: Any, name: str, *, length: int | None = None) -> np.ndarray:
+    """A 1-D float array (a scalar is a vector of one)."""
+    arr = as_real_array(value, name)
+    if arr.ndim == 2 and 1 in arr.shape:  # a row or a column
+        arr = arr.reshape(-1)
+    if arr.ndim == 0:
+        arr = arr.reshape(1)
+    if arr.ndim != 1 or arr.size == 0:
+        raise ShapeError(f"{name}: expected a non-empty vector, got shape {arr.shape}")
+    if length is not None and arr.size != length:
+        raise ShapeError(f"{name} has length {arr.size}, expected n = {length}")
+    return arr

@@ -1,0 +1,78 @@
+"""Figures, drawn on :class:`matplotlib.figure.Figure` objects: no pyplot
+state and no backend switch, so a user's matplotlib setup is left alone.
+matplotlib is imported on first use."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["new_figure", "figure1", "error_vs_epsilon", "exact_optimum"]
+
+
+def new_figure(rows: int = 1, cols: int = 1, *, size: tuple[float, float] = (6.0, 4.5)):
+    """A :class:`~matplotlib.figure.Figure` with a grid of axes, ``(fig, axes[rows][cols])``."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size)
+    axes = fig.subplots(rows, cols, squeeze=False)
+    return fig, axes
+
+
+def figure1(cases: Sequence[Mapping[str, Any]]):
+    """The paper's Figure 1: x(t) (top) and u(t) (bottom) against τ for each ε.
+
+    Parameters
+    ----------
+    cases
+        One mapping per column with ``epsilon``, ``horizon``, ``exact``
+        (:class:`sprl.ExactSolution`) and ``runs``, a mapping of label to
+        :class:`sprl.ClosedLoop`.
+    """
+    fig, axes = new_figure(2, len(cases), size=(4.2 * len(cases), 6.4))
+    styles = ("C0--", "C3:", "C2-.")
+    for j, case in enumerate(cases):
+        T, exact = case["horizon"], case["exact"]
+        for row, (key, label) in enumerate((("x", "x(t)"), ("u", "u(t)"))):
+            ax = axes[row][j]
+            ax.plot(exact.t / T, getattr(exact, key)[:, 0], "k-", lw=2, label="optimal (exact)")
+            for style, (name, run) in zip(styles, case["runs"].items()):
+                ax.plot(run.t / T, getattr(run, key)[:, 0], style, lw=1.6, label=name)
+            ax.set_title(f"({'abc'[j] if row == 0 else 'def'[j]}) {label}, ε = {case['epsilon']:g}")
+            ax.set_xlabel("τ = t/T")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+            if row == 0 and j == 0:
+                ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def error_vs_epsilon(eps: np.ndarray, errors: Mapping[str, np.ndarray], slopes: Mapping[str, float]):
+    """Max state error against ε on log-log axes, one line per composite, with fitted slopes."""
+    fig, axes = new_figure(size=(5.6, 4.2))
+    ax = axes[0][0]
+    for marker, (name, err) in zip(("o-", "s--", "^:"), errors.items()):
+        ax.loglog(eps, err, marker, label=f"{name} (slope {slopes[name]:.2f})")
+    ax.set_xlabel("ε = 1/T")
+    ax.set_ylabel("max |x(t) - x*(t)|")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def exact_optimum(t: np.ndarray, x: np.ndarray, u: np.ndarray, horizon: float):
+    """x*(t) and u*(t) of the exact optimum."""
+    fig, axes = new_figure(2, 1, size=(6.0, 5.0))
+    a1, a2 = axes[0][0], axes[1][0]
+    a1.plot(t, x)
+    a1.set_ylabel("x*(t)")
+    a2.plot(t, u)
+    a2.set_ylabel("u*(t)")
+    a2.set_xlabel("t")
+    a1.set_title(f"exact optimum, T = {horizon:g}")
+    fig.tight_layout()
+    return fig

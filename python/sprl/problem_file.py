@@ -1,0 +1,128 @@
+"""TOML problem files: the problem and its ``[learning]`` options.
+
+Files are parsed with :mod:`tomllib` (``tomli`` on Python 3.10) and never
+evaluated as code; expression strings go through :mod:`sprl.expr`'s whitelist.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import InvalidArgumentError, ProblemFileError, SprlError
+from .learning import LearningOptions
+from .problem import Problem
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = ["ProblemFile", "load_problem", "parse_problem", "learning_options"]
+
+_TOP_KEYS = {"horizon", "epsilon", "x0", "xT", "time", "coefficients", "learning"}
+_GAINS = ("initial_gain", "terminal_gain", "exploration_gain")
+
+
+@dataclass(frozen=True)
+class ProblemFile:
+    """A parsed problem file: the problem and its ``[learning]`` options."""
+
+    problem: Problem
+    learning: LearningOptions
+    path: str | None = None
+
+
+def learning_options(data: Mapping[str, Any]) -> LearningOptions:
+    """:class:`LearningOptions` from a ``[learning]`` mapping, refusing unknown keys.
+
+    Raises
+    ------
+    ProblemFileError
+        Not a table, or unknown keys (all allowed keys are listed).
+    InvalidArgumentError
+        An option of the wrong type or range.
+    """
+    if not isinstance(data, Mapping):
+        raise ProblemFileError(f"[learning] must be a table of options, got {type(data).__name__}")
+    known = {f.name for f in fields(LearningOptions)}
+    unknown = set(data) - known
+    if unknown:
+        raise ProblemFileError(f"unknown [learning] keys {sorted(unknown)}; allowed: {sorted(known)}")
+    kw = dict(data)
+    for k in _GAINS:
+        if k in kw:
+            try:
+                kw[k] = np.atleast_2d(np.array(kw[k], dtype=float))
+            except (TypeError, ValueError):
+                raise ProblemFileError(f"[learning] {k} must be a matrix of numbers") from None
+    return LearningOptions(**kw)
+
+
+def parse_problem(data: Mapping[str, Any], *, path: str | None = None) -> ProblemFile:
+    """Builds a :class:`ProblemFile` from the parsed TOML mapping (see the README for the keys).
+
+    Every error names the file (when given) once.
+    """
+    try:
+        return _parse(data, path)
+    except SprlError as exc:
+        if path and not str(exc).startswith(f"{path}: "):
+            raise type(exc)(f"{path}: {exc}") from None
+        raise
+
+
+def _parse(data: Mapping[str, Any], path: str | None) -> ProblemFile:
+    unknown = set(data) - _TOP_KEYS
+    if unknown:
+        raise ProblemFileError(f"unknown top-level keys {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}")
+    coeffs = data.get("coefficients")
+    if not isinstance(coeffs, Mapping):
+        raise ProblemFileError("missing [coefficients] table with A, B, Q, R")
+    missing = {"A", "B", "Q", "R"} - set(coeffs)
+    extra = set(coeffs) - {"A", "B", "Q", "R"}
+    if missing or extra:
+        raise ProblemFileError(f"[coefficients] needs exactly A, B, Q, R (missing {sorted(missing)}, unknown {sorted(extra)})")
+    if ("horizon" in data) == ("epsilon" in data):
+        raise ProblemFileError("give exactly one of 'horizon' (T) or 'epsilon' (1/T)")
+    for key in ("x0", "xT"):
+        if key not in data:
+            raise ProblemFileError(f"missing '{key}'")
+    if "horizon" in data:
+        horizon = data["horizon"]
+    else:
+        eps = data["epsilon"]
+        if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not eps > 0:
+            raise InvalidArgumentError(f"epsilon must be a number > 0, got {eps!r}")
+        horizon = 1.0 / eps
+    time = data.get("time", "normalized")
+    problem = Problem.create(coeffs["A"], coeffs["B"], coeffs["Q"], coeffs["R"], horizon=horizon,
+                             x0=data["x0"], xT=data["xT"], time=time)
+    return ProblemFile(problem, learning_options(data.get("learning", {})), path)
+
+
+def load_problem(path: str | Path) -> ProblemFile:
+    """Reads a TOML problem file (parsed, never evaluated as code).
+
+    Raises
+    ------
+    ProblemFileError
+        The file cannot be read or is not valid TOML.
+    InvalidProblemError, AssumptionError
+        From :func:`parse_problem`.
+    """
+    p = Path(path)
+    try:
+        text = p.read_bytes()
+    except OSError as exc:
+        raise ProblemFileError(f"cannot read problem file {str(p)!r}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ProblemFileError(f"{p}: not valid TOML: {exc}") from None
+    return parse_problem(data, path=str(p))

@@ -1,0 +1,87 @@
+"""Algebraic Riccati equations and the standing assumptions they need.
+
+``lqr`` solves ``A'P + PA - PBR⁻¹B'P + Q = 0`` for the stabilizing root with
+:func:`scipy.linalg.solve_continuous_are`. The checks below are the
+assumptions of the method at a frozen time: the Hamiltonian has no
+eigenvalues on the imaginary axis, and a pair is stabilizable (PBH test).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solve_continuous_are
+
+from ._arrays import as_matrix
+from .errors import AssumptionError, ShapeError
+
+__all__ = ["lqr", "hamiltonian", "check_hamiltonian", "check_stabilizable"]
+
+
+def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray]:
+    """Stabilizing ARE solution and gain: ``A'P + PA - PBR⁻¹B'P + Q = 0``, ``K = R⁻¹B'P``.
+
+    Parameters
+    ----------
+    A : (n, n) ; B : (n, m) ; Q : (n, n) ; R : (m, m)
+        Q and R are used through their symmetric parts.
+
+    Returns
+    -------
+    P : (n, n)
+        The stabilizing root, symmetric.
+    K : (m, n)
+
+    Raises
+    ------
+    ShapeError
+        Inconsistent shapes.
+    AssumptionError
+        No stabilizing solution (an unstabilizable or undetectable pair).
+    """
+    A = as_matrix(A, "A")
+    n = A.shape[0]
+    B = as_matrix(B, "B")
+    m = B.shape[1]
+    Q = as_matrix(Q, "Q", shape=(n, n))
+    R = as_matrix(R, "R", shape=(m, m))
+    if A.shape != (n, n) or B.shape[0] != n:
+        raise ShapeError(f"A {A.shape} and B {B.shape} need shapes (n, n) and (n, m)")
+    Q, R = 0.5 * (Q + Q.T), 0.5 * (R + R.T)
+    try:
+        P = solve_continuous_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise AssumptionError(f"the algebraic Riccati equation has no stabilizing solution: {exc}; "
+                              "check that (A, B) is stabilizable and (A, Q) detectable") from None
+    P = 0.5 * (P + P.T)
+    return P, np.linalg.solve(R, B.T @ P)
+
+
+def hamiltonian(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """``M_H = [[A, -B R⁻¹ B'], [-Q, -A']]``, shape (2n, 2n)."""
+    S = B @ np.linalg.solve(R, B.T)
+    return np.block([[A, -S], [-Q, -A.T]])
+
+
+def check_hamiltonian(H: np.ndarray, tau: float, *, rtol: float = 1e-9) -> None:
+    """Raises :class:`AssumptionError` if ``M_H`` has eigenvalues on the imaginary axis."""
+    ev = np.linalg.eigvals(H)
+    scale = max(np.abs(ev).max(), 1.0)
+    close = ev[np.abs(ev.real) <= rtol * scale]
+    if close.size:
+        raise AssumptionError(
+            f"the Hamiltonian M_H at tau = {tau:g} has eigenvalues on the imaginary axis "
+            f"({np.round(close, 6).tolist()}); the boundary layers do not separate. Make (A, B) "
+            "stabilizable and (A, Q) detectable, e.g. with Q positive definite")
+
+
+def check_stabilizable(A: np.ndarray, B: np.ndarray, what: str, *, rtol: float = 1e-9) -> None:
+    """PBH test: ``rank[A - λI, B] = n`` for every eigenvalue with Re λ >= 0."""
+    n = A.shape[0]
+    for lam in np.linalg.eigvals(A):
+        if lam.real >= -rtol * max(1.0, abs(lam)):
+            M = np.hstack([A - lam * np.eye(n), B])
+            s = np.linalg.svd(M, compute_uv=False)
+            if s[-1] <= rtol * max(s[0], 1.0):
+                raise AssumptionError(
+                    f"{what} is not stabilizable: the mode at eigenvalue {complex(lam):.6g} cannot be "
+                    "moved by the input. Change B or the coefficients")
