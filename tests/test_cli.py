@@ -78,3 +78,13 @@ def test_reproduce_writes_figures_and_report(tmp_path):
         assert (tmp_path / name).stat().st_size > 500
     report = (tmp_path / "report.md").read_text()
     assert "0.410" in report and "-2.46" in report and "-2.76205" in report
+
+
+def test_points_below_two_exits_2_with_one_line(tmp_path):
+    # Was status 1 (a bare SystemExit with a message).
+    f = tmp_path / "paper.toml"
+    f.write_text(PAPER)
+    proc = subprocess.run([sys.executable, "-m", "sprl", "solve", str(f), "--points", "1", "--quiet"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("sprl: error:") and "--points" in proc.stderr and "Traceback" not in proc.stderr

@@ -61,3 +61,18 @@ def test_unidentified_estimates_are_a_typed_error_not_a_nan_run():
     nan = np.full((1, 1), np.nan)
     with pytest.raises(NonFiniteError, match="longer window"):
         CompositeGains.from_estimates([[0.4]], [[-2.7]], nan, nan, [[-1.0]], [[1.0]])
+
+
+def test_every_form_is_the_optimum_on_an_lti_plant(third_order):
+    # With the ARE gains of a time-invariant plant the composite is the optimum itself
+    # (P_a, P_b constant), so each form must match the independent dichotomy solve
+    # to integration accuracy: both run RK4 at h = 0.01 on rates ~1 (~1e-10).
+    from sprl import Additive, Feedback, Problem, Replanned
+
+    A, B = third_order
+    p = Problem.create(A, B, np.eye(3), [[1.0]], horizon=20.0, x0=[1, 0, 0], xT=[0, 0, 1])
+    exact = solve_exact(p)
+    for form in (Additive(), Feedback(), Replanned(), Replanned(replan_every=9)):
+        m = compare(simulate_composite(p, model_gains(p), form=form), exact)
+        assert m.max_state_error < 1e-8 and m.terminal_error < 1e-8, (form, m)
+        assert m.cost == pytest.approx(exact.cost, rel=1e-8)

@@ -59,3 +59,20 @@ def test_two_scale_grid_matches_a_uniform_fine_grid():
     assert np.abs(coarse.x - fine.x).max() < 1e-9
     assert np.abs(coarse.u - fine.u).max() < 1e-9
     assert coarse.cost == pytest.approx(fine.cost, rel=1e-10)
+
+
+@pytest.mark.parametrize("method", ["rk4", "solve_ivp"])
+def test_solutions_and_problems_pickle(method):
+    # The dense output used to be a local closure, so pickle.dumps failed.
+    import pickle
+
+    prob = two_state(5.0)
+    ex = solve_exact(prob, method=method, points=11)
+    back = pickle.loads(pickle.dumps(ex))
+    t = np.linspace(0.0, 5.0, 37)
+    for a, b in zip(ex.at(t), back.at(t)):
+        np.testing.assert_array_equal(a, b)
+    p2 = pickle.loads(pickle.dumps(prob))
+    assert p2.horizon == prob.horizon and p2.states == 2
+    np.testing.assert_array_equal(p2.A(t / 5.0), prob.A(t / 5.0))
+    np.testing.assert_array_equal(solve_exact(p2, points=11).x, solve_exact(prob, points=11).x)

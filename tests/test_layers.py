@@ -29,3 +29,12 @@ def test_two_state_against_scipy():
     np.testing.assert_allclose(kb.P, -Prev, rtol=1e-9, atol=1e-12)
     assert np.all(np.linalg.eigvalsh(kb.P) <= 1e-12)
     assert np.all(np.linalg.eigvals(kb.closed_loop).real > 0)
+
+
+def test_unknown_regulator_name_is_a_typed_error():
+    # Was a bare ValueError, though every error sprl raises on purpose is a SprlError.
+    from sprl import InvalidArgumentError, SprlError, regulator_from_matrices
+
+    with pytest.raises(InvalidArgumentError, match="'initial' or 'terminal'") as info:
+        regulator_from_matrices("middle", [[-1.0]], [[1.0]], [[1.0]], [[1.0]])
+    assert isinstance(info.value, SprlError)

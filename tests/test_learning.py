@@ -161,3 +161,13 @@ def test_estimate_pair_is_nan_when_the_input_never_moves(third_order):
     A_est, B_est = estimate_pair(ep)
     assert A_est.shape == (3, 3) and B_est.shape == (3, 1)
     assert np.isnan(A_est).all() and np.isnan(B_est).all()
+
+
+def test_excitation_error_carries_its_numbers_on_the_no_k0_path(third_order):
+    # Deriving K0 from the data used to raise an ExcitationError without .rank / .needed.
+    A, B = third_order
+    ep = explore(lti(A, B), LearningOptions(amplitude=0.0), t1=1.0)
+    with pytest.raises(ExcitationError) as info:
+        learn_regulator(ep, np.eye(3), np.eye(1))
+    e = info.value
+    assert (e.needed, e.rows, e.rtol) == (9, ep.rows, 1e-6) and e.rank < 9

@@ -10,6 +10,7 @@ F64 = npt.NDArray[np.float64]
 
 DEFAULT_RANK_RTOL: float
 LAYER_CUTOFF: float
+MAX_SPLIT_GAIN: float
 VERSION: str
 
 @final
@@ -98,7 +99,7 @@ class LqProblem:
     def solve_dichotomy(self, pa_end: ArrayLike, pb_start: ArrayLike, grid: ArrayLike,
                         record_every: int) -> ExactTrajectory: ...
     def simulate_composite(self, gains: CompositeGains, form: str, *, h: float, steps: int, record_every: int,
-                           replan_every: int = 1, stop_before: float = 0.0) -> Trajectory: ...
+                           replan_every: int = 1, stop_before: float | None = None) -> Trajectory: ...
 
 def rows_from_parts(t: ArrayLike, x: ArrayLike, u: ArrayLike, ixx: ArrayLike, ixu: ArrayLike, ix: ArrayLike,
                     iu: ArrayLike, *, reverse_horizon: float | None = None) -> Rows: ...

@@ -68,9 +68,15 @@ class Switching(Form):
 class Replanned(Form):
     """The feedback form, re-splitting the measured ``x(t)`` into the two layers
     for the remaining horizon every ``replan_every`` RK4 steps wherever the
-    terminal layer is above rounding, but not in the last ``stop_before`` of
-    the horizon (default five steps), where the split becomes singular.
-    Drives the terminal miss far below O(ε)."""
+    terminal layer is above rounding. Drives the terminal miss far below O(ε).
+
+    Near T the split becomes singular: x_a and x_b become indistinguishable
+    (``I - e^{M_a s} e^{-M_b s} ≈ B(K_a - K_b) s`` has rank m to first order).
+    By default it stops five RK4 steps before T, or earlier where the split
+    would amplify an error in the measured state by more than
+    ``sprl._core.MAX_SPLIT_GAIN`` (100; this matters for n > 1, where the
+    split's condition grows like s^-(n-1)). A number ``stop_before`` stops it
+    in the last ``stop_before`` time units instead."""
 
     name: ClassVar[str] = "replanned"
     replan_every: int = 1
@@ -81,7 +87,7 @@ class Replanned(Form):
             raise InvalidArgumentError(f"replan_every must be an integer >= 1, got {self.replan_every!r}")
 
     def _run(self, problem: Problem, gains: CompositeGains, *, h: float, steps: int, record_every: int):
-        stop = 5 * h if self.stop_before is None else float(self.stop_before)
+        stop = None if self.stop_before is None else float(self.stop_before)
         return problem.core.simulate_composite(gains.core, self.name, h=h, steps=steps, record_every=record_every,
                                                replan_every=self.replan_every, stop_before=stop)
 

@@ -219,8 +219,8 @@ fn composite_forms_are_exact_on_a_scalar_lti_plant() {
     for form in [
         Form::Additive,
         Form::Feedback,
-        Form::Replanned { every: 1, stop_before: 0.05 },
-        Form::Replanned { every: 7, stop_before: 0.05 },
+        Form::Replanned { every: 1, stop_before: Some(0.05) },
+        Form::Replanned { every: 7, stop_before: None },
     ] {
         let run = simulate_composite(&problem, &gains, form, &grid).unwrap();
         for (k, &t) in run.t.iter().enumerate() {

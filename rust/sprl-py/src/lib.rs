@@ -642,7 +642,7 @@ impl PyLqProblem {
     }
 
     /// A composite controller in closed loop on this plant, RK4 step ``h``.
-    #[pyo3(signature = (gains, form, *, h, steps, record_every, replan_every = 1, stop_before = 0.0))]
+    #[pyo3(signature = (gains, form, *, h, steps, record_every, replan_every = 1, stop_before = None))]
     #[allow(clippy::too_many_arguments)]
     fn simulate_composite(
         &self,
@@ -653,7 +653,7 @@ impl PyLqProblem {
         steps: i64,
         record_every: i64,
         replan_every: i64,
-        stop_before: f64,
+        stop_before: Option<f64>,
     ) -> PyResult<PyTrajectory> {
         let form = match form {
             "additive" => Form::Additive,
@@ -886,6 +886,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(unknowns, m)?)?;
     m.add("DEFAULT_RANK_RTOL", sprl_core::DEFAULT_RANK_RTOL)?;
     m.add("LAYER_CUTOFF", sprl_core::LAYER_CUTOFF)?;
+    m.add("MAX_SPLIT_GAIN", sprl_core::sim::MAX_SPLIT_GAIN)?;
     m.add("VERSION", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -28,13 +28,26 @@ pub enum Form {
     Switching,
     /// The feedback form, re-splitting the measured `x(t)` into the two
     /// layers for the remaining horizon every `every` steps wherever the
-    /// terminal layer is above rounding, but not within `stop_before` of T,
-    /// where the split becomes singular.
-    Replanned { every: usize, stop_before: f64 },
+    /// terminal layer is above rounding. Near T the split becomes singular
+    /// (x_a and x_b become indistinguishable): no re-split within
+    /// `stop_before` of T, or, when it is `None`, in the last
+    /// [`DEFAULT_STOP_STEPS`] steps and wherever the split would amplify state
+    /// errors by more than [`MAX_SPLIT_GAIN`].
+    Replanned { every: usize, stop_before: Option<f64> },
 }
 
 /// Bytes the re-planned form's tables may take.
 const REPLAN_BUDGET: usize = 256 << 20;
+
+/// The largest `‖H_r‖₁ = ‖W_r⁻¹ Φ_r‖₁` (how much the split amplifies an error
+/// in the measured state) at which the re-planned form still re-splits by
+/// default. The split's condition grows like s^-(n-1) as the remaining time
+/// s → 0 (W_r ≈ B(K_a - K_b) s has rank m to first order), so with RK4 state
+/// errors of ~1e-10 this keeps the re-split's own error near 1e-8.
+pub const MAX_SPLIT_GAIN: f64 = 1e2;
+
+/// Steps before T without a re-split by default, whatever the split's gain.
+pub const DEFAULT_STOP_STEPS: usize = 5;
 
 /// Runs the composite controller `gains` in `form` on the plant of `problem`.
 pub fn simulate_composite(
@@ -65,7 +78,7 @@ pub fn simulate_composite(
             run_closed_loop(problem, &[(0, &gains.ka), (k, &gains.kb)], &mut Zero, grid)
         }
         Form::Replanned { every, stop_before } => {
-            if every == 0 || !(stop_before.is_finite() && stop_before >= 0.0) {
+            if every == 0 || stop_before.is_some_and(|s| !(s.is_finite() && s >= 0.0)) {
                 return Err(invalid("re-planned form", "needs replan_every >= 1 and a finite stop_before >= 0"));
             }
             let mut ff = Replanned::new(gains, problem, grid, every, stop_before)?;
@@ -116,19 +129,18 @@ impl Replanned {
         problem: &LqProblem,
         grid: &SimGrid,
         every: usize,
-        stop_before: f64,
+        stop_before: Option<f64>,
     ) -> Result<Self> {
         let (horizon, x0, xt) = (problem.horizon(), &problem.x0, &problem.xt);
         let (m, n) = gains.ka.shape();
         let (h, steps) = (grid.h, grid.steps);
         let per_step = 8 * (2 * m * n + n * n + n);
         let max_reach = (REPLAN_BUDGET / per_step).max(1);
-        let first_r = ((stop_before / h).floor() as usize + 1).max(1);
         let diff = &gains.ka - &gains.kb;
         let e_a = (&gains.ma * h).exp();
         let e_b = (&gains.mb * (-0.5 * h)).exp();
         let tol = layer_tolerance();
-        let (mut f, mut h_tab, mut c_tab) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut f, mut h_tab, mut c_tab, mut split_gain) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut psi = DMatrix::<f64>::identity(n, n);
         let mut phi = DMatrix::<f64>::identity(n, n);
         let (mut work, mut rhs) = (vec![0.0; n * n], vec![0.0; n * (n + 1)]);
@@ -137,7 +149,7 @@ impl Replanned {
             f.extend((&diff * &psi).iter());
             if j % 2 == 0 {
                 let r = j / 2;
-                if r >= first_r {
+                if r >= 1 {
                     // W_r = I - Φ_r Ψ_{2r}; solve W_r [H_r, c_r] = [Φ_r, xT].
                     matmul(phi.as_slice(), n, psi.as_slice(), n, &mut work);
                     for (idx, w) in work.iter_mut().enumerate() {
@@ -145,17 +157,14 @@ impl Replanned {
                     }
                     rhs[..n * n].copy_from_slice(phi.as_slice());
                     rhs[n * n..].copy_from_slice(xt);
-                    if !solve_in_place(&mut work, n, &mut rhs) {
-                        return Err(invalid(
-                            "re-planned form",
-                            format!("the layer split is singular with {:.3e} left; raise stop_before", r as f64 * h),
-                        ));
-                    }
+                    let gain =
+                        if solve_in_place(&mut work, n, &mut rhs) { one_norm(&rhs[..n * n], n) } else { f64::INFINITY };
+                    split_gain.push(gain);
                     h_tab.extend_from_slice(&rhs[..n * n]);
                     c_tab.extend_from_slice(&rhs[n * n..]);
                 }
                 reach = r;
-                if r == steps || (r > first_r && psi.norm() <= tol) {
+                if r == steps || (r > 1 && psi.norm() <= tol) {
                     break;
                 }
                 if r >= max_reach {
@@ -173,11 +182,34 @@ impl Replanned {
             }
             psi = &psi * &e_b;
         }
+        // The first r (steps before T) at which a re-split is allowed.
+        let first_r = match stop_before {
+            Some(s) => (s / h).floor() as usize + 1,
+            None => split_gain
+                .iter()
+                .rposition(|&g| g.is_nan() || g > MAX_SPLIT_GAIN)
+                .map_or(1, |i| i + 2)
+                .max(DEFAULT_STOP_STEPS + 1),
+        };
+        if let Some(r) = (first_r..=reach).find(|&r| !split_gain[r - 1].is_finite()) {
+            return Err(invalid(
+                "re-planned form",
+                format!("the layer split is singular with {:.3e} left; raise stop_before", r as f64 * h),
+            ));
+        }
+        let keep = first_r.saturating_sub(1).min(split_gain.len());
+        h_tab.drain(..keep * n * n);
+        c_tab.drain(..keep * n);
         // Until the first re-split (and throughout, if the horizon is too short
         // to allow one), the split of x0 over the whole horizon serves.
         let (_, b) = layer_split(gains, horizon, x0, xt)?;
         Ok(Replanned { n, m, steps, reach, every, first_r, f, h_tab, c_tab, b, since: usize::MAX })
     }
+}
+
+/// `‖M‖₁`, the largest column sum of |M| (column-major n × n).
+fn one_norm(mat: &[f64], n: usize) -> f64 {
+    mat.chunks_exact(n).map(|col| col.iter().map(|v| v.abs()).sum::<f64>()).fold(0.0, f64::max)
 }
 
 impl Feedforward for Replanned {
@@ -190,7 +222,7 @@ impl Feedforward for Replanned {
             return Ok(());
         }
         let due = self.since == usize::MAX || self.since + 1 >= self.every;
-        if due && r >= self.first_r {
+        if due && r >= self.first_r && r <= self.reach {
             let idx = r - self.first_r;
             let (hr, cr) = (&self.h_tab[idx * n * n..(idx + 1) * n * n], &self.c_tab[idx * n..(idx + 1) * n]);
             matvec(hr, n, x, &mut self.b);

@@ -9,7 +9,7 @@
 mod composite;
 mod exosystem;
 
-pub use composite::{simulate_composite, Form, SimGrid};
+pub use composite::{simulate_composite, Form, SimGrid, MAX_SPLIT_GAIN};
 
 use crate::error::{invalid, Result, SprlError};
 use crate::linalg::{control_into, dot, matvec};
