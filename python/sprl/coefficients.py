@@ -23,7 +23,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from . import _core
 from ._arrays import as_matrix, as_real_array
@@ -46,6 +45,8 @@ def _spline(tau: np.ndarray, values: np.ndarray, name: str) -> Coefficient:
         raise NonFiniteError(f"{name} is NaN or infinite at tau = {bad[:3].tolist()}; it must be finite on [0, 1]")
     if np.any(np.diff(tau) <= 0):
         raise ShapeError(f"{name}: table tau values must be strictly increasing")
+    from scipy.interpolate import CubicSpline  # on first use: it is most of `import sprl`'s time
+
     spline = CubicSpline(tau, values, axis=0, bc_type="natural" if tau.size < 4 else "not-a-knot")
     return Coefficient.piecewise_cubic(spline.x, spline.c)
 

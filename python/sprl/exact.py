@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.integrate import solve_bvp, solve_ivp
 
 from . import _core
 from .errors import ConvergenceError, InvalidArgumentError
@@ -242,6 +241,8 @@ class _LayerDense:
 
 
 def _solve_ivp(problem: Problem, *, points: int, rtol: float, atol: float, method: str = "DOP853") -> ExactSolution:
+    from scipy.integrate import solve_ivp  # on first use: scipy.integrate is most of `import sprl`'s time
+
     n = problem.states
     T = problem.horizon
     at = _frozen(problem)
@@ -315,6 +316,8 @@ def solve_bvp_reference(problem: Problem, *, tol: float = 1e-10, nodes: int | No
     BVPReference
         With ``success``, ``status`` and ``message`` always set.
     """
+    from scipy.integrate import solve_bvp  # on first use, as in _solve_ivp
+
     n = problem.states
     T = problem.horizon
     A, B, Q, R = problem.A, problem.B, problem.Q, problem.R

@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.integrate import simpson
 
 from . import _core
 from ._arrays import as_matrix
@@ -422,6 +421,8 @@ def rows_from_samples(t, x, u, *, interval: float | None = None) -> Episode:
     faster than the fastest probe frequency for 1e-6 (``tests/test_learning.py``
     measures the learned-gain error against the rate).
     """
+    from scipy.integrate import simpson  # on first use: scipy.integrate is slow to import
+
     t = np.asarray(t, float)
     x = np.atleast_2d(np.asarray(x, float))
     u = np.asarray(u, float)
