@@ -41,7 +41,8 @@ def test_core_third_order_gain_matches_are(third_order):
     res = learn_regulator(ep, np.eye(3), np.eye(1), initial_gain=np.zeros((1, 3)))
     # Integrals are exact RK4 states: the gain matches the ARE to 1e-7 relative (issue 2).
     assert rel(res.K, are_gain(A, B, np.eye(3), np.eye(1))) < 1e-7
-    assert res.rank == 9 and res.initial_gain_source == "given"
+    # Full rank: n(n+1)/2 + mn = 9 unknowns, twice that with the drift model.
+    assert res.rank == (18 if res.drift else 9) and res.initial_gain_source == "given"
     np.testing.assert_allclose(res.P, res.P.T)
 
 
@@ -59,7 +60,7 @@ def test_two_input_unstable_plant_with_stabilizing_k0():
 
 def test_one_sinusoid_in_steady_state_is_rank_deficient(third_order):
     A, B = third_order
-    opts = LearningOptions(sines=1, seed=4)
+    opts = LearningOptions(sines=1, seed=4, drift=False)
     rng = np.random.default_rng(4)
     w, phi = rng.uniform(-50, 50), rng.uniform(0, 2 * np.pi)
     # Start on the periodic steady state so no transient adds excitation: x(t)
@@ -94,27 +95,42 @@ def test_pipeline_lti_both_regulators_match_are(third_order):
     assert res.estimates_error["A0"] < 1e-6
 
 
-def test_paper_gains_approach_model_as_T_grows():
+@pytest.mark.parametrize("T, target", [(10.0, 1e-3), (100.0, 1e-4), (1000.0, 1e-5)])
+def test_paper_gains_meet_the_issue_targets(T, target):
+    # Issue 11's targets at default options. A(τ) = -(1 + 0.2τ) is linear, so the drift
+    # model leaves only integration error (seen ~1e-10); the estimate must cover it.
+    p = paper_example(horizon=T)
+    res = learn_regulators(p)
+    for reg, truth in ((res.initial, initial_regulator(p).K), (res.terminal, terminal_regulator(p).K)):
+        err = rel(reg.K, truth)
+        assert err <= target and err <= reg.error_estimate.total, (T, err, reg.error_estimate)
+
+
+def test_without_the_drift_model_the_bias_is_order_window_over_T():
+    # The frozen model averages A(τ) over the window: a bias that falls like 1/T
+    # (window 2 s; factor 10 per decade of T, with the window/T = 0.2 case not yet asymptotic).
     errs = []
-    for T in (10.0, 100.0, 1000.0):
+    for T in (100.0, 1000.0):
         p = paper_example(horizon=T)
-        res = learn_regulators(p)
-        errs.append((abs(res.Ka[0, 0] - (np.sqrt(2) - 1)), abs(res.Kb[0, 0] + 1.2 + np.sqrt(2.44))))
-    errs = np.array(errs)
-    # The gains approach the model gains monotonically ...
-    assert np.all(errs[1:] < errs[:-1]), errs
-    # ... and once window/T is small (T = 100 -> 1000, window/T 0.02 -> 0.002)
-    # the O(window/T) bias falls about tenfold; at T = 10 (window/T = 0.2) it is
-    # not yet asymptotic (K_b error falls 4.5x from T = 10 to 100).
-    assert np.all(errs[2] * 5 < errs[1]), errs
+        res = learn_regulators(p, LearningOptions(window=2.0, drift=False))
+        err = rel(res.Kb, terminal_regulator(p).K)
+        assert err <= res.terminal.error_estimate.total
+        errs.append(err)
+    assert 5 < errs[0] / errs[1] < 20, errs
 
 
-def test_auto_window_reports_its_length(third_order):
+def test_auto_window_reports_its_length_and_trials(third_order):
     A, B = third_order
     p = lti(A, B)
     res = learn_regulators(p, LearningOptions(window="auto"))
-    assert 0 < res.initial.window < 2.0
-    assert rel(res.Ka, initial_regulator(p).K) < 1e-4
+    trials = res.initial.trials
+    assert len(trials) >= 2 and all(t.rows > 0 for t in trials)
+    chosen = [t for t in trials if t.rows == res.initial.rows]
+    assert chosen and chosen[0].estimate.total == pytest.approx(res.initial.error_estimate.total)
+    # The chosen window has the smallest estimate among those that could be learned.
+    assert res.initial.error_estimate.total == min(t.estimate.total for t in trials if t.estimate is not None)
+    assert 0 < res.initial.window <= p.horizon / 2
+    assert rel(res.Ka, initial_regulator(p).K) < 1e-7
 
 
 def test_window_longer_than_horizon_is_an_error():
@@ -134,13 +150,15 @@ def test_recorded_data_accuracy_against_sampling_rate(third_order, h, bound):
     assert rel(res.K, are_gain(A, B, np.eye(3), np.eye(1))) < bound
 
 
-def test_default_window_is_capped_for_short_horizons():
+def test_default_window_is_capped_by_the_horizon_and_max_window():
+    # The automatic window never exceeds T/2, nor max_window; a fixed one is used as given.
     p = paper_example(epsilon=0.9)
     res = learn_regulators(p)
-    # 2.0 by default, T/2 when the horizon is shorter than 4 (rows are whole intervals).
-    assert res.initial.window == pytest.approx(p.horizon / 2, abs=0.01)
-    res = learn_regulators(paper_example(epsilon=0.1))
-    assert res.initial.window == pytest.approx(2.0)
+    assert 0 < res.initial.window <= p.horizon / 2 + 1e-12
+    res = learn_regulators(paper_example(epsilon=0.01), LearningOptions(max_window=3.0))
+    assert res.initial.window <= 3.0 and res.terminal.window <= 3.0
+    res = learn_regulators(paper_example(epsilon=0.1), LearningOptions(window=2.0))
+    assert res.initial.window == pytest.approx(2.0) and res.initial.trials == ()
 
 
 def test_estimate_pair_matches_numpy_lstsq_and_the_truth(third_order):
@@ -170,4 +188,4 @@ def test_excitation_error_carries_its_numbers_on_the_no_k0_path(third_order):
     with pytest.raises(ExcitationError) as info:
         learn_regulator(ep, np.eye(3), np.eye(1))
     e = info.value
-    assert (e.needed, e.rows, e.rtol) == (9, ep.rows, 1e-6) and e.rank < 9
+    assert (e.needed, e.rows, e.rtol) == (9, ep.rows, LearningOptions().rank_rtol) and e.rank < 9

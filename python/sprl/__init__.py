@@ -76,12 +76,13 @@ __all__ = [
     "CompositeGains", "ClosedLoop", "Metrics", "Form", "Additive", "Feedback", "Switching", "Replanned", "FORMS",
     "as_form", "boundary_split", "simulate_composite", "compare", "switching_time",
     # learning
-    "LearningOptions", "Episode", "LearnedRegulator", "LearningResult", "explore", "learn_regulator",
+    "LearningOptions", "Episode", "ErrorEstimate", "WindowTrial", "LearnedRegulator", "LearningResult", "explore",
+    "learn_regulator",
     "learn_regulators", "learn_from_recorded", "rows_from_samples", "estimate_pair",
     # reports
     "solve_problem", "reproduce",
     # errors
     "SprlError", "InvalidProblemError", "ShapeError", "NonFiniteError", "InvalidArgumentError",
     "NotPositiveDefiniteError", "ExpressionError", "ProblemFileError", "AssumptionError", "ExcitationError",
-    "ConvergenceError", "DivergenceError", "NoConvergenceError", "InternalError",
+    "ConvergenceError", "DivergenceError", "NoConvergenceError", "AccuracyError", "InternalError",
 ]

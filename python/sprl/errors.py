@@ -13,6 +13,7 @@ Rust ``SprlError`` variant  Python class
 ``RankDeficient``           :class:`ExcitationError`
 ``Divergence``              :class:`DivergenceError`
 ``NoConvergence``           :class:`NoConvergenceError`
+``Accuracy``                :class:`AccuracyError`
 (a caught panic)            :class:`InternalError`
 =========================  ==============================
 """
@@ -33,6 +34,7 @@ __all__ = [
     "ConvergenceError",
     "DivergenceError",
     "NoConvergenceError",
+    "AccuracyError",
     "InternalError",
 ]
 
@@ -102,6 +104,25 @@ class NoConvergenceError(ConvergenceError):
     iterations: int
     last_change: float
     tol: float
+
+
+class AccuracyError(SprlError):
+    """A learned gain's estimated relative error exceeds ``max_error``.
+
+    Attributes
+    ----------
+    estimate : sprl.ErrorEstimate
+        The estimate: ``total``, its ``statistical`` and ``drift`` parts,
+        ``limited_by`` (``"noise"``, ``"excitation"`` or ``"drift"``) and
+        ``advice`` (what to change).
+    max_error : float
+    window : float
+        Physical length of the best window tried.
+    """
+
+    estimate: object
+    max_error: float
+    window: float
 
 
 class InternalError(SprlError):

@@ -1,19 +1,22 @@
 """Model-free learning of both boundary-layer regulators (the paper's
-Section IV, off-policy policy iteration of Jiang & Jiang 2012).
+Section IV, off-policy policy iteration of Jiang & Jiang 2012), with an
+error estimate on every learned gain.
 
-One exploration episode runs on the black-box plant under the behaviour
-input ``u = -K_e x + e(t)``, with ``e`` a sum of sinusoids of random
-frequencies. The initial regulator is learned from ``[0, t_w]``; the
-terminal regulator from ``[T - t_w, T]`` read backwards in time, which is
-exactly the data of the reversed pair ``(-A(1), -B(1))``. Policy iteration
-runs in the Rust core.
+Exploration runs on the plant under the behaviour input
+``u = -K_e x + e(t)``, with ``e`` a sum of sinusoids. The initial regulator
+is learned from a window ``[0, w]``; the terminal regulator from
+``[T - w, T]`` read backwards in time, which is exactly the data of the
+reversed pair ``(-A(1), -B(1))``. Within a window the plant drifts; by
+default the regression models that drift as linear in time, so the gain it
+converges to is the endpoint's with an O((w/T)²) remainder. Policy iteration,
+the error estimate and the choice of window run in the Rust core.
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -25,11 +28,18 @@ from .errors import AssumptionError, DivergenceError, ExcitationError, InvalidAr
 from .problem import Problem
 from .riccati import lqr
 
-#: Default physical length of each learning window (capped at T/2 for short horizons).
-DEFAULT_WINDOW = 2.0
+#: The longest default window: beyond it the exploration data grow without
+#: telling much more (the automatic window rarely wants it).
+DEFAULT_MAX_WINDOW = 100.0
 
-__all__ = ["DEFAULT_WINDOW", "LearningOptions", "Episode", "LearnedRegulator", "LearningResult", "explore",
-           "learn_regulator", "learn_regulators", "learn_from_recorded", "rows_from_samples", "estimate_pair"]
+#: Default bound on the estimated relative gain error.
+DEFAULT_MAX_ERROR = 1e-2
+
+ErrorEstimate = _core.ErrorEstimate
+
+__all__ = ["DEFAULT_MAX_WINDOW", "DEFAULT_MAX_ERROR", "LearningOptions", "Episode", "ErrorEstimate", "WindowTrial",
+           "LearnedRegulator", "LearningResult", "explore", "learn_regulator", "learn_regulators",
+           "learn_from_recorded", "rows_from_samples", "estimate_pair"]
 
 
 def _is_int(v: Any) -> bool:
@@ -47,11 +57,22 @@ class LearningOptions:
 
     Attributes
     ----------
-    window : float or "auto", optional
-        Physical length of each data window (default 2.0, or T/2 when T < 4).
-        ``"auto"`` grows it interval by interval until the rank condition holds
-        with ``row_margin`` times the unknowns in rows (Algorithm 1's data
-        loop), up to ``max_window``.
+    window : float or "auto"
+        Physical length of each data window. ``"auto"`` (default) tries
+        windows of ``min_window · 2^j`` up to ``max_window`` and keeps the one
+        with the smallest estimated gain error: longer windows average out
+        row-to-row errors until the plant's drift across them makes the
+        estimate rise again.
+    max_window : float, optional
+        The longest window (default ``min(T/2, 100)``).
+    max_error : float
+        Largest acceptable estimated relative gain error ``max|K̂ − K|/max|K|``
+        (default 1e-2); above it learning raises :class:`sprl.AccuracyError`.
+    drift : bool or "auto"
+        Model a linear drift of A and B across each window, so that the
+        learned gains are the endpoint gains to O((w/T)²) instead of O(w/T).
+        ``"auto"`` (default): with the drift model when the data can resolve
+        it (it has twice the unknowns), else without.
     interval : float
         δt: one data row per interval.
     substeps : int
@@ -63,13 +84,21 @@ class LearningOptions:
         K0 of each policy iteration; derived from the window's data when absent.
     exploration_gain : array (m, n), optional
         Behaviour feedback ``K_e`` during the episode (default 0).
-    tol, max_iter, rank_rtol
-        Policy-iteration stopping test and rank tolerance.
-    row_margin, max_window
-        ``window = "auto"``: rows wanted per unknown, and the longest window.
+    tol, max_iter
+        Policy-iteration stopping test.
+    rank_rtol : float
+        Relative singular-value floor of the rank test (Assumption 3); the
+        core raises it to the data's own accuracy (10× the fit's relative
+        residual), so only directions the data cannot resolve count as missing.
+    row_margin : float
+        ``window = "auto"``: the shortest window has ``row_margin`` times the
+        unknowns in rows, in each half.
     """
 
-    window: float | str | None = None
+    window: float | str = "auto"
+    max_window: float | None = None
+    max_error: float = DEFAULT_MAX_ERROR
+    drift: bool | str = "auto"
     interval: float = 0.01
     substeps: int = 10
     sines: int = 100
@@ -81,9 +110,8 @@ class LearningOptions:
     exploration_gain: np.ndarray | None = None
     tol: float = 1e-10
     max_iter: int = 50
-    rank_rtol: float = 1e-6
+    rank_rtol: float = 1e-12
     row_margin: float = 2.0
-    max_window: float | None = None
 
     def __post_init__(self):
         self.check()
@@ -100,15 +128,16 @@ class LearningOptions:
         """
         def bad(msg):
             raise InvalidArgumentError(f"[learning] {msg}")
-        if self.window is not None and self.window != "auto":
-            if not (_is_real(self.window) and self.window > 0):
-                bad(f"window must be a positive number or 'auto', got {self.window!r}")
+        if self.window != "auto" and not (_is_real(self.window) and self.window > 0):
+            bad(f"window must be a positive number or 'auto', got {self.window!r}")
         for k in ("substeps", "sines", "max_iter", "seed"):
             if not _is_int(getattr(self, k)):
                 bad(f"{k} must be an integer, got {getattr(self, k)!r}")
         for k in ("interval", "amplitude", "max_frequency", "tol", "rank_rtol", "row_margin"):
             if not _is_real(getattr(self, k)):
                 bad(f"{k} must be a finite number, got {getattr(self, k)!r}")
+        if not (isinstance(self.drift, (bool, np.bool_)) or self.drift == "auto"):
+            bad(f"drift must be true, false or 'auto', got {self.drift!r}")
         if self.sines < 0:
             bad(f"sines must be >= 0, got {self.sines}")
         if self.seed < 0:
@@ -117,6 +146,8 @@ class LearningOptions:
             bad("amplitude and max_frequency must be >= 0")
         if self.row_margin < 1:
             bad(f"row_margin must be >= 1 (rows per unknown), got {self.row_margin!r}")
+        if isinstance(self.max_error, (bool, str)) or not (isinstance(self.max_error, (int, float)) and self.max_error > 0):
+            bad(f"max_error must be a number > 0 (inf accepts any estimate), got {self.max_error!r}")
         if self.max_window is not None and not (_is_real(self.max_window) and self.max_window > 0):
             bad(f"max_window must be a positive number, got {self.max_window!r}")
         try:
@@ -127,7 +158,7 @@ class LearningOptions:
             raise InvalidArgumentError(f"[learning] {exc}") from None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Episode:
     """Data rows of one exploration run (row k covers ``[t[k], t[k+1]]``).
 
@@ -137,6 +168,8 @@ class Episode:
     dxx, ixx : (N, n(n+1)/2)  vech of ``x x'|`` and ``∫x x' dt``
     ixu : (N, nm)              ``∫ x ⊗ u dt``
     ix : (N, n) ; iu : (N, m)  ``∫x dt``, ``∫u dt``
+    jxx, jxu, jx, ju           the same integrals weighted by ``t - t_k``
+    core : sprl._core.Rows     the rows in the Rust core
     """
 
     t: np.ndarray
@@ -147,54 +180,99 @@ class Episode:
     ixu: np.ndarray
     ix: np.ndarray
     iu: np.ndarray
+    jxx: np.ndarray
+    jxu: np.ndarray
+    jx: np.ndarray
+    ju: np.ndarray
+    core: Any
 
     @classmethod
     def _from_core(cls, rows: Any) -> Episode:
         """The one conversion of the core's rows."""
-        return cls(rows.t, rows.x, rows.u, rows.dxx, rows.ixx, rows.ixu, rows.ix, rows.iu)
+        return cls(rows.t, rows.x, rows.u, **rows.blocks(), core=rows)
 
     @property
     def rows(self) -> int:
         return self.dxx.shape[0]
 
+    @property
+    def states(self) -> int:
+        return self.x.shape[1]
+
+    @property
+    def inputs(self) -> int:
+        return self.u.shape[1]
+
     def select(self, start: int, stop: int) -> Episode:
         """Rows ``start:stop``."""
-        return Episode(self.t[start:stop + 1], self.x[start:stop + 1], self.u[start:stop + 1],
-                       self.dxx[start:stop], self.ixx[start:stop], self.ixu[start:stop],
-                       self.ix[start:stop], self.iu[start:stop])
+        return Episode._from_core(self.core.select(int(start), int(stop)))
 
     def reversed(self, horizon: float) -> Episode:
         """The rows read backwards in time, β = T - t (data of the reversed pair)."""
-        return Episode._from_core(_core.rows_from_parts(self.t, self.x, self.u, self.ixx, self.ixu, self.ix, self.iu,
-                                                        reverse_horizon=float(horizon)))
+        return Episode._from_core(self.core.reversed(float(horizon)))
+
+
+@dataclass(frozen=True)
+class WindowTrial:
+    """One window tried by the automatic window: rows, length, and its
+    estimate or why it could not be learned."""
+
+    rows: int
+    window: float
+    estimate: ErrorEstimate | None
+    error: str | None
 
 
 @dataclass(frozen=True)
 class LearnedRegulator:
-    """A regulator learned by policy iteration.
+    """A regulator learned by policy iteration, with its error estimate.
 
     Attributes
     ----------
     K : (m, n) ; P : (n, n)
         Learned gain and value matrix of the regulator's own (forward or reversed) time.
-    iterations, history, rank, condition
-        PI diagnostics: solves, relative ‖ΔP‖ per solve, rank[Ixx, Ixu], regressor condition number.
+    error_estimate : ErrorEstimate
+        Estimate of ``max|K − K*|/max|K*|`` against the gain that exact data of
+        the frozen pair at the window's start (the endpoint) would give:
+        ``total = statistical + drift``, with ``limited_by`` and ``advice``.
+        The statistical part is 3× the largest least-squares standard error
+        of K (row-to-row errors: integration error, noise, weak excitation);
+        the drift part comes from the change of K when the window is halved
+        (the remaining drift bias, and what the regressor absorbs). Not
+        included: errors common to every row (a biased sensor) and the bias
+        of noisy regressors.
+    iterations, history, rank, condition, k_std_error, relative_residual
+        PI diagnostics: solves, relative ‖ΔP‖ per solve, rank of the
+        excitation matrix, regressor condition number, standard errors of
+        K, the fit's relative residual.
     initial_gain : (m, n) ; initial_gain_source : {"given", "data"}
     window : float
-        Physical length of the data used.
+        Physical length of the window used; ``rows`` its data rows.
+    drift : bool
+        Whether the linear drift across the window was modelled.
+    trials : tuple of WindowTrial
+        The windows the automatic window tried (empty for a fixed window).
     A_estimate, B_estimate : (n, n), (n, m)
-        Least-squares frozen pair from ``x(t+δt) - x(t) = A∫x + B∫u`` (in the regulator's time).
+        The least-squares frozen pair at the window's start (in the
+        regulator's time), drift-corrected with ``drift``; NaN if the data
+        do not identify it.
     """
 
     K: np.ndarray
     P: np.ndarray
+    error_estimate: ErrorEstimate
     iterations: int
     history: np.ndarray
     rank: int
     condition: float
+    k_std_error: np.ndarray
+    relative_residual: float
     initial_gain: np.ndarray
     initial_gain_source: str
     window: float
+    rows: int
+    drift: bool
+    trials: tuple
     A_estimate: np.ndarray
     B_estimate: np.ndarray
 
@@ -211,8 +289,7 @@ class LearningResult:
 
     initial: LearnedRegulator
     terminal: LearnedRegulator
-    episode: Episode
-    estimates_error: dict = field(default_factory=dict)
+    estimates_error: dict
 
     @property
     def Ka(self) -> np.ndarray:
@@ -285,121 +362,150 @@ def explore(problem: Problem, options: LearningOptions = LearningOptions(), *, t
     return Episode._from_core(rows)
 
 
-def estimate_pair(ep: Episode) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares frozen pair from ``x(t_{k+1}) - x(t_k) = A ∫x dt + B ∫u dt`` over the rows.
+def estimate_pair(ep: Episode, *, drift: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares frozen pair at the start of the rows.
 
-    Solved in the Rust core by a column-pivoted QR of the column-scaled
-    ``Z = [∫x, ∫u]``.
+    Solves ``x(t_{k+1}) - x(t_k) = A ∫x dt + B ∫u dt`` over the rows (with
+    ``drift``: ``+ A_1 ∫s x dt + B_1 ∫s u dt``, s the time since the first
+    row, so that ``(A, B)`` is the pair at the start rather than an average
+    over the rows) by a column-pivoted QR in the Rust core.
 
     Returns
     -------
     A : (n, n) ; B : (n, m)
-        All NaN when ``Z`` is numerically rank deficient (fewer than n + m
-        rows, or pivot ratio ≤ max(N, n+m)·ε as in ``numpy.linalg.lstsq``):
+        All NaN when the regressor is numerically rank deficient (too few
+        rows, or pivot ratio ≤ max(N, p)·ε as in ``numpy.linalg.lstsq``):
         the data do not identify the pair.
     """
-    n, m = ep.x.shape[1], ep.u.shape[1]
-    pair = _core.frozen_pair(ep.x, ep.ix, ep.iu)
+    pair = _core.window_pair(ep.core, bool(drift))
     if pair is None:
-        return np.full((n, n), np.nan), np.full((n, m), np.nan)
+        return np.full((ep.states, ep.states), np.nan), np.full((ep.states, ep.inputs), np.nan)
     return pair
+
+
+def _window_rows(options: LearningOptions, available: int, n: int, m: int, drift: bool) -> tuple[int, int] | None:
+    """``(min_rows, max_rows)`` for the automatic window, or None for a fixed one."""
+    if options.window != "auto":
+        return None
+    unknowns = _core.unknowns(n, m) * (2 if drift else 1)
+    min_rows = int(math.ceil(2 * options.row_margin * unknowns))
+    limit = available if options.max_window is None else min(available, int(options.max_window / options.interval + 1e-9))
+    return min(min_rows, limit), limit
 
 
 def learn_regulator(ep: Episode, Q, R, *, initial_gain=None, options: LearningOptions = LearningOptions()
                     ) -> LearnedRegulator:
-    """Off-policy policy iteration on the rows of ``ep`` (Rust core, faer least squares).
+    """Off-policy policy iteration on the rows of ``ep``, with an error estimate.
 
     Parameters
     ----------
     ep : Episode
-        Rows in the regulator's own time (use :meth:`Episode.reversed` for the terminal regulator).
+        Rows in the regulator's own time, starting at its endpoint (use
+        :meth:`Episode.reversed` for the terminal regulator). With
+        ``options.window = "auto"`` the best prefix is chosen; with a number,
+        the first ``window`` time units are used.
     Q : (n, n) ; R : (m, m)
     initial_gain : (m, n), optional
-        K0; if absent, an LQR design on the least-squares estimate of the frozen pair.
+        K0; if absent, an LQR design on the least-squares frozen pair of the rows.
 
     Raises
     ------
     ExcitationError
-        rank[Ixx, Ixu] < n(n+1)/2 + mn.
+        Too few rows, or ``[Ixx, Ixu]`` rank deficient to the data's accuracy.
     DivergenceError
         K0 does not stabilize (P_k indefinite or the regressor singular).
     NoConvergenceError
         ``max_iter`` reached.
+    AccuracyError
+        The estimated gain error exceeds ``options.max_error``.
     """
-    n, m = ep.x.shape[1], ep.u.shape[1]
+    n, m = ep.states, ep.inputs
     Q = as_matrix(Q, "Q", shape=(n, n))
     R = as_matrix(R, "R", shape=(m, m))
-    A_est, B_est = estimate_pair(ep)
+    if options.window != "auto":
+        rows = int(math.floor(float(options.window) / options.interval + 1e-9))
+        if rows > ep.rows:
+            raise InvalidArgumentError(f"[learning] window = {options.window} needs {rows} rows, but the data have "
+                                       f"{ep.rows}; use a shorter window (or 'auto')")
+        ep = ep.select(0, rows)
+    if options.drift != "auto":
+        return _learn(ep, Q, R, initial_gain, options, bool(options.drift))
+    try:
+        return _learn(ep, Q, R, initial_gain, options, True)
+    except ExcitationError:
+        # The drift model has twice the unknowns; data that cannot resolve it
+        # may still resolve the frozen model.
+        return _learn(ep, Q, R, initial_gain, options, False)
+
+
+def _learn(ep: Episode, Q: np.ndarray, R: np.ndarray, initial_gain, options: LearningOptions, drift: bool
+           ) -> LearnedRegulator:
+    n, m = ep.states, ep.inputs
+    A_est, B_est = estimate_pair(ep, drift=drift)
     if initial_gain is not None:
         k0, source = _gain(initial_gain, m, n, "initial gain K0"), "given"
     else:
         # Deriving K0 needs the pair identified: the rank test first (it names the shortfall).
         _core.require_excitation(ep.ixx, ep.ixu, n, m, rtol=float(options.rank_rtol))
         if not np.all(np.isfinite(A_est)):
-            raise ExcitationError("the window's [∫x, ∫u] does not identify the frozen pair, so no K0 can be derived "
-                                  "from it; use a longer window or a larger exploration amplitude, or pass K0")
+            raise ExcitationError("the data do not identify the frozen pair, so no K0 can be derived from them; "
+                                  "use a longer window or a larger exploration amplitude, or pass K0")
         try:
             k0 = lqr(A_est, B_est, Q, R)[1]
         except AssumptionError as exc:
             raise DivergenceError(f"no stabilizing K0 could be derived from the data ({exc}); pass one explicitly") from None
         source = "data"
-    res = _core.policy_iteration(ep.dxx, ep.ixx, ep.ixu, Q, R, k0, tol=float(options.tol),
-                                 max_iter=int(options.max_iter), rank_rtol=float(options.rank_rtol))
-    window = float(abs(ep.t[-1] - ep.t[0]))
-    return LearnedRegulator(res.K, res.P, res.iterations, res.history, res.rank, res.condition, k0, source, window,
-                            A_est, B_est)
-
-
-def _window_rows(problem: Problem, options: LearningOptions, ep: Episode, reverse: bool) -> int:
-    """Rows per window: fixed, or Algorithm 1's growing loop."""
-    n, m = problem.states, problem.inputs
-    total = ep.rows
-    if options.window != "auto":
-        window = min(DEFAULT_WINDOW, problem.horizon / 2) if options.window is None else float(options.window)
-        rows = int(math.floor(window / options.interval + 1e-9))
-        if window > problem.horizon * (1 + 1e-12):
-            raise InvalidArgumentError(
-                f"[learning] window = {options.window} is longer than the horizon T = {problem.horizon:g}; "
-                "use a window <= T (or 'auto')")
-        return max(1, min(rows, total))
-    needed = _core.unknowns(n, m)
-    want = int(math.ceil(options.row_margin * needed))
-    limit = total if options.max_window is None else min(total, int(options.max_window / options.interval))
-    limit = min(limit, max(1, total // 2))  # the two windows must not overlap
-    rows = min(max(want, 1), limit)
-    while True:
-        sel = ep.select(total - rows, total) if reverse else ep.select(0, rows)
-        rank, _ = _core.excitation_rank(sel.ixx, sel.ixu, n, m, rtol=options.rank_rtol)
-        if rank >= needed and rows >= want:
-            return rows
-        if rows >= limit:
-            # The core's structured error (rank, needed, rows, rtol), naming what to change.
-            _core.require_excitation(sel.ixx, sel.ixu, n, m, rtol=options.rank_rtol)
-            return rows
-        rows = min(limit, rows + max(needed, 10))
+    kw = dict(tol=float(options.tol), max_iter=int(options.max_iter), rank_rtol=float(options.rank_rtol),
+              drift=drift, max_error=float(options.max_error))
+    auto = _window_rows(options, ep.rows, n, m, drift)
+    if auto is not None:
+        kw.update(min_rows=auto[0], max_rows=auto[1])
+    res = _core.learn(ep.core, Q, R, k0, **kw)
+    pi = res.pi
+    if res.pair is not None:
+        A_est, B_est = res.pair
+    trials = tuple(WindowTrial(*t) for t in res.trials)
+    return LearnedRegulator(pi.K, pi.P, res.estimate, pi.iterations, pi.history, pi.rank, pi.condition,
+                            pi.k_std_error, pi.relative_residual, k0, source, res.window, res.rows, res.drift,
+                            trials, A_est, B_est)
 
 
 def learn_regulators(problem: Problem, options: LearningOptions = LearningOptions()) -> LearningResult:
-    """Learns K_a and K_b from one exploration episode, without the model.
+    """Learns K_a and K_b from exploration data, without the model.
 
-    The initial regulator uses the rows of ``[0, t_w]`` with ``Q(0), R(0)``;
-    the terminal one the rows of ``[T - t_w, T]`` read backwards with
-    ``Q(1), R(1)``. Returns a :class:`LearningResult` that also reports how far
-    the estimated frozen pairs are from the truth.
+    The initial regulator uses rows from ``[0, w]`` with ``Q(0), R(0)``; the
+    terminal one rows from ``[T - w, T]`` read backwards with ``Q(1), R(1)``,
+    where ``w ≤ max_window`` (default ``min(T/2, 100)``). When the horizon is
+    longer than both windows, the middle is not simulated: the terminal data
+    come from a second run of the plant from ``x0`` starting at ``T - w``.
+
+    Returns a :class:`LearningResult` that also reports how far the estimated
+    frozen pairs are from the truth.
     """
-    ep = explore(problem, options)
-    rows_a = _window_rows(problem, options, ep, reverse=False)
-    rows_b = _window_rows(problem, options, ep, reverse=True)
+    T = problem.horizon
+    if options.window == "auto":
+        w = min(T / 2, DEFAULT_MAX_WINDOW if options.max_window is None else float(options.max_window))
+    else:
+        w = float(options.window)
+        if w > T * (1 + 1e-12):
+            raise InvalidArgumentError(f"[learning] window = {options.window} is longer than the horizon "
+                                       f"T = {T:g}; use a window <= T (or 'auto')")
+    rows = max(1, int(math.floor(w / options.interval + 1e-9)))
+    if 2 * rows * options.interval < T * (1 - 1e-9):
+        first = explore(problem, options, t1=rows * options.interval)
+        last = explore(problem, options, t0=T - rows * options.interval, t1=T)
+    else:
+        first = last = explore(problem, options)
     _, _, Q0, R0 = problem.at(0.0)
     _, _, Q1, R1 = problem.at(1.0)
-    initial = learn_regulator(ep.select(0, rows_a), Q0, R0, initial_gain=options.initial_gain, options=options)
-    back = ep.select(ep.rows - rows_b, ep.rows).reversed(problem.horizon)
+    initial = learn_regulator(first.select(0, rows), Q0, R0, initial_gain=options.initial_gain, options=options)
+    back = last.select(last.rows - rows, last.rows).reversed(T)
     terminal = learn_regulator(back, Q1, R1, initial_gain=options.terminal_gain, options=options)
     A0, B0, _, _ = problem.at(0.0)
     A1, B1, _, _ = problem.at(1.0)
     errors = {"A0": float(np.abs(initial.A_estimate - A0).max()), "B0": float(np.abs(initial.B_estimate - B0).max()),
               "A1": float(np.abs(-terminal.A_estimate - A1).max()), "B1": float(np.abs(-terminal.B_estimate - B1).max())}
-    return LearningResult(initial, terminal, ep, errors)
+    return LearningResult(initial, terminal, errors)
 
 
 def rows_from_samples(t, x, u, *, interval: float | None = None) -> Episode:
@@ -414,8 +520,9 @@ def rows_from_samples(t, x, u, *, interval: float | None = None) -> Episode:
 
     Notes
     -----
-    Each row integrates ``x x'``, ``x ⊗ u``, ``x`` and ``u`` with composite
-    Simpson's rule, whose error per unit time is ``h⁴/180 max|f''''|``. For an
+    Each row integrates ``x x'``, ``x ⊗ u``, ``x`` and ``u`` (and the same
+    weighted by the time since the row's start) with composite Simpson's
+    rule, whose error per unit time is ``h⁴/180 max|f''''|``. For an
     exploration at frequency ω the products oscillate at up to 2ω, so the
     relative integral error is about ``(2ωh)⁴/180``: sample at least ~20×
     faster than the fastest probe frequency for 1e-6 (``tests/test_learning.py``
@@ -452,12 +559,17 @@ def rows_from_samples(t, x, u, *, interval: float | None = None) -> Episode:
     xu = (x[:, :, None] * u[:, None, :]).reshape(t.size, n * m)
     feats = np.hstack([xx, xu, x, u])
     idx = np.arange(rows)[:, None] * per + np.arange(per + 1)[None, :]
-    integ = simpson(feats[idx], dx=h, axis=1)
+    local = (np.arange(per + 1) * h)[None, :, None]  # time since each row's start
+    plain = simpson(feats[idx], dx=h, axis=1)
+    weighted = simpson(feats[idx] * local, dx=h, axis=1)
     nv = n * (n + 1) // 2
-    tb = t[np.arange(rows + 1) * per]
-    core_rows = _core.rows_from_parts(tb, x[np.arange(rows + 1) * per], u[np.arange(rows + 1) * per],
-                                      integ[:, :nv], integ[:, nv:nv + n * m], integ[:, nv + n * m:nv + n * m + n],
-                                      integ[:, nv + n * m + n:])
+    cuts = np.cumsum([nv, n * m, n])
+
+    def blocks(a: np.ndarray, prefix: str) -> dict:
+        return dict(zip((prefix + "xx", prefix + "xu", prefix + "x", prefix + "u"), np.split(a, cuts, axis=1)))
+
+    bounds = np.arange(rows + 1) * per
+    core_rows = _core.rows_from_parts(t[bounds], x[bounds], u[bounds], **blocks(plain, "i"), **blocks(weighted, "j"))
     return Episode._from_core(core_rows)
 
 
@@ -479,4 +591,11 @@ def learn_from_recorded(t, x, u, Q, R, *, interval: float | None = None, reverse
         if horizon is None:
             raise InvalidArgumentError("reverse=True needs the horizon T")
         ep = ep.reversed(horizon)
+    options = _with_interval(options, ep)
     return learn_regulator(ep, Q, R, initial_gain=initial_gain, options=options)
+
+
+def _with_interval(options: LearningOptions, ep: Episode) -> LearningOptions:
+    """The options with the rows' own interval (windows are counted in rows of it)."""
+    dt = float(ep.t[1] - ep.t[0]) if ep.rows else options.interval
+    return options if math.isclose(dt, options.interval, rel_tol=1e-9) else replace(options, interval=abs(dt))

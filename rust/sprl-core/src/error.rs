@@ -21,6 +21,8 @@ pub enum SprlError {
     Divergence { iteration: usize, reason: String },
     /// Policy iteration did not meet its tolerance within `max_iter`.
     NoConvergence { iterations: usize, last_change: f64, tol: f64 },
+    /// A learned gain's estimated relative error exceeds what was asked for.
+    Accuracy { estimate: crate::learn::ErrorEstimate, max_error: f64, window: f64 },
 }
 
 impl fmt::Display for SprlError {
@@ -40,9 +42,9 @@ impl fmt::Display for SprlError {
             SprlError::RankDeficient { rank, needed, rows, rtol } => write!(
                 f,
                 "insufficient excitation: rank[Ixx, Ixu] = {rank} from {rows} data rows, \
-                 but n(n+1)/2 + mn = {needed} is needed (Assumption 3, relative singular-value \
-                 tolerance {rtol:.1e}); use a longer window, more sinusoids, more distinct \
-                 frequencies or a larger exploration amplitude"
+                 but {needed} is needed (Assumption 3: n(n+1)/2 + mn, twice that when the drift \
+                 across the window is modelled; relative singular-value tolerance {rtol:.1e}); use a \
+                 longer window, more sinusoids, more distinct frequencies or a larger exploration amplitude"
             ),
             SprlError::Divergence { iteration, reason } => write!(
                 f,
@@ -55,6 +57,14 @@ impl fmt::Display for SprlError {
                 "policy iteration did not converge in {iterations} iterations: last relative \
                  change |P_k - P_(k-1)|/|P_k| = {last_change:.3e} > tol = {tol:.1e}; raise max_iter \
                  or loosen tol"
+            ),
+            SprlError::Accuracy { estimate, max_error, window } => write!(
+                f,
+                "the learned gain's estimated relative error {:.2e} exceeds max_error = {max_error:.1e} \
+                 (window of {window:.4} time units; limited by {}); {}, or raise max_error",
+                estimate.total,
+                estimate.limited_by.name(),
+                estimate.limited_by.advice()
             ),
         }
     }

@@ -27,10 +27,12 @@ pub mod simd;
 pub use coeff::Coefficient;
 pub use error::{Result, SprlError};
 pub use exact::{solve_dichotomy, ExactTrajectory};
-pub use explore::{collect, Exploration, Integrals, Regressors, Rows, Sampling};
+pub use explore::{collect, DriftBlocks, Exploration, Integrals, Regressors, RowIntegrals, Rows, Sampling};
 pub use layers::{layer_split, solve_split, switching_time, CompositeGains, LAYER_CUTOFF};
 pub use learn::{
-    excitation_rank, frozen_pair, policy_iteration, require_excitation, PiOptions, PiResult, DEFAULT_RANK_RTOL,
+    accept, excitation_rank, frozen_pair, learn_auto, learn_window, policy_iteration, require_excitation,
+    ErrorEstimate, LearnOptions, Learned, Limit, PiOptions, PiResult, Trial, Window, DEFAULT_RANK_RTOL,
+    RANK_NOISE_FACTOR,
 };
 pub use linalg::{unknowns, vech_index, vech_len};
 pub use nalgebra;

@@ -17,8 +17,8 @@ use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyTuple, PyType};
 use sprl_core::nalgebra::DMatrix;
 use sprl_core::{
-    Coefficient, CompositeGains, Exploration, Form, Integrals, LqProblem, PiOptions, Plant, Regressors, Rows, Sampling,
-    SimGrid, SprlError,
+    Coefficient, CompositeGains, ErrorEstimate, Exploration, Form, Integrals, LearnOptions, Learned, LqProblem,
+    PiOptions, PiResult, Plant, Regressors, RowIntegrals, Rows, Sampling, SimGrid, SprlError, Trial,
 };
 
 type Arr1<'py> = PyArrayLike1<'py, f64, AllowTypeChange>;
@@ -35,6 +35,7 @@ struct ErrorTypes {
     excitation: Py<PyType>,
     divergence: Py<PyType>,
     no_convergence: Py<PyType>,
+    accuracy: Py<PyType>,
     internal: Py<PyType>,
 }
 
@@ -52,6 +53,7 @@ fn error_types(py: Python<'_>) -> PyResult<&'static ErrorTypes> {
             excitation: get("ExcitationError")?,
             divergence: get("DivergenceError")?,
             no_convergence: get("NoConvergenceError")?,
+            accuracy: get("AccuracyError")?,
             internal: get("InternalError")?,
         })
     })
@@ -69,6 +71,7 @@ fn to_py(py: Python<'_>, err: SprlError) -> PyErr {
             SprlError::RankDeficient { .. } => &types.excitation,
             SprlError::Divergence { .. } => &types.divergence,
             SprlError::NoConvergence { .. } => &types.no_convergence,
+            SprlError::Accuracy { .. } => &types.accuracy,
         };
         let exc = cls.bind(py).call1((err.to_string(),))?;
         match &err {
@@ -83,6 +86,11 @@ fn to_py(py: Python<'_>, err: SprlError) -> PyErr {
                 exc.setattr("iterations", *iterations)?;
                 exc.setattr("last_change", *last_change)?;
                 exc.setattr("tol", *tol)?;
+            }
+            SprlError::Accuracy { estimate, max_error, window } => {
+                exc.setattr("estimate", PyErrorEstimate::from(*estimate))?;
+                exc.setattr("max_error", *max_error)?;
+                exc.setattr("window", *window)?;
             }
             _ => {}
         }
@@ -399,33 +407,123 @@ impl PyCoefficient {
 
 // ----------------------------------------------------------------- results
 
-/// Recorded exploration rows (row k covers ``[t[k], t[k+1]]``).
-#[pyclass(frozen, get_all, module = "sprl._core", name = "Rows")]
-struct PyRows {
-    t: Py<PyArray1<f64>>,
-    x: Py<PyArray2<f64>>,
-    u: Py<PyArray2<f64>>,
-    dxx: Py<PyArray2<f64>>,
-    ixx: Py<PyArray2<f64>>,
-    ixu: Py<PyArray2<f64>>,
-    ix: Py<PyArray2<f64>>,
-    iu: Py<PyArray2<f64>>,
-}
+/// Recorded exploration rows (row k covers ``[t[k], t[k+1]]``), in the
+/// core; each field reads out as a new array.
+#[pyclass(frozen, module = "sprl._core", name = "Rows")]
+struct PyRows(Rows);
 
 impl PyRows {
-    fn new(py: Python<'_>, rows: Rows) -> Self {
-        let (n, m, nr) = (rows.n, rows.m, rows.len());
-        let nv = sprl_core::vech_len(n);
-        PyRows {
-            t: np1(py, rows.t),
-            x: np2(py, rows.x, nr + 1, n),
-            u: np2(py, rows.u, nr + 1, m),
-            dxx: np2(py, rows.dxx, nr, nv),
-            ixx: np2(py, rows.ixx, nr, nv),
-            ixu: np2(py, rows.ixu, nr, n * m),
-            ix: np2(py, rows.ix, nr, n),
-            iu: np2(py, rows.iu, nr, m),
+    fn width(&self, which: &str) -> usize {
+        let (n, m) = (self.0.n, self.0.m);
+        match which {
+            "nv" => sprl_core::vech_len(n),
+            "nm" => n * m,
+            "n" => n,
+            _ => m,
         }
+    }
+
+    fn block(&self, py: Python<'_>, v: &[f64], width: usize) -> Py<PyArray2<f64>> {
+        np2(py, v.to_vec(), self.0.len(), width)
+    }
+}
+
+#[pymethods]
+impl PyRows {
+    #[getter]
+    fn t(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
+        np1(py, self.0.t.clone())
+    }
+
+    #[getter]
+    fn x(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        np2(py, self.0.x.clone(), self.0.len() + 1, self.0.n)
+    }
+
+    #[getter]
+    fn u(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        np2(py, self.0.u.clone(), self.0.len() + 1, self.0.m)
+    }
+
+    #[getter]
+    fn dxx(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.block(py, &self.0.dxx, self.width("nv"))
+    }
+
+    #[getter]
+    fn ixx(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.block(py, &self.0.ixx, self.width("nv"))
+    }
+
+    #[getter]
+    fn ixu(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.block(py, &self.0.ixu, self.width("nm"))
+    }
+
+    #[getter]
+    fn ix(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.block(py, &self.0.ix, self.width("n"))
+    }
+
+    #[getter]
+    fn iu(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.block(py, &self.0.iu, self.width("m"))
+    }
+
+    #[getter]
+    fn jxx(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.block(py, &self.0.jxx, self.width("nv"))
+    }
+
+    #[getter]
+    fn jxu(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.block(py, &self.0.jxu, self.width("nm"))
+    }
+
+    #[getter]
+    fn jx(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.block(py, &self.0.jx, self.width("n"))
+    }
+
+    #[getter]
+    fn ju(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.block(py, &self.0.ju, self.width("m"))
+    }
+
+    /// ``{name: array}`` of the per-row blocks: dxx, ixx, ixu, ix, iu, jxx, jxu, jx, ju.
+    fn blocks<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        let r = &self.0;
+        let (n, m, nr) = (r.n, r.m, r.len());
+        let nv = sprl_core::vech_len(n);
+        let d = pyo3::types::PyDict::new(py);
+        for (name, v, w) in [
+            ("dxx", &r.dxx, nv),
+            ("ixx", &r.ixx, nv),
+            ("ixu", &r.ixu, n * m),
+            ("ix", &r.ix, n),
+            ("iu", &r.iu, m),
+            ("jxx", &r.jxx, nv),
+            ("jxu", &r.jxu, n * m),
+            ("jx", &r.jx, n),
+            ("ju", &r.ju, m),
+        ] {
+            d.set_item(name, np2(py, v.clone(), nr, w))?;
+        }
+        Ok(d)
+    }
+
+    fn __len__(&self) -> usize {
+        self.0.len()
+    }
+
+    /// Rows ``start:stop``.
+    fn select(&self, start: usize, stop: usize) -> PyRows {
+        PyRows(self.0.select(start, stop))
+    }
+
+    /// The rows read backwards in time, β = T − t: the data of (−A, −B).
+    fn reversed(&self, horizon: f64) -> PyRows {
+        PyRows(self.0.reversed(horizon))
     }
 }
 
@@ -441,6 +539,12 @@ struct PyPiResult {
     rank: usize,
     condition: f64,
     effective_tol: f64,
+    /// Least-squares standard errors of K's entries at the last solve.
+    k_std_error: Py<PyArray2<f64>>,
+    /// The same by batch means (correlated row errors).
+    k_std_error_batch: Py<PyArray2<f64>>,
+    /// ``‖Θz − Γ‖/‖Γ‖`` at the last solve.
+    relative_residual: f64,
 }
 
 /// The exact optimum at the recorded grid points.
@@ -613,8 +717,7 @@ impl PyLqProblem {
         )
         .or_raise(py)?;
         let sampling = Sampling::over(t0, t1, interval, count(substeps)).or_raise(py)?;
-        let rows = run(py, || sprl_core::collect(&self.0.plant, &exploration, &x0, &sampling))?;
-        Ok(PyRows::new(py, rows))
+        Ok(PyRows(run(py, || sprl_core::collect(&self.0.plant, &exploration, &x0, &sampling))?))
     }
 
     /// The exact optimum on ``grid`` from ``P_a(T)`` and ``P_b(0)``.
@@ -674,10 +777,9 @@ impl PyLqProblem {
 
 // --------------------------------------------------------------- learning
 
-/// Rows from recorded boundary states and interval integrals (δxx computed),
-/// optionally read backwards in time (``reverse_horizon = T``).
+/// Rows from recorded boundary states and interval integrals (δxx computed).
 #[pyfunction]
-#[pyo3(signature = (t, x, u, ixx, ixu, ix, iu, *, reverse_horizon = None))]
+#[pyo3(signature = (t, x, u, *, ixx, ixu, ix, iu, jxx, jxu, jx, ju))]
 #[allow(clippy::too_many_arguments)]
 fn rows_from_parts<'py>(
     py: Python<'py>,
@@ -688,25 +790,24 @@ fn rows_from_parts<'py>(
     ixu: &Bound<'py, PyAny>,
     ix: &Bound<'py, PyAny>,
     iu: &Bound<'py, PyAny>,
-    reverse_horizon: Option<f64>,
+    jxx: &Bound<'py, PyAny>,
+    jxu: &Bound<'py, PyAny>,
+    jx: &Bound<'py, PyAny>,
+    ju: &Bound<'py, PyAny>,
 ) -> PyResult<PyRows> {
     let t = vector(py, t, "t")?;
     let (xa, ua) = (arr2(py, x, "x")?, arr2(py, u, "u")?);
     let ((x, _, n), (u, _, m)) = (rows_of(&xa), rows_of(&ua));
-    let mut parts = Vec::with_capacity(4);
-    for (a, name) in [(ixx, "ixx"), (ixu, "ixu"), (ix, "ix"), (iu, "iu")] {
+    let mut parts = Vec::with_capacity(8);
+    for (a, name) in
+        [(ixx, "ixx"), (ixu, "ixu"), (ix, "ix"), (iu, "iu"), (jxx, "jxx"), (jxu, "jxu"), (jx, "jx"), (ju, "ju")]
+    {
         parts.push(rows_of(&arr2(py, a, name)?).0.into_owned());
     }
-    let [ixx, ixu, ix, iu]: [Vec<f64>; 4] = parts.try_into().expect("four blocks");
+    let [ixx, ixu, ix, iu, jxx, jxu, jx, ju]: [Vec<f64>; 8] = parts.try_into().expect("eight blocks");
+    let integrals = RowIntegrals { ixx, ixu, ix, iu, jxx, jxu, jx, ju };
     let (x, u) = (x.into_owned(), u.into_owned());
-    let rows = run(py, move || {
-        let rows = Rows::from_parts(n, m, t, x, u, ixx, ixu, ix, iu)?;
-        Ok(match reverse_horizon {
-            Some(horizon) => rows.reversed(horizon),
-            None => rows,
-        })
-    })?;
-    Ok(PyRows::new(py, rows))
+    Ok(PyRows(run(py, move || Rows::from_parts(n, m, t, x, u, integrals))?))
 }
 
 /// Runs `f` on the regressor view of three borrowed numpy blocks.
@@ -746,15 +847,144 @@ fn policy_iteration<'py>(
     let res = with_regressors(py, [(dxx, "dxx"), (ixx, "ixx"), (ixu, "ixu")], n, m, |data| {
         sprl_core::policy_iteration(data, &q, &r, &k0, &opts)
     })?;
-    Ok(PyPiResult {
+    Ok(pi_result(py, &res))
+}
+
+/// An estimate of a learned gain's relative error ``max|K̂ − K|/max|K|``.
+#[pyclass(frozen, get_all, skip_from_py_object, module = "sprl._core", name = "ErrorEstimate")]
+#[derive(Clone)]
+struct PyErrorEstimate {
+    total: f64,
+    statistical: f64,
+    drift: f64,
+    halving: f64,
+    /// ``"noise"``, ``"excitation"`` or ``"drift"``.
+    limited_by: &'static str,
+    /// What to change to improve it.
+    advice: &'static str,
+}
+
+impl From<ErrorEstimate> for PyErrorEstimate {
+    fn from(e: ErrorEstimate) -> Self {
+        PyErrorEstimate {
+            total: e.total,
+            statistical: e.statistical,
+            drift: e.drift,
+            halving: e.halving,
+            limited_by: e.limited_by.name(),
+            advice: e.limited_by.advice(),
+        }
+    }
+}
+
+#[pymethods]
+impl PyErrorEstimate {
+    fn __repr__(&self) -> String {
+        format!(
+            "ErrorEstimate(total={:.3e}, statistical={:.3e}, drift={:.3e}, limited_by={:?})",
+            self.total, self.statistical, self.drift, self.limited_by
+        )
+    }
+}
+
+/// A gain learned from one window, with its error estimate.
+#[pyclass(frozen, get_all, module = "sprl._core", name = "Learned")]
+struct PyLearned {
+    pi: Py<PyPiResult>,
+    estimate: Py<PyErrorEstimate>,
+    rows: usize,
+    window: f64,
+    drift: bool,
+    /// ``(A0, B0)`` at the window's start, or None if the data do not identify it.
+    pair: Option<(Py<PyArray2<f64>>, Py<PyArray2<f64>>)>,
+    /// Windows tried: ``(rows, length, estimate or None, error message or None)``.
+    trials: Vec<(usize, f64, Option<Py<PyErrorEstimate>>, Option<String>)>,
+}
+
+fn pi_result(py: Python<'_>, res: &PiResult) -> PyPiResult {
+    PyPiResult {
         k: npm(py, &res.k),
         p: npm(py, &res.p),
         iterations: res.iterations,
-        history: np1(py, res.history),
+        history: np1(py, res.history.clone()),
         rank: res.rank,
         condition: res.condition,
         effective_tol: res.effective_tol,
+        k_std_error: npm(py, &res.k_std_error),
+        k_std_error_batch: npm(py, &res.k_std_error_batch),
+        relative_residual: res.relative_residual,
+    }
+}
+
+fn learned(py: Python<'_>, l: &Learned, trials: &[Trial]) -> PyResult<PyLearned> {
+    let trials = trials
+        .iter()
+        .map(|t| {
+            let (est, err) = match &t.outcome {
+                Ok(e) => (Some(Py::new(py, PyErrorEstimate::from(*e))?), None),
+                Err(e) => (None, Some(e.to_string())),
+            };
+            Ok((t.rows, t.window, est, err))
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    Ok(PyLearned {
+        pi: Py::new(py, pi_result(py, &l.pi))?,
+        estimate: Py::new(py, PyErrorEstimate::from(l.estimate))?,
+        rows: l.rows,
+        window: l.window,
+        drift: l.drift,
+        pair: l.pair.as_ref().map(|(a, b)| (npm(py, a), npm(py, b))),
+        trials,
     })
+}
+
+/// Learns a regulator from ``rows`` (a window in the regulator's own time,
+/// starting at its endpoint): from all rows, or, with ``min_rows`` and
+/// ``max_rows``, from the prefix of ``min_rows · 2^j`` rows whose estimated
+/// error is smallest. Raises ``AccuracyError`` when the estimate exceeds
+/// ``max_error``.
+#[pyfunction]
+#[pyo3(signature = (rows, q, r, k0, *, tol, max_iter, rank_rtol, drift, max_error, min_rows = None, max_rows = None))]
+#[allow(clippy::too_many_arguments)]
+fn learn<'py>(
+    py: Python<'py>,
+    rows: &PyRows,
+    q: &Bound<'py, PyAny>,
+    r: &Bound<'py, PyAny>,
+    k0: &Bound<'py, PyAny>,
+    tol: f64,
+    max_iter: i64,
+    rank_rtol: f64,
+    drift: bool,
+    max_error: f64,
+    min_rows: Option<usize>,
+    max_rows: Option<usize>,
+) -> PyResult<PyLearned> {
+    let (q, r, k0) = (mat(py, q, "q")?, mat(py, r, "r")?, mat(py, k0, "k0")?);
+    if !(max_error > 0.0) {
+        return Err(to_py(
+            py,
+            SprlError::InvalidArgument { what: "max_error".into(), reason: format!("must be > 0, got {max_error}") },
+        ));
+    }
+    let opts = LearnOptions { pi: PiOptions { tol, max_iter: count(max_iter), rank_rtol }, drift, max_error };
+    let data = &rows.0;
+    let (best, trials) = run(py, || match (min_rows, max_rows) {
+        (Some(lo), Some(hi)) => sprl_core::learn_auto(data, &q, &r, &k0, &opts, lo, hi),
+        _ => sprl_core::learn_window(data, &q, &r, &k0, &opts).map(|l| (l, Vec::new())),
+    })?;
+    let out = learned(py, &best, &trials)?;
+    run(py, || sprl_core::accept(best, &opts))?;
+    Ok(out)
+}
+
+/// The frozen pair ``(A0, B0)`` at the start of ``rows`` (with ``drift``:
+/// corrected for a linear drift across them); None if unidentifiable.
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+fn window_pair(py: Python<'_>, rows: &PyRows, drift: bool) -> Option<(Py<PyArray2<f64>>, Py<PyArray2<f64>>)> {
+    let pair = py.detach(|| sprl_core::Window::new(&rows.0).frozen_pair(drift));
+    pair.map(|(a, b)| (npm(py, &a), npm(py, &b)))
 }
 
 /// Numerical rank of the column-normalized ``[Ixx, Ixu]`` and its singular values.
@@ -876,6 +1106,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyPiResult>()?;
     m.add_class::<PyExactTrajectory>()?;
     m.add_class::<PyTrajectory>()?;
+    m.add_class::<PyErrorEstimate>()?;
+    m.add_class::<PyLearned>()?;
+    m.add_function(wrap_pyfunction!(learn, m)?)?;
+    m.add_function(wrap_pyfunction!(window_pair, m)?)?;
     m.add_function(wrap_pyfunction!(rows_from_parts, m)?)?;
     m.add_function(wrap_pyfunction!(policy_iteration, m)?)?;
     m.add_function(wrap_pyfunction!(excitation_rank, m)?)?;

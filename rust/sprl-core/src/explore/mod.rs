@@ -7,10 +7,13 @@ mod rows;
 use crate::error::{check_matrix, check_vector, invalid, Result, SprlError};
 use crate::linalg::{control_into, vech_len};
 use crate::plant::{with_dims, Dims, Plant, Rk4, RK4_WEIGHTS};
+
+/// Each RK4 stage's time within its step, as a fraction of h.
+const STAGE_OFFSET: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
 use multisine::ProbeGrid;
 use nalgebra::DMatrix;
 use rows::fill_dxx;
-pub use rows::{Integrals, Regressors, Rows};
+pub use rows::{DriftBlocks, Integrals, Regressors, RowIntegrals, Rows};
 
 /// The exploration input `e_j(t) = amplitude_j Σ_l sin(ω_jl t + φ_jl)` plus an
 /// optional linear feedback, so the behaviour input is `u = -K0 x + e(t)`.
@@ -128,6 +131,10 @@ fn collect_with<D: Dims>(
         ixu: vec![0.0; rows * n * m],
         ix: vec![0.0; rows * n],
         iu: vec![0.0; rows * m],
+        jxx: vec![0.0; rows * nv],
+        jxu: vec![0.0; rows * n * m],
+        jx: vec![0.0; rows * n],
+        ju: vec![0.0; rows * m],
     };
 
     let mut signal = ProbeGrid::new(exploration, sampling);
@@ -137,8 +144,10 @@ fn collect_with<D: Dims>(
     let mut x = d.zeros_n();
     x.as_mut().copy_from_slice(x0);
     let mut u_now = d.zeros_m();
-    // Row accumulators (vech ∫xx' in the first nv entries of the n × n buffer).
+    // Row accumulators (vech ∫xx' in the first nv entries of the n × n buffer),
+    // plain and weighted by the time since the row's start.
     let (mut ixx, mut ixu, mut ix, mut iu) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
+    let (mut jxx, mut jxu, mut jx, mut ju) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
 
     for k in 0..=rows {
         let tk = sampling.t0 + k as f64 * sampling.interval;
@@ -151,7 +160,8 @@ fn collect_with<D: Dims>(
             break;
         }
         let (ixx, ixu, ix, iu) = (&mut ixx.as_mut()[..nv], ixu.as_mut(), ix.as_mut(), iu.as_mut());
-        for buf in [&mut *ixx, &mut *ixu, &mut *ix, &mut *iu] {
+        let (jxx, jxu, jx, ju) = (&mut jxx.as_mut()[..nv], jxu.as_mut(), jx.as_mut(), ju.as_mut());
+        for buf in [&mut *ixx, &mut *ixu, &mut *ix, &mut *iu, &mut *jxx, &mut *jxu, &mut *jx, &mut *ju] {
             buf.iter_mut().for_each(|v| *v = 0.0);
         }
         for i in 0..s {
@@ -165,20 +175,28 @@ fn collect_with<D: Dims>(
             for (stage, weight) in RK4_WEIGHTS.iter().enumerate() {
                 let (xs, us) = rk.stage(stage);
                 let w = weight * h;
+                // The stage's time since the row's start.
+                let local = (i as f64 + STAGE_OFFSET[stage]) * h;
                 let mut idx = 0;
                 for a in 0..n {
                     let wa = w * xs[a];
                     for &xb in &xs[a..n] {
-                        ixx[idx] += wa * xb;
+                        let v = wa * xb;
+                        ixx[idx] += v;
+                        jxx[idx] += local * v;
                         idx += 1;
                     }
                     for c in 0..m {
-                        ixu[a * m + c] += wa * us[c];
+                        let v = wa * us[c];
+                        ixu[a * m + c] += v;
+                        jxu[a * m + c] += local * v;
                     }
                     ix[a] += wa;
+                    jx[a] += local * wa;
                 }
                 for c in 0..m {
                     iu[c] += w * us[c];
+                    ju[c] += local * w * us[c];
                 }
             }
         }
@@ -186,6 +204,10 @@ fn collect_with<D: Dims>(
         out.ixu[k * n * m..(k + 1) * n * m].copy_from_slice(ixu);
         out.ix[k * n..(k + 1) * n].copy_from_slice(ix);
         out.iu[k * m..(k + 1) * m].copy_from_slice(iu);
+        out.jxx[k * nv..(k + 1) * nv].copy_from_slice(jxx);
+        out.jxu[k * n * m..(k + 1) * n * m].copy_from_slice(jxu);
+        out.jx[k * n..(k + 1) * n].copy_from_slice(jx);
+        out.ju[k * m..(k + 1) * m].copy_from_slice(ju);
         if !x.as_ref().iter().all(|v| v.is_finite()) {
             return Err(SprlError::NonFinite {
                 what: format!(

@@ -25,6 +25,27 @@ pub struct Rows {
     pub ix: Vec<f64>,
     /// ∫ u dt, N × m.
     pub iu: Vec<f64>,
+    /// The same four integrals weighted by the time since the row's start,
+    /// `∫ (t - t_k) (·) dt`: what a linear drift of A and B across a window
+    /// contributes to each row (see [`Regressors::drift`]).
+    pub jxx: Vec<f64>,
+    pub jxu: Vec<f64>,
+    pub jx: Vec<f64>,
+    pub ju: Vec<f64>,
+}
+
+/// The integrals of each row handed to [`Rows::from_parts`]: `∫ f dt` and
+/// `∫ (t - t_k) f dt` over row k for f = x x' (vech), x ⊗ u, x and u.
+#[derive(Debug, Clone, Default)]
+pub struct RowIntegrals {
+    pub ixx: Vec<f64>,
+    pub ixu: Vec<f64>,
+    pub ix: Vec<f64>,
+    pub iu: Vec<f64>,
+    pub jxx: Vec<f64>,
+    pub jxu: Vec<f64>,
+    pub jx: Vec<f64>,
+    pub ju: Vec<f64>,
 }
 
 impl Rows {
@@ -39,28 +60,25 @@ impl Rows {
     /// The regressor blocks, borrowed.
     pub fn regressors(&self) -> Regressors<'_> {
         let integrals = Integrals { n: self.n, m: self.m, ixx: &self.ixx, ixu: &self.ixu };
-        Regressors { integrals, dxx: &self.dxx }
+        Regressors { integrals, dxx: &self.dxx, drift: None }
     }
 
     /// Builds rows from externally computed data (for example recorded on a
-    /// real plant), checking every shape and value.
-    #[allow(clippy::too_many_arguments)]
+    /// real plant), checking every shape and value; δxx is computed here.
     pub fn from_parts(
         n: usize,
         m: usize,
         t: Vec<f64>,
         x: Vec<f64>,
         u: Vec<f64>,
-        ixx: Vec<f64>,
-        ixu: Vec<f64>,
-        ix: Vec<f64>,
-        iu: Vec<f64>,
+        integrals: RowIntegrals,
     ) -> Result<Self> {
         if n == 0 || m == 0 || t.len() < 2 {
             return Err(invalid("rows", "need n >= 1, m >= 1 and at least two boundary times"));
         }
         let rows = t.len() - 1;
         let nv = vech_len(n);
+        let RowIntegrals { ixx, ixu, ix, iu, jxx, jxu, jx, ju } = integrals;
         for (what, v, len) in [
             ("x", &x, (rows + 1) * n),
             ("u", &u, (rows + 1) * m),
@@ -68,22 +86,55 @@ impl Rows {
             ("ixu", &ixu, rows * n * m),
             ("ix", &ix, rows * n),
             ("iu", &iu, rows * m),
+            ("jxx", &jxx, rows * nv),
+            ("jxu", &jxu, rows * n * m),
+            ("jx", &jx, rows * n),
+            ("ju", &ju, rows * m),
         ] {
             check_len(what, v, len)?;
             check_finite(what, v)?;
         }
         check_finite("t", &t)?;
+        if t.windows(2).any(|w| w[1] <= w[0]) {
+            return Err(invalid("t", "row boundary times must be strictly increasing"));
+        }
         let mut dxx = vec![0.0; rows * nv];
         for k in 0..rows {
             let (x0, x1) = (&x[k * n..(k + 1) * n], &x[(k + 1) * n..(k + 2) * n]);
             fill_dxx(n, x0, x1, &mut dxx[k * nv..(k + 1) * nv]);
         }
-        Ok(Rows { n, m, t, x, u, dxx, ixx, ixu, ix, iu })
+        Ok(Rows { n, m, t, x, u, dxx, ixx, ixu, ix, iu, jxx, jxu, jx, ju })
+    }
+
+    /// Rows `start..stop` (their boundary times and states `start..=stop`).
+    pub fn select(&self, start: usize, stop: usize) -> Rows {
+        let (n, m, nv) = (self.n, self.m, vech_len(self.n));
+        let (start, stop) = (start.min(self.len()), stop.min(self.len()).max(start.min(self.len())));
+        let cut = |v: &[f64], w: usize| v[start * w..stop * w].to_vec();
+        let cut1 = |v: &[f64], w: usize| v[start * w..(stop + 1) * w].to_vec();
+        Rows {
+            n,
+            m,
+            t: cut1(&self.t, 1),
+            x: cut1(&self.x, n),
+            u: cut1(&self.u, m),
+            dxx: cut(&self.dxx, nv),
+            ixx: cut(&self.ixx, nv),
+            ixu: cut(&self.ixu, n * m),
+            ix: cut(&self.ix, n),
+            iu: cut(&self.iu, m),
+            jxx: cut(&self.jxx, nv),
+            jxu: cut(&self.jxu, n * m),
+            jx: cut(&self.jx, n),
+            ju: cut(&self.ju, m),
+        }
     }
 
     /// The same data read backwards in time, β = T - t. Rows run in reverse
     /// order, each interval's endpoints swap so δxx changes sign, and every
     /// integral keeps its value: exactly the data of the reversed pair (-A, -B).
+    /// A time-weighted integral is measured from the row's other end:
+    /// `∫ (β - β_k) f = δt_k ∫ f - ∫ (t - t_k) f`.
     pub fn reversed(&self, horizon: f64) -> Rows {
         let (n, m) = (self.n, self.m);
         let nv = vech_len(n);
@@ -99,7 +150,21 @@ impl Rows {
             ixu: rev_blocks(&self.ixu, n * m),
             ix: rev_blocks(&self.ix, n),
             iu: rev_blocks(&self.iu, m),
+            jxx: self.reversed_weighted(&self.jxx, &self.ixx, nv),
+            jxu: self.reversed_weighted(&self.jxu, &self.ixu, n * m),
+            jx: self.reversed_weighted(&self.jx, &self.ix, n),
+            ju: self.reversed_weighted(&self.ju, &self.iu, m),
         }
+    }
+
+    /// `δt_k I_k - J_k` for each row, in reversed row order.
+    fn reversed_weighted(&self, j: &[f64], i: &[f64], w: usize) -> Vec<f64> {
+        let mut out = Vec::with_capacity(j.len());
+        for k in (0..self.len()).rev() {
+            let dt = self.t[k + 1] - self.t[k];
+            out.extend(j[k * w..(k + 1) * w].iter().zip(&i[k * w..(k + 1) * w]).map(|(jv, iv)| dt * iv - jv));
+        }
+        out
     }
 }
 
@@ -151,11 +216,21 @@ impl<'a> Integrals<'a> {
 }
 
 /// The three regressor blocks of policy iteration, borrowed: the integrals
-/// and `δxx` (N × n(n+1)/2, row-major).
+/// and `δxx` (N × n(n+1)/2, row-major), and optionally the drift blocks.
 #[derive(Debug, Clone, Copy)]
 pub struct Regressors<'a> {
     pub integrals: Integrals<'a>,
     pub dxx: &'a [f64],
+    pub drift: Option<DriftBlocks<'a>>,
+}
+
+/// `∫ s x x' dt` (vech) and `∫ s x ⊗ u dt` per row, with `s` the time since
+/// the window's start: the regressors of a linear drift of A and B across
+/// the window (see `learn::policy_iteration`).
+#[derive(Debug, Clone, Copy)]
+pub struct DriftBlocks<'a> {
+    pub sxx: &'a [f64],
+    pub sxu: &'a [f64],
 }
 
 impl<'a> Regressors<'a> {
@@ -170,7 +245,7 @@ impl<'a> Regressors<'a> {
             });
         }
         check_finite("dxx", dxx)?;
-        Ok(Regressors { integrals, dxx })
+        Ok(Regressors { integrals, dxx, drift: None })
     }
 
     pub fn n(&self) -> usize {
@@ -184,5 +259,10 @@ impl<'a> Regressors<'a> {
     /// Number of data rows N.
     pub fn rows(&self) -> usize {
         self.integrals.rows()
+    }
+
+    /// The number of unknowns of one solve: `n(n+1)/2 + mn`, twice that with drift.
+    pub fn unknowns(&self) -> usize {
+        crate::linalg::unknowns(self.n(), self.m()) * if self.drift.is_some() { 2 } else { 1 }
     }
 }

@@ -49,7 +49,7 @@ pub fn require_excitation(data: &Integrals<'_>, rtol: f64) -> Result<usize> {
 }
 
 /// `Ok(rank)` when full, else the structured error.
-pub(super) fn deficient(rank: usize, data: &Integrals<'_>, rtol: f64) -> Result<usize> {
+fn deficient(rank: usize, data: &Integrals<'_>, rtol: f64) -> Result<usize> {
     let needed = unknowns(data.n, data.m);
     if rank < needed {
         Err(SprlError::RankDeficient { rank, needed, rows: data.rows(), rtol })

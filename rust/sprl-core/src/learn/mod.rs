@@ -4,15 +4,24 @@
 //!   paper's eqs. iterationeq1–compacted2) on the n(n+1)/2 distinct entries of P;
 //! * `excitation`: the rank test of Assumption 3;
 //! * `frozen_pair`: the least-squares frozen pair (A, B) of a window;
-//! * `regressor`: the one QR of the fixed data that every iteration reuses.
+//! * `regressor`: the one QR of the fixed data that every iteration reuses;
+//! * `window`: a window's rows with its drift blocks and frozen pair;
+//! * `accuracy`: learning with an error estimate, automatic windows, acceptance.
+mod accuracy;
 mod excitation;
 mod frozen_pair;
 mod policy_iteration;
 mod regressor;
+mod window;
 
+pub use accuracy::{
+    accept, learn_auto, learn_window, ErrorEstimate, LearnOptions, Learned, Limit, Trial, RANK_NOISE_FACTOR,
+    STATISTICAL_FACTOR,
+};
 pub use excitation::{excitation_rank, require_excitation, DEFAULT_RANK_RTOL};
 pub use frozen_pair::frozen_pair;
 pub use policy_iteration::{policy_iteration, PiOptions, PiResult};
+pub use window::Window;
 
 use faer::Mat;
 

@@ -1,11 +1,11 @@
 //! Off-policy policy iteration: Kleinman's iteration with the Lyapunov
 //! equation replaced by a least-squares fit to measured rows.
-use super::excitation::{check_rtol, deficient, DEFAULT_RANK_RTOL};
+use super::excitation::{check_rtol, DEFAULT_RANK_RTOL};
 use super::regressor::FactoredData;
 use super::{normalize_columns, pivot_range};
 use crate::error::{check_matrix, invalid, Result, SprlError};
 use crate::explore::Regressors;
-use crate::linalg::{unknowns, vech_len};
+use crate::linalg::vech_len;
 use crate::problem::{check_weight_pd, check_weight_psd};
 use faer::linalg::solvers::SolveLstsq;
 use faer::Mat;
@@ -61,16 +61,42 @@ pub struct PiResult {
     pub condition: f64,
     /// The stopping tolerance actually applied.
     pub effective_tol: f64,
+    /// Least-squares standard errors of the entries of `k`, m × n: the
+    /// residual's variance `‖Θz − Γ‖²/(N − p)` through `(Θ'Θ)⁻¹` at the last
+    /// solve (a first-order estimate of the noise part of the gain's error,
+    /// for row errors independent from row to row).
+    pub k_std_error: DMatrix<f64>,
+    /// The same from the batch-means sandwich `(Θ'Θ)⁻¹ (Σ_b s_b s_b') (Θ'Θ)⁻¹`
+    /// over [`BATCHES`] contiguous batches of rows, `s_b` the batch's score:
+    /// it keeps errors that are correlated over up to N/BATCHES rows.
+    pub k_std_error_batch: DMatrix<f64>,
+    /// `‖Θz − Γ‖ / ‖Γ‖` at the last solve: how well the rows fit the model.
+    pub relative_residual: f64,
+    /// Data rows N and unknowns p of each solve.
+    pub rows: usize,
+    pub unknowns: usize,
+    /// Singular values of the column-normalized `[Ixx, Ixu(, Sxx, Sxu)]`, descending.
+    pub excitation_sv: Vec<f64>,
 }
 
 /// One least-squares solve: the evaluated P_k, the improved K_{k+1}, the
-/// column-scaled regressor and its pivot ratio.
+/// column-scaled regressor, its column scales, right-hand side and solution
+/// (in scaled coordinates), and its pivot ratio.
 struct Step {
     p: DMatrix<f64>,
     k_next: DMatrix<f64>,
     scaled: Mat<f64>,
+    scales: Vec<f64>,
+    /// The raw `D_k`, `g_k` and the compressed right-hand side.
+    d: Mat<f64>,
+    g: Mat<f64>,
+    rhs: Mat<f64>,
+    z: Mat<f64>,
     pivot_ratio: f64,
 }
+
+/// Contiguous batches of rows of the batch-means standard errors.
+pub const BATCHES: usize = 16;
 
 /// Runs off-policy policy iteration on recorded rows.
 ///
@@ -91,12 +117,18 @@ pub fn policy_iteration(
     check_weight_psd("Q", q)?;
     check_weight_pd("R", r)?;
     opts.validate()?;
-    if data.rows() < unknowns(n, m) {
+    let needed = data.unknowns();
+    let rank_deficient =
+        |rank: usize| SprlError::RankDeficient { rank, needed, rows: data.rows(), rtol: opts.rank_rtol };
+    if data.rows() < needed {
         let (rank, _) = super::excitation_rank(&data.integrals, opts.rank_rtol)?;
-        deficient(rank, &data.integrals, opts.rank_rtol)?;
+        return Err(rank_deficient(rank.min(data.rows())));
     }
     let factored = FactoredData::new(data);
-    let rank = deficient(factored.excitation_rank(opts.rank_rtol)?, &data.integrals, opts.rank_rtol)?;
+    let (rank, excitation_sv) = factored.excitation_rank(opts.rank_rtol)?;
+    if rank < needed {
+        return Err(rank_deficient(rank));
+    }
 
     let mut k = k0.clone();
     let mut p_prev: Option<DMatrix<f64>> = None;
@@ -110,18 +142,25 @@ pub fn policy_iteration(
             history.push(change);
             change <= effective_tol
         });
-        k = step.k_next;
         if converged {
+            let errors = standard_errors(&factored, data, &step, n, m);
             return Ok(PiResult {
-                k,
+                k: step.k_next,
                 p: step.p,
                 iterations: iteration,
                 history,
                 rank,
                 condition: condition_number(&step.scaled),
                 effective_tol,
+                k_std_error: errors.iid,
+                k_std_error_batch: errors.batch,
+                relative_residual: errors.relative_residual,
+                rows: data.rows(),
+                unknowns: factored.unknowns(),
+                excitation_sv,
             });
         }
+        k = step.k_next;
         if iteration == opts.max_iter {
             return Err(SprlError::NoConvergence {
                 iterations: opts.max_iter,
@@ -145,11 +184,12 @@ fn solve_step(
     m: usize,
     iteration: usize,
 ) -> Result<Step> {
-    let (theta, rhs) = factored.system(q, r, k);
-    let mut scaled = theta;
+    let system = factored.system(q, r, k);
+    let (rhs, d, g) = (system.rhs, system.d, system.g);
+    let mut scaled = system.theta;
     let scales = normalize_columns(&mut scaled);
     let qr = scaled.col_piv_qr();
-    let (dmax, dmin) = pivot_range((0..unknowns(n, m)).map(|i| qr.R()[(i, i)]));
+    let (dmax, dmin) = pivot_range((0..factored.unknowns()).map(|i| qr.R()[(i, i)]));
     // faer's solve_lstsq does not guard rank: refuse a singular regressor first.
     if !(dmax.is_finite() && dmin > 1e-13 * dmax) {
         crate::simd::clear_upper_state();
@@ -179,7 +219,55 @@ fn solve_step(
     if !(p.iter().all(|v| v.is_finite()) && k_next.iter().all(|v| v.is_finite())) {
         return Err(SprlError::Divergence { iteration, reason: "P or K became non-finite".into() });
     }
-    Ok(Step { p, k_next, scaled, pivot_ratio: dmin / dmax })
+    Ok(Step { p, k_next, scaled, scales, d, g, rhs, z, pivot_ratio: dmin / dmax })
+}
+
+/// The standard errors of K_{k+1} at the last solve.
+struct StdErrors {
+    iid: DMatrix<f64>,
+    batch: DMatrix<f64>,
+    relative_residual: f64,
+}
+
+/// The i.i.d. and batch-means standard errors of K_{k+1} and the relative
+/// residual of the last solve.
+fn standard_errors(factored: &FactoredData, data: &Regressors<'_>, step: &Step, n: usize, m: usize) -> StdErrors {
+    let p = step.scaled.ncols();
+    let theta = DMatrix::from_fn(step.scaled.nrows(), p, |i, j| step.scaled[(i, j)]);
+    let z = DMatrix::from_fn(p, 1, |i, _| step.z[(i, 0)]);
+    let rhs = DMatrix::from_fn(step.rhs.nrows(), 1, |i, _| step.rhs[(i, 0)]);
+    let residual = (&theta * &z - &rhs).norm();
+    let relative_residual = residual / rhs.norm().max(f64::MIN_POSITIVE);
+    let dof = data.rows().saturating_sub(p);
+    let nv = vech_len(n);
+    let unknown = |a: usize, b: usize| nv + a * n + b;
+    let inv = theta.qr().r().solve_upper_triangular(&DMatrix::identity(p, p));
+    let (Some(inv), true) = (inv, dof > 0) else {
+        let inf = DMatrix::from_element(m, n, f64::INFINITY);
+        return StdErrors { iid: inf.clone(), batch: inf, relative_residual };
+    };
+    // (Θ'Θ)⁻¹ of the raw unknowns: diag(1/c) R⁻¹ R⁻ᵀ diag(1/c).
+    let gram_inv = DMatrix::from_fn(p, p, |i, j| inv.row(i).dot(&inv.row(j)) / (step.scales[i] * step.scales[j]));
+    let sigma2 = residual * residual / dof as f64;
+    let iid = DMatrix::from_fn(m, n, |a, b| {
+        let idx = unknown(a, b);
+        (sigma2 * gram_inv[(idx, idx)]).sqrt()
+    });
+    // Batch scores s_b = D' Σ_{k∈b} w_k e_k with e = W (D z − g), z unscaled.
+    let z_raw: Vec<f64> = (0..p).map(|j| step.z[(j, 0)] / step.scales[j]).collect();
+    let c: Vec<f64> = (0..step.d.nrows())
+        .map(|row| (0..p).map(|j| step.d[(row, j)] * z_raw[j]).sum::<f64>() - step.g[(row, 0)])
+        .collect();
+    let mut var = vec![0.0; p];
+    for v in factored.batch_moments(data, &c, BATCHES) {
+        let score: Vec<f64> = (0..p).map(|j| (0..v.len()).map(|row| step.d[(row, j)] * v[row]).sum()).collect();
+        for (j, var_j) in var.iter_mut().enumerate() {
+            let t: f64 = (0..p).map(|l| gram_inv[(j, l)] * score[l]).sum();
+            *var_j += t * t;
+        }
+    }
+    let batch = DMatrix::from_fn(m, n, |a, b| var[unknown(a, b)].sqrt());
+    StdErrors { iid, batch, relative_residual }
 }
 
 /// `P_k ⪰ 0`, as it must be when K_k stabilizes (up to 1e-6 relative).

@@ -1,0 +1,302 @@
+//! Learning a regulator with an a-posteriori estimate of its gain's error,
+//! and acceptance by that estimate.
+//!
+//! The estimate is of `max|K̂ − K|/max|K|` against the gain that exact data of
+//! the frozen pair at the window's start would give, built from the data
+//! alone:
+//!
+//! * **statistical**: [`STATISTICAL_FACTOR`] times the largest standard error
+//!   of K at the last policy-iteration solve, the larger of the i.i.d. one
+//!   (the residual's variance through `(Θ'Θ)⁻¹`) and the batch-means sandwich
+//!   (which keeps errors correlated over up to N/16 rows). It covers errors
+//!   that vary along the window: integration error, measurement noise,
+//!   excitation too weak in some direction.
+//! * **drift**: the change of the gain when the window is halved. A window of
+//!   length w sees the plant drift; the remaining bias is O(w^q) (q = 2 with
+//!   the drift model, 1 without), so `K(w) − K(w/2) ≈ (1 − 2^−q) bias(w)`.
+//!   Without the drift model it adds `|K − K_drift|`, the difference from the
+//!   same window learned with it: a bias that the halving cannot see when the
+//!   data are weighted toward the window's start (an initial transient).
+//!
+//! `total = SAFETY · (statistical + drift)`, and at least the first-order
+//! bound `‖r‖κ/‖Γ‖` of the whole solution capped at [`FLOOR_CAP`] (it covers
+//! the smooth integration errors of clean data, at the 1e-10 level, that
+//! the other parts see only partly). Calibrated on the project's test plants
+//! (`tests/test_accuracy.py`). It does not include errors common to every
+//! row (a biased sensor) nor the bias of noisy regressors
+//! (errors-in-variables), which the noise-robust estimators address.
+use super::policy_iteration::{policy_iteration, PiOptions, PiResult};
+use super::window::Window;
+use crate::error::{invalid, Result, SprlError};
+use crate::explore::Rows;
+use nalgebra::DMatrix;
+
+/// Multiplies the largest standard error: about 3σ for one entry, plus the
+/// growth of the maximum over several entries.
+pub const STATISTICAL_FACTOR: f64 = 3.0;
+
+/// Multiplies the sum of the parts: the estimate's own uncertainty (batch
+/// means from 16 batches, the halving's assumed order). With it no test
+/// plant's true error exceeds the estimate; without it 0.4 % of the cases
+/// did, by up to 1.35×.
+pub const SAFETY: f64 = 2.0;
+
+/// The first-order bound serves as a floor up to this value.
+pub const FLOOR_CAP: f64 = 1e-8;
+
+/// Options of [`learn_window`] and [`learn_auto`].
+#[derive(Debug, Clone, Copy)]
+pub struct LearnOptions {
+    pub pi: PiOptions,
+    /// Model a linear drift of A and B across the window (see `regressor.rs`).
+    pub drift: bool,
+    /// The largest acceptable estimated relative gain error.
+    pub max_error: f64,
+}
+
+/// What limited the accuracy of a learned gain.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Limit {
+    /// Row-to-row errors through a well-conditioned regressor: measurement
+    /// noise or integration error.
+    Noise,
+    /// Row-to-row errors amplified by weakly excited directions.
+    Excitation,
+    /// The plant drifting across the window.
+    Drift,
+}
+
+impl Limit {
+    pub fn name(self) -> &'static str {
+        match self {
+            Limit::Noise => "noise",
+            Limit::Excitation => "excitation",
+            Limit::Drift => "drift",
+        }
+    }
+
+    /// What to change.
+    pub fn advice(self) -> &'static str {
+        match self {
+            Limit::Noise => {
+                "use a longer window (more rows average the noise out), cleaner measurements, or a \
+                             noise-robust estimator"
+            }
+            Limit::Excitation => {
+                "excite the plant better: more sinusoids, a larger amplitude, probe frequencies within \
+                                  the plant's bandwidth (max_frequency), or a longer window"
+            }
+            Limit::Drift => {
+                "use a shorter window, a longer horizon, or the drift model (drift = true): the plant drifts \
+                             across the window"
+            }
+        }
+    }
+}
+
+/// The estimate of a learned gain's relative error `max|K̂ − K|/max|K|`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorEstimate {
+    /// `statistical + drift`.
+    pub total: f64,
+    pub statistical: f64,
+    pub drift: f64,
+    /// `max|K(w) − K(w/2)|/max|K(w)|`, from which `drift` is derived.
+    pub halving: f64,
+    pub limited_by: Limit,
+}
+
+/// A gain learned from one window, with its estimate.
+#[derive(Debug, Clone)]
+pub struct Learned {
+    pub pi: PiResult,
+    pub estimate: ErrorEstimate,
+    /// Rows and physical length of the window.
+    pub rows: usize,
+    pub window: f64,
+    pub drift: bool,
+    /// The frozen pair at the window's start, `None` if unidentifiable.
+    pub pair: Option<(DMatrix<f64>, DMatrix<f64>)>,
+}
+
+/// One window tried by [`learn_auto`]: its rows and length, and its
+/// estimate or why it failed.
+#[derive(Debug, Clone)]
+pub struct Trial {
+    pub rows: usize,
+    pub window: f64,
+    pub outcome: std::result::Result<ErrorEstimate, SprlError>,
+}
+
+fn relative(k: &DMatrix<f64>) -> f64 {
+    k.abs().max().max(f64::MIN_POSITIVE)
+}
+
+/// Condition number above which row-to-row errors count as an excitation
+/// problem (weakly excited directions) rather than plain noise.
+const EXCITATION_CONDITION: f64 = 1e6;
+
+/// The estimate of `full`'s error, given the gain learned from its first
+/// half and, without the drift model, from the same window with it.
+fn estimate(full: &PiResult, half: &PiResult, with_drift: Option<&PiResult>, drift: bool) -> ErrorEstimate {
+    let scale = relative(&full.k);
+    let se = full.k_std_error.abs().max().max(full.k_std_error_batch.abs().max());
+    let statistical = STATISTICAL_FACTOR * se / scale;
+    let halving = (&full.k - &half.k).abs().max() / scale;
+    let order = if drift { 2 } else { 1 };
+    let model = with_drift.map_or(0.0, |d| (&full.k - &d.k).abs().max() / scale);
+    let drift_part = halving / (1.0 - 0.5f64.powi(order)) + model;
+    let limited_by = if drift_part > statistical {
+        Limit::Drift
+    } else if full.condition > EXCITATION_CONDITION {
+        Limit::Excitation
+    } else {
+        Limit::Noise
+    };
+    let floor = (full.relative_residual * full.condition).min(FLOOR_CAP);
+    let total = (SAFETY * (statistical + drift_part)).max(floor);
+    ErrorEstimate { total, statistical: SAFETY * statistical, drift: SAFETY * drift_part, halving, limited_by }
+}
+
+fn solve(rows: &Rows, q: &DMatrix<f64>, r: &DMatrix<f64>, k0: &DMatrix<f64>, opts: &LearnOptions) -> Result<PiResult> {
+    policy_iteration(&Window::new(rows).regressors(opts.drift), q, r, k0, &opts.pi)
+}
+
+/// Learns the regulator from all of `rows` (a window in the regulator's
+/// own time, starting at its endpoint) and estimates the gain's error. The
+/// estimate needs the first half of the window to be learnable too.
+pub fn learn_window(
+    rows: &Rows,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    k0: &DMatrix<f64>,
+    opts: &LearnOptions,
+) -> Result<Learned> {
+    let full = solve(rows, q, r, k0, opts)?;
+    let half = solve(&rows.select(0, rows.len() / 2), q, r, k0, opts).map_err(|e| {
+        invalid(
+            "window",
+            format!(
+                "its first half ({} rows) cannot be learned ({e}), and the error estimate needs it; lengthen the window",
+                rows.len() / 2
+            ),
+        )
+    })?;
+    Ok(finish(rows, full, &half, q, r, opts))
+}
+
+fn finish(
+    rows: &Rows,
+    full: PiResult,
+    half: &PiResult,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    opts: &LearnOptions,
+) -> Learned {
+    let window = Window::new(rows);
+    // Without the drift model, the same window with it shows a bias the halving may miss.
+    let with_drift =
+        if opts.drift { None } else { policy_iteration(&window.regressors(true), q, r, &full.k, &opts.pi).ok() };
+    Learned {
+        estimate: estimate(&full, half, with_drift.as_ref(), opts.drift),
+        rows: rows.len(),
+        window: window.length(),
+        drift: opts.drift,
+        pair: window.frozen_pair(opts.drift),
+        pi: full,
+    }
+}
+
+/// Learns from prefixes of `rows` of `min_rows · 2^j` rows (up to
+/// `max_rows`, which is tried too) and keeps the one with the smallest
+/// estimated error: longer
+/// windows average out row-to-row errors, until the plant's drift across
+/// them makes the estimate rise again (the paper's Algorithm 1 grows its
+/// data window the same way, but stops at the rank condition). Each
+/// window's halving partner is the previous one. When no window can be
+/// learned, the error of the longest one is returned (it had the most data).
+pub fn learn_auto(
+    rows: &Rows,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    k0: &DMatrix<f64>,
+    opts: &LearnOptions,
+    min_rows: usize,
+    max_rows: usize,
+) -> Result<(Learned, Vec<Trial>)> {
+    let max_rows = max_rows.min(rows.len());
+    if min_rows < 2 || min_rows > max_rows {
+        return Err(invalid(
+            "window",
+            format!(
+                "the automatic window needs 2 <= min_rows <= max_rows, got {min_rows} and {max_rows} (of {} rows)",
+                rows.len()
+            ),
+        ));
+    }
+    let mut sizes = vec![min_rows];
+    while sizes[sizes.len() - 1] * 2 <= max_rows {
+        sizes.push(sizes[sizes.len() - 1] * 2);
+    }
+    if sizes[sizes.len() - 1] < max_rows {
+        sizes.push(max_rows); // all the data, too
+    }
+    let mut previous = (min_rows / 2, solve(&rows.select(0, min_rows / 2), q, r, k0, opts));
+    let (mut best, mut trials): (Option<Learned>, Vec<Trial>) = (None, Vec::new());
+    let mut last_error = None;
+    for size in sizes {
+        let window = rows.select(0, size);
+        let current = solve(&window, q, r, k0, opts);
+        if previous.0 != size / 2 {
+            previous = (size / 2, solve(&rows.select(0, size / 2), q, r, k0, opts));
+        }
+        let outcome = match (&current, &previous.1) {
+            (Ok(full), Ok(half)) => {
+                let learned = finish(&window, full.clone(), half, q, r, opts);
+                let est = learned.estimate;
+                if best.as_ref().is_none_or(|b| est.total < b.estimate.total) {
+                    best = Some(learned);
+                }
+                Ok(est)
+            }
+            (Err(e), _) | (_, Err(e)) => Err(e.clone()),
+        };
+        if let Err(e) = &outcome {
+            last_error = Some(e.clone());
+        }
+        trials.push(Trial { rows: size, window: Window::new(&window).length(), outcome });
+        previous = (size, current);
+    }
+    match best {
+        Some(b) => Ok((b, trials)),
+        None => Err(last_error.expect("at least one window was tried")),
+    }
+}
+
+/// Singular values of the excitation matrix below this many times the fit's
+/// relative residual are indistinguishable from the data's own errors.
+pub const RANK_NOISE_FACTOR: f64 = 10.0;
+
+/// `learned` if its estimated error is within `opts.max_error`. Otherwise,
+/// when weak excitation limited it and the excitation matrix is rank
+/// deficient to the data's own accuracy (singular values below
+/// [`RANK_NOISE_FACTOR`] times the fit's relative residual, or below
+/// `rank_rtol`), the
+/// `RankDeficient` error (Assumption 3 fails, to the data's accuracy); else
+/// an `Accuracy` error naming what limited it and what to change.
+pub fn accept(learned: Learned, opts: &LearnOptions) -> Result<Learned> {
+    let (e, max_error) = (learned.estimate, opts.max_error);
+    if e.total <= max_error {
+        return Ok(learned);
+    }
+    if e.limited_by == Limit::Excitation {
+        let sv = &learned.pi.excitation_sv;
+        let tol = opts.pi.rank_rtol.max(RANK_NOISE_FACTOR * learned.pi.relative_residual);
+        let top = sv.first().copied().unwrap_or(0.0);
+        let rank = sv.iter().filter(|&&s| s > tol * top).count();
+        if rank < sv.len() {
+            return Err(SprlError::RankDeficient { rank, needed: sv.len(), rows: learned.rows, rtol: tol });
+        }
+    }
+    Err(SprlError::Accuracy { estimate: e, max_error, window: learned.window })
+}
