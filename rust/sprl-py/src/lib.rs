@@ -25,6 +25,10 @@ type Arr1<'py> = PyArrayLike1<'py, f64, AllowTypeChange>;
 type Arr2<'py> = PyArrayLike2<'py, f64, AllowTypeChange>;
 /// A pair of vectors handed back to Python, e.g. the layer split (a, b).
 type VectorPair = (Py<PyArray1<f64>>, Py<PyArray1<f64>>);
+/// A pair of matrices handed back to Python, e.g. a frozen pair (A, B).
+type MatrixPair = (Py<PyArray2<f64>>, Py<PyArray2<f64>>);
+/// One window tried: rows, length, estimate or None, error message or None.
+type TrialTuple = (usize, f64, Option<Py<PyErrorEstimate>>, Option<String>);
 
 /// The `sprl.errors` classes, looked up once at module init.
 struct ErrorTypes {
@@ -896,9 +900,9 @@ struct PyLearned {
     window: f64,
     drift: bool,
     /// ``(A0, B0)`` at the window's start, or None if the data do not identify it.
-    pair: Option<(Py<PyArray2<f64>>, Py<PyArray2<f64>>)>,
+    pair: Option<MatrixPair>,
     /// Windows tried: ``(rows, length, estimate or None, error message or None)``.
-    trials: Vec<(usize, f64, Option<Py<PyErrorEstimate>>, Option<String>)>,
+    trials: Vec<TrialTuple>,
 }
 
 fn pi_result(py: Python<'_>, res: &PiResult) -> PyPiResult {
@@ -961,7 +965,7 @@ fn learn<'py>(
     max_rows: Option<usize>,
 ) -> PyResult<PyLearned> {
     let (q, r, k0) = (mat(py, q, "q")?, mat(py, r, "r")?, mat(py, k0, "k0")?);
-    if !(max_error > 0.0) {
+    if max_error.is_nan() || max_error <= 0.0 {
         return Err(to_py(
             py,
             SprlError::InvalidArgument { what: "max_error".into(), reason: format!("must be > 0, got {max_error}") },
@@ -982,7 +986,7 @@ fn learn<'py>(
 /// corrected for a linear drift across them); None if unidentifiable.
 #[pyfunction]
 #[allow(clippy::type_complexity)]
-fn window_pair(py: Python<'_>, rows: &PyRows, drift: bool) -> Option<(Py<PyArray2<f64>>, Py<PyArray2<f64>>)> {
+fn window_pair(py: Python<'_>, rows: &PyRows, drift: bool) -> Option<MatrixPair> {
     let pair = py.detach(|| sprl_core::Window::new(&rows.0).frozen_pair(drift));
     pair.map(|(a, b)| (npm(py, &a), npm(py, &b)))
 }
