@@ -84,3 +84,8 @@ def test_one_version():
 def test_core_constants_are_the_ones_python_uses():
     assert _core.unknowns(3, 2) == 3 * 4 // 2 + 6
     assert _core.LAYER_CUTOFF == 36.0
+
+
+def test_every_public_name_is_defined():
+    for name in sprl.__all__:
+        assert hasattr(sprl, name), name

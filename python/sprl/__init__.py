@@ -25,6 +25,7 @@ from .composite import (
     switching_time,
 )
 from .errors import (
+    AccuracyError,
     AssumptionError,
     ConvergenceError,
     DivergenceError,
@@ -45,9 +46,11 @@ from .expr import compile_expression
 from .layers import Regulator, initial_regulator, regulator_from_matrices, terminal_regulator
 from .learning import (
     Episode,
+    ErrorEstimate,
     LearnedRegulator,
     LearningOptions,
     LearningResult,
+    WindowTrial,
     estimate_pair,
     explore,
     learn_from_recorded,

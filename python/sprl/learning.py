@@ -169,6 +169,7 @@ class Episode:
     ixu : (N, nm)              ``∫ x ⊗ u dt``
     ix : (N, n) ; iu : (N, m)  ``∫x dt``, ``∫u dt``
     jxx, jxu, jx, ju           the same integrals weighted by ``t - t_k``
+    j2xx, j2xu, j2x, j2u       and by ``(t - t_k)²``
     core : sprl._core.Rows     the rows in the Rust core
     """
 
@@ -184,6 +185,10 @@ class Episode:
     jxu: np.ndarray
     jx: np.ndarray
     ju: np.ndarray
+    j2xx: np.ndarray
+    j2xu: np.ndarray
+    j2x: np.ndarray
+    j2u: np.ndarray
     core: Any
 
     @classmethod
@@ -521,8 +526,8 @@ def rows_from_samples(t, x, u, *, interval: float | None = None) -> Episode:
     Notes
     -----
     Each row integrates ``x x'``, ``x ⊗ u``, ``x`` and ``u`` (and the same
-    weighted by the time since the row's start) with composite Simpson's
-    rule, whose error per unit time is ``h⁴/180 max|f''''|``. For an
+    weighted by the time since the row's start, and by its square) with
+    composite Simpson's rule, whose error per unit time is ``h⁴/180 max|f''''|``. For an
     exploration at frequency ω the products oscillate at up to 2ω, so the
     relative integral error is about ``(2ωh)⁴/180``: sample at least ~20×
     faster than the fastest probe frequency for 1e-6 (``tests/test_learning.py``
@@ -562,6 +567,7 @@ def rows_from_samples(t, x, u, *, interval: float | None = None) -> Episode:
     local = (np.arange(per + 1) * h)[None, :, None]  # time since each row's start
     plain = simpson(feats[idx], dx=h, axis=1)
     weighted = simpson(feats[idx] * local, dx=h, axis=1)
+    weighted2 = simpson(feats[idx] * local**2, dx=h, axis=1)
     nv = n * (n + 1) // 2
     cuts = np.cumsum([nv, n * m, n])
 
@@ -569,7 +575,8 @@ def rows_from_samples(t, x, u, *, interval: float | None = None) -> Episode:
         return dict(zip((prefix + "xx", prefix + "xu", prefix + "x", prefix + "u"), np.split(a, cuts, axis=1)))
 
     bounds = np.arange(rows + 1) * per
-    core_rows = _core.rows_from_parts(t[bounds], x[bounds], u[bounds], **blocks(plain, "i"), **blocks(weighted, "j"))
+    core_rows = _core.rows_from_parts(t[bounds], x[bounds], u[bounds], **blocks(plain, "i"), **blocks(weighted, "j"),
+                                      **blocks(weighted2, "j2"))
     return Episode._from_core(core_rows)
 
 

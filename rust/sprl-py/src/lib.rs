@@ -494,7 +494,27 @@ impl PyRows {
         self.block(py, &self.0.ju, self.width("m"))
     }
 
-    /// ``{name: array}`` of the per-row blocks: dxx, ixx, ixu, ix, iu, jxx, jxu, jx, ju.
+    #[getter]
+    fn j2xx(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.block(py, &self.0.j2xx, self.width("nv"))
+    }
+
+    #[getter]
+    fn j2xu(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.block(py, &self.0.j2xu, self.width("nm"))
+    }
+
+    #[getter]
+    fn j2x(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.block(py, &self.0.j2x, self.width("n"))
+    }
+
+    #[getter]
+    fn j2u(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.block(py, &self.0.j2u, self.width("m"))
+    }
+
+    /// ``{name: array}`` of the per-row blocks: dxx, ixx, ixu, ix, iu, jxx, jxu, jx, ju, j2xx, j2xu, j2x, j2u.
     fn blocks<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
         let r = &self.0;
         let (n, m, nr) = (r.n, r.m, r.len());
@@ -510,6 +530,10 @@ impl PyRows {
             ("jxu", &r.jxu, n * m),
             ("jx", &r.jx, n),
             ("ju", &r.ju, m),
+            ("j2xx", &r.j2xx, nv),
+            ("j2xu", &r.j2xu, n * m),
+            ("j2x", &r.j2x, n),
+            ("j2u", &r.j2u, m),
         ] {
             d.set_item(name, np2(py, v.clone(), nr, w))?;
         }
@@ -783,7 +807,7 @@ impl PyLqProblem {
 
 /// Rows from recorded boundary states and interval integrals (δxx computed).
 #[pyfunction]
-#[pyo3(signature = (t, x, u, *, ixx, ixu, ix, iu, jxx, jxu, jx, ju))]
+#[pyo3(signature = (t, x, u, *, ixx, ixu, ix, iu, jxx, jxu, jx, ju, j2xx, j2xu, j2x, j2u))]
 #[allow(clippy::too_many_arguments)]
 fn rows_from_parts<'py>(
     py: Python<'py>,
@@ -798,18 +822,35 @@ fn rows_from_parts<'py>(
     jxu: &Bound<'py, PyAny>,
     jx: &Bound<'py, PyAny>,
     ju: &Bound<'py, PyAny>,
+    j2xx: &Bound<'py, PyAny>,
+    j2xu: &Bound<'py, PyAny>,
+    j2x: &Bound<'py, PyAny>,
+    j2u: &Bound<'py, PyAny>,
 ) -> PyResult<PyRows> {
     let t = vector(py, t, "t")?;
     let (xa, ua) = (arr2(py, x, "x")?, arr2(py, u, "u")?);
     let ((x, _, n), (u, _, m)) = (rows_of(&xa), rows_of(&ua));
-    let mut parts = Vec::with_capacity(8);
-    for (a, name) in
-        [(ixx, "ixx"), (ixu, "ixu"), (ix, "ix"), (iu, "iu"), (jxx, "jxx"), (jxu, "jxu"), (jx, "jx"), (ju, "ju")]
-    {
+    let named = [
+        (ixx, "ixx"),
+        (ixu, "ixu"),
+        (ix, "ix"),
+        (iu, "iu"),
+        (jxx, "jxx"),
+        (jxu, "jxu"),
+        (jx, "jx"),
+        (ju, "ju"),
+        (j2xx, "j2xx"),
+        (j2xu, "j2xu"),
+        (j2x, "j2x"),
+        (j2u, "j2u"),
+    ];
+    let mut parts = Vec::with_capacity(named.len());
+    for (a, name) in named {
         parts.push(rows_of(&arr2(py, a, name)?).0.into_owned());
     }
-    let [ixx, ixu, ix, iu, jxx, jxu, jx, ju]: [Vec<f64>; 8] = parts.try_into().expect("eight blocks");
-    let integrals = RowIntegrals { ixx, ixu, ix, iu, jxx, jxu, jx, ju };
+    let [ixx, ixu, ix, iu, jxx, jxu, jx, ju, j2xx, j2xu, j2x, j2u]: [Vec<f64>; 12] =
+        parts.try_into().expect("twelve blocks");
+    let integrals = RowIntegrals { ixx, ixu, ix, iu, jxx, jxu, jx, ju, j2xx, j2xu, j2x, j2u };
     let (x, u) = (x.into_owned(), u.into_owned());
     Ok(PyRows(run(py, move || Rows::from_parts(n, m, t, x, u, integrals))?))
 }
@@ -862,6 +903,11 @@ struct PyErrorEstimate {
     statistical: f64,
     drift: f64,
     halving: f64,
+    halving_noise: f64,
+    /// The shorter window's fraction of the window (1/2 unless that could not be learned).
+    halving_fraction: f64,
+    embedded: f64,
+    embedded_noise: f64,
     /// ``"noise"``, ``"excitation"`` or ``"drift"``.
     limited_by: &'static str,
     /// What to change to improve it.
@@ -875,6 +921,10 @@ impl From<ErrorEstimate> for PyErrorEstimate {
             statistical: e.statistical,
             drift: e.drift,
             halving: e.halving,
+            halving_noise: e.halving_noise,
+            halving_fraction: e.halving_fraction,
+            embedded: e.embedded,
+            embedded_noise: e.embedded_noise,
             limited_by: e.limited_by.name(),
             advice: e.limited_by.advice(),
         }
@@ -987,7 +1037,7 @@ fn learn<'py>(
 #[pyfunction]
 #[allow(clippy::type_complexity)]
 fn window_pair(py: Python<'_>, rows: &PyRows, drift: bool) -> Option<MatrixPair> {
-    let pair = py.detach(|| sprl_core::Window::new(&rows.0).frozen_pair(drift));
+    let pair = py.detach(|| sprl_core::Window::new(&rows.0).frozen_pair(usize::from(drift)));
     pair.map(|(a, b)| (npm(py, &a), npm(py, &b)))
 }
 

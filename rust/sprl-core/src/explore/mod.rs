@@ -13,7 +13,7 @@ const STAGE_OFFSET: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
 use multisine::ProbeGrid;
 use nalgebra::DMatrix;
 use rows::fill_dxx;
-pub use rows::{DriftBlocks, Integrals, Regressors, RowIntegrals, Rows};
+pub use rows::{DriftBlocks, Integrals, Regressors, RowIntegrals, Rows, MAX_DRIFT_ORDER};
 
 /// The exploration input `e_j(t) = amplitude_j Σ_l sin(ω_jl t + φ_jl)` plus an
 /// optional linear feedback, so the behaviour input is `u = -K0 x + e(t)`.
@@ -135,6 +135,10 @@ fn collect_with<D: Dims>(
         jxu: vec![0.0; rows * n * m],
         jx: vec![0.0; rows * n],
         ju: vec![0.0; rows * m],
+        j2xx: vec![0.0; rows * nv],
+        j2xu: vec![0.0; rows * n * m],
+        j2x: vec![0.0; rows * n],
+        j2u: vec![0.0; rows * m],
     };
 
     let mut signal = ProbeGrid::new(exploration, sampling);
@@ -148,6 +152,7 @@ fn collect_with<D: Dims>(
     // plain and weighted by the time since the row's start.
     let (mut ixx, mut ixu, mut ix, mut iu) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
     let (mut jxx, mut jxu, mut jx, mut ju) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
+    let (mut kxx, mut kxu, mut kx, mut ku) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
 
     for k in 0..=rows {
         let tk = sampling.t0 + k as f64 * sampling.interval;
@@ -161,7 +166,11 @@ fn collect_with<D: Dims>(
         }
         let (ixx, ixu, ix, iu) = (&mut ixx.as_mut()[..nv], ixu.as_mut(), ix.as_mut(), iu.as_mut());
         let (jxx, jxu, jx, ju) = (&mut jxx.as_mut()[..nv], jxu.as_mut(), jx.as_mut(), ju.as_mut());
-        for buf in [&mut *ixx, &mut *ixu, &mut *ix, &mut *iu, &mut *jxx, &mut *jxu, &mut *jx, &mut *ju] {
+        let (kxx, kxu, kx, ku) = (&mut kxx.as_mut()[..nv], kxu.as_mut(), kx.as_mut(), ku.as_mut());
+        for buf in [
+            &mut *ixx, &mut *ixu, &mut *ix, &mut *iu, &mut *jxx, &mut *jxu, &mut *jx, &mut *ju, &mut *kxx, &mut *kxu,
+            &mut *kx, &mut *ku,
+        ] {
             buf.iter_mut().for_each(|v| *v = 0.0);
         }
         for i in 0..s {
@@ -175,8 +184,9 @@ fn collect_with<D: Dims>(
             for (stage, weight) in RK4_WEIGHTS.iter().enumerate() {
                 let (xs, us) = rk.stage(stage);
                 let w = weight * h;
-                // The stage's time since the row's start.
+                // The stage's time since the row's start, and its square.
                 let local = (i as f64 + STAGE_OFFSET[stage]) * h;
+                let local2 = local * local;
                 let mut idx = 0;
                 for a in 0..n {
                     let wa = w * xs[a];
@@ -184,19 +194,24 @@ fn collect_with<D: Dims>(
                         let v = wa * xb;
                         ixx[idx] += v;
                         jxx[idx] += local * v;
+                        kxx[idx] += local2 * v;
                         idx += 1;
                     }
                     for c in 0..m {
                         let v = wa * us[c];
                         ixu[a * m + c] += v;
                         jxu[a * m + c] += local * v;
+                        kxu[a * m + c] += local2 * v;
                     }
                     ix[a] += wa;
                     jx[a] += local * wa;
+                    kx[a] += local2 * wa;
                 }
                 for c in 0..m {
-                    iu[c] += w * us[c];
-                    ju[c] += local * w * us[c];
+                    let v = w * us[c];
+                    iu[c] += v;
+                    ju[c] += local * v;
+                    ku[c] += local2 * v;
                 }
             }
         }
@@ -208,6 +223,10 @@ fn collect_with<D: Dims>(
         out.jxu[k * n * m..(k + 1) * n * m].copy_from_slice(jxu);
         out.jx[k * n..(k + 1) * n].copy_from_slice(jx);
         out.ju[k * m..(k + 1) * m].copy_from_slice(ju);
+        out.j2xx[k * nv..(k + 1) * nv].copy_from_slice(kxx);
+        out.j2xu[k * n * m..(k + 1) * n * m].copy_from_slice(kxu);
+        out.j2x[k * n..(k + 1) * n].copy_from_slice(kx);
+        out.j2u[k * m..(k + 1) * m].copy_from_slice(ku);
         if !x.as_ref().iter().all(|v| v.is_finite()) {
             return Err(SprlError::NonFinite {
                 what: format!(

@@ -32,10 +32,16 @@ pub struct Rows {
     pub jxu: Vec<f64>,
     pub jx: Vec<f64>,
     pub ju: Vec<f64>,
+    /// Weighted by its square, `∫ (t - t_k)² (·) dt`: a quadratic drift.
+    pub j2xx: Vec<f64>,
+    pub j2xu: Vec<f64>,
+    pub j2x: Vec<f64>,
+    pub j2u: Vec<f64>,
 }
 
-/// The integrals of each row handed to [`Rows::from_parts`]: `∫ f dt` and
-/// `∫ (t - t_k) f dt` over row k for f = x x' (vech), x ⊗ u, x and u.
+/// The integrals of each row handed to [`Rows::from_parts`]: `∫ f dt`,
+/// `∫ (t - t_k) f dt` and `∫ (t - t_k)² f dt` over row k for f = x x'
+/// (vech), x ⊗ u, x and u.
 #[derive(Debug, Clone, Default)]
 pub struct RowIntegrals {
     pub ixx: Vec<f64>,
@@ -46,6 +52,10 @@ pub struct RowIntegrals {
     pub jxu: Vec<f64>,
     pub jx: Vec<f64>,
     pub ju: Vec<f64>,
+    pub j2xx: Vec<f64>,
+    pub j2xu: Vec<f64>,
+    pub j2x: Vec<f64>,
+    pub j2u: Vec<f64>,
 }
 
 impl Rows {
@@ -60,7 +70,7 @@ impl Rows {
     /// The regressor blocks, borrowed.
     pub fn regressors(&self) -> Regressors<'_> {
         let integrals = Integrals { n: self.n, m: self.m, ixx: &self.ixx, ixu: &self.ixu };
-        Regressors { integrals, dxx: &self.dxx, drift: None }
+        Regressors { integrals, dxx: &self.dxx, drift: [None; MAX_DRIFT_ORDER] }
     }
 
     /// Builds rows from externally computed data (for example recorded on a
@@ -78,7 +88,7 @@ impl Rows {
         }
         let rows = t.len() - 1;
         let nv = vech_len(n);
-        let RowIntegrals { ixx, ixu, ix, iu, jxx, jxu, jx, ju } = integrals;
+        let RowIntegrals { ixx, ixu, ix, iu, jxx, jxu, jx, ju, j2xx, j2xu, j2x, j2u } = integrals;
         for (what, v, len) in [
             ("x", &x, (rows + 1) * n),
             ("u", &u, (rows + 1) * m),
@@ -90,6 +100,10 @@ impl Rows {
             ("jxu", &jxu, rows * n * m),
             ("jx", &jx, rows * n),
             ("ju", &ju, rows * m),
+            ("j2xx", &j2xx, rows * nv),
+            ("j2xu", &j2xu, rows * n * m),
+            ("j2x", &j2x, rows * n),
+            ("j2u", &j2u, rows * m),
         ] {
             check_len(what, v, len)?;
             check_finite(what, v)?;
@@ -103,7 +117,7 @@ impl Rows {
             let (x0, x1) = (&x[k * n..(k + 1) * n], &x[(k + 1) * n..(k + 2) * n]);
             fill_dxx(n, x0, x1, &mut dxx[k * nv..(k + 1) * nv]);
         }
-        Ok(Rows { n, m, t, x, u, dxx, ixx, ixu, ix, iu, jxx, jxu, jx, ju })
+        Ok(Rows { n, m, t, x, u, dxx, ixx, ixu, ix, iu, jxx, jxu, jx, ju, j2xx, j2xu, j2x, j2u })
     }
 
     /// Rows `start..stop` (their boundary times and states `start..=stop`).
@@ -127,6 +141,10 @@ impl Rows {
             jxu: cut(&self.jxu, n * m),
             jx: cut(&self.jx, n),
             ju: cut(&self.ju, m),
+            j2xx: cut(&self.j2xx, nv),
+            j2xu: cut(&self.j2xu, n * m),
+            j2x: cut(&self.j2x, n),
+            j2u: cut(&self.j2u, m),
         }
     }
 
@@ -134,7 +152,8 @@ impl Rows {
     /// order, each interval's endpoints swap so δxx changes sign, and every
     /// integral keeps its value: exactly the data of the reversed pair (-A, -B).
     /// A time-weighted integral is measured from the row's other end:
-    /// `∫ (β - β_k) f = δt_k ∫ f - ∫ (t - t_k) f`.
+    /// `∫ (β - β_k) f = δt_k ∫ f - ∫ (t - t_k) f`, and
+    /// `∫ (β - β_k)² f = δt_k² ∫ f - 2 δt_k ∫ (t - t_k) f + ∫ (t - t_k)² f`.
     pub fn reversed(&self, horizon: f64) -> Rows {
         let (n, m) = (self.n, self.m);
         let nv = vech_len(n);
@@ -150,22 +169,37 @@ impl Rows {
             ixu: rev_blocks(&self.ixu, n * m),
             ix: rev_blocks(&self.ix, n),
             iu: rev_blocks(&self.iu, m),
-            jxx: self.reversed_weighted(&self.jxx, &self.ixx, nv),
-            jxu: self.reversed_weighted(&self.jxu, &self.ixu, n * m),
-            jx: self.reversed_weighted(&self.jx, &self.ix, n),
-            ju: self.reversed_weighted(&self.ju, &self.iu, m),
+            jxx: self.reversed_weighted(&[&self.ixx, &self.jxx], nv, |dt, [i, j]| dt * i - j),
+            jxu: self.reversed_weighted(&[&self.ixu, &self.jxu], n * m, |dt, [i, j]| dt * i - j),
+            jx: self.reversed_weighted(&[&self.ix, &self.jx], n, |dt, [i, j]| dt * i - j),
+            ju: self.reversed_weighted(&[&self.iu, &self.ju], m, |dt, [i, j]| dt * i - j),
+            j2xx: self.reversed_weighted(&[&self.ixx, &self.jxx, &self.j2xx], nv, second_moment),
+            j2xu: self.reversed_weighted(&[&self.ixu, &self.jxu, &self.j2xu], n * m, second_moment),
+            j2x: self.reversed_weighted(&[&self.ix, &self.jx, &self.j2x], n, second_moment),
+            j2u: self.reversed_weighted(&[&self.iu, &self.ju, &self.j2u], m, second_moment),
         }
     }
 
-    /// `δt_k I_k - J_k` for each row, in reversed row order.
-    fn reversed_weighted(&self, j: &[f64], i: &[f64], w: usize) -> Vec<f64> {
-        let mut out = Vec::with_capacity(j.len());
+    /// `f(δt_k, [block values of row k])` for each row, in reversed row order.
+    fn reversed_weighted<const B: usize>(
+        &self,
+        blocks: &[&Vec<f64>; B],
+        w: usize,
+        f: impl Fn(f64, [f64; B]) -> f64,
+    ) -> Vec<f64> {
+        let mut out = Vec::with_capacity(blocks[0].len());
         for k in (0..self.len()).rev() {
             let dt = self.t[k + 1] - self.t[k];
-            out.extend(j[k * w..(k + 1) * w].iter().zip(&i[k * w..(k + 1) * w]).map(|(jv, iv)| dt * iv - jv));
+            let rows: [&[f64]; B] = std::array::from_fn(|b| &blocks[b][k * w..(k + 1) * w]);
+            out.extend((0..w).map(|e| f(dt, std::array::from_fn(|b| rows[b][e]))));
         }
         out
     }
+}
+
+/// `∫ (δt - τ)² f = δt² I - 2 δt J + J2` with τ the time since the row's start.
+fn second_moment(dt: f64, [i, j, j2]: [f64; 3]) -> f64 {
+    dt * dt * i - 2.0 * dt * j + j2
 }
 
 pub(super) fn fill_dxx(n: usize, x0: &[f64], x1: &[f64], out: &mut [f64]) {
@@ -215,18 +249,22 @@ impl<'a> Integrals<'a> {
     }
 }
 
+/// Highest order of the drift model: A(s) and B(s) polynomials of degree 2.
+pub const MAX_DRIFT_ORDER: usize = 2;
+
 /// The three regressor blocks of policy iteration, borrowed: the integrals
-/// and `δxx` (N × n(n+1)/2, row-major), and optionally the drift blocks.
+/// and `δxx` (N × n(n+1)/2, row-major), and the drift blocks of orders
+/// 1..=`order` (the first `order` entries of `drift`).
 #[derive(Debug, Clone, Copy)]
 pub struct Regressors<'a> {
     pub integrals: Integrals<'a>,
     pub dxx: &'a [f64],
-    pub drift: Option<DriftBlocks<'a>>,
+    pub drift: [Option<DriftBlocks<'a>>; MAX_DRIFT_ORDER],
 }
 
-/// `∫ s x x' dt` (vech) and `∫ s x ⊗ u dt` per row, with `s` the time since
-/// the window's start: the regressors of a linear drift of A and B across
-/// the window (see `learn::policy_iteration`).
+/// `∫ s^j x x' dt` (vech) and `∫ s^j x ⊗ u dt` per row, with `s` the time
+/// since the window's start: the regressors of the order-j term of a
+/// polynomial drift of A and B across the window (see `learn::regressor`).
 #[derive(Debug, Clone, Copy)]
 pub struct DriftBlocks<'a> {
     pub sxx: &'a [f64],
@@ -245,7 +283,7 @@ impl<'a> Regressors<'a> {
             });
         }
         check_finite("dxx", dxx)?;
-        Ok(Regressors { integrals, dxx, drift: None })
+        Ok(Regressors { integrals, dxx, drift: [None; MAX_DRIFT_ORDER] })
     }
 
     pub fn n(&self) -> usize {
@@ -261,8 +299,13 @@ impl<'a> Regressors<'a> {
         self.integrals.rows()
     }
 
-    /// The number of unknowns of one solve: `n(n+1)/2 + mn`, twice that with drift.
+    /// The order of the drift model: how many drift blocks there are.
+    pub fn drift_order(&self) -> usize {
+        self.drift.iter().take_while(|d| d.is_some()).count()
+    }
+
+    /// The number of unknowns of one solve: `n(n+1)/2 + mn` per drift order and one more.
     pub fn unknowns(&self) -> usize {
-        crate::linalg::unknowns(self.n(), self.m()) * if self.drift.is_some() { 2 } else { 1 }
+        crate::linalg::unknowns(self.n(), self.m()) * (1 + self.drift_order())
     }
 }

@@ -11,12 +11,16 @@
 //!   (which keeps errors correlated over up to N/16 rows). It covers errors
 //!   that vary along the window: integration error, measurement noise,
 //!   excitation too weak in some direction.
-//! * **drift**: the change of the gain when the window is halved. A window of
-//!   length w sees the plant drift; the remaining bias is O(w^q) (q = 2 with
-//!   the drift model, 1 without), so `K(w) − K(w/2) ≈ (1 − 2^−q) bias(w)`.
-//!   Without the drift model it adds `|K − K_drift|`, the difference from the
-//!   same window learned with it: a bias that the halving cannot see when the
-//!   data are weighted toward the window's start (an initial transient).
+//! * **drift**: the bias left by the drift across the window, two ways. The
+//!   gain of the next higher drift order on the same window (an embedded
+//!   pair: with a drift model of order d the bias is O(w^(d+1)), and the
+//!   order d+1 fit removes that term), `|K − K_(d+1)|`; and the change of the
+//!   gain when the window is halved, `K(w) − K(w/2) ≈ (1 − 2^−q) bias(w)`
+//!   with q = d + 1, which also exposes what the regressor absorbs and the
+//!   residual misses. The embedded pair sees a bias that the halving cannot,
+//!   when the data are weighted toward the window's start (an initial
+//!   transient); it needs rows for (d + 2)(n(n+1)/2 + mn) unknowns, and is
+//!   left out when the window cannot resolve them.
 //!
 //! `total = SAFETY · (statistical + drift)`, and at least the first-order
 //! bound `‖r‖κ/‖Γ‖` of the whole solution capped at [`FLOOR_CAP`] (it covers
@@ -101,8 +105,16 @@ pub struct ErrorEstimate {
     pub total: f64,
     pub statistical: f64,
     pub drift: f64,
-    /// `max|K(w) − K(w/2)|/max|K(w)|`, from which `drift` is derived.
+    /// `max|K(w) − K(fw)|/max|K(w)|` for the shorter window `fw` (f = 1/2,
+    /// or 2/3 or 3/4 when the half cannot be learned), and the part of it
+    /// that noise alone would give, `√(se_fw² − se²)`.
     pub halving: f64,
+    pub halving_noise: f64,
+    pub halving_fraction: f64,
+    /// `max|K − K_(d+1)|/max|K|` (NaN when the next order could not be
+    /// learned), and its noise part `√(se_(d+1)² − se²)`.
+    pub embedded: f64,
+    pub embedded_noise: f64,
     pub limited_by: Limit,
 }
 
@@ -137,15 +149,19 @@ fn relative(k: &DMatrix<f64>) -> f64 {
 const EXCITATION_CONDITION: f64 = 1e6;
 
 /// The estimate of `full`'s error, given the gain learned from its first
-/// half and, without the drift model, from the same window with it.
-fn estimate(full: &PiResult, half: &PiResult, with_drift: Option<&PiResult>, drift: bool) -> ErrorEstimate {
+/// half and, when it could be learned, from the same window with the next
+/// drift order.
+fn estimate(full: &PiResult, half: &Partner, higher: Option<&PiResult>, order: usize) -> ErrorEstimate {
+    let (fraction, half) = (half.fraction, &half.pi);
     let scale = relative(&full.k);
-    let se = full.k_std_error.abs().max().max(full.k_std_error_batch.abs().max());
-    let statistical = STATISTICAL_FACTOR * se / scale;
+    let std = |r: &PiResult| r.k_std_error.abs().max().max(r.k_std_error_batch.abs().max()) / scale;
+    let se = std(full);
+    let noise = |other: &PiResult| (std(other).powi(2) - se * se).max(0.0).sqrt();
+    let statistical = STATISTICAL_FACTOR * se;
     let halving = (&full.k - &half.k).abs().max() / scale;
-    let order = if drift { 2 } else { 1 };
-    let model = with_drift.map_or(0.0, |d| (&full.k - &d.k).abs().max() / scale);
-    let drift_part = halving / (1.0 - 0.5f64.powi(order)) + model;
+    let embedded = higher.map_or(f64::NAN, |d| (&full.k - &d.k).abs().max() / scale);
+    let (halving_noise, embedded_noise) = (noise(half), higher.map_or(f64::NAN, noise));
+    let drift_part = halving / (1.0 - fraction.powi(order as i32 + 1)) + if embedded.is_nan() { 0.0 } else { embedded };
     let limited_by = if drift_part > statistical {
         Limit::Drift
     } else if full.condition > EXCITATION_CONDITION {
@@ -155,16 +171,79 @@ fn estimate(full: &PiResult, half: &PiResult, with_drift: Option<&PiResult>, dri
     };
     let floor = (full.relative_residual * full.condition).min(FLOOR_CAP);
     let total = (SAFETY * (statistical + drift_part)).max(floor);
-    ErrorEstimate { total, statistical: SAFETY * statistical, drift: SAFETY * drift_part, halving, limited_by }
+    ErrorEstimate {
+        total,
+        statistical: SAFETY * statistical,
+        drift: SAFETY * drift_part,
+        halving,
+        halving_noise,
+        halving_fraction: fraction,
+        embedded,
+        embedded_noise,
+        limited_by,
+    }
+}
+
+/// The drift order of the fits: 1 with the drift model, 0 without.
+fn order(opts: &LearnOptions) -> usize {
+    usize::from(opts.drift)
 }
 
 fn solve(rows: &Rows, q: &DMatrix<f64>, r: &DMatrix<f64>, k0: &DMatrix<f64>, opts: &LearnOptions) -> Result<PiResult> {
-    policy_iteration(&Window::new(rows).regressors(opts.drift), q, r, k0, &opts.pi)
+    policy_iteration(&Window::new(rows).regressors(order(opts)), q, r, k0, &opts.pi)
+}
+
+/// The shorter window the estimate compares with: its fraction of the
+/// window and its gain.
+struct Partner {
+    fraction: f64,
+    pi: PiResult,
+}
+
+/// Fractions of the window tried, in order, for the comparison window.
+const PARTNER_FRACTIONS: [(usize, usize); 3] = [(1, 2), (2, 3), (3, 4)];
+
+/// The first of [`PARTNER_FRACTIONS`] of `rows` that can be learned, or the
+/// error of the last one tried. `known` is the half's result when it is at hand.
+fn partner(
+    rows: &Rows,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    k0: &DMatrix<f64>,
+    opts: &LearnOptions,
+    known: Option<Result<PiResult>>,
+) -> Result<Partner> {
+    let mut last = None;
+    for (i, (num, den)) in PARTNER_FRACTIONS.into_iter().enumerate() {
+        let size = rows.len() * num / den;
+        let res = match (i, &known) {
+            (0, Some(k)) => k.clone(),
+            _ => solve(&rows.select(0, size), q, r, k0, opts),
+        };
+        match res {
+            Ok(pi) => return Ok(Partner { fraction: size as f64 / rows.len() as f64, pi }),
+            Err(e) => last = Some((size, e)),
+        }
+    }
+    let (size, e) = last.expect("fractions are tried");
+    if matches!(e, SprlError::RankDeficient { .. }) {
+        // Too little excitation for any shorter part: say so in Assumption 3's terms.
+        return Err(e);
+    }
+    Err(invalid(
+        "window",
+        format!(
+            "no shorter part of it can be learned (the last tried, {size} of its {} rows: {e}), and the error \
+             estimate needs one; lengthen the window",
+            rows.len()
+        ),
+    ))
 }
 
 /// Learns the regulator from all of `rows` (a window in the regulator's
 /// own time, starting at its endpoint) and estimates the gain's error. The
-/// estimate needs the first half of the window to be learnable too.
+/// estimate needs a shorter part of the window (its first 1/2, 2/3 or 3/4)
+/// to be learnable too.
 pub fn learn_window(
     rows: &Rows,
     q: &DMatrix<f64>,
@@ -173,36 +252,27 @@ pub fn learn_window(
     opts: &LearnOptions,
 ) -> Result<Learned> {
     let full = solve(rows, q, r, k0, opts)?;
-    let half = solve(&rows.select(0, rows.len() / 2), q, r, k0, opts).map_err(|e| {
-        invalid(
-            "window",
-            format!(
-                "its first half ({} rows) cannot be learned ({e}), and the error estimate needs it; lengthen the window",
-                rows.len() / 2
-            ),
-        )
-    })?;
-    Ok(finish(rows, full, &half, q, r, opts))
+    let shorter = partner(rows, q, r, k0, opts, None)?;
+    Ok(finish(rows, full, &shorter, q, r, opts))
 }
 
 fn finish(
     rows: &Rows,
     full: PiResult,
-    half: &PiResult,
+    half: &Partner,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
     opts: &LearnOptions,
 ) -> Learned {
     let window = Window::new(rows);
-    // Without the drift model, the same window with it shows a bias the halving may miss.
-    let with_drift =
-        if opts.drift { None } else { policy_iteration(&window.regressors(true), q, r, &full.k, &opts.pi).ok() };
+    // The next drift order on the same window shows a bias the halving may miss.
+    let higher = policy_iteration(&window.regressors(order(opts) + 1), q, r, &full.k, &opts.pi).ok();
     Learned {
-        estimate: estimate(&full, half, with_drift.as_ref(), opts.drift),
+        estimate: estimate(&full, half, higher.as_ref(), order(opts)),
         rows: rows.len(),
         window: window.length(),
         drift: opts.drift,
-        pair: window.frozen_pair(opts.drift),
+        pair: window.frozen_pair(order(opts)),
         pi: full,
     }
 }
@@ -241,31 +311,30 @@ pub fn learn_auto(
     if sizes[sizes.len() - 1] < max_rows {
         sizes.push(max_rows); // all the data, too
     }
-    let mut previous = (min_rows / 2, solve(&rows.select(0, min_rows / 2), q, r, k0, opts));
+    let mut previous: Option<(usize, Result<PiResult>)> = None;
     let (mut best, mut trials): (Option<Learned>, Vec<Trial>) = (None, Vec::new());
     let mut last_error = None;
     for size in sizes {
         let window = rows.select(0, size);
         let current = solve(&window, q, r, k0, opts);
-        if previous.0 != size / 2 {
-            previous = (size / 2, solve(&rows.select(0, size / 2), q, r, k0, opts));
-        }
-        let outcome = match (&current, &previous.1) {
-            (Ok(full), Ok(half)) => {
-                let learned = finish(&window, full.clone(), half, q, r, opts);
+        // The previous window is this one's half when the sizes double.
+        let known = previous.take().filter(|(s, _)| *s == size / 2).map(|(_, res)| res);
+        let outcome = match &current {
+            Ok(full) => partner(&window, q, r, k0, opts, known).map(|half| {
+                let learned = finish(&window, full.clone(), &half, q, r, opts);
                 let est = learned.estimate;
                 if best.as_ref().is_none_or(|b| est.total < b.estimate.total) {
                     best = Some(learned);
                 }
-                Ok(est)
-            }
-            (Err(e), _) | (_, Err(e)) => Err(e.clone()),
+                est
+            }),
+            Err(e) => Err(e.clone()),
         };
         if let Err(e) = &outcome {
             last_error = Some(e.clone());
         }
         trials.push(Trial { rows: size, window: Window::new(&window).length(), outcome });
-        previous = (size, current);
+        previous = Some((size, current));
     }
     match best {
         Some(b) => Ok((b, trials)),

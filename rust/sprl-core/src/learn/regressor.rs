@@ -1,13 +1,13 @@
 //! The fixed data of policy iteration, factored once.
 //!
 //! Each iteration's regressor and right-hand side are linear in the data
-//! `W = [Ixx, Ixu, w∘δxx, Sxx, Sxu]` (w = 1 on the diagonal of P, 2 off it;
-//! the drift blocks S only with drift; stored in the order
-//! `[Ixx, Ixu, Sxx, Sxu, w∘δxx]`): `Θ_k = W D_k` and `Γ_k = W g_k`.
+//! `W = [Ixx, Ixu, (Sxx_j, Sxu_j)_j, w∘δxx]` (w = 1 on the diagonal of P, 2
+//! off it; the drift blocks S_j = ∫ s^j (·) only with a drift model of order
+//! d >= j): `Θ_k = W D_k` and `Γ_k = W g_k`.
 //! With the thin QR `W = Q R`, `min‖Θ_k z − Γ_k‖ = min‖R D_k z − R g_k‖`,
 //! so one QR of the tall data serves every iteration and each solve costs
 //! nothing per row. The leading block of R is the factor of the normalized
-//! `[Ixx, Ixu(, Sxx, Sxu)]`, which also gives the rank test.
+//! `[Ixx, Ixu, (Sxx_j, Sxu_j)_j]`, which also gives the rank test.
 use super::excitation::rank_of;
 use super::normalize_columns;
 use crate::error::Result;
@@ -19,7 +19,8 @@ use nalgebra::DMatrix;
 pub(super) struct FactoredData {
     n: usize,
     m: usize,
-    drift: bool,
+    /// Drift order d: A(s), B(s) polynomials of degree d across the window.
+    order: usize,
     /// The thin R factor of the column-normalized W.
     r_w: Mat<f64>,
     /// The column norms of W.
@@ -36,42 +37,63 @@ fn vech_weight(n: usize, idx: usize) -> f64 {
     }
 }
 
-/// Column offsets of the blocks of W: Ixx, Ixu, Sxx, Sxu, δxx.
+/// Column offsets of the blocks of W: Ixx, Ixu, then (Sxx_j, Sxu_j) for each
+/// drift order j = 1..=d, then δxx.
 #[derive(Clone, Copy)]
 struct Offsets {
-    xx: usize,
-    xu: usize,
-    dxx: usize,
-    sxx: usize,
-    sxu: usize,
-    end: usize,
+    nv: usize,
+    nm: usize,
+    order: usize,
 }
 
 impl Offsets {
-    fn new(n: usize, m: usize, drift: bool) -> Self {
-        let (nv, nm) = (vech_len(n), n * m);
-        let dxx = if drift { 2 * (nv + nm) } else { nv + nm };
-        Offsets { xx: 0, xu: nv, sxx: nv + nm, sxu: 2 * nv + nm, dxx, end: dxx + nv }
+    fn new(n: usize, m: usize, order: usize) -> Self {
+        Offsets { nv: vech_len(n), nm: n * m, order }
+    }
+
+    const XX: usize = 0;
+
+    fn xu(&self) -> usize {
+        self.nv
+    }
+
+    /// Sxx_j and Sxu_j of drift order j >= 1.
+    fn sxx(&self, j: usize) -> usize {
+        j * (self.nv + self.nm)
+    }
+
+    fn sxu(&self, j: usize) -> usize {
+        self.sxx(j) + self.nv
+    }
+
+    fn dxx(&self) -> usize {
+        (self.order + 1) * (self.nv + self.nm)
+    }
+
+    fn end(&self) -> usize {
+        self.dxx() + self.nv
     }
 }
 
 /// Entry `c` of row `row` of the raw W.
 fn w_entry(data: &Regressors<'_>, off: &Offsets, row: usize, c: usize) -> f64 {
-    let (n, nm) = (data.n(), data.n() * data.m());
-    let nv = vech_len(n);
-    if c < off.xu {
-        data.integrals.ixx[row * nv + c]
-    } else if c < off.sxx {
-        data.integrals.ixu[row * nm + (c - off.xu)]
-    } else if c >= off.dxx {
-        vech_weight(n, c - off.dxx) * data.dxx[row * nv + (c - off.dxx)]
+    let (n, nv, nm) = (data.n(), off.nv, off.nm);
+    let block = off.nv + off.nm;
+    if c >= off.dxx() {
+        let idx = c - off.dxx();
+        return vech_weight(n, idx) * data.dxx[row * nv + idx];
+    }
+    let (j, within) = (c / block, c % block);
+    let (xx, xu) = if j == 0 {
+        (data.integrals.ixx, data.integrals.ixu)
     } else {
-        let d = data.drift.expect("drift blocks lie between Ixu and δxx");
-        if c < off.sxu {
-            d.sxx[row * nv + (c - off.sxx)]
-        } else {
-            d.sxu[row * nm + (c - off.sxu)]
-        }
+        let d = data.drift[j - 1].expect("drift blocks up to the order in use");
+        (d.sxx, d.sxu)
+    };
+    if within < nv {
+        xx[row * nv + within]
+    } else {
+        xu[row * nm + (within - nv)]
     }
 }
 
@@ -84,23 +106,47 @@ pub(super) struct System {
     pub rhs: Mat<f64>,
 }
 
+/// Adds to D the columns of the unknown Y's entries (from `first_col`) of
+/// `−2∫(u + K_k x)' M Y x`: `(M, Y) = (R, K_{k+1})` over the blocks (Ixu,
+/// Ixx), or `(I, L_j)` over (Sxu_j, Sxx_j). `weight_k` is `M K_k`.
+fn cross(
+    d: &mut Mat<f64>,
+    (n, m): (usize, usize),
+    (xu, xx): (usize, usize),
+    first_col: usize,
+    weight: &DMatrix<f64>,
+    weight_k: &DMatrix<f64>,
+) {
+    for a in 0..m {
+        for b in 0..n {
+            let col = first_col + a * n + b;
+            for c in 0..m {
+                d[(xu + b * m + c, col)] -= 2.0 * weight[(a, c)];
+            }
+            for c in 0..n {
+                d[(xx + vech_index(n, c, b), col)] -= 2.0 * weight_k[(a, c)];
+            }
+        }
+    }
+}
+
 impl FactoredData {
     pub(super) fn new(data: &Regressors<'_>) -> Self {
         let (n, m) = (data.n(), data.m());
-        let off = Offsets::new(n, m, data.drift.is_some());
-        let mut w = Mat::<f64>::from_fn(data.rows(), off.end, |row, c| w_entry(data, &off, row, c));
+        let off = Offsets::new(n, m, data.drift_order());
+        let mut w = Mat::<f64>::from_fn(data.rows(), off.end(), |row, c| w_entry(data, &off, row, c));
         let scales = normalize_columns(&mut w);
         let r_w = w.qr().thin_R().to_owned();
         crate::simd::clear_upper_state();
-        FactoredData { n, m, drift: data.drift.is_some(), r_w, scales }
+        FactoredData { n, m, order: data.drift_order(), r_w, scales }
     }
 
     /// The number of unknowns of one solve.
     pub(super) fn unknowns(&self) -> usize {
-        unknowns(self.n, self.m) * if self.drift { 2 } else { 1 }
+        unknowns(self.n, self.m) * (1 + self.order)
     }
 
-    /// Rank of the normalized `[Ixx, Ixu(, Sxx, Sxu)]` at `rtol`, and its singular values.
+    /// Rank of the normalized `[Ixx, Ixu, (Sxx_j, Sxu_j)_j]` at `rtol`, and its singular values.
     pub(super) fn excitation_rank(&self, rtol: f64) -> Result<(usize, Vec<f64>)> {
         let k = self.unknowns();
         rank_of(self.r_w.as_ref().submatrix(0, 0, k, k), rtol)
@@ -111,46 +157,35 @@ impl FactoredData {
     /// Without drift: `δ(x'P x) − 2∫(u + K_k x)' R K_{k+1} x dt = −∫x'(Q + K_k'RK_k)x dt`
     /// in the unknowns `z = [vech P_k; vec K_{k+1}]` (K row-major).
     ///
-    /// With drift, for `A(s) = A_0 + s A_1`, `B(s) = B_0 + s B_1` across the
-    /// window (s the time since its start), `d(x'Px)/ds` gains
-    /// `s x'N x + 2 s (u + K_k x)' L x` with `N = A_1'P + PA_1 − K_k'B_1'P − PB_1K_k`
-    /// and `L = B_1'P`. Kleinman's step at the frozen pair `(A_0, B_0)` then
-    /// holds row by row with the unknowns `z = [vech P_k; vec K_{k+1}; vech N; vec L]`:
-    /// the iteration converges to the ARE gain at the window's start, with
-    /// an O(s²) remainder instead of the O(s) drift bias.
+    /// With a drift of order d, for `A(s) = Σ_j s^j A_j`, `B(s) = Σ_j s^j B_j`
+    /// across the window (s the time since its start), `d(x'Px)/ds` gains
+    /// `Σ_{j>=1} s^j (x'N_j x + 2 (u + K_k x)' L_j x)` with
+    /// `N_j = A_j'P + PA_j − K_k'B_j'P − PB_jK_k` and `L_j = B_j'P`. Kleinman's
+    /// step at the frozen pair `(A_0, B_0)` then holds row by row with the
+    /// unknowns `z = [vech P_k; vec K_{k+1}; (vech N_j; vec L_j)_j]`: the
+    /// iteration converges to the ARE gain at the window's start, with an
+    /// O(s^(d+1)) remainder instead of the O(s) drift bias.
     pub(super) fn system(&self, q: &DMatrix<f64>, r: &DMatrix<f64>, k: &DMatrix<f64>) -> System {
         let (n, m) = (self.n, self.m);
-        let (nv, nm) = (vech_len(n), n * m);
-        let off = Offsets::new(n, m, self.drift);
-        let mut d = Mat::<f64>::zeros(off.end, self.unknowns());
-        let mut g = Mat::<f64>::zeros(off.end, 1);
+        let off = Offsets::new(n, m, self.order);
+        let (nv, nm) = (off.nv, off.nm);
+        let mut d = Mat::<f64>::zeros(off.end(), self.unknowns());
+        let mut g = Mat::<f64>::zeros(off.end(), 1);
         let rk = r * k; // m × n
         let qk = q + k.transpose() * &rk;
         for idx in 0..nv {
-            d[(off.dxx + idx, idx)] = 1.0;
+            d[(off.dxx() + idx, idx)] = 1.0;
             let (i, j) = vech_pair(n, idx);
-            g[(off.xx + idx, 0)] = -vech_weight(n, idx) * qk[(i, j)];
+            g[(Offsets::XX + idx, 0)] = -vech_weight(n, idx) * qk[(i, j)];
         }
-        // -2∫(u + K_k x)' M Y x with (M, Y) = (R, K_{k+1}) over (Ixu, Ixx), or
-        // (I, L) over (Sxu, Sxx): the columns of Y's entries.
-        let mut cross = |xu: usize, xx: usize, first_col: usize, weight: &DMatrix<f64>, weight_k: &DMatrix<f64>| {
-            for a in 0..m {
-                for b in 0..n {
-                    let col = first_col + a * n + b;
-                    for c in 0..m {
-                        d[(xu + b * m + c, col)] -= 2.0 * weight[(a, c)];
-                    }
-                    for c in 0..n {
-                        d[(xx + vech_index(n, c, b), col)] -= 2.0 * weight_k[(a, c)];
-                    }
-                }
-            }
-        };
-        cross(off.xu, off.xx, nv, r, &rk);
-        if self.drift {
-            cross(off.sxu, off.sxx, 2 * nv + nm, &DMatrix::identity(m, m), k);
+        cross(&mut d, (n, m), (off.xu(), Offsets::XX), nv, r, &rk);
+        let identity = DMatrix::identity(m, m);
+        for j in 1..=self.order {
+            // Unknowns of order j: vech N_j then L_j, after the (j-1)'th block.
+            let first = j * (nv + nm);
+            cross(&mut d, (n, m), (off.sxu(j), off.sxx(j)), first + nv, &identity, k);
             for idx in 0..nv {
-                d[(off.sxx + idx, nv + nm + idx)] = -vech_weight(n, idx);
+                d[(off.sxx(j) + idx, first + idx)] = -vech_weight(n, idx);
             }
         }
         let (mut ds, mut gs) = (d.clone(), g.clone());
@@ -168,13 +203,13 @@ impl FactoredData {
     /// rows, w_k the raw rows of W: with `c = D z − g`, `w_k · c` is row k's
     /// residual, and `D' Σ_{k∈b} w_k e_k` the batch's least-squares score.
     pub(super) fn batch_moments(&self, data: &Regressors<'_>, c: &[f64], batches: usize) -> Vec<Vec<f64>> {
-        let off = Offsets::new(self.n, self.m, self.drift);
+        let off = Offsets::new(self.n, self.m, self.order);
         let rows = data.rows();
         let batches = batches.clamp(1, rows.max(1));
-        let mut row_buf = vec![0.0; off.end];
+        let mut row_buf = vec![0.0; off.end()];
         (0..batches)
             .map(|b| {
-                let mut v = vec![0.0; off.end];
+                let mut v = vec![0.0; off.end()];
                 for row in b * rows / batches..(b + 1) * rows / batches {
                     for (col, w) in row_buf.iter_mut().enumerate() {
                         *w = w_entry(data, &off, row, col);

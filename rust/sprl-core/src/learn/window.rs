@@ -3,37 +3,47 @@
 //! endpoint whose regulator is wanted, with the drift blocks measured from
 //! that start.
 use super::frozen_pair::regress_increments;
-use crate::explore::{DriftBlocks, Rows};
+use crate::explore::{DriftBlocks, Rows, MAX_DRIFT_ORDER};
 use nalgebra::DMatrix;
 
-/// The window's rows and `S = ∫ s (·) dt` per row, `s = t − t_0`.
+/// The window's rows and `S_j = ∫ s^j (·) dt` per row (j = 1, 2), `s = t − t_0`.
 pub struct Window<'a> {
     pub rows: &'a Rows,
-    sxx: Vec<f64>,
-    sxu: Vec<f64>,
-    sx: Vec<f64>,
-    su: Vec<f64>,
+    /// Per order j - 1: Sxx_j, Sxu_j, Sx_j, Su_j.
+    blocks: [[Vec<f64>; 4]; MAX_DRIFT_ORDER],
 }
 
 impl<'a> Window<'a> {
-    /// `S_k = J_k + (t_k − t_0) I_k` from each row's own time-weighted integrals.
+    /// From each row's own moments, with `c_k = t_k − t_0`:
+    /// `S1_k = J_k + c_k I_k` and `S2_k = J2_k + 2 c_k J_k + c_k² I_k`.
     pub fn new(rows: &'a Rows) -> Self {
         let t0 = rows.t.first().copied().unwrap_or(0.0);
-        let shift = |j: &[f64], i: &[f64], w: usize| -> Vec<f64> {
-            j.chunks_exact(w.max(1))
-                .zip(i.chunks_exact(w.max(1)))
-                .zip(&rows.t)
-                .flat_map(|((jk, ik), &tk)| jk.iter().zip(ik).map(move |(jv, iv)| jv + (tk - t0) * iv))
-                .collect()
-        };
         let (n, m, nv) = (rows.n, rows.m, crate::linalg::vech_len(rows.n));
-        Window {
-            rows,
-            sxx: shift(&rows.jxx, &rows.ixx, nv),
-            sxu: shift(&rows.jxu, &rows.ixu, n * m),
-            sx: shift(&rows.jx, &rows.ix, n),
-            su: shift(&rows.ju, &rows.iu, m),
-        }
+        let shift = |[i, j, j2]: [&[f64]; 3], w: usize, order: usize| -> Vec<f64> {
+            let w = w.max(1);
+            let mut out = Vec::with_capacity(i.len());
+            let rows_k = i.chunks_exact(w).zip(j.chunks_exact(w)).zip(j2.chunks_exact(w)).zip(&rows.t);
+            for (((ik, jk), j2k), &tk) in rows_k {
+                let c = tk - t0;
+                out.extend(ik.iter().zip(jk).zip(j2k).map(|((&i, &j), &j2)| {
+                    if order == 1 {
+                        j + c * i
+                    } else {
+                        j2 + 2.0 * c * j + c * c * i
+                    }
+                }));
+            }
+            out
+        };
+        let block = |order: usize| {
+            [
+                shift([&rows.ixx, &rows.jxx, &rows.j2xx], nv, order),
+                shift([&rows.ixu, &rows.jxu, &rows.j2xu], n * m, order),
+                shift([&rows.ix, &rows.jx, &rows.j2x], n, order),
+                shift([&rows.iu, &rows.ju, &rows.j2u], m, order),
+            ]
+        };
+        Window { rows, blocks: [block(1), block(2)] }
     }
 
     /// Physical length of the window.
@@ -41,24 +51,24 @@ impl<'a> Window<'a> {
         self.rows.t.last().copied().unwrap_or(0.0) - self.rows.t.first().copied().unwrap_or(0.0)
     }
 
-    /// The regressor blocks, with the drift blocks when `drift`.
-    pub fn regressors(&self, drift: bool) -> crate::explore::Regressors<'_> {
+    /// The regressor blocks with the drift blocks of orders 1..=`order`.
+    pub fn regressors(&self, order: usize) -> crate::explore::Regressors<'_> {
         let mut r = self.rows.regressors();
-        if drift {
-            r.drift = Some(DriftBlocks { sxx: &self.sxx, sxu: &self.sxu });
+        for (j, b) in self.blocks.iter().enumerate().take(order.min(MAX_DRIFT_ORDER)) {
+            r.drift[j] = Some(DriftBlocks { sxx: &b[0], sxu: &b[1] });
         }
         r
     }
 
     /// The frozen pair `(A_0, B_0)` at the window's start: the least squares of
-    /// `x(t_{k+1}) − x(t_k) = A_0 ∫x + B_0 ∫u (+ A_1 ∫s x + B_1 ∫s u)`, the
-    /// bracket with drift (which removes its O(window) bias). `None` when the
-    /// data do not identify it.
-    pub fn frozen_pair(&self, drift: bool) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
+    /// `x(t_{k+1}) − x(t_k) = Σ_j (A_j ∫s^j x + B_j ∫s^j u)` over j = 0..=`order`
+    /// (a drift of that order, which removes the O(window) bias of the frozen
+    /// fit). `None` when the data do not identify it.
+    pub fn frozen_pair(&self, order: usize) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
         let (n, m, r) = (self.rows.n, self.rows.m, self.rows);
         let mut blocks = vec![(&r.ix[..], n), (&r.iu[..], m)];
-        if drift {
-            blocks.extend([(&self.sx[..], n), (&self.su[..], m)]);
+        for b in self.blocks.iter().take(order.min(MAX_DRIFT_ORDER)) {
+            blocks.extend([(&b[2][..], n), (&b[3][..], m)]);
         }
         let mut c = regress_increments(n, &r.x, &blocks)?;
         c.truncate(2);
