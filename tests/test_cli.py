@@ -30,8 +30,12 @@ def test_solve_writes_every_json_key(tmp_path, capsys):
     for key in ("epsilon", "horizon", "states", "inputs", "model", "learned", "optimal", "composite"):
         assert key in d
     assert set(d["model"]) == {"Ka", "Kb", "Pa", "Pb"}
-    for key in ("Ka", "Kb", "Pa", "Pb", "iterations", "rank", "initial_gain_source"):
+    for key in ("Ka", "Kb", "Pa", "Pb", "iterations", "rank", "initial_gain_source", "error_estimate", "drift",
+                "pair_error", "window"):
         assert key in d["learned"]
+    for which in ("initial", "terminal"):
+        e = d["learned"]["error_estimate"][which]
+        assert set(e) == {"total", "statistical", "drift", "limited_by"} and 0 < e["total"] < 1e-2
     assert set(d["learned"]["iterations"]) == {"initial", "terminal"}
     assert len(d["optimal"]["t"]) == 51 and len(d["optimal"]["x"]) == 51
     for which in ("model", "learned"):
@@ -78,6 +82,7 @@ def test_reproduce_writes_figures_and_report(tmp_path):
         assert (tmp_path / name).stat().st_size > 500
     report = (tmp_path / "report.md").read_text()
     assert "0.410" in report and "-2.46" in report and "-2.76205" in report
+    assert "true relative error / estimate" in report and "$" not in report  # every placeholder filled
 
 
 def test_points_below_two_exits_2_with_one_line(tmp_path):

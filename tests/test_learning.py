@@ -92,7 +92,7 @@ def test_pipeline_lti_both_regulators_match_are(third_order):
     assert rel(res.Kb, terminal_regulator(p).K) < 1e-6
     assert res.initial.initial_gain_source == "data" == res.terminal.initial_gain_source
     assert np.all(np.linalg.eigvalsh(res.Pb) <= 1e-9)
-    assert res.estimates_error["A0"] < 1e-6
+    assert res.pair_error["A0"] < 1e-6
 
 
 @pytest.mark.parametrize("T, target", [(10.0, 1e-3), (100.0, 1e-4), (1000.0, 1e-5)])

@@ -42,9 +42,13 @@ def _solve(args) -> int:
     print(f"  model   K_a = {_fmt(summary['model']['Ka'])}  K_b = {_fmt(summary['model']['Kb'])}")
     if "learned" in summary:
         lr = summary["learned"]
+        est, win = lr["error_estimate"], lr["window"]
         print(f"  learned K_a = {_fmt(lr['Ka'])}  K_b = {_fmt(lr['Kb'])}  (iterations {lr['iterations']['initial']}/"
               f"{lr['iterations']['terminal']}, K0 from {lr['initial_gain_source']['initial']}/"
               f"{lr['initial_gain_source']['terminal']})")
+        print(f"          estimated relative error K_a {est['initial']['total']:.1e} ({est['initial']['limited_by']}), "
+              f"K_b {est['terminal']['total']:.1e} ({est['terminal']['limited_by']}); windows {win['initial']:g}/"
+              f"{win['terminal']:g}")
     print(f"  optimal cost J* = {summary['optimal']['cost']:.8g}")
     for key, m in summary["composite"].items():
         print(f"  {key:18s} J = {m['cost']:.8g}  |x(T)-xT| = {m['terminal_error']:.2e}  "

@@ -288,13 +288,13 @@ class LearningResult:
 
     ``initial`` is learned in forward time; ``terminal`` on the reversed pair,
     so ``terminal.K`` is K_b and ``Pb = -terminal.P`` is the paper's P_b(1) ⪯ 0.
-    ``estimates_error`` holds the max-abs errors of the estimated frozen pairs
+    ``pair_error`` holds the max-abs errors of the estimated frozen pairs
     against the truth (simulation only).
     """
 
     initial: LearnedRegulator
     terminal: LearnedRegulator
-    estimates_error: dict
+    pair_error: dict
 
     @property
     def Ka(self) -> np.ndarray:

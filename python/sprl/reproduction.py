@@ -80,7 +80,9 @@ def reproduce(out: str | Path = "reproduction", *, epsilons=(0.9, 0.5, 0.1),
         cases.append({"epsilon": eps, "horizon": prob.horizon, "exact": exact,
                       "runs": {"model-based composite": cm, "learned composite": cl}})
         gains.append({"epsilon": eps, "Ka": float(learned.Ka[0, 0]), "Kb": float(learned.Kb[0, 0]),
-                      "window": learned.initial.window, "model_error": compare(cm, exact).max_state_error,
+                      "window": learned.initial.window, "window_b": learned.terminal.window,
+                      "est_a": learned.initial.error_estimate.total, "est_b": learned.terminal.error_estimate.total,
+                      "model_error": compare(cm, exact).max_state_error,
                       "learned_error": compare(cl, exact).max_state_error})
     figure = outdir / "figure1.png"
     plotting.figure1(cases).savefig(figure, dpi=110)
@@ -106,7 +108,10 @@ def reproduce(out: str | Path = "reproduction", *, epsilons=(0.9, 0.5, 0.1),
         paper_ka=f"{PAPER_GAINS['Ka']:.3f}", paper_kb=f"{PAPER_GAINS['Kb']:.2f}",
         model_ka=f"{ka:.5f}", model_kb=f"{kb:.5f}",
         learned_ka=", ".join(f"{g['Ka']:.5f}" for g in gains), learned_kb=", ".join(f"{g['Kb']:.5f}" for g in gains),
-        windows=", ".join(f"ε = {g['epsilon']:g}: {g['window']:.3g}" for g in gains),
+        windows=", ".join(f"ε = {g['epsilon']:g}: {g['window']:.3g} / {g['window_b']:.3g}" for g in gains),
+        est_ka=", ".join(f"{g['est_a']:.1e}" for g in gains), est_kb=", ".join(f"{g['est_b']:.1e}" for g in gains),
+        err_ka=", ".join(f"{abs(g['Ka'] - ka) / ka:.1e}" for g in gains),
+        err_kb=", ".join(f"{abs(g['Kb'] - kb) / abs(kb):.1e}" for g in gains),
         error_rows="\n".join(f"| {e:.4g} | {a:.3e} | {b:.3e} | {c:.3e} | {d:.2e} |" for e, (a, b, c, d) in zip(eps_arr, rows)),
         eps_min=f"{eps_arr.min():.3g}", eps_max=f"{eps_arr.max():.3g}",
         slope_model=f"{slope_model:.3f}", slope_learned=f"{slope_learned:.3f}", seconds=f"{seconds:.1f}")

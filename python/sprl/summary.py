@@ -22,6 +22,10 @@ def _m(a) -> list:
     return np.atleast_2d(np.asarray(a, float)).tolist()
 
 
+def _estimate(e) -> dict:
+    return {"total": e.total, "statistical": e.statistical, "drift": e.drift, "limited_by": e.limited_by}
+
+
 def solve_problem(problem: Problem, *, options: LearningOptions | None = None, learning: bool = True,
                   points: int = 201, progress: Progress | None = None) -> dict:
     """Runs the model-based and (optionally) learned pipeline.
@@ -58,8 +62,11 @@ def solve_problem(problem: Problem, *, options: LearningOptions | None = None, l
             "initial_gain_source": {"initial": res.initial.initial_gain_source,
                                     "terminal": res.terminal.initial_gain_source},
             "window": {"initial": res.initial.window, "terminal": res.terminal.window},
+            "drift": {"initial": res.initial.drift, "terminal": res.terminal.drift},
+            "error_estimate": {"initial": _estimate(res.initial.error_estimate),
+                               "terminal": _estimate(res.terminal.error_estimate)},
             "condition": {"initial": res.initial.condition, "terminal": res.terminal.condition},
-            "estimate_error": res.estimates_error,
+            "pair_error": res.pair_error,
         }
         say("learned composites in closed loop")
         lg = res.composite_gains()

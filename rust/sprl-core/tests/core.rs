@@ -232,3 +232,74 @@ fn composite_forms_are_exact_on_a_scalar_lti_plant() {
         assert!((last - xt).abs() < 1e-9, "{form:?}: x(T) = {last}");
     }
 }
+
+#[test]
+fn row_moments_match_closed_forms_and_reverse_consistently() {
+    // a = -1, no input: x(t) = x0 e^{-t}. Over a row [t_k, t_k + d], with τ = t - t_k,
+    // ∫ x² = x_k² (1 - e^{-2d})/2, ∫ τ x² = x_k² (1 - (1 + 2d) e^{-2d})/4,
+    // ∫ τ² x² = x_k² (2 - (2 + 4d + 4d²) e^{-2d})/8.
+    let plant = constant_plant(DMatrix::from_element(1, 1, -1.0), DMatrix::from_element(1, 1, 1.0));
+    let exp = exploration(1, 1, 0, 0.0, DMatrix::zeros(1, 1), 1);
+    let d = 0.05;
+    let rows = collect(&plant, &exp, &[1.0], &Sampling::over(0.0, 1.0, d, 20).unwrap()).unwrap();
+    let e2 = (-2.0 * d).exp();
+    for k in [0, 7, 19] {
+        let xk2 = rows.x[k] * rows.x[k];
+        let closed = [
+            xk2 * (1.0 - e2) / 2.0,
+            xk2 * (1.0 - (1.0 + 2.0 * d) * e2) / 4.0,
+            xk2 * (2.0 - (2.0 + 4.0 * d + 4.0 * d * d) * e2) / 8.0,
+        ];
+        for (what, got, want) in
+            [("ixx", rows.ixx[k], closed[0]), ("jxx", rows.jxx[k], closed[1]), ("j2xx", rows.j2xx[k], closed[2])]
+        {
+            // The moments are augmented RK4 states (4th order in h = 2.5e-3): their error is
+            // relative to the integrand's scale ∫x², not to the small τ^j-weighted value (seen
+            // below 1e-12 of it). A wrong weighting would be off by O(1) of the value itself.
+            assert!((got - want).abs() <= 1e-11 * closed[0], "row {k} {what}: {got} vs {want}");
+            assert!((got - want).abs() <= 1e-6 * want, "row {k} {what}: {got} vs {want}");
+        }
+    }
+    // Reading backwards twice is the identity, and the reversed moments are measured from the other end.
+    let back = rows.reversed(1.0);
+    let again = back.reversed(1.0);
+    // (up to the rounding of δt I - J twice: a few ε of δt^j ∫x²).
+    for k in 0..rows.len() {
+        assert!((again.jxx[k] - rows.jxx[k]).abs() <= 1e-14 * d * rows.ixx[k], "row {k}");
+        assert!((again.j2xx[k] - rows.j2xx[k]).abs() <= 1e-14 * d * d * rows.ixx[k], "row {k}");
+    }
+    // Reversed, row k is measured from its far end: ∫ (d - τ) x² = x_k² (2d - 1 + e^{-2d})/4.
+    let (k, kr) = (3, rows.len() - 1 - 3);
+    let rev_closed = rows.x[k] * rows.x[k] * (2.0 * d - 1.0 + e2) / 4.0;
+    assert!((back.jxx[kr] - rev_closed).abs() <= 1e-10 * rev_closed.abs(), "{} vs {}", back.jxx[kr], rev_closed);
+}
+
+#[test]
+fn the_drift_model_learns_the_endpoint_gain_of_a_drifting_plant() {
+    // a(τ) = -(1 + 0.2τ) on T = 20 (the paper's example), window [0, 2]: the frozen model's
+    // gain is biased by the drift (O(w/T) ~ 1e-3), the drift model's is exact to integration error.
+    let a =
+        Coefficient::polynomial(vec![DMatrix::from_element(1, 1, -1.0), DMatrix::from_element(1, 1, -0.2)]).unwrap();
+    let plant = Plant::new(a, Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap(), 20.0).unwrap();
+    let exp = exploration(1, 1, 50, 0.3, DMatrix::zeros(1, 1), 4);
+    let rows = collect(&plant, &exp, &[0.5], &Sampling::over(0.0, 2.0, 0.01, 10).unwrap()).unwrap();
+    let id = DMatrix::identity(1, 1);
+    let truth = 2f64.sqrt() - 1.0;
+    let window = Window::new(&rows);
+    let frozen =
+        policy_iteration(&window.regressors(0), &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap();
+    let drift =
+        policy_iteration(&window.regressors(1), &id, &id, &DMatrix::zeros(1, 1), &PiOptions::default()).unwrap();
+    let (e0, e1) = ((frozen.k[(0, 0)] - truth).abs() / truth, (drift.k[(0, 0)] - truth).abs() / truth);
+    assert!(e0 > 1e-4, "the frozen model should show the drift bias, got {e0:e}");
+    assert!(e1 < 1e-8, "drift model error {e1:e}");
+    assert_eq!(drift.rank, 4);
+    // The estimate covers the truth, and the gate refuses a max_error below it.
+    let opts =
+        LearnOptions { pi: PiOptions { rank_rtol: 1e-12, ..PiOptions::default() }, drift: true, max_error: 1e-2 };
+    let learned = learn_window(&rows, &id, &id, &DMatrix::zeros(1, 1), &opts).unwrap();
+    let err = (learned.pi.k[(0, 0)] - truth).abs() / truth;
+    assert!(err <= learned.estimate.total && learned.estimate.total < 1e-6, "{err:e} vs {:?}", learned.estimate);
+    let strict = LearnOptions { max_error: learned.estimate.total / 10.0, ..opts };
+    assert!(matches!(accept(learned, &strict), Err(SprlError::Accuracy { .. })));
+}

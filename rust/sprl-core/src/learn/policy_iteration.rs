@@ -134,8 +134,10 @@ pub fn policy_iteration(
     let mut p_prev: Option<DMatrix<f64>> = None;
     let mut history = Vec::new();
     for iteration in 1..=opts.max_iter {
-        let step = solve_step(&factored, q, r, &k, n, m, iteration)?;
-        check_value_matrix(&step.p, iteration)?;
+        let step = solve_step(&factored, q, r, &k, n, m, iteration)
+            .map_err(|e| blame_excitation(e, &excitation_sv, data, opts, None))?;
+        check_value_matrix(&step.p, iteration)
+            .map_err(|e| blame_excitation(e, &excitation_sv, data, opts, Some(&step)))?;
         let effective_tol = opts.tol.max(100.0 * f64::EPSILON / step.pivot_ratio);
         let converged = p_prev.as_ref().is_some_and(|prev| {
             let change = (&step.p - prev).norm() / step.p.norm().max(f64::MIN_POSITIVE);
@@ -268,6 +270,38 @@ fn standard_errors(factored: &FactoredData, data: &Regressors<'_>, step: &Step, 
     }
     let batch = DMatrix::from_fn(m, n, |a, b| var[unknown(a, b)].sqrt());
     StdErrors { iid, batch, relative_residual }
+}
+
+/// A divergence caused by data that cannot resolve every direction is an
+/// excitation failure, not a sign that K0 does not stabilize: when the
+/// excitation matrix is rank deficient at the data's own accuracy
+/// (`RANK_NOISE_FACTOR` times the step's relative residual, or 1e-10 when
+/// no step was solved), the divergence becomes `RankDeficient`.
+fn blame_excitation(
+    err: SprlError,
+    sv: &[f64],
+    data: &Regressors<'_>,
+    opts: &PiOptions,
+    step: Option<&Step>,
+) -> SprlError {
+    if !matches!(err, SprlError::Divergence { .. }) {
+        return err;
+    }
+    let residual = step.map_or(1e-10 / super::RANK_NOISE_FACTOR, |s| {
+        let p = s.scaled.ncols();
+        let theta = DMatrix::from_fn(s.scaled.nrows(), p, |i, j| s.scaled[(i, j)]);
+        let z = DMatrix::from_fn(p, 1, |i, _| s.z[(i, 0)]);
+        let rhs = DMatrix::from_fn(s.rhs.nrows(), 1, |i, _| s.rhs[(i, 0)]);
+        (&theta * &z - &rhs).norm() / rhs.norm().max(f64::MIN_POSITIVE)
+    });
+    let tol = opts.rank_rtol.max(super::RANK_NOISE_FACTOR * residual);
+    let top = sv.first().copied().unwrap_or(0.0);
+    let rank = sv.iter().filter(|&&v| v > tol * top).count();
+    if rank < sv.len() {
+        SprlError::RankDeficient { rank, needed: data.unknowns(), rows: data.rows(), rtol: tol }
+    } else {
+        err
+    }
 }
 
 /// `P_k ⪰ 0`, as it must be when K_k stabilizes (up to 1e-6 relative).
