@@ -46,6 +46,9 @@ def main():
         row(f"paper example, T = {T:g}, defaults", sprl.paper_example(horizon=T), sprl.LearningOptions())
     row("spring, defaults", spring(), sprl.LearningOptions())
     row("spring, window = 'auto'", spring(), sprl.LearningOptions(window="auto"))
+    row("curved drift -(1 + 0.5 sin 3τ), T = 20, defaults",
+        sprl.Problem.create("[[-(1 + 0.5*sin(3*tau))]]", [[1.0]], [[1.0]], [[1.0]], horizon=20.0, x0=[0.5], xT=[0.9]),
+        sprl.LearningOptions())
     for T in (20.0, 40.0, 80.0, 160.0):
         curved = sprl.Problem.create("[[-(1 + 0.5*sin(3*tau))]]", [[1.0]], [[1.0]], [[1.0]], horizon=T, x0=[0.5],
                                      xT=[0.9])

@@ -33,6 +33,15 @@ for form in ("feedback", "additive", "replanned"):
     for _ in range(REPEAT):
         t0 = time.perf_counter(); r = sprl.simulate_composite(p, g, form=form); best = min(best, time.perf_counter() - t0)
     out[form] = (best, r.terminal_error)
+for label, make in (("learn_regulators paper eps=0.1", lambda: sprl.paper_example(epsilon=0.1)),
+                    ("learn_regulators spring", lambda: sprl.Problem.create("[[0, 1], [-(1 + 0.5*tau), -0.2]]", [[0.0], [1.0]],
+                                                                            [[1.0, 0.0], [0.0, 1.0]], [[1.0]], horizon=20.0,
+                                                                            x0=[1, 0], xT=[0, 0]))):
+    prob = make()
+    best = float("inf")
+    for _ in range(max(3, REPEAT // 30)):
+        t0 = time.perf_counter(); sprl.learn_regulators(prob); best = min(best, time.perf_counter() - t0)
+    out[label] = (best, None)
 print(json.dumps(out))
 """
 
@@ -66,7 +75,7 @@ def main(argv=None):
         for name, py in envs.items():  # alternate, so both see the same machine
             c = composite(py, 300)
             for form, (t, miss) in c.items():
-                key = (name, f"composite {form}")
+                key = (name, form if form.startswith("learn") else f"composite {form}")
                 best[key] = min(best.get(key, (float("inf"), miss))[0], t), miss
             for threads in (None, "1"):
                 key = (name, f"sprl solve spring.toml, OPENBLAS_NUM_THREADS={threads or 'default'}")
