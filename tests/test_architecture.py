@@ -89,3 +89,36 @@ def test_core_constants_are_the_ones_python_uses():
 def test_every_public_name_is_defined():
     for name in sprl.__all__:
         assert hasattr(sprl, name), name
+
+
+def test_core_stub_matches_the_compiled_module():
+    """Every public name of ``sprl._core`` and of its classes is in ``_core.pyi``, and nothing more."""
+    import ast
+    import inspect
+
+    from sprl import _core
+
+    tree = ast.parse((PKG / "_core.pyi").read_text(encoding="utf-8"))
+    stub: dict[str, set[str]] = {}
+    for node in tree.body:
+        if isinstance(node, ast.ClassDef):
+            members = set()
+            for item in node.body:
+                if isinstance(item, (ast.FunctionDef, ast.AnnAssign)):
+                    name = item.name if isinstance(item, ast.FunctionDef) else item.target.id
+                    if not name.startswith("_"):
+                        members.add(name)
+            stub[node.name] = members
+        elif isinstance(node, ast.FunctionDef):
+            stub[node.name] = set()
+        elif isinstance(node, ast.AnnAssign) and node.target.id.isupper() and node.target.id not in ("F64",):
+            stub[node.target.id] = set()
+    runtime = {}
+    for name in dir(_core):
+        if name.startswith("_"):
+            continue
+        obj = getattr(_core, name)
+        runtime[name] = {m for m in dir(obj) if not m.startswith("_")} if inspect.isclass(obj) else set()
+    assert sorted(runtime) == sorted(stub)
+    for name, members in runtime.items():
+        assert members == stub[name], (name, members ^ stub[name])

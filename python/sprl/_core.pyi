@@ -44,6 +44,22 @@ class Rows:
     ixu: F64
     ix: F64
     iu: F64
+    jxx: F64
+    jxu: F64
+    jx: F64
+    ju: F64
+    j2xx: F64
+    j2xu: F64
+    j2x: F64
+    j2u: F64
+    estimator: str
+    noise: F64 | None
+    ls_bias: float | None
+    ramp: int | None
+    def blocks(self) -> dict[str, F64]: ...
+    def select(self, start: int, stop: int) -> Rows: ...
+    def reversed(self, horizon: float) -> Rows: ...
+    def __len__(self) -> int: ...
 
 @final
 class PiResult:
@@ -54,6 +70,32 @@ class PiResult:
     rank: int
     condition: float
     effective_tol: float
+    k_std_error: F64
+    k_std_error_batch: F64
+    relative_residual: float
+
+@final
+class ErrorEstimate:
+    total: float
+    statistical: float
+    drift: float
+    halving: float
+    halving_noise: float
+    halving_fraction: float
+    embedded: float
+    embedded_noise: float
+    limited_by: str
+    advice: str
+
+@final
+class Learned:
+    pi: PiResult
+    estimate: ErrorEstimate
+    rows: int
+    window: float
+    drift: bool
+    pair: tuple[F64, F64] | None
+    trials: list[tuple[int, float, ErrorEstimate | None, str | None]]
 
 @final
 class ExactTrajectory:
@@ -96,13 +138,21 @@ class LqProblem:
     def coefficients(self) -> tuple[Coefficient, Coefficient, Coefficient, Coefficient]: ...
     def collect(self, x0: ArrayLike, t0: float, t1: float, *, interval: float, substeps: int, k0: ArrayLike,
                 frequencies: ArrayLike, phases: ArrayLike, amplitude: ArrayLike) -> Rows: ...
+    def collect_samples(self, x0: ArrayLike, t0: float, t1: float, *, interval: float, substeps: int,
+                        k0: ArrayLike, frequencies: ArrayLike, phases: ArrayLike,
+                        amplitude: ArrayLike) -> tuple[F64, F64, F64]: ...
     def solve_dichotomy(self, pa_end: ArrayLike, pb_start: ArrayLike, grid: ArrayLike,
                         record_every: int) -> ExactTrajectory: ...
     def simulate_composite(self, gains: CompositeGains, form: str, *, h: float, steps: int, record_every: int,
                            replan_every: int = 1, stop_before: float | None = None) -> Trajectory: ...
 
-def rows_from_parts(t: ArrayLike, x: ArrayLike, u: ArrayLike, ixx: ArrayLike, ixu: ArrayLike, ix: ArrayLike,
-                    iu: ArrayLike, *, reverse_horizon: float | None = None) -> Rows: ...
+def rows_from_parts(t: ArrayLike, x: ArrayLike, u: ArrayLike, *, ixx: ArrayLike, ixu: ArrayLike, ix: ArrayLike,
+                    iu: ArrayLike, jxx: ArrayLike, jxu: ArrayLike, jx: ArrayLike, ju: ArrayLike, j2xx: ArrayLike,
+                    j2xu: ArrayLike, j2x: ArrayLike, j2u: ArrayLike) -> Rows: ...
+def rows_from_samples(x: ArrayLike, u: ArrayLike, *, t0: float, h: float, per: int, estimator: str) -> Rows: ...
+def learn(rows: Rows, q: ArrayLike, r: ArrayLike, k0: ArrayLike, *, tol: float, max_iter: int, rank_rtol: float,
+          drift: bool, max_error: float, min_rows: int | None = None, max_rows: int | None = None) -> Learned: ...
+def window_pair(rows: Rows, drift: bool) -> tuple[F64, F64] | None: ...
 def policy_iteration(dxx: ArrayLike, ixx: ArrayLike, ixu: ArrayLike, q: ArrayLike, r: ArrayLike, k0: ArrayLike, *,
                      tol: float, max_iter: int, rank_rtol: float) -> PiResult: ...
 def excitation_rank(ixx: ArrayLike, ixu: ArrayLike, n: int, m: int, *, rtol: float) -> tuple[int, F64]: ...

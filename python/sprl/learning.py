@@ -35,6 +35,9 @@ DEFAULT_MAX_WINDOW = 100.0
 #: Default bound on the estimated relative gain error.
 DEFAULT_MAX_ERROR = 1e-2
 
+#: How rows are made from noisy samples (see :func:`rows_from_samples`).
+ESTIMATORS = ("auto", "ls", "iv")
+
 ErrorEstimate = _core.ErrorEstimate
 
 __all__ = ["DEFAULT_MAX_WINDOW", "DEFAULT_MAX_ERROR", "LearningOptions", "Episode", "ErrorEstimate", "WindowTrial",
@@ -93,6 +96,19 @@ class LearningOptions:
     row_margin : float
         ``window = "auto"``: the shortest window has ``row_margin`` times the
         unknowns in rows, in each half.
+    estimator : {"auto", "ls", "iv"}
+        How rows from noisy samples are made and fitted (see
+        :func:`rows_from_samples`): plain least squares, or instrumental
+        variables on ramp-weighted, bias-corrected rows; ``"auto"`` (default)
+        picks instrumental variables when the estimated noise would bias
+        least squares by more than 1e-9. Applies to recorded data and to
+        simulated data with ``measurement_noise``.
+    measurement_noise : float or array (n,), optional
+        Simulation studies: white Gaussian noise of this standard deviation
+        (per state, in the state's units) added to the recorded states at
+        every RK4 step, seeded by ``seed``; the rows are then made from
+        those samples (``substeps`` must be even). The behaviour input uses
+        the true state.
     """
 
     window: float | str = "auto"
@@ -112,6 +128,8 @@ class LearningOptions:
     max_iter: int = 50
     rank_rtol: float = 1e-12
     row_margin: float = 2.0
+    estimator: str = "auto"
+    measurement_noise: float | np.ndarray | None = None
 
     def __post_init__(self):
         self.check()
@@ -150,6 +168,14 @@ class LearningOptions:
             bad(f"max_error must be a number > 0 (inf accepts any estimate), got {self.max_error!r}")
         if self.max_window is not None and not (_is_real(self.max_window) and self.max_window > 0):
             bad(f"max_window must be a positive number, got {self.max_window!r}")
+        if self.estimator not in ESTIMATORS:
+            bad(f"estimator must be one of {', '.join(map(repr, ESTIMATORS))}, got {self.estimator!r}")
+        if self.measurement_noise is not None:
+            noise = np.asarray(self.measurement_noise)
+            if noise.dtype.kind not in "iuf" or noise.ndim > 1 or not np.all(np.isfinite(noise)) or np.any(noise < 0):
+                bad(f"measurement_noise must be a number or a 1-D array of numbers >= 0, got {self.measurement_noise!r}")
+            if self.substeps % 2:
+                bad(f"measurement_noise needs an even substeps (rows are made from the samples), got {self.substeps}")
         try:
             _core.check_learning_options(interval=float(self.interval), substeps=int(self.substeps),
                                          tol=float(self.tol), max_iter=int(self.max_iter),
@@ -171,6 +197,11 @@ class Episode:
     jxx, jxu, jx, ju           the same integrals weighted by ``t - t_k``
     j2xx, j2xu, j2x, j2u       and by ``(t - t_k)²``
     core : sprl._core.Rows     the rows in the Rust core
+
+    Rows from samples (:func:`rows_from_samples`) also report ``estimator``
+    (``"iv"`` when they carry instruments), ``noise`` (the estimated
+    measurement-noise standard deviation per state) and ``ls_bias`` (the
+    predicted relative bias of plain least squares on them).
     """
 
     t: np.ndarray
@@ -199,6 +230,18 @@ class Episode:
     @property
     def rows(self) -> int:
         return self.dxx.shape[0]
+
+    @property
+    def estimator(self) -> str:
+        return self.core.estimator
+
+    @property
+    def noise(self) -> np.ndarray | None:
+        return self.core.noise
+
+    @property
+    def ls_bias(self) -> float | None:
+        return self.core.ls_bias
 
     @property
     def states(self) -> int:
@@ -362,9 +405,16 @@ def explore(problem: Problem, options: LearningOptions = LearningOptions(), *, t
     freqs, phases, amp = _signal(n, m, options)
     ke = np.zeros((m, n)) if options.exploration_gain is None else _gain(options.exploration_gain, m, n, "exploration_gain")
     start = problem.x0 if x0 is None else x0
-    rows = problem.core.collect(start, float(t0), t1, interval=float(options.interval), substeps=int(options.substeps),
-                                k0=ke, frequencies=freqs, phases=phases, amplitude=amp)
-    return Episode._from_core(rows)
+    kw = dict(interval=float(options.interval), substeps=int(options.substeps), k0=ke, frequencies=freqs,
+              phases=phases, amplitude=amp)
+    if options.measurement_noise is None or not np.any(np.asarray(options.measurement_noise) > 0):
+        return Episode._from_core(problem.core.collect(start, float(t0), t1, **kw))
+    noise = np.broadcast_to(np.asarray(options.measurement_noise, float), (n,))
+    t, x, u = problem.core.collect_samples(start, float(t0), t1, **kw)
+    # Seeded by the exploration's seed and the episode's start (two episodes, two streams).
+    rng = np.random.default_rng([int(options.seed), 0x5EED, int(round(float(t0) * 1e6))])
+    x = x + noise * rng.standard_normal(x.shape)
+    return rows_from_samples(t, x, u, interval=float(options.interval), estimator=options.estimator)
 
 
 def estimate_pair(ep: Episode, *, drift: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -513,28 +563,40 @@ def learn_regulators(problem: Problem, options: LearningOptions = LearningOption
     return LearningResult(initial, terminal, errors)
 
 
-def rows_from_samples(t, x, u, *, interval: float | None = None) -> Episode:
-    """Data rows from uniformly sampled measurements, by composite Simpson's rule.
+def rows_from_samples(t, x, u, *, interval: float | None = None, estimator: str = "auto") -> Episode:
+    """Data rows from uniformly sampled measurements (Rust core).
 
     Parameters
     ----------
     t : (k,) ; x : (k, n) ; u : (k, m)
-        Samples at a uniform rate h.
+        Samples at a uniform rate h. ``u`` is the input applied to the plant.
     interval : float, optional
-        Row length δt; a whole even number of samples steps (default ``2 h``).
+        Row length δt; a whole even number of sample steps (default ``2 h``).
+    estimator : {"auto", "ls", "iv"}
+        ``"ls"``: each row integrates ``x x'``, ``x ⊗ u``, ``x`` and ``u``
+        (and the same weighted by the time since the row's start, and by its
+        square) over ``[t_k, t_{k+1}]`` with composite Simpson's rule, and
+        ``δxx`` is the difference of two single samples: exact for clean
+        data, but biased under measurement noise (errors in variables, about
+        ``Var(noise of δxx)/Var(δxx)``). ``"iv"``: noise-robust rows for
+        instrumental variables: a trapezoidal row weight that ramps over
+        ``interval/h − 4`` samples around each boundary (so ``δxx`` is a
+        difference of ramp averages), the noise's mean ``σ² ∫φ`` removed
+        from ``∫ x x'``, and instruments over the samples between the ramps.
+        ``"auto"`` (default): ``"iv"`` when the predicted least-squares bias
+        (from the estimated noise, :attr:`Episode.ls_bias`) exceeds 1e-9.
 
     Notes
     -----
-    Each row integrates ``x x'``, ``x ⊗ u``, ``x`` and ``u`` (and the same
-    weighted by the time since the row's start, and by its square) with
-    composite Simpson's rule, whose error per unit time is ``h⁴/180 max|f''''|``. For an
-    exploration at frequency ω the products oscillate at up to 2ω, so the
-    relative integral error is about ``(2ωh)⁴/180``: sample at least ~20×
-    faster than the fastest probe frequency for 1e-6 (``tests/test_learning.py``
-    measures the learned-gain error against the rate).
+    The noise level per state is estimated from the samples' fourth
+    differences (``Episode.noise``); white noise is assumed, and noise on
+    ``u`` is not modelled. Simpson's error per unit time is
+    ``h⁴/180 max|f⁗|``. For an exploration at frequency ω the products
+    oscillate at up to 2ω, so the relative integral error is about
+    ``(2ωh)⁴/180``: sample at least ~20× faster than the fastest probe
+    frequency for 1e-6 (``tests/test_learning.py`` measures the learned-gain
+    error against the rate).
     """
-    from scipy.integrate import simpson  # on first use: scipy.integrate is slow to import
-
     t = np.asarray(t, float)
     x = np.atleast_2d(np.asarray(x, float))
     u = np.asarray(u, float)
@@ -542,7 +604,7 @@ def rows_from_samples(t, x, u, *, interval: float | None = None) -> Episode:
         u = u[:, None]
     if x.ndim == 2 and x.shape[0] != t.size and x.shape[1] == t.size:
         raise ShapeError(f"x has shape {x.shape}; pass one row per sample, shape (len(t), n)")
-    if t.ndim != 1 or x.shape[0] != t.size or u.shape[0] != t.size:
+    if t.ndim != 1 or x.ndim != 2 or u.ndim != 2 or x.shape[0] != t.size or u.shape[0] != t.size:
         raise ShapeError(f"t {t.shape}, x {x.shape}, u {u.shape}: need (k,), (k, n), (k, m) with the same k")
     for name, v in (("t", t), ("x", x), ("u", u)):
         if not np.all(np.isfinite(v)):
@@ -555,33 +617,17 @@ def rows_from_samples(t, x, u, *, interval: float | None = None) -> Episode:
     per = 2 if interval is None else int(round(float(interval) / h))
     if per < 2 or per % 2 or abs(per * h - (interval or 2 * h)) > 1e-6 * h:
         raise InvalidArgumentError(f"interval must be an even whole number of sample steps (h = {h:g})")
-    rows = (t.size - 1) // per
-    if rows < 1:
-        raise InvalidArgumentError("fewer samples than one interval")
-    n, m = x.shape[1], u.shape[1]
-    iu_idx = np.triu_indices(n)
-    xx = (x[:, :, None] * x[:, None, :])[:, iu_idx[0], iu_idx[1]]
-    xu = (x[:, :, None] * u[:, None, :]).reshape(t.size, n * m)
-    feats = np.hstack([xx, xu, x, u])
-    idx = np.arange(rows)[:, None] * per + np.arange(per + 1)[None, :]
-    local = (np.arange(per + 1) * h)[None, :, None]  # time since each row's start
-    plain = simpson(feats[idx], dx=h, axis=1)
-    weighted = simpson(feats[idx] * local, dx=h, axis=1)
-    weighted2 = simpson(feats[idx] * local**2, dx=h, axis=1)
-    nv = n * (n + 1) // 2
-    cuts = np.cumsum([nv, n * m, n])
+    _check_estimator(estimator)
+    return Episode._from_core(_core.rows_from_samples(x, u, t0=float(t[0]), h=float(h), per=per, estimator=estimator))
 
-    def blocks(a: np.ndarray, prefix: str) -> dict:
-        return dict(zip((prefix + "xx", prefix + "xu", prefix + "x", prefix + "u"), np.split(a, cuts, axis=1)))
 
-    bounds = np.arange(rows + 1) * per
-    core_rows = _core.rows_from_parts(t[bounds], x[bounds], u[bounds], **blocks(plain, "i"), **blocks(weighted, "j"),
-                                      **blocks(weighted2, "j2"))
-    return Episode._from_core(core_rows)
+def _check_estimator(estimator) -> None:
+    if estimator not in ESTIMATORS:
+        raise InvalidArgumentError(f"estimator must be one of {', '.join(map(repr, ESTIMATORS))}, got {estimator!r}")
 
 
 def learn_from_recorded(t, x, u, Q, R, *, interval: float | None = None, reverse: bool = False,
-                        horizon: float | None = None, initial_gain=None,
+                        horizon: float | None = None, initial_gain=None, estimator: str | None = None,
                         options: LearningOptions = LearningOptions()) -> LearnedRegulator:
     """Learns a regulator from measurements recorded on a real plant.
 
@@ -592,8 +638,11 @@ def learn_from_recorded(t, x, u, Q, R, *, interval: float | None = None, reverse
     Q, R : weights of the regulator.
     reverse : bool
         Read the data backwards in time (terminal regulator); needs ``horizon``.
+    estimator : {"auto", "ls", "iv"}, optional
+        How noisy samples are handled (default ``options.estimator``); see
+        :func:`rows_from_samples`.
     """
-    ep = rows_from_samples(t, x, u, interval=interval)
+    ep = rows_from_samples(t, x, u, interval=interval, estimator=options.estimator if estimator is None else estimator)
     if reverse:
         if horizon is None:
             raise InvalidArgumentError("reverse=True needs the horizon T")

@@ -27,7 +27,10 @@ pub mod simd;
 pub use coeff::Coefficient;
 pub use error::{Result, SprlError};
 pub use exact::{solve_dichotomy, ExactTrajectory};
-pub use explore::{collect, DriftBlocks, Exploration, Integrals, Regressors, RowIntegrals, Rows, Sampling};
+pub use explore::{
+    collect, collect_samples, noise_level, rows_from_samples, DriftBlocks, Estimator, Exploration, Integrals,
+    Regressors, RowIntegrals, Rows, Sampling,
+};
 pub use layers::{layer_split, solve_split, switching_time, CompositeGains, LAYER_CUTOFF};
 pub use learn::{
     accept, excitation_rank, frozen_pair, learn_auto, learn_window, policy_iteration, require_excitation,

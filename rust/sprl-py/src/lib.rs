@@ -409,6 +409,9 @@ impl PyCoefficient {
     }
 }
 
+/// `(t, x, u)` samples as numpy arrays.
+type SampleArrays = (Py<PyArray1<f64>>, Py<PyArray2<f64>>, Py<PyArray2<f64>>);
+
 // ----------------------------------------------------------------- results
 
 /// Recorded exploration rows (row k covers ``[t[k], t[k+1]]``), in the
@@ -552,6 +555,30 @@ impl PyRows {
     /// The rows read backwards in time, β = T − t: the data of (−A, −B).
     fn reversed(&self, horizon: f64) -> PyRows {
         PyRows(self.0.reversed(horizon))
+    }
+
+    /// ``"iv"`` for noise-robust rows with instruments, else ``"ls"``.
+    #[getter]
+    fn estimator(&self) -> &'static str {
+        self.0.estimator()
+    }
+
+    /// Estimated measurement-noise standard deviation per state (rows from samples), else None.
+    #[getter]
+    fn noise(&self, py: Python<'_>) -> Option<Py<PyArray1<f64>>> {
+        self.0.sampled.as_ref().map(|s| np1(py, s.noise.clone()))
+    }
+
+    /// Predicted relative bias of plain least squares on the samples (rows from samples), else None.
+    #[getter]
+    fn ls_bias(&self) -> Option<f64> {
+        self.0.sampled.as_ref().map(|s| s.ls_bias)
+    }
+
+    /// Samples each row's weight ramps over at a boundary (rows from samples), else None.
+    #[getter]
+    fn ramp(&self) -> Option<usize> {
+        self.0.sampled.as_ref().map(|s| s.ramp)
     }
 }
 
@@ -748,6 +775,37 @@ impl PyLqProblem {
         Ok(PyRows(run(py, || sprl_core::collect(&self.0.plant, &exploration, &x0, &sampling))?))
     }
 
+    /// The states and behaviour inputs of an exploration episode at every
+    /// RK4 step: ``(t (k,), x (k, n), u (k, m))`` with ``k = rows·substeps + 1``.
+    #[pyo3(signature = (x0, t0, t1, *, interval, substeps, k0, frequencies, phases, amplitude))]
+    #[allow(clippy::too_many_arguments)]
+    fn collect_samples(
+        &self,
+        py: Python<'_>,
+        x0: &Bound<'_, PyAny>,
+        t0: f64,
+        t1: f64,
+        interval: f64,
+        substeps: i64,
+        k0: &Bound<'_, PyAny>,
+        frequencies: &Bound<'_, PyAny>,
+        phases: &Bound<'_, PyAny>,
+        amplitude: &Bound<'_, PyAny>,
+    ) -> PyResult<SampleArrays> {
+        let x0 = vector(py, x0, "x0")?;
+        let exploration = Exploration::new(
+            mat(py, k0, "k0")?,
+            mat(py, frequencies, "frequencies")?,
+            mat(py, phases, "phases")?,
+            vector(py, amplitude, "amplitude")?,
+        )
+        .or_raise(py)?;
+        let sampling = Sampling::over(t0, t1, interval, count(substeps)).or_raise(py)?;
+        let (t, x, u) = run(py, || sprl_core::collect_samples(&self.0.plant, &exploration, &x0, &sampling))?;
+        let (k, n, m) = (t.len(), self.0.states(), self.0.inputs());
+        Ok((np1(py, t), np2(py, x, k, n), np2(py, u, k, m)))
+    }
+
     /// The exact optimum on ``grid`` from ``P_a(T)`` and ``P_b(0)``.
     fn solve_dichotomy(
         &self,
@@ -853,6 +911,36 @@ fn rows_from_parts<'py>(
     let integrals = RowIntegrals { ixx, ixu, ix, iu, jxx, jxu, jx, ju, j2xx, j2xu, j2x, j2u };
     let (x, u) = (x.into_owned(), u.into_owned());
     Ok(PyRows(run(py, move || Rows::from_parts(n, m, t, x, u, integrals))?))
+}
+
+/// Rows of ``per`` sample steps from uniform samples ``x`` (k, n) and ``u`` (k, m)
+/// starting at ``t0``, ``h`` apart (see ``sprl.rows_from_samples``).
+#[pyfunction]
+#[pyo3(signature = (x, u, *, t0, h, per, estimator))]
+fn rows_from_samples<'py>(
+    py: Python<'py>,
+    x: &Bound<'py, PyAny>,
+    u: &Bound<'py, PyAny>,
+    t0: f64,
+    h: f64,
+    per: usize,
+    estimator: &str,
+) -> PyResult<PyRows> {
+    let estimator = sprl_core::Estimator::parse(estimator).map_err(|e| to_py(py, e))?;
+    let (xa, ua) = (arr2(py, x, "x")?, arr2(py, u, "u")?);
+    let ((x, kx, n), (u, ku, m)) = (rows_of(&xa), rows_of(&ua));
+    if kx != ku {
+        return Err(to_py(
+            py,
+            SprlError::DimensionMismatch {
+                what: "x, u".into(),
+                expected: "the same number of samples".into(),
+                found: format!("{kx} and {ku}"),
+            },
+        ));
+    }
+    let (x, u) = (x.into_owned(), u.into_owned());
+    Ok(PyRows(run(py, move || sprl_core::rows_from_samples(t0, h, (n, m), &x, &u, per, estimator))?))
 }
 
 /// Runs `f` on the regressor view of three borrowed numpy blocks.
@@ -1165,6 +1253,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(learn, m)?)?;
     m.add_function(wrap_pyfunction!(window_pair, m)?)?;
     m.add_function(wrap_pyfunction!(rows_from_parts, m)?)?;
+    m.add_function(wrap_pyfunction!(rows_from_samples, m)?)?;
     m.add_function(wrap_pyfunction!(policy_iteration, m)?)?;
     m.add_function(wrap_pyfunction!(excitation_rank, m)?)?;
     m.add_function(wrap_pyfunction!(require_excitation, m)?)?;

@@ -3,6 +3,7 @@
 //! needs. The integrals are augmented RK4 states, not after-the-fact quadrature.
 mod multisine;
 mod rows;
+mod samples;
 
 use crate::error::{check_matrix, check_vector, invalid, Result, SprlError};
 use crate::linalg::{control_into, vech_len};
@@ -13,7 +14,10 @@ const STAGE_OFFSET: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
 use multisine::ProbeGrid;
 use nalgebra::DMatrix;
 use rows::fill_dxx;
-pub use rows::{DriftBlocks, Integrals, Regressors, RowIntegrals, Rows, MAX_DRIFT_ORDER};
+pub use rows::{
+    DriftBlocks, InstrumentBlocks, Instruments, Integrals, Regressors, RowIntegrals, Rows, SampledBy, MAX_DRIFT_ORDER,
+};
+pub use samples::{noise_level, rows_from_samples, Estimator, AUTO_BIAS};
 
 /// The exploration input `e_j(t) = amplitude_j Σ_l sin(ω_jl t + φ_jl)` plus an
 /// optional linear feedback, so the behaviour input is `u = -K0 x + e(t)`.
@@ -139,6 +143,8 @@ fn collect_with<D: Dims>(
         j2xu: vec![0.0; rows * n * m],
         j2x: vec![0.0; rows * n],
         j2u: vec![0.0; rows * m],
+        instruments: None,
+        sampled: None,
     };
 
     let mut signal = ProbeGrid::new(exploration, sampling);
@@ -228,13 +234,7 @@ fn collect_with<D: Dims>(
         out.j2x[k * n..(k + 1) * n].copy_from_slice(kx);
         out.j2u[k * m..(k + 1) * m].copy_from_slice(ku);
         if !x.as_ref().iter().all(|v| v.is_finite()) {
-            return Err(SprlError::NonFinite {
-                what: format!(
-                    "simulated state at t = {:.6} (the exploration episode blew up; \
-                     use a stabilizing K0, a smaller amplitude or a shorter window)",
-                    tk + sampling.interval
-                ),
-            });
+            return Err(blow_up(plant, exploration, tk + sampling.interval, h));
         }
     }
     for k in 0..rows {
@@ -243,6 +243,98 @@ fn collect_with<D: Dims>(
     }
     Ok(out)
 }
+
+/// The states and behaviour inputs of an exploration episode at every RK4
+/// step, `(t, x, u)` with `x` (k × n) and `u` (k × m) row-major,
+/// `k = intervals · substeps + 1`: the samples a sensor at the step rate
+/// would record (for studies of measurement noise, see `samples`).
+pub fn collect_samples(
+    plant: &Plant,
+    exploration: &Exploration,
+    x0: &[f64],
+    sampling: &Sampling,
+) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let (n, m) = (plant.states(), plant.inputs());
+    check_vector("x0", x0, n)?;
+    check_matrix("K0", &exploration.k0, m, n)?;
+    with_dims!(n, m, |d| samples_with(d, plant, exploration, x0, sampling))
+}
+
+fn samples_with<D: Dims>(
+    d: D,
+    plant: &Plant,
+    exploration: &Exploration,
+    x0: &[f64],
+    sampling: &Sampling,
+) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let (n, m, s) = (d.n(), d.m(), sampling.substeps);
+    let h = sampling.interval / s as f64;
+    let k = sampling.intervals * s + 1;
+    let (mut t, mut xs, mut us) = (Vec::with_capacity(k), Vec::with_capacity(k * n), Vec::with_capacity(k * m));
+    let mut signal = ProbeGrid::new(exploration, sampling);
+    let mut e = vec![0.0; (2 * s + 1) * m];
+    let k0 = exploration.k0.as_slice();
+    let mut rk = Rk4::new(d, plant, k0);
+    let mut x = d.zeros_n();
+    x.as_mut().copy_from_slice(x0);
+    let mut u_now = d.zeros_m();
+    let mut record = |time: f64, x: &[f64], e: &[f64]| {
+        t.push(time);
+        xs.extend_from_slice(x);
+        control_into(k0, m, n, x, e, u_now.as_mut());
+        us.extend_from_slice(u_now.as_ref());
+    };
+    for row in 0..sampling.intervals {
+        let tk = sampling.t0 + row as f64 * sampling.interval;
+        signal.row(row, &mut e);
+        for i in 0..s {
+            record(tk + i as f64 * h, x.as_ref(), &e[2 * i * m..(2 * i + 1) * m]);
+            let v = [
+                &e[2 * i * m..(2 * i + 1) * m],
+                &e[(2 * i + 1) * m..(2 * i + 2) * m],
+                &e[(2 * i + 2) * m..(2 * i + 3) * m],
+            ];
+            rk.step(plant, tk + i as f64 * h, h, x.as_mut(), v);
+        }
+        if !x.as_ref().iter().all(|v| v.is_finite()) {
+            return Err(blow_up(plant, exploration, tk + sampling.interval, h));
+        }
+    }
+    signal.row(sampling.intervals, &mut e);
+    record(sampling.t0 + sampling.intervals as f64 * sampling.interval, x.as_ref(), &e[0..m]);
+    Ok((t, xs, us))
+}
+
+/// The error of an episode that blew up at `t`, naming the likely cause
+/// from the behaviour loop `A(τ) − B(τ) K0` there: a step too large for its
+/// fastest mode (h ρ beyond RK4's stability bound), or an unstable loop.
+fn blow_up(plant: &Plant, exploration: &Exploration, t: f64, h: f64) -> SprlError {
+    let tau = (t / plant.horizon).clamp(0.0, 1.0);
+    let m = plant.a.eval(tau) - plant.b.eval(tau) * &exploration.k0;
+    let ev = m.complex_eigenvalues();
+    let rho = ev.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    let growth = ev.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
+    let cause = if h * rho > RK4_STABILITY {
+        format!(
+            "the step h = {h:.3e} is too large for the behaviour loop's fastest mode (spectral radius \
+             {rho:.3e} rad/s, h·ρ = {:.2} beyond RK4's stability bound {RK4_STABILITY}); raise substeps",
+            h * rho
+        )
+    } else if growth > 0.0 {
+        format!(
+            "the behaviour loop A - B K0 is unstable here (an eigenvalue with real part {growth:.3e}); use a \
+             stabilizing exploration gain, a smaller amplitude or a shorter window"
+        )
+    } else {
+        "use a stabilizing exploration gain, a smaller amplitude or a shorter window".to_string()
+    };
+    SprlError::NonFinite { what: format!("simulated state at t = {t:.6} (the exploration episode blew up: {cause})") }
+}
+
+/// `|h λ|` beyond which RK4 is unstable for every eigenvalue direction
+/// (its stability region reaches 2.78 on the negative real axis and 2.83
+/// on the imaginary one).
+pub const RK4_STABILITY: f64 = 2.78;
 
 #[cfg(test)]
 mod tests {

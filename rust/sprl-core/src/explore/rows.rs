@@ -37,6 +37,36 @@ pub struct Rows {
     pub j2xu: Vec<f64>,
     pub j2x: Vec<f64>,
     pub j2u: Vec<f64>,
+    /// Instruments of the noise-robust fit (rows from noisy samples, see
+    /// `explore::samples`): the row's `∫ x x'` and `∫ x ⊗ u` and their
+    /// moments over samples that the row's δxx does not use.
+    pub instruments: Option<Box<Instruments>>,
+    /// How rows from samples were made: `None` for simulated rows.
+    pub sampled: Option<SampledBy>,
+}
+
+/// The instrument blocks of each row (same layouts as the regressors).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Instruments {
+    pub ixx: Vec<f64>,
+    pub ixu: Vec<f64>,
+    pub jxx: Vec<f64>,
+    pub jxu: Vec<f64>,
+    pub j2xx: Vec<f64>,
+    pub j2xu: Vec<f64>,
+}
+
+/// What rows from samples record about their making.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampledBy {
+    /// Estimated standard deviation of the measurement noise per state.
+    pub noise: Vec<f64>,
+    /// Predicted relative bias of plain least squares on these samples.
+    pub ls_bias: f64,
+    /// Samples over which each row's weight ramps at a boundary (0: none).
+    pub ramp: usize,
+    /// The sample step h.
+    pub sample_step: f64,
 }
 
 /// The integrals of each row handed to [`Rows::from_parts`]: `∫ f dt`,
@@ -70,7 +100,21 @@ impl Rows {
     /// The regressor blocks, borrowed.
     pub fn regressors(&self) -> Regressors<'_> {
         let integrals = Integrals { n: self.n, m: self.m, ixx: &self.ixx, ixu: &self.ixu };
-        Regressors { integrals, dxx: &self.dxx, drift: [None; MAX_DRIFT_ORDER] }
+        let instruments = self.instruments.as_ref().map(|z| InstrumentBlocks {
+            ixx: &z.ixx,
+            ixu: &z.ixu,
+            drift: [None; MAX_DRIFT_ORDER],
+        });
+        Regressors { integrals, dxx: &self.dxx, drift: [None; MAX_DRIFT_ORDER], instruments }
+    }
+
+    /// The estimator the rows are made for: "iv" with instruments, else "ls".
+    pub fn estimator(&self) -> &'static str {
+        if self.instruments.is_some() {
+            "iv"
+        } else {
+            "ls"
+        }
     }
 
     /// Builds rows from externally computed data (for example recorded on a
@@ -117,7 +161,28 @@ impl Rows {
             let (x0, x1) = (&x[k * n..(k + 1) * n], &x[(k + 1) * n..(k + 2) * n]);
             fill_dxx(n, x0, x1, &mut dxx[k * nv..(k + 1) * nv]);
         }
-        Ok(Rows { n, m, t, x, u, dxx, ixx, ixu, ix, iu, jxx, jxu, jx, ju, j2xx, j2xu, j2x, j2u })
+        Ok(Rows {
+            n,
+            m,
+            t,
+            x,
+            u,
+            dxx,
+            ixx,
+            ixu,
+            ix,
+            iu,
+            jxx,
+            jxu,
+            jx,
+            ju,
+            j2xx,
+            j2xu,
+            j2x,
+            j2u,
+            instruments: None,
+            sampled: None,
+        })
     }
 
     /// Rows `start..stop` (their boundary times and states `start..=stop`).
@@ -145,6 +210,17 @@ impl Rows {
             j2xu: cut(&self.j2xu, n * m),
             j2x: cut(&self.j2x, n),
             j2u: cut(&self.j2u, m),
+            instruments: self.instruments.as_ref().map(|z| {
+                Box::new(Instruments {
+                    ixx: cut(&z.ixx, nv),
+                    ixu: cut(&z.ixu, n * m),
+                    jxx: cut(&z.jxx, nv),
+                    jxu: cut(&z.jxu, n * m),
+                    j2xx: cut(&z.j2xx, nv),
+                    j2xu: cut(&z.j2xu, n * m),
+                })
+            }),
+            sampled: self.sampled.clone(),
         }
     }
 
@@ -177,6 +253,17 @@ impl Rows {
             j2xu: self.reversed_weighted(&[&self.ixu, &self.jxu, &self.j2xu], n * m, second_moment),
             j2x: self.reversed_weighted(&[&self.ix, &self.jx, &self.j2x], n, second_moment),
             j2u: self.reversed_weighted(&[&self.iu, &self.ju, &self.j2u], m, second_moment),
+            instruments: self.instruments.as_ref().map(|z| {
+                Box::new(Instruments {
+                    ixx: rev_blocks(&z.ixx, nv),
+                    ixu: rev_blocks(&z.ixu, n * m),
+                    jxx: self.reversed_weighted(&[&z.ixx, &z.jxx], nv, |dt, [i, j]| dt * i - j),
+                    jxu: self.reversed_weighted(&[&z.ixu, &z.jxu], n * m, |dt, [i, j]| dt * i - j),
+                    j2xx: self.reversed_weighted(&[&z.ixx, &z.jxx, &z.j2xx], nv, second_moment),
+                    j2xu: self.reversed_weighted(&[&z.ixu, &z.jxu, &z.j2xu], n * m, second_moment),
+                })
+            }),
+            sampled: self.sampled.clone(),
         }
     }
 
@@ -260,6 +347,17 @@ pub struct Regressors<'a> {
     pub integrals: Integrals<'a>,
     pub dxx: &'a [f64],
     pub drift: [Option<DriftBlocks<'a>>; MAX_DRIFT_ORDER],
+    /// The instruments of the noise-robust fit, with their drift blocks to
+    /// the same order; `None` for least squares.
+    pub instruments: Option<InstrumentBlocks<'a>>,
+}
+
+/// Instrument blocks, borrowed: one per regressor block but δxx.
+#[derive(Debug, Clone, Copy)]
+pub struct InstrumentBlocks<'a> {
+    pub ixx: &'a [f64],
+    pub ixu: &'a [f64],
+    pub drift: [Option<DriftBlocks<'a>>; MAX_DRIFT_ORDER],
 }
 
 /// `∫ s^j x x' dt` (vech) and `∫ s^j x ⊗ u dt` per row, with `s` the time
@@ -283,7 +381,7 @@ impl<'a> Regressors<'a> {
             });
         }
         check_finite("dxx", dxx)?;
-        Ok(Regressors { integrals, dxx, drift: [None; MAX_DRIFT_ORDER] })
+        Ok(Regressors { integrals, dxx, drift: [None; MAX_DRIFT_ORDER], instruments: None })
     }
 
     pub fn n(&self) -> usize {

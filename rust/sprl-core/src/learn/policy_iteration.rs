@@ -87,10 +87,9 @@ struct Step {
     k_next: DMatrix<f64>,
     scaled: Mat<f64>,
     scales: Vec<f64>,
-    /// The raw `D_k`, `g_k` and the compressed right-hand side.
+    /// The raw `D_k` and `g_k`.
     d: Mat<f64>,
     g: Mat<f64>,
-    rhs: Mat<f64>,
     z: Mat<f64>,
     pivot_ratio: f64,
 }
@@ -124,7 +123,7 @@ pub fn policy_iteration(
         let (rank, _) = super::excitation_rank(&data.integrals, opts.rank_rtol)?;
         return Err(rank_deficient(rank.min(data.rows())));
     }
-    let factored = FactoredData::new(data);
+    let factored = FactoredData::new(data, opts.rank_rtol)?;
     let (rank, excitation_sv) = factored.excitation_rank(opts.rank_rtol)?;
     if rank < needed {
         return Err(rank_deficient(rank));
@@ -136,8 +135,10 @@ pub fn policy_iteration(
     for iteration in 1..=opts.max_iter {
         let step = solve_step(&factored, q, r, &k, n, m, iteration)
             .map_err(|e| blame_excitation(e, &excitation_sv, data, opts, None))?;
-        check_value_matrix(&step.p, iteration)
-            .map_err(|e| blame_excitation(e, &excitation_sv, data, opts, Some(&step)))?;
+        check_value_matrix(&step.p, iteration).map_err(|e| {
+            let residual = fit_residual(&factored, data, &step).relative;
+            blame_excitation(e, &excitation_sv, data, opts, Some(residual))
+        })?;
         let effective_tol = opts.tol.max(100.0 * f64::EPSILON / step.pivot_ratio);
         let converged = p_prev.as_ref().is_some_and(|prev| {
             let change = (&step.p - prev).norm() / step.p.norm().max(f64::MIN_POSITIVE);
@@ -221,7 +222,7 @@ fn solve_step(
     if !(p.iter().all(|v| v.is_finite()) && k_next.iter().all(|v| v.is_finite())) {
         return Err(SprlError::Divergence { iteration, reason: "P or K became non-finite".into() });
     }
-    Ok(Step { p, k_next, scaled, scales, d, g, rhs, z, pivot_ratio: dmin / dmax })
+    Ok(Step { p, k_next, scaled, scales, d, g, z, pivot_ratio: dmin / dmax })
 }
 
 /// The standard errors of K_{k+1} at the last solve.
@@ -231,15 +232,44 @@ struct StdErrors {
     relative_residual: f64,
 }
 
+/// The raw `c = D z − g` of a step (z unscaled).
+fn raw_residual_map(step: &Step) -> (Vec<f64>, Vec<f64>) {
+    let p = step.scaled.ncols();
+    let z_raw: Vec<f64> = (0..p).map(|j| step.z[(j, 0)] / step.scales[j]).collect();
+    let c = (0..step.d.nrows())
+        .map(|row| (0..p).map(|j| step.d[(row, j)] * z_raw[j]).sum::<f64>() - step.g[(row, 0)])
+        .collect();
+    let g = (0..step.g.nrows()).map(|row| step.g[(row, 0)]).collect();
+    (c, g)
+}
+
+/// A step's residual over the rows, with the per-batch score vectors.
+struct FitResidual {
+    per_batch: Vec<Vec<f64>>,
+    norm: f64,
+    relative: f64,
+}
+
+fn fit_residual(factored: &FactoredData, data: &Regressors<'_>, step: &Step) -> FitResidual {
+    let (c, g) = raw_residual_map(step);
+    let moments = factored.batch_moments(data, &c, &g, BATCHES);
+    FitResidual {
+        relative: moments.residual / moments.scale.max(f64::MIN_POSITIVE),
+        norm: moments.residual,
+        per_batch: moments.per_batch,
+    }
+}
+
 /// The i.i.d. and batch-means standard errors of K_{k+1} and the relative
-/// residual of the last solve.
+/// residual of the last solve. The residual is the rows' own, `‖W(Dz − g)‖`
+/// (for least squares the compressed residual's norm; for instruments, which
+/// fit exactly, the structural residual), and `(Θ'Θ)⁻¹` the covariance map
+/// of either fit.
 fn standard_errors(factored: &FactoredData, data: &Regressors<'_>, step: &Step, n: usize, m: usize) -> StdErrors {
     let p = step.scaled.ncols();
     let theta = DMatrix::from_fn(step.scaled.nrows(), p, |i, j| step.scaled[(i, j)]);
-    let z = DMatrix::from_fn(p, 1, |i, _| step.z[(i, 0)]);
-    let rhs = DMatrix::from_fn(step.rhs.nrows(), 1, |i, _| step.rhs[(i, 0)]);
-    let residual = (&theta * &z - &rhs).norm();
-    let relative_residual = residual / rhs.norm().max(f64::MIN_POSITIVE);
+    let fit = fit_residual(factored, data, step);
+    let (residual, relative_residual) = (fit.norm, fit.relative);
     let dof = data.rows().saturating_sub(p);
     let nv = vech_len(n);
     let unknown = |a: usize, b: usize| nv + a * n + b;
@@ -255,13 +285,9 @@ fn standard_errors(factored: &FactoredData, data: &Regressors<'_>, step: &Step, 
         let idx = unknown(a, b);
         (sigma2 * gram_inv[(idx, idx)]).sqrt()
     });
-    // Batch scores s_b = D' Σ_{k∈b} w_k e_k with e = W (D z − g), z unscaled.
-    let z_raw: Vec<f64> = (0..p).map(|j| step.z[(j, 0)] / step.scales[j]).collect();
-    let c: Vec<f64> = (0..step.d.nrows())
-        .map(|row| (0..p).map(|j| step.d[(row, j)] * z_raw[j]).sum::<f64>() - step.g[(row, 0)])
-        .collect();
+    // Batch scores s_b = D' v_b.
     let mut var = vec![0.0; p];
-    for v in factored.batch_moments(data, &c, BATCHES) {
+    for v in &fit.per_batch {
         let score: Vec<f64> = (0..p).map(|j| (0..v.len()).map(|row| step.d[(row, j)] * v[row]).sum()).collect();
         for (j, var_j) in var.iter_mut().enumerate() {
             let t: f64 = (0..p).map(|l| gram_inv[(j, l)] * score[l]).sum();
@@ -275,25 +301,19 @@ fn standard_errors(factored: &FactoredData, data: &Regressors<'_>, step: &Step, 
 /// A divergence caused by data that cannot resolve every direction is an
 /// excitation failure, not a sign that K0 does not stabilize: when the
 /// excitation matrix is rank deficient at the data's own accuracy
-/// (`RANK_NOISE_FACTOR` times the step's relative residual, or 1e-10 when
-/// no step was solved), the divergence becomes `RankDeficient`.
+/// (`RANK_NOISE_FACTOR` times the step's relative residual over the rows,
+/// or 1e-10 when no step was solved), the divergence becomes `RankDeficient`.
 fn blame_excitation(
     err: SprlError,
     sv: &[f64],
     data: &Regressors<'_>,
     opts: &PiOptions,
-    step: Option<&Step>,
+    relative_residual: Option<f64>,
 ) -> SprlError {
     if !matches!(err, SprlError::Divergence { .. }) {
         return err;
     }
-    let residual = step.map_or(1e-10 / super::RANK_NOISE_FACTOR, |s| {
-        let p = s.scaled.ncols();
-        let theta = DMatrix::from_fn(s.scaled.nrows(), p, |i, j| s.scaled[(i, j)]);
-        let z = DMatrix::from_fn(p, 1, |i, _| s.z[(i, 0)]);
-        let rhs = DMatrix::from_fn(s.rhs.nrows(), 1, |i, _| s.rhs[(i, 0)]);
-        (&theta * &z - &rhs).norm() / rhs.norm().max(f64::MIN_POSITIVE)
-    });
+    let residual = relative_residual.unwrap_or(1e-10 / super::RANK_NOISE_FACTOR);
     let tol = opts.rank_rtol.max(super::RANK_NOISE_FACTOR * residual);
     let top = sv.first().copied().unwrap_or(0.0);
     let rank = sv.iter().filter(|&&v| v > tol * top).count();

@@ -8,6 +8,13 @@
 //! so one QR of the tall data serves every iteration and each solve costs
 //! nothing per row. The leading block of R is the factor of the normalized
 //! `[Ixx, Ixu, (Sxx_j, Sxu_j)_j]`, which also gives the rank test.
+//!
+//! With instruments Z (one per unknown: the exactly identified IV fit of
+//! noisy rows, see `explore::samples`), the fit solves `Z'(Θ_k z − Γ_k) = 0`.
+//! With the thin QR `Z = Q_Z R_Z` that is `M D_k z = M g_k` for
+//! `M = Q_Z' W`, so M takes the place of R: the same compressed solve, and
+//! `(Θ'Θ)⁻¹` of the compressed system is the IV covariance's
+//! `(Z'X)⁻¹ Z'Z (X'Z)⁻¹`.
 use super::excitation::rank_of;
 use super::normalize_columns;
 use crate::error::Result;
@@ -21,10 +28,12 @@ pub(super) struct FactoredData {
     m: usize,
     /// Drift order d: A(s), B(s) polynomials of degree d across the window.
     order: usize,
-    /// The thin R factor of the column-normalized W.
+    /// The thin R factor of the column-normalized W, or `Q_Z' W` with instruments.
     r_w: Mat<f64>,
     /// The column norms of W.
     scales: Vec<f64>,
+    /// `Q_Z` (N × unknowns) of the normalized instruments, if any.
+    q_z: Option<Mat<f64>>,
 }
 
 /// Weight of a vech entry in `x'Px = Σ w_ij P_ij x_i x_j`.
@@ -72,6 +81,24 @@ impl Offsets {
 
     fn end(&self) -> usize {
         self.dxx() + self.nv
+    }
+}
+
+/// Entry `c` (< `off.dxx()`) of row `row` of the raw instrument matrix Z.
+fn z_entry(data: &Regressors<'_>, off: &Offsets, row: usize, c: usize) -> f64 {
+    let z = data.instruments.as_ref().expect("instruments are present");
+    let (nv, nm) = (off.nv, off.nm);
+    let (j, within) = (c / (nv + nm), c % (nv + nm));
+    let (xx, xu) = if j == 0 {
+        (z.ixx, z.ixu)
+    } else {
+        let d = z.drift[j - 1].expect("instrument drift blocks up to the order in use");
+        (d.sxx, d.sxu)
+    };
+    if within < nv {
+        xx[row * nv + within]
+    } else {
+        xu[row * nm + (within - nv)]
     }
 }
 
@@ -131,14 +158,35 @@ fn cross(
 }
 
 impl FactoredData {
-    pub(super) fn new(data: &Regressors<'_>) -> Self {
+    /// Factors the data; with instruments, fails with the instruments' rank
+    /// when they cannot identify every unknown.
+    pub(super) fn new(data: &Regressors<'_>, rtol: f64) -> Result<Self> {
         let (n, m) = (data.n(), data.m());
         let off = Offsets::new(n, m, data.drift_order());
         let mut w = Mat::<f64>::from_fn(data.rows(), off.end(), |row, c| w_entry(data, &off, row, c));
         let scales = normalize_columns(&mut w);
-        let r_w = w.qr().thin_R().to_owned();
+        let order = data.drift_order();
+        let (r_w, q_z) = if data.instruments.is_some() {
+            let mut z = Mat::<f64>::from_fn(data.rows(), off.dxx(), |row, c| z_entry(data, &off, row, c));
+            normalize_columns(&mut z);
+            let qr = z.qr();
+            let (rank, _) = rank_of(qr.thin_R(), rtol)?;
+            if rank < off.dxx() {
+                crate::simd::clear_upper_state();
+                return Err(crate::error::SprlError::RankDeficient {
+                    rank,
+                    needed: off.dxx(),
+                    rows: data.rows(),
+                    rtol,
+                });
+            }
+            let q_z = qr.compute_thin_Q();
+            (q_z.transpose() * &w, Some(q_z))
+        } else {
+            (w.qr().thin_R().to_owned(), None)
+        };
         crate::simd::clear_upper_state();
-        FactoredData { n, m, order: data.drift_order(), r_w, scales }
+        Ok(FactoredData { n, m, order, r_w, scales, q_z })
     }
 
     /// The number of unknowns of one solve.
@@ -199,28 +247,52 @@ impl FactoredData {
         System { d, g, theta, rhs }
     }
 
-    /// `Σ_{k∈b} w_k (w_k · c)` for each of `batches` contiguous batches of
-    /// rows, w_k the raw rows of W: with `c = D z − g`, `w_k · c` is row k's
-    /// residual, and `D' Σ_{k∈b} w_k e_k` the batch's least-squares score.
-    pub(super) fn batch_moments(&self, data: &Regressors<'_>, c: &[f64], batches: usize) -> Vec<Vec<f64>> {
+    /// The rows' residuals `e_k = w_k · c` for `c = D z − g` (w_k the raw
+    /// rows of W) and, for each of `batches` contiguous batches of rows, the
+    /// vector v_b whose `D' v_b` is the batch's score: `Σ_{k∈b} w_k e_k` for
+    /// least squares, `diag(scales) M' Σ_{k∈b} q_k e_k` with instruments
+    /// (q_k the rows of Q_Z). Also `‖W g‖`, the scale of the residual.
+    pub(super) fn batch_moments(&self, data: &Regressors<'_>, c: &[f64], g: &[f64], batches: usize) -> Moments {
         let off = Offsets::new(self.n, self.m, self.order);
         let rows = data.rows();
         let batches = batches.clamp(1, rows.max(1));
         let mut row_buf = vec![0.0; off.end()];
-        (0..batches)
+        let (mut residual2, mut scale2) = (0.0, 0.0);
+        let per_batch = (0..batches)
             .map(|b| {
-                let mut v = vec![0.0; off.end()];
+                let width = self.q_z.as_ref().map_or(off.end(), |q| q.ncols());
+                let mut v = vec![0.0; width];
                 for row in b * rows / batches..(b + 1) * rows / batches {
                     for (col, w) in row_buf.iter_mut().enumerate() {
                         *w = w_entry(data, &off, row, col);
                     }
                     let e = crate::linalg::dot(&row_buf, c);
-                    for (vi, w) in v.iter_mut().zip(&row_buf) {
-                        *vi += w * e;
+                    let eg = crate::linalg::dot(&row_buf, g);
+                    residual2 += e * e;
+                    scale2 += eg * eg;
+                    match &self.q_z {
+                        None => v.iter_mut().zip(&row_buf).for_each(|(vi, w)| *vi += w * e),
+                        Some(q) => v.iter_mut().enumerate().for_each(|(i, vi)| *vi += q[(row, i)] * e),
                     }
                 }
-                v
+                match &self.q_z {
+                    None => v,
+                    Some(_) => (0..off.end())
+                        .map(|col| self.scales[col] * (0..v.len()).map(|i| self.r_w[(i, col)] * v[i]).sum::<f64>())
+                        .collect(),
+                }
             })
-            .collect()
+            .collect();
+        Moments { per_batch, residual: residual2.sqrt(), scale: scale2.sqrt() }
     }
+}
+
+/// What [`FactoredData::batch_moments`] returns.
+pub(super) struct Moments {
+    pub per_batch: Vec<Vec<f64>>,
+    /// `‖W(Dz − g)‖`: the fit's residual over the rows (for IV, the
+    /// structural one, not the projected one, which is zero).
+    pub residual: f64,
+    /// `‖W g‖`.
+    pub scale: f64,
 }

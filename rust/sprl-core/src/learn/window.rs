@@ -11,6 +11,8 @@ pub struct Window<'a> {
     pub rows: &'a Rows,
     /// Per order j - 1: Sxx_j, Sxu_j, Sx_j, Su_j.
     blocks: [[Vec<f64>; 4]; MAX_DRIFT_ORDER],
+    /// The instruments' Sxx_j, Sxu_j, when the rows carry instruments.
+    instrument_blocks: Option<[[Vec<f64>; 2]; MAX_DRIFT_ORDER]>,
 }
 
 impl<'a> Window<'a> {
@@ -43,7 +45,13 @@ impl<'a> Window<'a> {
                 shift([&rows.iu, &rows.ju, &rows.j2u], m, order),
             ]
         };
-        Window { rows, blocks: [block(1), block(2)] }
+        let instrument_blocks = rows.instruments.as_ref().map(|z| {
+            let block = |order: usize| {
+                [shift([&z.ixx, &z.jxx, &z.j2xx], nv, order), shift([&z.ixu, &z.jxu, &z.j2xu], n * m, order)]
+            };
+            [block(1), block(2)]
+        });
+        Window { rows, blocks: [block(1), block(2)], instrument_blocks }
     }
 
     /// Physical length of the window.
@@ -56,6 +64,11 @@ impl<'a> Window<'a> {
         let mut r = self.rows.regressors();
         for (j, b) in self.blocks.iter().enumerate().take(order.min(MAX_DRIFT_ORDER)) {
             r.drift[j] = Some(DriftBlocks { sxx: &b[0], sxu: &b[1] });
+        }
+        if let (Some(z), Some(zb)) = (r.instruments.as_mut(), self.instrument_blocks.as_ref()) {
+            for (j, b) in zb.iter().enumerate().take(order.min(MAX_DRIFT_ORDER)) {
+                z.drift[j] = Some(DriftBlocks { sxx: &b[0], sxu: &b[1] });
+            }
         }
         r
     }

@@ -1,0 +1,480 @@
+//! Data rows from uniformly sampled measurements, with the measurement
+//! noise they carry estimated and, when it matters, designed around.
+//!
+//! A row's equation `∫ φ d(x'Px)/dt = ∫ φ (x'Nx + 2(u + Kx)'RK⁺x)` holds for
+//! any weight φ. With the indicator of `[t_k, t_{k+1}]` the left side is the
+//! difference of two single samples of `x x'`, whose noise does not average
+//! out: it is an errors-in-variables regressor, and least squares on it is
+//! biased by about `Var(noise of δxx)/Var(δxx)` (≈ 10³ σ² for σ relative to
+//! the state's RMS at a 20-sample row). The noise-robust rows
+//! ([`Estimator::InstrumentalVariables`]) instead
+//!
+//! * weigh each row by a trapezoid φ that ramps over `ramp` samples around
+//!   each boundary, so `δxx = −∫φ' x x'` is the difference of two ramp
+//!   averages (noise variance down by about the ramp length, and the σ² of
+//!   each average cancels), and the other integrals are φ-weighted;
+//! * subtract the noise's mean `σ_i² ∫φ` from the diagonal of `∫φ x x'`;
+//! * carry instruments: the same integrals over the row's flat top without
+//!   the ramps' samples, which share no sample with the row's `δxx` yet
+//!   span its predictable part (`δxx` is linear in the row's own `∫ x x'`
+//!   and `∫ x ⊗ u`), so the exactly identified IV fit is free of the
+//!   errors-in-variables bias.
+//!
+//! The noise level is estimated from the samples themselves: for white
+//! noise the fourth difference has variance 70 σ², while a signal sampled
+//! well above its bandwidth contributes `(ωh)⁴` of its amplitude.
+use super::rows::{fill_dxx, Instruments, Rows};
+use crate::error::{check_finite, check_len, check_positive, invalid, Result};
+use crate::linalg::vech_len;
+
+/// How rows are computed from noisy samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Estimator {
+    /// Plain least squares on indicator-weighted rows (exact for clean data).
+    LeastSquares,
+    /// Ramp-weighted, noise-bias-corrected rows with instruments.
+    InstrumentalVariables,
+    /// Instrumental variables when the predicted least-squares bias
+    /// exceeds [`AUTO_BIAS`], else least squares.
+    Auto,
+}
+
+impl Estimator {
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "ls" => Ok(Estimator::LeastSquares),
+            "iv" => Ok(Estimator::InstrumentalVariables),
+            "auto" => Ok(Estimator::Auto),
+            _ => Err(invalid("estimator", format!("must be 'auto', 'ls' or 'iv', got {name:?}"))),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Estimator::LeastSquares => "ls",
+            Estimator::InstrumentalVariables => "iv",
+            Estimator::Auto => "auto",
+        }
+    }
+}
+
+/// `estimator = "auto"` switches to instrumental variables when the
+/// predicted relative errors-in-variables bias of least squares exceeds
+/// this: about the accuracy clean sampled data reach.
+pub const AUTO_BIAS: f64 = 1e-9;
+
+/// Median of χ²₁: the median of squared N(0, 1) draws.
+const CHI2_1_MEDIAN: f64 = 0.454_936_423_119_572_8;
+
+/// `Σ c_j² = 70` for the fourth-difference stencil (1, −4, 6, −4, 1).
+const FOURTH_DIFFERENCE_GAIN: f64 = 70.0;
+
+/// The standard deviation of white measurement noise on each of the `n`
+/// channels of `x` (k × n, row-major), from the median of the squared fourth
+/// differences (robust to the few large differences a signal's fast
+/// transients make). Zero for fewer than 5 samples.
+pub fn noise_level(n: usize, x: &[f64]) -> Vec<f64> {
+    let k = x.len().checked_div(n).unwrap_or(0);
+    if k < 5 {
+        return vec![0.0; n];
+    }
+    (0..n)
+        .map(|i| {
+            let at = |s: usize| x[s * n + i];
+            let mut d: Vec<f64> = (0..k - 4)
+                .map(|s| {
+                    let v = at(s) - 4.0 * at(s + 1) + 6.0 * at(s + 2) - 4.0 * at(s + 3) + at(s + 4);
+                    v * v
+                })
+                .collect();
+            let mid = d.len() / 2;
+            let (_, median, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
+            (*median / CHI2_1_MEDIAN / FOURTH_DIFFERENCE_GAIN).sqrt()
+        })
+        .collect()
+}
+
+/// Quadrature weights over `len + 1` samples `h` apart: composite Simpson
+/// for an even `len >= 2`, the single sample's `h` for `len = 0`.
+fn simpson(len: usize, h: f64) -> Vec<f64> {
+    if len == 0 {
+        return vec![h];
+    }
+    (0..=len)
+        .map(|s| {
+            let c = if s == 0 || s == len {
+                1.0
+            } else if s % 2 == 1 {
+                4.0
+            } else {
+                2.0
+            };
+            c * h / 3.0
+        })
+        .collect()
+}
+
+/// One quadrature rule: weights on sample offsets `first..first + w.len()`
+/// from a row's boundary sample, and the offsets' times from the boundary.
+struct Rule {
+    first: isize,
+    w: Vec<f64>,
+    tau: Vec<f64>,
+}
+
+impl Rule {
+    fn new(first: isize, w: Vec<f64>, h: f64) -> Self {
+        let tau = (0..w.len()).map(|s| (first + s as isize) as f64 * h).collect();
+        Rule { first, w, tau }
+    }
+
+    /// `Σ_s w_s τ_s^p`: the rule applied to the constant 1 (`p` = 0, 1, 2).
+    fn moment(&self, p: i32) -> f64 {
+        self.w.iter().zip(&self.tau).map(|(w, t)| w * t.powi(p)).sum()
+    }
+}
+
+/// The products a row integrates at one sample: vech(x x'), x ⊗ u, x, u.
+struct Products {
+    n: usize,
+    m: usize,
+    nv: usize,
+    buf: Vec<f64>,
+}
+
+impl Products {
+    fn new(n: usize, m: usize) -> Self {
+        let nv = vech_len(n);
+        Products { n, m, nv, buf: vec![0.0; nv + n * m + n + m] }
+    }
+
+    fn fill(&mut self, x: &[f64], u: &[f64]) {
+        let (n, m, nv) = (self.n, self.m, self.nv);
+        fill_dxx(n, &vec![0.0; n], x, &mut self.buf[..nv]);
+        for (i, xi) in x.iter().enumerate() {
+            for (j, uj) in u.iter().enumerate() {
+                self.buf[nv + i * m + j] = xi * uj;
+            }
+        }
+        self.buf[nv + n * m..nv + n * m + n].copy_from_slice(x);
+        self.buf[nv + n * m + n..].copy_from_slice(u);
+    }
+}
+
+/// `[∫, ∫τ, ∫τ²]` of each product over each row by `rule`, N × width each.
+fn integrate((n, m): (usize, usize), x: &[f64], u: &[f64], boundaries: &[usize], rule: &Rule) -> [Vec<f64>; 3] {
+    let mut p = Products::new(n, m);
+    let width = p.buf.len();
+    let mut out: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; boundaries.len() * width]);
+    for (k, &b) in boundaries.iter().enumerate() {
+        for (s, (&w, &tau)) in rule.w.iter().zip(&rule.tau).enumerate() {
+            let at = (b as isize + rule.first + s as isize) as usize;
+            p.fill(&x[at * n..(at + 1) * n], &u[at * m..(at + 1) * m]);
+            let weights = [w, w * tau, w * tau * tau];
+            for (o, wt) in out.iter_mut().zip(weights) {
+                for (acc, v) in o[k * width..(k + 1) * width].iter_mut().zip(&p.buf) {
+                    *acc += wt * v;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Columns `from..from + w` of an N × width row-major block.
+fn columns(block: &[f64], width: usize, from: usize, w: usize) -> Vec<f64> {
+    block.chunks_exact(width).flat_map(|r| r[from..from + w].iter().copied()).collect()
+}
+
+/// The predicted relative bias `max_e Var(noise of δxx_e)/Var(δxx_e)` of
+/// least squares on single-sample rows at boundaries `b`, for noise of
+/// standard deviation `sigma` per channel.
+fn errors_in_variables_bias(n: usize, x: &[f64], boundaries: &[usize], sigma: &[f64]) -> f64 {
+    let nv = vech_len(n);
+    let (mut noise, mut power) = (vec![0.0; nv], vec![0.0; nv]);
+    let mut dxx = vec![0.0; nv];
+    // Var(x_i n_j + x_j n_i) at one sample; twice that per row (two ends).
+    let end_var = |s: usize, out: &mut [f64]| {
+        let xs = &x[s * n..(s + 1) * n];
+        let mut idx = 0;
+        for i in 0..n {
+            for j in i..n {
+                out[idx] += if i == j {
+                    4.0 * xs[i] * xs[i] * sigma[i] * sigma[i]
+                } else {
+                    xs[i] * xs[i] * sigma[j] * sigma[j] + xs[j] * xs[j] * sigma[i] * sigma[i]
+                };
+                idx += 1;
+            }
+        }
+    };
+    for pair in boundaries.windows(2) {
+        end_var(pair[0], &mut noise);
+        end_var(pair[1], &mut noise);
+        fill_dxx(n, &x[pair[0] * n..(pair[0] + 1) * n], &x[pair[1] * n..(pair[1] + 1) * n], &mut dxx);
+        for (p, d) in power.iter_mut().zip(&dxx) {
+            *p += d * d;
+        }
+    }
+    noise.iter().zip(&power).map(|(&v, &p)| if p > v { v / (p - v) } else { f64::INFINITY }).fold(0.0, f64::max)
+}
+
+/// Rows of `per` sample steps each from `k` uniform samples `x` (k × n) and
+/// `u` (k × m), row-major, the first at time `t0`, `h` apart.
+///
+/// Least-squares rows integrate by composite Simpson's rule over
+/// `[t_k, t_k + per·h]` and difference single samples. Instrumental-variable
+/// rows (see the module's notes) use the ramp `per − 4` (no ramp for
+/// `per < 6`), start at the sample `ramp/2` (the first ramp needs samples
+/// before the first boundary) and carry instruments over the three samples
+/// between the ramps (one for `per = 2`). `per` must be even.
+#[allow(clippy::too_many_arguments)]
+pub fn rows_from_samples(
+    t0: f64,
+    h: f64,
+    (n, m): (usize, usize),
+    x: &[f64],
+    u: &[f64],
+    per: usize,
+    estimator: Estimator,
+) -> Result<Rows> {
+    check_positive("sample step h", h)?;
+    if !t0.is_finite() {
+        return Err(invalid("t0", "must be finite"));
+    }
+    if n == 0 || m == 0 {
+        return Err(invalid("samples", "need n >= 1 states and m >= 1 inputs"));
+    }
+    if per < 2 || per % 2 == 1 {
+        return Err(invalid("interval", format!("must be an even whole number of sample steps, got {per} steps")));
+    }
+    let k = x.len() / n;
+    check_len("x", x, k * n)?;
+    check_len("u", u, k * m)?;
+    check_finite("x", x)?;
+    check_finite("u", u)?;
+    let sigma = noise_level(n, x);
+    let point: Vec<usize> = (0..k.saturating_sub(1) / per + 1).map(|r| r * per).collect();
+    let bias = errors_in_variables_bias(n, x, &point, &sigma);
+    let iv = match estimator {
+        Estimator::LeastSquares => false,
+        Estimator::InstrumentalVariables => true,
+        Estimator::Auto => bias > AUTO_BIAS,
+    };
+    let ramp = if iv && per >= 6 { per - 4 } else { 0 };
+    let half = ramp / 2;
+    let rows = k.saturating_sub(1 + ramp) / per;
+    if rows < 1 {
+        return Err(invalid(
+            "samples",
+            format!("{k} samples are fewer than one row of {per} steps (plus a ramp of {ramp}); record longer"),
+        ));
+    }
+    let boundaries: Vec<usize> = (0..=rows).map(|r| half + r * per).collect();
+    let nv = vech_len(n);
+    let width = nv + n * m + n + m;
+
+    // The row weight: Simpson over the row and its ramps, times φ.
+    let span = per + ramp;
+    let phi = |s: usize| -> f64 {
+        if ramp == 0 {
+            1.0
+        } else {
+            let s = s as f64;
+            (s / ramp as f64).min((span as f64 - s) / ramp as f64).min(1.0)
+        }
+    };
+    let row_w: Vec<f64> = simpson(span, h).iter().enumerate().map(|(s, w)| w * phi(s)).collect();
+    let row_rule = Rule::new(-(half as isize), row_w, h);
+    let [i0, i1, i2] = integrate((n, m), x, u, &boundaries[..rows], &row_rule);
+
+    // Boundary values: single samples, or ramp averages `∫_ramp f / (ramp h)`.
+    let ramp_rule = Rule::new(-(half as isize), simpson(ramp, h), h);
+    let avg = |v: &[f64]| -> Vec<f64> {
+        if ramp == 0 {
+            v.to_vec()
+        } else {
+            v.iter().map(|s| s / (ramp as f64 * h)).collect()
+        }
+    };
+    let [b0, _, _] = integrate((n, m), x, u, &boundaries, &ramp_rule);
+    let b0 = if ramp == 0 {
+        // The single-sample rule has weight h: undo it.
+        b0.iter().map(|v| v / h).collect()
+    } else {
+        avg(&b0)
+    };
+    let mut dxx = vec![0.0; rows * nv];
+    for r in 0..rows {
+        for e in 0..nv {
+            dxx[r * nv + e] = b0[(r + 1) * width + e] - b0[r * width + e];
+        }
+    }
+
+    let mut blocks = [i0, i1, i2];
+    let instruments = if iv {
+        let inner = per - ramp - 2;
+        let rule = Rule::new(half as isize + 1, simpson(inner, h), h);
+        let mut z = integrate((n, m), x, u, &boundaries[..rows], &rule);
+        for (p, block) in z.iter_mut().enumerate() {
+            subtract_noise_mean(n, &sigma, rule.moment(p as i32), block, width);
+        }
+        for (p, block) in blocks.iter_mut().enumerate() {
+            subtract_noise_mean(n, &sigma, row_rule.moment(p as i32), block, width);
+        }
+        let [z0, z1, z2] = z;
+        Some(Box::new(Instruments {
+            ixx: columns(&z0, width, 0, nv),
+            ixu: columns(&z0, width, nv, n * m),
+            jxx: columns(&z1, width, 0, nv),
+            jxu: columns(&z1, width, nv, n * m),
+            j2xx: columns(&z2, width, 0, nv),
+            j2xu: columns(&z2, width, nv, n * m),
+        }))
+    } else {
+        None
+    };
+    let [i0, i1, i2] = blocks;
+    let block = |b: &[f64], from: usize, w: usize| columns(b, width, from, w);
+    let (ox, ou) = (nv + n * m, nv + n * m + n);
+    Ok(Rows {
+        n,
+        m,
+        t: boundaries.iter().map(|&b| t0 + b as f64 * h).collect(),
+        x: block(&b0, ox, n),
+        u: block(&b0, ou, m),
+        dxx,
+        ixx: block(&i0, 0, nv),
+        ixu: block(&i0, nv, n * m),
+        ix: block(&i0, ox, n),
+        iu: block(&i0, ou, m),
+        jxx: block(&i1, 0, nv),
+        jxu: block(&i1, nv, n * m),
+        jx: block(&i1, ox, n),
+        ju: block(&i1, ou, m),
+        j2xx: block(&i2, 0, nv),
+        j2xu: block(&i2, nv, n * m),
+        j2x: block(&i2, ox, n),
+        j2u: block(&i2, ou, m),
+        instruments,
+        sampled: Some(super::rows::SampledBy { noise: sigma, ls_bias: bias, ramp, sample_step: h }),
+    })
+}
+
+/// Subtracts the noise's mean `σ_i² c` from the vech (i, i) entries of each
+/// row of an N × width block whose first n(n+1)/2 columns are vech ∫ x x'.
+fn subtract_noise_mean(n: usize, sigma: &[f64], c: f64, block: &mut [f64], width: usize) {
+    for row in block.chunks_exact_mut(width) {
+        for (i, s) in sigma.iter().enumerate() {
+            row[crate::linalg::vech_index(n, i, i)] -= s * s * c;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A smooth two-state signal sampled at `h` and a smooth input.
+    fn signal(k: usize, h: f64) -> (Vec<f64>, Vec<f64>) {
+        let mut x = Vec::with_capacity(2 * k);
+        let mut u = Vec::with_capacity(k);
+        for s in 0..k {
+            let t = s as f64 * h;
+            x.extend([(1.3 * t).sin() + 0.2, (0.7 * t).cos() * 0.5]);
+            u.push((2.1 * t).sin());
+        }
+        (x, u)
+    }
+
+    #[test]
+    fn noise_level_recovers_sigma_of_white_noise() {
+        // Deterministic pseudo-noise: a scrambled sequence of N(0, 1) draws by Box–Muller.
+        let (k, h) = (20_001, 1e-3);
+        let (mut x, _) = signal(k, h);
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut uniform = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let sigma = [1e-3, 1e-2];
+        for s in 0..k {
+            for (i, sd) in sigma.iter().enumerate() {
+                let (u1, u2) = (uniform().max(1e-300), uniform());
+                x[s * 2 + i] += sd * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+            }
+        }
+        let est = noise_level(2, &x);
+        for (e, s) in est.iter().zip(sigma) {
+            // The median of 20 000 χ² draws: about 1.5 % standard error on σ.
+            assert!((e / s - 1.0).abs() < 0.05, "estimated {e:e} for {s:e}");
+        }
+        let (clean, _) = signal(k, h);
+        assert!(noise_level(2, &clean).iter().all(|&v| v < 1e-10), "{:?}", noise_level(2, &clean));
+    }
+
+    #[test]
+    fn least_squares_rows_are_composite_simpson() {
+        let (k, h, per) = (41, 0.01, 4);
+        let (x, u) = signal(k, h);
+        let rows = rows_from_samples(0.5, h, (2, 1), &x, &u, per, Estimator::LeastSquares).unwrap();
+        assert_eq!(rows.len(), 10);
+        assert!(rows.instruments.is_none());
+        // ∫ x_0 over row 3 against the exact integral of sin(1.3t) + 0.2.
+        let (a, b) = (12.0 * h, 16.0 * h);
+        let exact = -((1.3f64 * b).cos() - (1.3f64 * a).cos()) / 1.3 + 0.2 * (b - a);
+        assert!((rows.ix[3 * 2] - exact).abs() < 1e-9, "{} vs {exact}", rows.ix[3 * 2]);
+        assert!((rows.t[3] - (0.5 + 12.0 * h)).abs() < 1e-15);
+        // δxx of the first entry is the difference of single samples.
+        let x0 = |s: usize| x[s * 2];
+        assert!((rows.dxx[3 * 3] - (x0(16) * x0(16) - x0(12) * x0(12))).abs() < 1e-15);
+    }
+
+    #[test]
+    fn ramp_rows_satisfy_the_weighted_identity() {
+        // ∫φ d(x x')/dt = −∫φ' x x' for clean data: δxx of the ramp rows equals
+        // ∫φ (ẋ x' + x ẋ'), here for x_0 = sin(1.3t) + 0.2 (entry (0, 0)).
+        let (k, h, per) = (2001, 1e-3, 20);
+        let (x, u) = signal(k, h);
+        let rows = rows_from_samples(0.0, h, (2, 1), &x, &u, per, Estimator::InstrumentalVariables).unwrap();
+        assert!(rows.instruments.is_some());
+        let ramp = per - 4;
+        let phi = |tau: f64, len: f64| {
+            let r = ramp as f64 * h / 2.0;
+            ((tau + r) / (2.0 * r)).min((len + r - tau) / (2.0 * r)).clamp(0.0, 1.0)
+        };
+        let len = per as f64 * h;
+        for r in [0, 5, 40] {
+            let tk = rows.t[r];
+            // Fine trapezoid quadrature of φ · d(x_0²)/dt.
+            let steps = 200_000;
+            let (a, b) = (-(ramp as f64) * h / 2.0, len + ramp as f64 * h / 2.0);
+            let dt = (b - a) / steps as f64;
+            let f = |tau: f64| {
+                let t = tk + tau;
+                let x0 = (1.3 * t).sin() + 0.2;
+                phi(tau, len) * 2.0 * x0 * 1.3 * (1.3 * t).cos()
+            };
+            let exact: f64 =
+                (0..=steps).map(|i| f(a + i as f64 * dt) * if i == 0 || i == steps { 0.5 } else { 1.0 }).sum::<f64>()
+                    * dt;
+            // Simpson on the ramps at h = 1e-3: about h⁴ · f'''' ≈ 1e-12; the fine
+            // trapezoid's own error is (dt²/12) f'' ≈ 1e-12.
+            assert!((rows.dxx[r * 3] - exact).abs() < 1e-9, "row {r}: {} vs {exact}", rows.dxx[r * 3]);
+        }
+    }
+
+    #[test]
+    fn bad_sampling_is_refused() {
+        let (x, u) = signal(11, 0.01);
+        assert!(rows_from_samples(0.0, 0.01, (2, 1), &x, &u, 3, Estimator::Auto).is_err());
+        assert!(rows_from_samples(0.0, -1.0, (2, 1), &x, &u, 2, Estimator::Auto).is_err());
+        assert!(rows_from_samples(0.0, 0.01, (2, 1), &x, &u, 12, Estimator::Auto).is_err());
+        let mut bad = x.clone();
+        bad[3] = f64::NAN;
+        assert!(rows_from_samples(0.0, 0.01, (2, 1), &bad, &u, 2, Estimator::Auto).is_err());
+        assert!(Estimator::parse("tls").is_err());
+    }
+}
