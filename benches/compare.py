@@ -201,9 +201,11 @@ def section_scaling(args, repeat, window):
     print(f"fitted slope d log(time) / d log(n) = {np.polyfit(np.log(ns), np.log(tn), 1)[0]:.2f}")
     p = lti_problem(20, 5)
     o = sprl.LearningOptions(amplitude=1.0, rank_rtol=1e-9)
-    t20, res = best(lambda: learn_once(p, o, 20.0), repeat)
+    # 40 s: the error estimate also learns from a shorter part of the window (1/2, 2/3 or 3/4 of it),
+    # and 1500 rows of this plant leave one direction below the rank tolerance.
+    t20, res = best(lambda: learn_once(p, o, 40.0), repeat)
     K = sprl.lqr(*[np.atleast_2d(v) for v in p.at(0.0)])[1]
-    print(f"n = 20, m = 5 (310 unknowns, 2000 rows = 20 s of data): {t20 * 1e3:.1f} ms (target < 1000 ms), "
+    print(f"n = 20, m = 5 (310 unknowns, 4000 rows = 40 s of data): {t20 * 1e3:.1f} ms (target < 1000 ms), "
           f"|K - K*|/|K*| = {np.abs(res.K - K).max() / np.abs(K).max():.1e}")
 
 
