@@ -100,12 +100,13 @@ def test_robust_estimator_meets_the_targets_and_least_squares_is_biased(plant):
 @pytest.mark.parametrize("plant", PLANTS)
 @pytest.mark.parametrize("sigma", (0.0,) + SIGMAS)
 def test_error_estimate_covers_the_truth_under_noise(plant, sigma):
-    for seed in SEEDS:
-        err, L = learned(plant, seed, sigma, "auto")
-        assert err <= L.error_estimate.total, (seed, err, L.error_estimate)
-        # Loose but not vacuous: within 1000× of the truth (the noise parts of the halving and
-        # next-order comparisons dominate it; see BENCHMARKS.md).
-        assert L.error_estimate.total <= 1000 * max(err, 1e-9)
+    errors = [learned(plant, seed, sigma, "auto")[0] for seed in SEEDS]
+    for seed, err in zip(SEEDS, errors):
+        est = learned(plant, seed, sigma, "auto")[1].error_estimate
+        assert err <= est.total, (seed, err, est)
+        # Loose but not vacuous: within 300× of the worst error over the seeds (a single
+        # seed can land far below its own standard error; see BENCHMARKS.md for the ratios).
+        assert est.total <= 300 * max(max(errors), 1e-9), (seed, est, errors)
 
 
 @pytest.mark.parametrize("plant", PLANTS)

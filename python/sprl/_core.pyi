@@ -56,6 +56,9 @@ class Rows:
     noise: F64 | None
     ls_bias: float | None
     ramp: int | None
+    integrator: str | None
+    substeps: int | None
+    spectral_radius: float | None
     def blocks(self) -> dict[str, F64]: ...
     def select(self, start: int, stop: int) -> Rows: ...
     def reversed(self, horizon: float) -> Rows: ...
@@ -84,6 +87,7 @@ class ErrorEstimate:
     halving_fraction: float
     embedded: float
     embedded_noise: float
+    discretization: float
     limited_by: str
     advice: str
 

@@ -24,7 +24,15 @@ import numpy as np
 from . import _core
 from ._arrays import as_matrix
 from .composite import CompositeGains
-from .errors import AssumptionError, DivergenceError, ExcitationError, InvalidArgumentError, NonFiniteError, ShapeError
+from .errors import (
+    AccuracyError,
+    AssumptionError,
+    DivergenceError,
+    ExcitationError,
+    InvalidArgumentError,
+    NonFiniteError,
+    ShapeError,
+)
 from .problem import Problem
 from .riccati import lqr
 
@@ -74,12 +82,16 @@ class LearningOptions:
     drift : bool or "auto"
         Model a linear drift of A and B across each window, so that the
         learned gains are the endpoint gains to O((w/T)²) instead of O(w/T).
-        ``"auto"`` (default): with the drift model when the data can resolve
-        it (it has twice the unknowns), else without.
+        ``"auto"`` (default): learn with and without it and keep the gain
+        with the smaller estimated error (the drift model has twice the
+        unknowns: on a plant that hardly drifts it costs accuracy).
     interval : float
         δt: one data row per interval.
     substeps : int
-        RK4 steps per interval.
+        Simulator steps per interval, at least; the step control keeps
+        ``h ρ ≤ 0.01`` (ρ the behaviour loop's spectral radius): constant
+        coefficients beyond it are integrated exactly with the matrix
+        exponential, varying ones get more RK4 substeps.
     sines, amplitude, max_frequency, seed
         Exploration ``e_j(t) = amplitude Σ_l sin(ω_l t + φ_l)``, ω uniform in
         ``[-max_frequency, max_frequency]`` rad/s, φ uniform in [0, 2π).
@@ -201,7 +213,8 @@ class Episode:
     Rows from samples (:func:`rows_from_samples`) also report ``estimator``
     (``"iv"`` when they carry instruments), ``noise`` (the estimated
     measurement-noise standard deviation per state) and ``ls_bias`` (the
-    predicted relative bias of plain least squares on them).
+    predicted relative bias of plain least squares on them); simulated rows
+    report ``integrator`` and ``substeps`` (the step control's choice).
     """
 
     t: np.ndarray
@@ -242,6 +255,16 @@ class Episode:
     @property
     def ls_bias(self) -> float | None:
         return self.core.ls_bias
+
+    @property
+    def integrator(self) -> str | None:
+        """Simulated rows: ``"rk4"``, or ``"exponential"`` for constant coefficients too fast for RK4."""
+        return self.core.integrator
+
+    @property
+    def substeps(self) -> int | None:
+        """Simulated rows: steps per interval used (raised for a fast time-varying loop)."""
+        return self.core.substeps
 
     @property
     def states(self) -> int:
@@ -485,12 +508,21 @@ def learn_regulator(ep: Episode, Q, R, *, initial_gain=None, options: LearningOp
         ep = ep.select(0, rows)
     if options.drift != "auto":
         return _learn(ep, Q, R, initial_gain, options, bool(options.drift))
-    try:
-        return _learn(ep, Q, R, initial_gain, options, True)
-    except ExcitationError:
-        # The drift model has twice the unknowns; data that cannot resolve it
-        # may still resolve the frozen model.
-        return _learn(ep, Q, R, initial_gain, options, False)
+    # Both models, kept by estimated error: the drift model removes the drift's
+    # bias but has twice the unknowns, which on a plant that hardly drifts (or
+    # data that cannot resolve it) costs more accuracy than it gains.
+    learned, errors = [], []
+    for drift in (True, False):
+        try:
+            learned.append(_learn(ep, Q, R, initial_gain, options, drift))
+        except (ExcitationError, AccuracyError) as exc:
+            errors.append(exc)
+    if learned:
+        return min(learned, key=lambda reg: reg.error_estimate.total)
+    accuracy = [e for e in errors if isinstance(e, AccuracyError)]
+    if accuracy:
+        raise min(accuracy, key=lambda e: e.estimate.total)
+    raise errors[-1]  # the frozen model's: it needs the fewest rows
 
 
 def _learn(ep: Episode, Q: np.ndarray, R: np.ndarray, initial_gain, options: LearningOptions, drift: bool

@@ -575,6 +575,24 @@ impl PyRows {
         self.0.sampled.as_ref().map(|s| s.ls_bias)
     }
 
+    /// The simulator's integrator, "rk4" or "exponential" (simulated rows), else None.
+    #[getter]
+    fn integrator(&self) -> Option<&'static str> {
+        self.0.simulated.as_ref().map(|s| s.integrator)
+    }
+
+    /// RK4 steps per interval used (simulated rows), else None.
+    #[getter]
+    fn substeps(&self) -> Option<usize> {
+        self.0.simulated.as_ref().map(|s| s.substeps)
+    }
+
+    /// The behaviour loop's largest spectral radius over the episode (simulated rows), else None.
+    #[getter]
+    fn spectral_radius(&self) -> Option<f64> {
+        self.0.simulated.as_ref().map(|s| s.spectral_radius)
+    }
+
     /// Samples each row's weight ramps over at a boundary (rows from samples), else None.
     #[getter]
     fn ramp(&self) -> Option<usize> {
@@ -996,7 +1014,9 @@ struct PyErrorEstimate {
     halving_fraction: f64,
     embedded: f64,
     embedded_noise: f64,
-    /// ``"noise"``, ``"excitation"`` or ``"drift"``.
+    /// Simulated data: the step-doubling estimate of the simulator's discretization error.
+    discretization: f64,
+    /// ``"noise"``, ``"excitation"``, ``"drift"`` or ``"step"``.
     limited_by: &'static str,
     /// What to change to improve it.
     advice: &'static str,
@@ -1013,6 +1033,7 @@ impl From<ErrorEstimate> for PyErrorEstimate {
             halving_fraction: e.halving_fraction,
             embedded: e.embedded,
             embedded_noise: e.embedded_noise,
+            discretization: e.discretization,
             limited_by: e.limited_by.name(),
             advice: e.limited_by.advice(),
         }

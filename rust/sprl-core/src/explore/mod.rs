@@ -7,7 +7,7 @@ mod samples;
 
 use crate::error::{check_matrix, check_vector, invalid, Result, SprlError};
 use crate::linalg::{control_into, vech_len};
-use crate::plant::{with_dims, Dims, Plant, Rk4, RK4_WEIGHTS};
+use crate::plant::{with_dims, Dims, Plant, Rk4, MAX_STEPS, RHO_STEP, RK4_WEIGHTS};
 
 /// Each RK4 stage's time within its step, as a fraction of h.
 const STAGE_OFFSET: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
@@ -15,7 +15,8 @@ use multisine::ProbeGrid;
 use nalgebra::DMatrix;
 use rows::fill_dxx;
 pub use rows::{
-    DriftBlocks, InstrumentBlocks, Instruments, Integrals, Regressors, RowIntegrals, Rows, SampledBy, MAX_DRIFT_ORDER,
+    DriftBlocks, InstrumentBlocks, Instruments, Integrals, Regressors, RowIntegrals, Rows, SampledBy, Simulated,
+    Transient, MAX_DRIFT_ORDER,
 };
 pub use samples::{noise_level, rows_from_samples, Estimator, AUTO_BIAS};
 
@@ -104,12 +105,100 @@ impl Sampling {
 
 /// Simulates one exploration episode from `x0` at `sampling.t0` and records
 /// `sampling.intervals` rows.
+///
+/// The step is controlled (see [`step_control`]): `sampling.substeps` is a
+/// minimum.
 pub fn collect(plant: &Plant, exploration: &Exploration, x0: &[f64], sampling: &Sampling) -> Result<Rows> {
     let (n, m) = (plant.states(), plant.inputs());
     check_vector("x0", x0, n)?;
     check_matrix("K0", &exploration.k0, m, n)?;
-    with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, sampling))
+    let (sampling, simulated) = step_control(plant, exploration, sampling)?;
+    let transient = simulated.transient;
+    let mut rows = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &sampling, transient))?;
+    // The same episode at half the step, for the step-doubling error estimate.
+    let fine = Sampling { substeps: 2 * sampling.substeps, ..sampling };
+    let fine_transient = Transient { fine: 2 * transient.fine, ..transient };
+    let refined = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &fine, fine_transient))?;
+    rows.simulated = Some(simulated);
+    rows.refined = Some(Box::new(refined));
+    Ok(rows)
 }
+
+/// The sampling an episode runs at, and how it is integrated, from the
+/// behaviour loop `M = A − B K0` over the episode (ρ its largest spectral
+/// radius):
+///
+/// * varying coefficients: RK4 with `⌈δt ρ / RHO_STEP⌉` substeps at least
+///   (rounded up to even, so rows can be made from the samples), up to
+///   [`MAX_STEPS`] per episode;
+/// * constant coefficients with `h ρ ≤ RHO_STEP`: RK4 as requested;
+/// * constant coefficients beyond it: the exact step (stable at any h).
+///   Its quadrature of the row products is Simpson's rule on the step's
+///   states, so modes that persist over a row (`|Re λ| < DECAY/δt`) are
+///   resolved with `h |λ| ≤ RESOLVE_STEP`; faster, decaying modes only
+///   matter in their initial transient, which runs on fine steps (of
+///   `RESOLVE_STEP/ρ`) for its first `DECAY/|Re λ|`.
+pub fn step_control(plant: &Plant, exploration: &Exploration, sampling: &Sampling) -> Result<(Sampling, Simulated)> {
+    let t1 = sampling.t0 + sampling.intervals as f64 * sampling.interval;
+    let rho = plant.loop_spectral_radius(&exploration.k0, sampling.t0, t1);
+    if !rho.is_finite() {
+        return Err(SprlError::NonFinite { what: "the behaviour loop A - B K0 (its eigenvalues)".into() });
+    }
+    let mut out = *sampling;
+    let h = sampling.interval / sampling.substeps as f64;
+    let raise = |needed: f64, out: &mut Sampling| -> Result<()> {
+        if needed <= out.substeps as f64 {
+            return Ok(());
+        }
+        let steps = needed * sampling.intervals as f64;
+        if steps > MAX_STEPS {
+            return Err(invalid(
+                "substeps",
+                format!(
+                    "the behaviour loop's fastest mode (spectral radius {rho:.3e} rad/s) needs {needed:.0} steps per \
+                     interval for accuracy: {steps:.2e} steps for this episode, beyond the budget of {MAX_STEPS:.0e}. \
+                     The plant is stiff: explore over a shorter window, or use an exploration gain that does not \
+                     speed the loop up"
+                ),
+            ));
+        }
+        out.substeps = (needed as usize).next_multiple_of(2);
+        Ok(())
+    };
+    let mut transient = Transient::NONE;
+    let integrator = if !plant.is_time_invariant() {
+        raise((sampling.interval * rho / RHO_STEP).ceil(), &mut out)?;
+        "rk4"
+    } else if !crate::plant::too_fast_for_rk4(h, rho) {
+        "rk4"
+    } else {
+        let m = plant.a.eval(0.0) - plant.b.eval(0.0) * &exploration.k0;
+        let ev = m.complex_eigenvalues();
+        let persists = |z: &nalgebra::Complex<f64>| -z.re < DECAY / sampling.interval;
+        let resolved = ev.iter().filter(|z| persists(z)).map(|z| z.norm()).fold(0.0, f64::max);
+        raise((sampling.interval * resolved / RESOLVE_STEP).ceil(), &mut out)?;
+        let slowest_fast = ev.iter().filter(|z| !persists(z)).map(|z| -z.re).fold(f64::INFINITY, f64::min);
+        if slowest_fast.is_finite() {
+            let h = out.interval / out.substeps as f64;
+            transient = Transient {
+                duration: DECAY / slowest_fast,
+                fine: ((h * rho / RESOLVE_STEP).ceil() as usize).clamp(1, MAX_FINE),
+            };
+        }
+        "exponential"
+    };
+    Ok((out, Simulated { integrator, substeps: out.substeps, spectral_radius: rho, transient }))
+}
+
+/// `e^{-DECAY}` ≈ 4e-18: a mode has decayed after `DECAY/|Re λ|`.
+const DECAY: f64 = 40.0;
+
+/// `h |λ|` at which Simpson's rule on the exact step's states resolves a
+/// mode to about `(h|λ|)⁴/2880` ≈ 3e-8 of its contribution.
+pub const RESOLVE_STEP: f64 = 0.1;
+
+/// Largest subdivision of a step in an initial transient.
+const MAX_FINE: usize = 100_000;
 
 fn collect_with<D: Dims>(
     d: D,
@@ -117,6 +206,7 @@ fn collect_with<D: Dims>(
     exploration: &Exploration,
     x0: &[f64],
     sampling: &Sampling,
+    transient: Transient,
 ) -> Result<Rows> {
     let (n, m) = (d.n(), d.m());
     let nv = vech_len(n);
@@ -145,6 +235,8 @@ fn collect_with<D: Dims>(
         j2u: vec![0.0; rows * m],
         instruments: None,
         sampled: None,
+        simulated: None,
+        refined: None,
     };
 
     let mut signal = ProbeGrid::new(exploration, sampling);
@@ -179,19 +271,13 @@ fn collect_with<D: Dims>(
         ] {
             buf.iter_mut().for_each(|v| *v = 0.0);
         }
-        for i in 0..s {
-            let t = tk + i as f64 * h;
-            let v = [
-                &e[2 * i * m..(2 * i + 1) * m],
-                &e[(2 * i + 1) * m..(2 * i + 2) * m],
-                &e[(2 * i + 2) * m..(2 * i + 3) * m],
-            ];
-            rk.step(plant, t, h, x.as_mut(), v);
+        // Adds one step's stages (RK4 weights: Simpson for the exact step) to the row.
+        let mut add = |rk: &Rk4<D>, step_h: f64, since_row: f64| {
             for (stage, weight) in RK4_WEIGHTS.iter().enumerate() {
                 let (xs, us) = rk.stage(stage);
-                let w = weight * h;
+                let w = weight * step_h;
                 // The stage's time since the row's start, and its square.
-                let local = (i as f64 + STAGE_OFFSET[stage]) * h;
+                let local = since_row + STAGE_OFFSET[stage] * step_h;
                 let local2 = local * local;
                 let mut idx = 0;
                 for a in 0..n {
@@ -220,6 +306,28 @@ fn collect_with<D: Dims>(
                     ku[c] += local2 * v;
                 }
             }
+        };
+        for i in 0..s {
+            let t = tk + i as f64 * h;
+            if t - sampling.t0 < transient.duration {
+                // The decaying fast transient: fine exact steps, the probe evaluated directly.
+                let fine = h / transient.fine as f64;
+                for j in 0..transient.fine {
+                    let tj = t + j as f64 * fine;
+                    let probe =
+                        [exploration.signal(tj), exploration.signal(tj + 0.5 * fine), exploration.signal(tj + fine)];
+                    rk.step(plant, tj, fine, x.as_mut(), [&probe[0], &probe[1], &probe[2]]);
+                    add(&rk, fine, tj - tk);
+                }
+                continue;
+            }
+            let v = [
+                &e[2 * i * m..(2 * i + 1) * m],
+                &e[(2 * i + 1) * m..(2 * i + 2) * m],
+                &e[(2 * i + 2) * m..(2 * i + 3) * m],
+            ];
+            rk.step(plant, t, h, x.as_mut(), v);
+            add(&rk, h, i as f64 * h);
         }
         out.ixx[k * nv..(k + 1) * nv].copy_from_slice(ixx);
         out.ixu[k * n * m..(k + 1) * n * m].copy_from_slice(ixu);
@@ -257,7 +365,8 @@ pub fn collect_samples(
     let (n, m) = (plant.states(), plant.inputs());
     check_vector("x0", x0, n)?;
     check_matrix("K0", &exploration.k0, m, n)?;
-    with_dims!(n, m, |d| samples_with(d, plant, exploration, x0, sampling))
+    let (sampling, _) = step_control(plant, exploration, sampling)?;
+    with_dims!(n, m, |d| samples_with(d, plant, exploration, x0, &sampling))
 }
 
 fn samples_with<D: Dims>(
@@ -360,8 +469,8 @@ mod tests {
             [Coefficient::constant(a0.clone()).unwrap(), Coefficient::polynomial(vec![a0.clone(), a1.clone()]).unwrap()]
         {
             let plant = Plant::new(a, Coefficient::constant(b.clone()).unwrap(), 3.0).unwrap();
-            let fixed = collect_with(Fixed::<3, 2>, &plant, &exp, &x0, &sampling).unwrap();
-            let dynamic = collect_with(Dynamic { n, m }, &plant, &exp, &x0, &sampling).unwrap();
+            let fixed = collect_with(Fixed::<3, 2>, &plant, &exp, &x0, &sampling, Transient::NONE).unwrap();
+            let dynamic = collect_with(Dynamic { n, m }, &plant, &exp, &x0, &sampling, Transient::NONE).unwrap();
             for (what, f, d) in [
                 ("x", &fixed.x, &dynamic.x),
                 ("ixx", &fixed.ixx, &dynamic.ixx),

@@ -43,6 +43,37 @@ pub struct Rows {
     pub instruments: Option<Box<Instruments>>,
     /// How rows from samples were made: `None` for simulated rows.
     pub sampled: Option<SampledBy>,
+    /// How simulated rows were integrated: `None` for recorded rows.
+    pub simulated: Option<Simulated>,
+    /// Simulated rows: the same episode at twice the substeps. The learned
+    /// gain's change from these rows is the step-doubling estimate of what
+    /// the simulator's discretization contributes to its error.
+    pub refined: Option<Box<Rows>>,
+}
+
+/// The simulator's step for an episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Simulated {
+    /// "rk4", or "exponential" (constant coefficients too fast for RK4).
+    pub integrator: &'static str,
+    /// Steps per data interval (raised from the option for a fast loop).
+    pub substeps: usize,
+    /// The behaviour loop's largest spectral radius over the episode.
+    pub spectral_radius: f64,
+    /// The fine stepping of a stiff initial transient.
+    pub transient: Transient,
+}
+
+/// The first `duration` of an episode runs on steps `fine` times shorter
+/// (the initial transient of modes too fast for the step, exact step only).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transient {
+    pub duration: f64,
+    pub fine: usize,
+}
+
+impl Transient {
+    pub const NONE: Transient = Transient { duration: 0.0, fine: 1 };
 }
 
 /// The instrument blocks of each row (same layouts as the regressors).
@@ -182,6 +213,8 @@ impl Rows {
             j2u,
             instruments: None,
             sampled: None,
+            simulated: None,
+            refined: None,
         })
     }
 
@@ -221,6 +254,8 @@ impl Rows {
                 })
             }),
             sampled: self.sampled.clone(),
+            simulated: self.simulated.clone(),
+            refined: self.refined.as_ref().map(|r| Box::new(r.select(start, stop))),
         }
     }
 
@@ -264,6 +299,8 @@ impl Rows {
                 })
             }),
             sampled: self.sampled.clone(),
+            simulated: self.simulated.clone(),
+            refined: self.refined.as_ref().map(|r| Box::new(r.reversed(horizon))),
         }
     }
 

@@ -358,6 +358,8 @@ pub fn rows_from_samples(
         j2u: block(&i2, ou, m),
         instruments,
         sampled: Some(super::rows::SampledBy { noise: sigma, ls_bias: bias, ramp, sample_step: h }),
+        simulated: None,
+        refined: None,
     })
 }
 

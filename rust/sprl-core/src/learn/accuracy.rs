@@ -22,14 +22,20 @@
 //!   transient); it needs rows for (d + 2)(n(n+1)/2 + mn) unknowns, and is
 //!   left out when the window cannot resolve them.
 //!
-//! `total = SAFETY · (statistical + drift)`, and at least the first-order
+//! * **discretization** (simulated data): the gain's first-order change
+//!   when the same episode is simulated at half the step, times 16/15
+//!   (step doubling for fourth-order integration): the simulator's
+//!   integration and quadrature errors are smooth and shared by neighbouring
+//!   rows, so neither the standard errors nor the halving see them.
+//!
+//! `total = SAFETY · (statistical + drift + discretization)`, and at least the first-order
 //! bound `‖r‖κ/‖Γ‖` of the whole solution capped at [`FLOOR_CAP`] (it covers
 //! the smooth integration errors of clean data, at the 1e-10 level, that
 //! the other parts see only partly). Calibrated on the project's test plants
 //! (`tests/test_accuracy.py`). It does not include errors common to every
 //! row (a biased sensor) nor the bias of noisy regressors
 //! (errors-in-variables), which the noise-robust estimators address.
-use super::policy_iteration::{policy_iteration, PiOptions, PiResult};
+use super::policy_iteration::{policy_iteration_refined, PiOptions, PiResult};
 use super::window::Window;
 use crate::error::{invalid, Result, SprlError};
 use crate::explore::Rows;
@@ -68,6 +74,8 @@ pub enum Limit {
     Excitation,
     /// The plant drifting across the window.
     Drift,
+    /// The simulator's step (simulated data only).
+    Step,
 }
 
 impl Limit {
@@ -76,6 +84,7 @@ impl Limit {
             Limit::Noise => "noise",
             Limit::Excitation => "excitation",
             Limit::Drift => "drift",
+            Limit::Step => "step",
         }
     }
 
@@ -94,6 +103,7 @@ impl Limit {
                 "use a shorter window, a longer horizon, or the drift model (drift = true): the plant drifts \
                              across the window"
             }
+            Limit::Step => "raise substeps: the simulator's step limits the accuracy of the data",
         }
     }
 }
@@ -115,6 +125,10 @@ pub struct ErrorEstimate {
     /// learned), and its noise part `√(se_(d+1)² − se²)`.
     pub embedded: f64,
     pub embedded_noise: f64,
+    /// Simulated data: the step-doubling estimate of the simulator's
+    /// discretization error, `16/15 max|K(h/2) − K(h)|/max|K|` (RK4 and the
+    /// exact step's forcing interpolation are fourth order); 0 otherwise.
+    pub discretization: f64,
     pub limited_by: Limit,
 }
 
@@ -162,7 +176,10 @@ fn estimate(full: &PiResult, half: &Partner, higher: Option<&PiResult>, order: u
     let embedded = higher.map_or(f64::NAN, |d| (&full.k - &d.k).abs().max() / scale);
     let (halving_noise, embedded_noise) = (noise(half), higher.map_or(f64::NAN, noise));
     let drift_part = halving / (1.0 - fraction.powi(order as i32 + 1)) + if embedded.is_nan() { 0.0 } else { embedded };
-    let limited_by = if drift_part > statistical {
+    let discretization = full.k_discretization.as_ref().map_or(0.0, |d| 16.0 / 15.0 * d.abs().max() / scale);
+    let limited_by = if discretization > statistical.max(drift_part) {
+        Limit::Step
+    } else if drift_part > statistical {
         Limit::Drift
     } else if full.condition > EXCITATION_CONDITION {
         Limit::Excitation
@@ -170,7 +187,7 @@ fn estimate(full: &PiResult, half: &Partner, higher: Option<&PiResult>, order: u
         Limit::Noise
     };
     let floor = (full.relative_residual * full.condition).min(FLOOR_CAP);
-    let total = (SAFETY * (statistical + drift_part)).max(floor);
+    let total = (SAFETY * (statistical + drift_part + discretization)).max(floor);
     ErrorEstimate {
         total,
         statistical: SAFETY * statistical,
@@ -180,6 +197,7 @@ fn estimate(full: &PiResult, half: &Partner, higher: Option<&PiResult>, order: u
         halving_fraction: fraction,
         embedded,
         embedded_noise,
+        discretization: SAFETY * discretization,
         limited_by,
     }
 }
@@ -190,7 +208,23 @@ fn order(opts: &LearnOptions) -> usize {
 }
 
 fn solve(rows: &Rows, q: &DMatrix<f64>, r: &DMatrix<f64>, k0: &DMatrix<f64>, opts: &LearnOptions) -> Result<PiResult> {
-    policy_iteration(&Window::new(rows).regressors(order(opts)), q, r, k0, &opts.pi)
+    solve_order(rows, order(opts), q, r, k0, opts)
+}
+
+/// Policy iteration on `rows` with a drift model of `order`, and the
+/// step-doubling response when the rows carry refined ones.
+fn solve_order(
+    rows: &Rows,
+    order: usize,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    k0: &DMatrix<f64>,
+    opts: &LearnOptions,
+) -> Result<PiResult> {
+    let window = Window::new(rows);
+    let refined_window = rows.refined.as_deref().map(Window::new);
+    let refined = refined_window.as_ref().map(|w| w.regressors(order));
+    policy_iteration_refined(&window.regressors(order), refined.as_ref(), q, r, k0, &opts.pi)
 }
 
 /// The shorter window the estimate compares with: its fraction of the
@@ -266,7 +300,7 @@ fn finish(
 ) -> Learned {
     let window = Window::new(rows);
     // The next drift order on the same window shows a bias the halving may miss.
-    let higher = policy_iteration(&window.regressors(order(opts) + 1), q, r, &full.k, &opts.pi).ok();
+    let higher = solve_order(rows, order(opts) + 1, q, r, &full.k, opts).ok();
     Learned {
         estimate: estimate(&full, half, higher.as_ref(), order(opts)),
         rows: rows.len(),

@@ -64,7 +64,9 @@ pub struct PiResult {
     /// Least-squares standard errors of the entries of `k`, m × n: the
     /// residual's variance `‖Θz − Γ‖²/(N − p)` through `(Θ'Θ)⁻¹` at the last
     /// solve (a first-order estimate of the noise part of the gain's error,
-    /// for row errors independent from row to row).
+    /// for row errors independent from row to row). With instruments, the
+    /// lag-1 Newey–West sandwich instead (neighbouring rows' errors share a
+    /// ramp).
     pub k_std_error: DMatrix<f64>,
     /// The same from the batch-means sandwich `(Θ'Θ)⁻¹ (Σ_b s_b s_b') (Θ'Θ)⁻¹`
     /// over [`BATCHES`] contiguous batches of rows, `s_b` the batch's score:
@@ -77,6 +79,10 @@ pub struct PiResult {
     pub unknowns: usize,
     /// Singular values of the column-normalized `[Ixx, Ixu(, Sxx, Sxu)]`, descending.
     pub excitation_sv: Vec<f64>,
+    /// With refined rows (the same episode at half the step): the gain's
+    /// first-order change from them, `K(refined) − K`, m × n. The step-
+    /// doubling estimate of the discretization error is 16/15 of it.
+    pub k_discretization: Option<DMatrix<f64>>,
 }
 
 /// One least-squares solve: the evaluated P_k, the improved K_{k+1}, the
@@ -104,6 +110,21 @@ pub const BATCHES: usize = 16;
 /// for vech(P_k) and K_{k+1}.
 pub fn policy_iteration(
     data: &Regressors<'_>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    k0: &DMatrix<f64>,
+    opts: &PiOptions,
+) -> Result<PiResult> {
+    policy_iteration_refined(data, None, q, r, k0, opts)
+}
+
+/// [`policy_iteration`] with, optionally, the rows of the same episode at
+/// half the simulator step, whose effect on the converged gain (to first
+/// order: Kleinman's iteration is Newton's, so only the last solve's
+/// response counts) gives [`PiResult::k_discretization`].
+pub fn policy_iteration_refined(
+    data: &Regressors<'_>,
+    refined: Option<&Regressors<'_>>,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
     k0: &DMatrix<f64>,
@@ -147,6 +168,9 @@ pub fn policy_iteration(
         });
         if converged {
             let errors = standard_errors(&factored, data, &step, n, m);
+            let k_discretization = refined
+                .filter(|f| f.rows() == data.rows())
+                .map(|f| first_order_change(&factored, data, f, &step, n, m));
             return Ok(PiResult {
                 k: step.k_next,
                 p: step.p,
@@ -161,6 +185,7 @@ pub fn policy_iteration(
                 rows: data.rows(),
                 unknowns: factored.unknowns(),
                 excitation_sv,
+                k_discretization,
             });
         }
         k = step.k_next;
@@ -243,11 +268,43 @@ fn raw_residual_map(step: &Step) -> (Vec<f64>, Vec<f64>) {
     (c, g)
 }
 
+/// `K(refined) − K` to first order: `Δz = −(Θ'Θ)⁻¹ D' v` with v the score
+/// of the rows' change `(w̃_k − w_k)·(Dz − g)`.
+fn first_order_change(
+    factored: &FactoredData,
+    data: &Regressors<'_>,
+    refined: &Regressors<'_>,
+    step: &Step,
+    n: usize,
+    m: usize,
+) -> DMatrix<f64> {
+    let (c, _) = raw_residual_map(step);
+    let y = factored.row_change(data, refined, &c);
+    let v = factored.score(data, &y);
+    let gram_inv = gram_inverse(step);
+    let p = step.scaled.ncols();
+    let s: Vec<f64> = (0..p).map(|j| (0..v.len()).map(|row| step.d[(row, j)] * v[row]).sum()).collect();
+    let nv = vech_len(n);
+    DMatrix::from_fn(m, n, |a, b| {
+        let idx = nv + a * n + b;
+        -(0..p).map(|l| gram_inv.as_ref().map_or(f64::NAN, |g| g[(idx, l)]) * s[l]).sum::<f64>()
+    })
+}
+
+/// `(Θ'Θ)⁻¹` of the raw unknowns, `diag(1/c) R⁻¹ R⁻ᵀ diag(1/c)`; `None` if Θ is singular.
+fn gram_inverse(step: &Step) -> Option<DMatrix<f64>> {
+    let p = step.scaled.ncols();
+    let theta = DMatrix::from_fn(step.scaled.nrows(), p, |i, j| step.scaled[(i, j)]);
+    let inv = theta.qr().r().solve_upper_triangular(&DMatrix::identity(p, p))?;
+    Some(DMatrix::from_fn(p, p, |i, j| inv.row(i).dot(&inv.row(j)) / (step.scales[i] * step.scales[j])))
+}
+
 /// A step's residual over the rows, with the per-batch score vectors.
 struct FitResidual {
     per_batch: Vec<Vec<f64>>,
     norm: f64,
     relative: f64,
+    lag1: Option<Mat<f64>>,
 }
 
 fn fit_residual(factored: &FactoredData, data: &Regressors<'_>, step: &Step) -> FitResidual {
@@ -257,6 +314,7 @@ fn fit_residual(factored: &FactoredData, data: &Regressors<'_>, step: &Step) -> 
         relative: moments.residual / moments.scale.max(f64::MIN_POSITIVE),
         norm: moments.residual,
         per_batch: moments.per_batch,
+        lag1: moments.lag1,
     }
 }
 
@@ -267,24 +325,30 @@ fn fit_residual(factored: &FactoredData, data: &Regressors<'_>, step: &Step) -> 
 /// of either fit.
 fn standard_errors(factored: &FactoredData, data: &Regressors<'_>, step: &Step, n: usize, m: usize) -> StdErrors {
     let p = step.scaled.ncols();
-    let theta = DMatrix::from_fn(step.scaled.nrows(), p, |i, j| step.scaled[(i, j)]);
     let fit = fit_residual(factored, data, step);
     let (residual, relative_residual) = (fit.norm, fit.relative);
     let dof = data.rows().saturating_sub(p);
     let nv = vech_len(n);
     let unknown = |a: usize, b: usize| nv + a * n + b;
-    let inv = theta.qr().r().solve_upper_triangular(&DMatrix::identity(p, p));
-    let (Some(inv), true) = (inv, dof > 0) else {
+    let (Some(gram_inv), true) = (gram_inverse(step), dof > 0) else {
         let inf = DMatrix::from_element(m, n, f64::INFINITY);
         return StdErrors { iid: inf.clone(), batch: inf, relative_residual };
     };
-    // (Θ'Θ)⁻¹ of the raw unknowns: diag(1/c) R⁻¹ R⁻ᵀ diag(1/c).
-    let gram_inv = DMatrix::from_fn(p, p, |i, j| inv.row(i).dot(&inv.row(j)) / (step.scales[i] * step.scales[j]));
     let sigma2 = residual * residual / dof as f64;
-    let iid = DMatrix::from_fn(m, n, |a, b| {
-        let idx = unknown(a, b);
-        (sigma2 * gram_inv[(idx, idx)]).sqrt()
-    });
+    let iid = match &fit.lag1 {
+        // Instruments: (Θ'Θ)⁻¹ D' S D (Θ'Θ)⁻¹ with the lag-1 sum S.
+        Some(s) => {
+            let dm = DMatrix::from_fn(step.d.nrows(), p, |i, j| step.d[(i, j)]);
+            let sm = DMatrix::from_fn(s.nrows(), s.ncols(), |i, j| s[(i, j)]);
+            let map = &gram_inv * dm.transpose();
+            let cov = &map * sm * map.transpose();
+            DMatrix::from_fn(m, n, |a, b| cov[(unknown(a, b), unknown(a, b))].max(0.0).sqrt())
+        }
+        None => DMatrix::from_fn(m, n, |a, b| {
+            let idx = unknown(a, b);
+            (sigma2 * gram_inv[(idx, idx)]).sqrt()
+        }),
+    };
     // Batch scores s_b = D' v_b.
     let mut var = vec![0.0; p];
     for v in &fit.per_batch {

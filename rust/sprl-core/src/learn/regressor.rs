@@ -258,32 +258,93 @@ impl FactoredData {
         let batches = batches.clamp(1, rows.max(1));
         let mut row_buf = vec![0.0; off.end()];
         let (mut residual2, mut scale2) = (0.0, 0.0);
-        let per_batch = (0..batches)
-            .map(|b| {
-                let width = self.q_z.as_ref().map_or(off.end(), |q| q.ncols());
-                let mut v = vec![0.0; width];
-                for row in b * rows / batches..(b + 1) * rows / batches {
-                    for (col, w) in row_buf.iter_mut().enumerate() {
-                        *w = w_entry(data, &off, row, col);
+        let width = self.q_z.as_ref().map_or(off.end(), |q| q.ncols());
+        // Instruments: Σ_k (u_k u_k' + ½(u_k u_{k+1}' + u_{k+1} u_k')) of u_k = q_k e_k (Bartlett
+        // weights keep it positive semidefinite).
+        let mut lag1 = self.q_z.as_ref().map(|_| Mat::<f64>::zeros(width, width));
+        let mut previous: Option<Vec<f64>> = None;
+        let mut per_batch = Vec::with_capacity(batches);
+        for b in 0..batches {
+            let mut v = vec![0.0; width];
+            for row in b * rows / batches..(b + 1) * rows / batches {
+                for (col, w) in row_buf.iter_mut().enumerate() {
+                    *w = w_entry(data, &off, row, col);
+                }
+                let e = crate::linalg::dot(&row_buf, c);
+                let eg = crate::linalg::dot(&row_buf, g);
+                residual2 += e * e;
+                scale2 += eg * eg;
+                match (&self.q_z, lag1.as_mut()) {
+                    (Some(q), Some(s)) => {
+                        let u: Vec<f64> = (0..width).map(|i| q[(row, i)] * e).collect();
+                        for i in 0..width {
+                            v[i] += u[i];
+                            for j in 0..width {
+                                let cross = previous.as_ref().map_or(0.0, |p| 0.5 * (p[i] * u[j] + u[i] * p[j]));
+                                s[(i, j)] += u[i] * u[j] + cross;
+                            }
+                        }
+                        previous = Some(u);
                     }
-                    let e = crate::linalg::dot(&row_buf, c);
-                    let eg = crate::linalg::dot(&row_buf, g);
-                    residual2 += e * e;
-                    scale2 += eg * eg;
-                    match &self.q_z {
-                        None => v.iter_mut().zip(&row_buf).for_each(|(vi, w)| *vi += w * e),
-                        Some(q) => v.iter_mut().enumerate().for_each(|(i, vi)| *vi += q[(row, i)] * e),
+                    _ => v.iter_mut().zip(&row_buf).for_each(|(vi, w)| *vi += w * e),
+                }
+            }
+            per_batch.push(self.to_columns(v));
+        }
+        // The lag-1 sum mapped to W's columns: diag(s) M' S M diag(s).
+        let lag1 = lag1.map(|s| {
+            let ms = &s * &self.r_w;
+            let full = self.r_w.transpose() * &ms;
+            Mat::<f64>::from_fn(off.end(), off.end(), |i, j| self.scales[i] * full[(i, j)] * self.scales[j])
+        });
+        Moments { per_batch, residual: residual2.sqrt(), scale: scale2.sqrt(), lag1 }
+    }
+
+    /// `Σ_k w_k y_k` (least squares) or `diag(scales) M' Σ_k q_k y_k`
+    /// (instruments) for per-row values y: the vector v whose
+    /// `(Θ'Θ)⁻¹ D' v` is the fit's first-order response to row errors y.
+    pub(super) fn score(&self, data: &Regressors<'_>, y: &[f64]) -> Vec<f64> {
+        let off = Offsets::new(self.n, self.m, self.order);
+        match &self.q_z {
+            None => {
+                let mut v = vec![0.0; off.end()];
+                for (row, &yk) in y.iter().enumerate() {
+                    for (col, vc) in v.iter_mut().enumerate() {
+                        *vc += w_entry(data, &off, row, col) * yk;
                     }
                 }
-                match &self.q_z {
-                    None => v,
-                    Some(_) => (0..off.end())
-                        .map(|col| self.scales[col] * (0..v.len()).map(|i| self.r_w[(i, col)] * v[i]).sum::<f64>())
-                        .collect(),
-                }
+                v
+            }
+            Some(q) => {
+                let sum: Vec<f64> =
+                    (0..q.ncols()).map(|i| y.iter().enumerate().map(|(row, &yk)| q[(row, i)] * yk).sum()).collect();
+                self.to_columns(sum)
+            }
+        }
+    }
+
+    /// `(w̃_k − w_k) · c` for each row: how much the refined rows `refined`
+    /// change each row's residual for the raw coefficients c = D z − g.
+    pub(super) fn row_change(&self, data: &Regressors<'_>, refined: &Regressors<'_>, c: &[f64]) -> Vec<f64> {
+        let off = Offsets::new(self.n, self.m, self.order);
+        (0..data.rows())
+            .map(|row| {
+                (0..off.end())
+                    .map(|col| (w_entry(refined, &off, row, col) - w_entry(data, &off, row, col)) * c[col])
+                    .sum()
             })
-            .collect();
-        Moments { per_batch, residual: residual2.sqrt(), scale: scale2.sqrt() }
+            .collect()
+    }
+
+    /// A sum of `q_k e_k` (instruments) as the vector of W's columns whose
+    /// `D'·` is its score, `diag(scales) M' v`; least-squares sums already are.
+    fn to_columns(&self, v: Vec<f64>) -> Vec<f64> {
+        match &self.q_z {
+            None => v,
+            Some(_) => (0..self.r_w.ncols())
+                .map(|col| self.scales[col] * (0..v.len()).map(|i| self.r_w[(i, col)] * v[i]).sum::<f64>())
+                .collect(),
+        }
     }
 }
 
@@ -295,4 +356,10 @@ pub(super) struct Moments {
     pub residual: f64,
     /// `‖W g‖`.
     pub scale: f64,
+    /// With instruments, the rows' scores summed with their lag-1 cross
+    /// terms at Bartlett weight ½ (the residuals of neighbouring rows share
+    /// the ramp between them, with opposite signs), in W's columns: the
+    /// Newey–West (lag 1) middle of the IV covariance, for which the i.i.d.
+    /// formula is far too large.
+    pub lag1: Option<Mat<f64>>,
 }

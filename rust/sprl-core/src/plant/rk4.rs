@@ -2,6 +2,7 @@
 //! `u = -K x + v(t)`, without allocation.
 use super::affine::AffineStep;
 use super::dims::Dims;
+use super::exponential::ExponentialStep;
 use super::Plant;
 use crate::coeff::Coefficient;
 use crate::linalg::{axpy, control_into, matvec};
@@ -28,6 +29,10 @@ pub(crate) struct Rk4<D: Dims> {
     stage_x: [D::N; 4],
     stage_u: [D::M; 4],
     affine: AffineStep<D>,
+    exponential: ExponentialStep<D>,
+    /// For constant coefficients: the step `h` last checked and whether
+    /// `h ρ(A − BK)` exceeds [`super::RHO_STEP`] there (the exact step then).
+    stiff_at: Option<(f64, bool)>,
 }
 
 /// A, B and the closed-loop matrix A - B K at t, t + h/2, t + h.
@@ -115,6 +120,8 @@ impl<D: Dims> Rk4<D> {
             stage_x: vn(),
             stage_u: [d.zeros_m(), d.zeros_m(), d.zeros_m(), d.zeros_m()],
             affine: AffineStep::new(d),
+            exponential: ExponentialStep::new(d),
+            stiff_at: None,
         };
         rk.set_gain(k_gain);
         rk
@@ -128,6 +135,22 @@ impl<D: Dims> Rk4<D> {
             self.coef.close(c, k_gain);
         }
         self.affine.invalidate();
+        self.exponential.invalidate();
+        self.stiff_at = None;
+    }
+
+    /// Whether the constant closed loop is too fast for RK4 at step `h`.
+    fn is_stiff(&mut self, h: f64) -> bool {
+        match self.stiff_at {
+            Some((at, stiff)) if at == h => stiff,
+            _ => {
+                let n = self.d.n();
+                let m = nalgebra::DMatrix::from_column_slice(n, n, &self.coef.closed[0].as_ref()[..n * n]);
+                let stiff = super::too_fast_for_rk4(h, super::spectral_radius(&m));
+                self.stiff_at = Some((h, stiff));
+                stiff
+            }
+        }
     }
 
     /// State and input of stage `s` (0..4) of the last step.
@@ -150,6 +173,21 @@ impl<D: Dims> Rk4<D> {
         }
         for ((b, f), vc) in self.coef.b.iter().zip(&mut self.forcing).zip(v) {
             matvec(b.as_ref(), n, &vc[..m], f.as_mut());
+        }
+        if !varies && self.is_stiff(h) {
+            self.exponential.prepare(self.coef.closed[0].as_ref(), h);
+            let forcing = [self.forcing[0].as_ref(), self.forcing[1].as_ref(), self.forcing[2].as_ref()];
+            self.exponential.step(
+                self.coef.closed[0].as_ref(),
+                self.gain.as_ref(),
+                forcing,
+                x,
+                v,
+                &mut self.k,
+                &mut self.stage_x,
+                &mut self.stage_u,
+            );
+            return;
         }
         if D::FIXED && !varies {
             self.affine.prepare(self.coef.closed[0].as_ref(), h);

@@ -1,0 +1,84 @@
+"""Learn rate on a collection of published plant models (COMPleib, n <= 10).
+
+For every continuous-time, stabilizable model of ``benches/data/compleib.json``:
+the behaviour gain ``K_e = lqr(A, B, I, I)`` (stabilizing), a horizon of 400,
+and the initial regulator learned at the default options from exploration
+under ``u = -K_e x + e(t)``. The truth is the ARE gain of ``(A, B, I, I)``.
+Each model ends in one of: learned to 1e-5 (``ok``), learned less accurately
+but within the error estimate (``loose``), refused with a typed error
+(``refused``), or a gain outside its error estimate (``WRONG``, must be 0).
+Models whose reversed pair ``(-A, -B)`` is not stabilizable are skipped: the
+fixed-endpoint problem's terminal regulator does not exist for them.
+
+Usage: python benches/learn_rate.py [--only NAME ...] [--json out.json]
+"""
+
+import argparse
+import json
+import pathlib
+import time
+
+import numpy as np
+
+import sprl
+
+
+def stabilizable(A, B, rtol=1e-9):
+    n = A.shape[0]
+    for lam in np.linalg.eigvals(A):
+        if lam.real >= -rtol * max(1.0, np.abs(np.linalg.eigvals(A)).max()):
+            s = np.linalg.svd(np.hstack([A - lam * np.eye(n), B.astype(complex)]), compute_uv=False)
+            if s[-1] <= rtol * s[0]:
+                return False
+    return True
+
+
+def run(model, options):
+    A, B = np.array(model["A"], float), np.array(model["B"], float)
+    n, m = B.shape
+    Q, R = np.eye(n), np.eye(m)
+    K = sprl.lqr(A, B, Q, R)[1]
+    try:
+        p = sprl.Problem.create(A, B, Q, R, horizon=400.0, x0=np.ones(n), xT=np.zeros(n))
+    except sprl.AssumptionError as exc:  # the fixed-endpoint problem also needs (-A, -B) stabilizable
+        return dict(outcome="skipped", error=str(exc)[:160], seconds=0.0)
+    opts = sprl.LearningOptions(exploration_gain=K, **options)
+    t0 = time.perf_counter()
+    try:
+        ep = sprl.explore(p, opts, t1=100.0)
+        reg = sprl.learn_regulator(ep, Q, R, options=opts)
+    except sprl.SprlError as exc:
+        return dict(outcome="refused", error=f"{type(exc).__name__}: {str(exc)[:160]}", seconds=time.perf_counter() - t0)
+    err = float(np.abs(reg.K - K).max() / np.abs(K).max())
+    est = float(reg.error_estimate.total)
+    outcome = "WRONG" if err > est else ("ok" if err <= 1e-5 else "loose")
+    return dict(outcome=outcome, error=err, estimate=est, window=reg.window, drift=reg.drift,
+                integrator=ep.integrator, seconds=time.perf_counter() - t0)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--only", nargs="*")
+    ap.add_argument("--json")
+    args = ap.parse_args()
+    models = json.loads(pathlib.Path(__file__).with_name("data").joinpath("compleib.json").read_text())
+    models = [d for d in models if d.get("time") == "continuous"
+              and stabilizable(np.array(d["A"], float), np.array(d["B"], float))]
+    if args.only:
+        models = [d for d in models if d["name"] in args.only]
+    results = {}
+    for d in models:
+        r = run(d, {})
+        results[d["name"]] = r
+        detail = r["error"] if r["outcome"] in ("refused", "skipped") else f"error {r['error']:.1e} estimate {r['estimate']:.1e}"
+        print(f"{d['name']:<6} n={d['n']:>2} m={d['m']}  {r['outcome']:<8} {detail}  ({r['seconds']:.1f} s)", flush=True)
+    counts = {k: sum(r["outcome"] == k for r in results.values()) for k in ("ok", "loose", "refused", "WRONG", "skipped")}
+    run_ = len(results) - counts["skipped"]
+    print(f"\n{run_} models run ({counts['skipped']} skipped): " + ", ".join(f"{k} {v}" for k, v in counts.items())
+          + f"; learned to 1e-5: {counts['ok'] / max(run_, 1):.0%}")
+    if args.json:
+        pathlib.Path(args.json).write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
