@@ -60,6 +60,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--only", nargs="*")
     ap.add_argument("--json")
+    ap.add_argument("--probe", default="uniform")
     args = ap.parse_args()
     models = json.loads(pathlib.Path(__file__).with_name("data").joinpath("compleib.json").read_text())
     models = [d for d in models if d.get("time") == "continuous"
@@ -68,7 +69,7 @@ def main():
         models = [d for d in models if d["name"] in args.only]
     results = {}
     for d in models:
-        r = run(d, {})
+        r = run(d, {"probe": args.probe})
         results[d["name"]] = r
         detail = r["error"] if r["outcome"] in ("refused", "skipped") else f"error {r['error']:.1e} estimate {r['estimate']:.1e}"
         print(f"{d['name']:<6} n={d['n']:>2} m={d['m']}  {r['outcome']:<8} {detail}  ({r['seconds']:.1f} s)", flush=True)

@@ -46,9 +46,20 @@ DEFAULT_MAX_ERROR = 1e-2
 #: How rows are made from noisy samples (see :func:`rows_from_samples`).
 ESTIMATORS = ("auto", "ls", "iv")
 
+#: How probe frequencies are chosen (see :class:`LearningOptions`).
+PROBES = ("auto", "uniform", "log")
+
+#: ``drift = "auto"`` keeps the frozen model only when its estimate is below this fraction of the
+#: drift model's.
+FROZEN_PREFERENCE = 0.25
+
+#: Length of the pre-run that ``probe = "auto"`` designs the band from, in rows.
+PRE_RUN_ROWS = 500
+
 ErrorEstimate = _core.ErrorEstimate
 
 __all__ = ["DEFAULT_MAX_WINDOW", "DEFAULT_MAX_ERROR", "LearningOptions", "Episode", "ErrorEstimate", "WindowTrial",
+           "ProbeDesign",
            "LearnedRegulator", "LearningResult", "explore", "learn_regulator", "learn_regulators",
            "learn_from_recorded", "rows_from_samples", "estimate_pair"]
 
@@ -82,9 +93,10 @@ class LearningOptions:
     drift : bool or "auto"
         Model a linear drift of A and B across each window, so that the
         learned gains are the endpoint gains to O((w/T)²) instead of O(w/T).
-        ``"auto"`` (default): learn with and without it and keep the gain
-        with the smaller estimated error (the drift model has twice the
-        unknowns: on a plant that hardly drifts it costs accuracy).
+        ``"auto"`` (default): learn with and without it and keep the drift
+        model's gain unless the frozen model's estimate is below a quarter
+        of it (the drift model has twice the unknowns: on a plant that
+        hardly drifts it costs accuracy).
     interval : float
         δt: one data row per interval.
     substeps : int
@@ -93,8 +105,24 @@ class LearningOptions:
         coefficients beyond it are integrated exactly with the matrix
         exponential, varying ones get more RK4 substeps.
     sines, amplitude, max_frequency, seed
-        Exploration ``e_j(t) = amplitude Σ_l sin(ω_l t + φ_l)``, ω uniform in
-        ``[-max_frequency, max_frequency]`` rad/s, φ uniform in [0, 2π).
+        Exploration ``e_j(t) = amplitude Σ_l sin(ω_l t + φ_l)``, φ uniform
+        in [0, 2π) (seeded). With ``probe = "uniform"`` ω is uniform in
+        ``[-max_frequency, max_frequency]`` rad/s.
+    probe : {"auto", "uniform", "log"}
+        The probe frequencies. ``"log"``: ``sines`` log-spaced frequencies
+        per input in ``[min_frequency, max_frequency]``, interleaved across
+        the inputs (the system-identification standard). ``"auto"``
+        (default): ``"log"`` over the band of the behaviour loop, from a
+        short pre-run of the episode: the frozen pair's closed-loop
+        eigenvalues λ give ``[0.1 min|λ|, 10 max|λ|]`` (within
+        ``[4π/window, max_frequency]``); ``"uniform"`` if the pre-run does
+        not identify the pair.
+    min_frequency : float
+        Lower end of ``probe = "log"`` (rad/s).
+    max_growth : int
+        :func:`learn_regulators`: when a regulator cannot be learned to
+        ``max_error`` (an excitation or accuracy error), explore again with
+        twice the sines and amplitude, up to this many times (default 2).
     initial_gain, terminal_gain : array (m, n), optional
         K0 of each policy iteration; derived from the window's data when absent.
     exploration_gain : array (m, n), optional
@@ -142,6 +170,9 @@ class LearningOptions:
     row_margin: float = 2.0
     estimator: str = "auto"
     measurement_noise: float | np.ndarray | None = None
+    probe: str = "uniform"
+    min_frequency: float = 0.1
+    max_growth: int = 2
 
     def __post_init__(self):
         self.check()
@@ -180,6 +211,12 @@ class LearningOptions:
             bad(f"max_error must be a number > 0 (inf accepts any estimate), got {self.max_error!r}")
         if self.max_window is not None and not (_is_real(self.max_window) and self.max_window > 0):
             bad(f"max_window must be a positive number, got {self.max_window!r}")
+        if self.probe not in PROBES:
+            bad(f"probe must be one of {', '.join(map(repr, PROBES))}, got {self.probe!r}")
+        if not (_is_real(self.min_frequency) and 0 < self.min_frequency <= self.max_frequency):
+            bad(f"min_frequency must be a number in (0, max_frequency], got {self.min_frequency!r}")
+        if not _is_int(self.max_growth) or self.max_growth < 0:
+            bad(f"max_growth must be an integer >= 0, got {self.max_growth!r}")
         if self.estimator not in ESTIMATORS:
             bad(f"estimator must be one of {', '.join(map(repr, ESTIMATORS))}, got {self.estimator!r}")
         if self.measurement_noise is not None:
@@ -234,11 +271,12 @@ class Episode:
     j2x: np.ndarray
     j2u: np.ndarray
     core: Any
+    design: ProbeDesign | None = None
 
     @classmethod
-    def _from_core(cls, rows: Any) -> Episode:
+    def _from_core(cls, rows: Any, design: ProbeDesign | None = None) -> Episode:
         """The one conversion of the core's rows."""
-        return cls(rows.t, rows.x, rows.u, **rows.blocks(), core=rows)
+        return cls(rows.t, rows.x, rows.u, **rows.blocks(), core=rows, design=design)
 
     @property
     def rows(self) -> int:
@@ -276,11 +314,11 @@ class Episode:
 
     def select(self, start: int, stop: int) -> Episode:
         """Rows ``start:stop``."""
-        return Episode._from_core(self.core.select(int(start), int(stop)))
+        return Episode._from_core(self.core.select(int(start), int(stop)), self.design)
 
     def reversed(self, horizon: float) -> Episode:
         """The rows read backwards in time, β = T - t (data of the reversed pair)."""
-        return Episode._from_core(self.core.reversed(float(horizon)))
+        return Episode._from_core(self.core.reversed(float(horizon)), self.design)
 
 
 @dataclass(frozen=True)
@@ -355,12 +393,16 @@ class LearningResult:
     ``initial`` is learned in forward time; ``terminal`` on the reversed pair,
     so ``terminal.K`` is K_b and ``Pb = -terminal.P`` is the paper's P_b(1) ⪯ 0.
     ``pair_error`` holds the max-abs errors of the estimated frozen pairs
-    against the truth (simulation only).
+    against the truth (simulation only). ``designs`` are the probes of the
+    initial and terminal episodes (:class:`ProbeDesign`), and ``growths``
+    how many times the excitation was doubled to reach ``max_error``.
     """
 
     initial: LearnedRegulator
     terminal: LearnedRegulator
     pair_error: dict
+    designs: tuple = ()
+    growths: int = 0
 
     @property
     def Ka(self) -> np.ndarray:
@@ -386,20 +428,59 @@ class LearningResult:
 
 
 @functools.lru_cache(maxsize=64)
-def _sinusoids(seed: int, m: int, sines: int, max_frequency: float) -> tuple[np.ndarray, np.ndarray]:
+def _sinusoids(seed: int, m: int, sines: int, low: float, high: float, spacing: str, resolution: float = 0.0
+               ) -> tuple[np.ndarray, np.ndarray]:
     # Seeding a Generator costs more than a short episode's whole RK4 run, and
     # sweeps over horizons reuse one seed: cache the (read-only) draws.
     rng = np.random.default_rng(seed)
-    freqs = rng.uniform(-max_frequency, max_frequency, (m, sines))
+    if spacing == "uniform":
+        freqs = rng.uniform(-high, high, (m, sines))
+    else:
+        # m·sines values, log-spaced but at least `resolution` apart (closer ones are collinear over the
+        # window), interleaved: every input spans the band.
+        count = m * sines
+        ratio = (high / low) ** (1 / max(count - 1, 1))
+        grid = [low]
+        for _ in range(count - 1):
+            grid.append(max(grid[-1] * ratio, grid[-1] + resolution))
+        freqs = np.array(grid).reshape(sines, m).T.copy()
     phases = rng.uniform(0.0, 2 * np.pi, (m, sines))
     freqs.flags.writeable = False
     phases.flags.writeable = False
     return freqs, phases
 
 
+@dataclass(frozen=True)
+class ProbeDesign:
+    """The exploration signal an episode used: ``spacing`` ("uniform" or
+    "log") over ``band`` (rad/s), ``sines`` per input at ``amplitude``, and
+    where the band came from (``source``: "options", or "pre-run" with the
+    behaviour loop's estimated eigenvalue magnitudes ``loop_band``)."""
+
+    spacing: str
+    band: tuple[float, float]
+    sines: int
+    amplitude: float
+    seed: int
+    source: str
+    loop_band: tuple[float, float] | None = None
+    resolution: float = 0.0
+
+    def signal(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        freqs, phases = _sinusoids(self.seed, m, self.sines, float(self.band[0]), float(self.band[1]), self.spacing,
+                                   float(self.resolution))
+        return freqs, phases, np.full(m, float(self.amplitude))
+
+
+def _fixed_design(opts: LearningOptions) -> ProbeDesign:
+    spacing = "log" if opts.probe == "log" else "uniform"
+    low = float(opts.min_frequency) if spacing == "log" else 0.0
+    return ProbeDesign(spacing, (low, float(opts.max_frequency)), int(opts.sines), float(opts.amplitude),
+                       int(opts.seed), "options")
+
+
 def _signal(n: int, m: int, opts: LearningOptions):
-    freqs, phases = _sinusoids(int(opts.seed), m, int(opts.sines), float(opts.max_frequency))
-    return freqs, phases, np.full(m, float(opts.amplitude))
+    return _fixed_design(opts).signal(m)
 
 
 def _gain(value, m: int, n: int, name: str) -> np.ndarray:
@@ -411,7 +492,7 @@ def _gain(value, m: int, n: int, name: str) -> np.ndarray:
 
 def explore(problem: Problem, options: LearningOptions = LearningOptions(), *, t0: float = 0.0,
             t1: float | None = None, x0=None) -> Episode:
-    """Runs one exploration episode on the plant (Rust RK4) and returns its rows.
+    """Runs one exploration episode on the plant (Rust core) and returns its rows.
 
     Parameters
     ----------
@@ -422,22 +503,55 @@ def explore(problem: Problem, options: LearningOptions = LearningOptions(), *, t
         Physical span (default the whole horizon [0, T]).
     x0 : array (n,), optional
         Start state (default ``problem.x0``).
+
+    The probe used is in :attr:`Episode.design`.
     """
     n, m = problem.states, problem.inputs
     t1 = problem.horizon if t1 is None else float(t1)
-    freqs, phases, amp = _signal(n, m, options)
     ke = np.zeros((m, n)) if options.exploration_gain is None else _gain(options.exploration_gain, m, n, "exploration_gain")
     start = problem.x0 if x0 is None else x0
+    design = _design(problem, options, float(t0), t1, start, ke) if options.probe == "auto" else _fixed_design(options)
+    return replace(_run(problem, options, float(t0), t1, start, ke, design), design=design)
+
+
+def _run(problem: Problem, options: LearningOptions, t0: float, t1: float, start, ke: np.ndarray,
+         design: ProbeDesign) -> Episode:
+    n, m = problem.states, problem.inputs
+    freqs, phases, amp = design.signal(m)
     kw = dict(interval=float(options.interval), substeps=int(options.substeps), k0=ke, frequencies=freqs,
               phases=phases, amplitude=amp)
     if options.measurement_noise is None or not np.any(np.asarray(options.measurement_noise) > 0):
-        return Episode._from_core(problem.core.collect(start, float(t0), t1, **kw))
+        return Episode._from_core(problem.core.collect(start, t0, t1, **kw))
     noise = np.broadcast_to(np.asarray(options.measurement_noise, float), (n,))
-    t, x, u = problem.core.collect_samples(start, float(t0), t1, **kw)
+    t, x, u = problem.core.collect_samples(start, t0, t1, **kw)
     # Seeded by the exploration's seed and the episode's start (two episodes, two streams).
-    rng = np.random.default_rng([int(options.seed), 0x5EED, int(round(float(t0) * 1e6))])
+    rng = np.random.default_rng([int(options.seed), 0x5EED, int(round(t0 * 1e6))])
     x = x + noise * rng.standard_normal(x.shape)
     return rows_from_samples(t, x, u, interval=float(options.interval), estimator=options.estimator)
+
+
+def _design(problem: Problem, options: LearningOptions, t0: float, t1: float, start, ke: np.ndarray
+            ) -> ProbeDesign:
+    """``probe = "auto"``: the log-spaced band of the behaviour loop, from a pre-run (model-free)."""
+    uniform = replace(options, probe="uniform")
+    fallback = _fixed_design(uniform)
+    span = min(t1 - t0, PRE_RUN_ROWS * float(options.interval))
+    try:
+        pre = _run(problem, replace(uniform, measurement_noise=None), t0, t0 + span, start, ke, fallback)
+    except (NonFiniteError, InvalidArgumentError):
+        return fallback
+    A, B = estimate_pair(pre)
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+        return fallback
+    mags = np.abs(np.linalg.eigvals(A - B @ ke))
+    mags = mags[np.isfinite(mags) & (mags > 0)]
+    if mags.size == 0:
+        return fallback
+    window = t1 - t0
+    high = float(min(10 * mags.max(), options.max_frequency))
+    low = float(min(max(0.1 * mags.min(), 4 * np.pi / window), high))
+    return ProbeDesign("log", (low, high), int(options.sines), float(options.amplitude), int(options.seed),
+                       "pre-run", (float(mags.min()), float(mags.max())), 2 * np.pi / window)
 
 
 def estimate_pair(ep: Episode, *, drift: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -518,7 +632,15 @@ def learn_regulator(ep: Episode, Q, R, *, initial_gain=None, options: LearningOp
         except (ExcitationError, AccuracyError) as exc:
             errors.append(exc)
     if learned:
-        return min(learned, key=lambda reg: reg.error_estimate.total)
+        # The drift model unless the frozen one is clearly better (by FROZEN_PREFERENCE): picking the
+        # smaller of two estimates favours an underestimate, and the drift model is the one whose bias
+        # is known to be smaller.
+        drifted = [reg for reg in learned if reg.drift]
+        frozen = [reg for reg in learned if not reg.drift]
+        if drifted and frozen:
+            better = frozen[0].error_estimate.total < FROZEN_PREFERENCE * drifted[0].error_estimate.total
+            return frozen[0] if better else drifted[0]
+        return learned[0]
     accuracy = [e for e in errors if isinstance(e, AccuracyError)]
     if accuracy:
         raise min(accuracy, key=lambda e: e.estimate.total)
@@ -566,8 +688,13 @@ def learn_regulators(problem: Problem, options: LearningOptions = LearningOption
     longer than both windows, the middle is not simulated: the terminal data
     come from a second run of the plant from ``x0`` starting at ``T - w``.
 
+    When a regulator cannot be learned to ``max_error`` (an
+    :class:`ExcitationError` or :class:`AccuracyError`), both episodes are
+    explored again with twice the sines and amplitude, up to
+    ``options.max_growth`` times; then the last error is raised.
+
     Returns a :class:`LearningResult` that also reports how far the estimated
-    frozen pairs are from the truth.
+    frozen pairs are from the truth, and the probes used.
     """
     T = problem.horizon
     if options.window == "auto":
@@ -578,21 +705,38 @@ def learn_regulators(problem: Problem, options: LearningOptions = LearningOption
             raise InvalidArgumentError(f"[learning] window = {options.window} is longer than the horizon "
                                        f"T = {T:g}; use a window <= T (or 'auto')")
     rows = max(1, int(math.floor(w / options.interval + 1e-9)))
+    _, _, Q0, R0 = problem.at(0.0)
+    _, _, Q1, R1 = problem.at(1.0)
+    grown = options
+    for growth in range(int(options.max_growth) + 1):
+        try:
+            initial, terminal, designs = _learn_both(problem, grown, rows, (Q0, R0, Q1, R1))
+            break
+        except (ExcitationError, AccuracyError):
+            if growth == options.max_growth:
+                raise
+            # More excitation: twice the sines and the amplitude (the same seed).
+            grown = replace(grown, sines=2 * int(grown.sines), amplitude=2 * float(grown.amplitude))
+    A0, B0, _, _ = problem.at(0.0)
+    A1, B1, _, _ = problem.at(1.0)
+    errors = {"A0": float(np.abs(initial.A_estimate - A0).max()), "B0": float(np.abs(initial.B_estimate - B0).max()),
+              "A1": float(np.abs(-terminal.A_estimate - A1).max()), "B1": float(np.abs(-terminal.B_estimate - B1).max())}
+    return LearningResult(initial, terminal, errors, designs, growth)
+
+
+def _learn_both(problem: Problem, options: LearningOptions, rows: int, weights) -> tuple:
+    """Explores and learns both regulators from windows of ``rows`` rows."""
+    Q0, R0, Q1, R1 = weights
+    T = problem.horizon
     if 2 * rows * options.interval < T * (1 - 1e-9):
         first = explore(problem, options, t1=rows * options.interval)
         last = explore(problem, options, t0=T - rows * options.interval, t1=T)
     else:
         first = last = explore(problem, options)
-    _, _, Q0, R0 = problem.at(0.0)
-    _, _, Q1, R1 = problem.at(1.0)
     initial = learn_regulator(first.select(0, rows), Q0, R0, initial_gain=options.initial_gain, options=options)
     back = last.select(last.rows - rows, last.rows).reversed(T)
     terminal = learn_regulator(back, Q1, R1, initial_gain=options.terminal_gain, options=options)
-    A0, B0, _, _ = problem.at(0.0)
-    A1, B1, _, _ = problem.at(1.0)
-    errors = {"A0": float(np.abs(initial.A_estimate - A0).max()), "B0": float(np.abs(initial.B_estimate - B0).max()),
-              "A1": float(np.abs(-terminal.A_estimate - A1).max()), "B1": float(np.abs(-terminal.B_estimate - B1).max())}
-    return LearningResult(initial, terminal, errors)
+    return initial, terminal, (first.design, last.design)
 
 
 def rows_from_samples(t, x, u, *, interval: float | None = None, estimator: str = "auto") -> Episode:

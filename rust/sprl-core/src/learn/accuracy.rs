@@ -20,7 +20,8 @@
 //!   residual misses. The embedded pair sees a bias that the halving cannot,
 //!   when the data are weighted toward the window's start (an initial
 //!   transient); it needs rows for (d + 2)(n(n+1)/2 + mn) unknowns, and is
-//!   left out when the window cannot resolve them.
+//!   left out when the window cannot resolve them (the halving is then
+//!   extrapolated with the order q = max(d, 1), one lower).
 //!
 //! * **discretization** (simulated data): the gain's first-order change
 //!   when the same episode is simulated at half the step, times 16/15
@@ -175,7 +176,11 @@ fn estimate(full: &PiResult, half: &Partner, higher: Option<&PiResult>, order: u
     let halving = (&full.k - &half.k).abs().max() / scale;
     let embedded = higher.map_or(f64::NAN, |d| (&full.k - &d.k).abs().max() / scale);
     let (halving_noise, embedded_noise) = (noise(half), higher.map_or(f64::NAN, noise));
-    let drift_part = halving / (1.0 - fraction.powi(order as i32 + 1)) + if embedded.is_nan() { 0.0 } else { embedded };
+    // The halving's bias order: d + 1 when the next order's fit confirms the
+    // model's leading term is caught (embedded), else one lower (at least 1,
+    // the frozen model's own), so the halving is extrapolated more cautiously.
+    let q = if embedded.is_nan() { order.max(1) } else { order + 1 };
+    let drift_part = halving / (1.0 - fraction.powi(q as i32)) + if embedded.is_nan() { 0.0 } else { embedded };
     let discretization = full.k_discretization.as_ref().map_or(0.0, |d| 16.0 / 15.0 * d.abs().max() / scale);
     let limited_by = if discretization > statistical.max(drift_part) {
         Limit::Step
