@@ -117,7 +117,7 @@ def learning_comparison(name, prob, opts, window, repeat, rtols, quick):
 
     # Sub-millisecond: best of many runs; the baselines: best of 3 (1 in quick mode).
     t_ours, K_ours = best(ours, 5 if quick else 200)
-    K_true = sprl.lqr(A, B, Q, R)[1]
+    K_true = sprl.lqr(A, B, Q, R)[0]
 
     def err(K):
         return np.abs(K - K_true).max() / np.abs(K_true).max()
@@ -195,7 +195,7 @@ def section_scaling(args, repeat, window):
         window = 7 * unknowns * o.interval
         t, res = best(lambda: learn_once(p, o, window), 1 if n > 16 else repeat)
         tn.append(t)
-        K = sprl.lqr(*[np.atleast_2d(v) for v in p.at(0.0)])[1]
+        K = sprl.lqr(*[np.atleast_2d(v) for v in p.at(0.0)])[0]
         print(f"n = {n:2d}, m = {m:2d}, {unknowns:4d} unknowns, {7 * unknowns:5d} rows: {t * 1e3:9.1f} ms, "
               f"|K - K*|/|K*| = {np.abs(res.K - K).max() / np.abs(K).max():.1e}, iterations {res.iterations}")
     print(f"fitted slope d log(time) / d log(n) = {np.polyfit(np.log(ns), np.log(tn), 1)[0]:.2f}")
@@ -204,7 +204,7 @@ def section_scaling(args, repeat, window):
     # 40 s: the error estimate also learns from a shorter part of the window (1/2, 2/3 or 3/4 of it),
     # and 1500 rows of this plant leave one direction below the rank tolerance.
     t20, res = best(lambda: learn_once(p, o, 40.0), repeat)
-    K = sprl.lqr(*[np.atleast_2d(v) for v in p.at(0.0)])[1]
+    K = sprl.lqr(*[np.atleast_2d(v) for v in p.at(0.0)])[0]
     print(f"n = 20, m = 5 (310 unknowns, 4000 rows = 40 s of data): {t20 * 1e3:.1f} ms (target < 1000 ms), "
           f"|K - K*|/|K*| = {np.abs(res.K - K).max() / np.abs(K).max():.1e}")
 

@@ -37,7 +37,7 @@ def run(model, options):
     A, B = np.array(model["A"], float), np.array(model["B"], float)
     n, m = B.shape
     Q, R = np.eye(n), np.eye(m)
-    K = sprl.lqr(A, B, Q, R)[1]
+    K = sprl.lqr(A, B, Q, R)[0]
     try:
         p = sprl.Problem.create(A, B, Q, R, horizon=400.0, x0=np.ones(n), xT=np.zeros(n))
     except sprl.AssumptionError as exc:  # the fixed-endpoint problem also needs (-A, -B) stabilizable

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+import sprl
 from sprl import DEFAULT_GRID, Coefficient, NonFiniteError, ShapeError, as_coefficient
 
 
@@ -53,3 +54,42 @@ def test_table_and_errors():
         as_coefficient(lambda t: np.ones((1, 1)) if t < 0.5 else np.ones((2, 2)))
     assert DEFAULT_GRID.size == 257
     assert isinstance(as_coefficient(t), Coefficient)
+
+
+def test_tables_must_cover_the_interval():
+    with pytest.raises(sprl.ShapeError, match="must cover"):
+        sprl.as_coefficient({"tau": [0.2, 0.5, 0.8], "values": [-1.0, -1.0, -1.0]}, name="A")
+
+
+def test_table_kinds():
+    tau, vals = [0.0, 0.5, 1.0], [0.0, 2.0, 1.0]
+    lin = sprl.as_coefficient({"tau": tau, "values": vals, "kind": "linear"})
+    prev = sprl.as_coefficient({"tau": tau, "values": vals, "kind": "previous"})
+    np.testing.assert_allclose(lin(np.array([0.25, 0.75]))[:, 0, 0], [1.0, 1.5], rtol=1e-15)
+    np.testing.assert_allclose(prev(np.array([0.25, 0.75]))[:, 0, 0], [0.0, 2.0], rtol=1e-15)
+    with pytest.raises(sprl.ShapeError, match="kind"):
+        sprl.as_coefficient({"tau": tau, "values": vals, "kind": "nearest"})
+
+
+def test_a_step_in_a_callable_is_refused_not_smoothed():
+    # The cubic spline of a step overshoots by ~11 %; the midpoint check refuses it, naming the place.
+    with pytest.raises(sprl.ShapeError, match=r"not smooth.*tau = 0\.(4999|5)"):
+        sprl.as_coefficient(lambda tau: [[-1.0 if tau < 0.5 else -2.0]], name="A")
+
+
+def test_a_fast_smooth_callable_is_tabulated_finer_until_it_agrees():
+    # sin(50 τ): 257 points leave ~2e-5; the grid doubles until the midpoints agree to 1e-8.
+    f = lambda tau: [[np.sin(50 * tau)]]  # noqa: E731
+    coef = sprl.as_coefficient(f)
+    probe = np.random.default_rng(0).uniform(0, 1, 500)
+    err = np.abs(coef(probe)[:, 0, 0] - np.sin(50 * probe)).max()
+    assert err <= 2e-8, err  # the tolerance 1e-8 at the midpoints; between them about as small
+
+
+def test_physical_time_expressions_use_t():
+    p = sprl.Problem.create("[[-1 - 0.01*t]]", [[1.0]], [[1.0]], [[1.0]], horizon=100.0, x0=[1.0], xT=[0.0],
+                            time="physical")
+    np.testing.assert_allclose(p.at(1.0)[0], [[-2.0]], rtol=1e-12)
+    with pytest.raises(sprl.ExpressionError, match="only t and pi"):
+        sprl.Problem.create("[[-1 - 0.01*tau]]", [[1.0]], [[1.0]], [[1.0]], horizon=100.0, x0=[1.0], xT=[0.0],
+                            time="physical")

@@ -48,7 +48,7 @@ def noisy(plant: str, seed: int, sigma: float):
 
 def truth(plant: str) -> np.ndarray:
     A, B, _ = PLANTS[plant]
-    return sprl.lqr(A, B, np.eye(A.shape[0]), np.eye(B.shape[1]))[1]
+    return sprl.lqr(A, B, np.eye(A.shape[0]), np.eye(B.shape[1]))[0]
 
 
 @functools.cache
@@ -128,9 +128,9 @@ def test_simulated_measurement_noise_is_seeded_and_learned_through():
     assert ep.estimator == "iv"
     np.testing.assert_allclose(ep.noise, 1e-3, rtol=0.1)
     res = sprl.learn_regulators(p, opts)
-    K = sprl.lqr(A, B, np.eye(2), np.eye(1))[1]
+    K = sprl.lqr(A, B, np.eye(2), np.eye(1))[0]
     for reg in (res.initial, res.terminal):
-        Kt = K if reg is res.initial else sprl.lqr(-A, -B, np.eye(2), np.eye(1))[1]
+        Kt = K if reg is res.initial else sprl.lqr(-A, -B, np.eye(2), np.eye(1))[0]
         err = np.abs(reg.K - Kt).max() / np.abs(Kt).max()
         assert err <= reg.error_estimate.total, (err, reg.error_estimate)
         assert err < 1e-2

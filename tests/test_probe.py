@@ -15,7 +15,7 @@ def chain(n, rate=0.1):
     A = rate * np.diag(np.ones(n - 1), 1) - 0.05 * np.eye(n)
     B = np.zeros((n, 1))
     B[-1] = rate
-    K = sprl.lqr(A, B, np.eye(n), np.eye(1))[1]
+    K = sprl.lqr(A, B, np.eye(n), np.eye(1))[0]
     return A, B, K
 
 
@@ -66,7 +66,7 @@ def test_excitation_grows_until_the_regulators_can_be_learned():
     res = sprl.learn_regulators(p, replace(opts, max_growth=3))
     assert res.growths >= 1
     assert res.designs[0].sines == 2 ** res.growths and res.designs[0].amplitude == pytest.approx(0.1 * 2**res.growths)
-    K = sprl.lqr(A, B, np.eye(3), np.eye(1))[1]
+    K = sprl.lqr(A, B, np.eye(3), np.eye(1))[0]
     err = np.abs(res.Ka - K).max() / np.abs(K).max()
     assert err <= res.initial.error_estimate.total
 

@@ -27,8 +27,8 @@ def gramian_condition(A, B, K0):
 def learn(n, m, seed, window=20.0):
     A, B = random_system(n, m, seed)
     Q, R = np.eye(n), np.eye(m)
-    _, K_star = lqr(A, B, Q, R)
-    _, K0 = lqr(A, B, 10 * Q, R)  # stabilizing but not optimal
+    K_star, _, _ = lqr(A, B, Q, R)
+    K0, _, _ = lqr(A, B, 10 * Q, R)  # stabilizing but not optimal
     p = Problem.create(A, B, Q, R, horizon=100.0, x0=np.ones(n), xT=np.zeros(n))
     # Probes within the closed loop's bandwidth excite every direction of a
     # single-input chain; 50 rad/s probes are filtered away for n >= 4, m = 1,
@@ -44,7 +44,7 @@ def learn(n, m, seed, window=20.0):
 def test_learned_gain_equals_are_gain(sys_):
     n, m, seed = sys_
     A, B = random_system(n, m, seed)
-    _, K0 = lqr(A, B, 10 * np.eye(n), np.eye(m))
+    K0, _, _ = lqr(A, B, 10 * np.eye(n), np.eye(m))
     # Well-excitable systems only; nearly uncontrollable ones are the next test's business.
     assume(gramian_condition(A, B, K0) < 1e3)
     A, B, K0, K_star, res, (p, opts, Q, R) = learn(n, m, seed)

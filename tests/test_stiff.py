@@ -22,7 +22,7 @@ def learn_initial(A, B, *, exploration_gain=None, **kw):
     opts = sprl.LearningOptions(exploration_gain=exploration_gain, **kw)
     ep = sprl.explore(p, opts, t1=100.0)
     reg = sprl.learn_regulator(ep, Q, R, options=opts)
-    K = sprl.lqr(A, B, Q, R)[1]
+    K = sprl.lqr(A, B, Q, R)[0]
     return ep, reg, np.abs(reg.K - K).max() / np.abs(K).max()
 
 
@@ -47,7 +47,7 @@ def test_the_underwater_vehicle_servo_learns():
     # COMPleib UWV under its LQR behaviour gain has a 1e5 rad/s closed-loop mode.
     models = {d["name"]: d for d in json.loads((ROOT / "benches" / "data" / "compleib.json").read_text())}
     A, B = np.array(models["UWV"]["A"], float), np.array(models["UWV"]["B"], float)
-    K = sprl.lqr(A, B, np.eye(8), np.eye(2))[1]
+    K = sprl.lqr(A, B, np.eye(8), np.eye(2))[0]
     ep, reg, err = learn_initial(A, B, exploration_gain=K)
     assert ep.integrator == "exponential" and ep.core.spectral_radius > 5e4
     assert err <= reg.error_estimate.total and err < 1e-4
@@ -62,7 +62,7 @@ def test_fast_time_varying_loops_get_more_substeps():
     assert ep.integrator == "rk4" and ep.substeps >= 52 and ep.substeps % 2 == 0
     reg = sprl.learn_regulator(ep, np.eye(2), np.eye(1), options=opts)
     A0, B0, Q0, R0 = p.at(0.0)
-    K = sprl.lqr(A0, B0, Q0, R0)[1]
+    K = sprl.lqr(A0, B0, Q0, R0)[0]
     err = np.abs(reg.K - K).max() / np.abs(K).max()
     assert err <= reg.error_estimate.total
 

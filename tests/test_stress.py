@@ -16,7 +16,7 @@ def test_learning_is_amplitude_invariant(amplitude):
     opts = LearningOptions(amplitude=amplitude)
     res = learn_regulator(explore(p, opts, t1=5.0), np.eye(3), np.eye(1), initial_gain=np.zeros((1, 3)),
                           options=opts)
-    K = lqr(A3, B3, np.eye(3), np.eye(1))[1]
+    K = lqr(A3, B3, np.eye(3), np.eye(1))[0]
     # From x0 = 0 every datum scales with the amplitude and the PI equations are
     # homogeneous, so only rounding changes across 6 decades: same 1e-7 as at 0.1.
     assert np.abs(res.K - K).max() < 1e-7 * np.abs(K).max()
@@ -36,14 +36,14 @@ def test_weakly_controllable_mode_never_gives_a_wrong_gain():
     A = np.diag([-1.0, 0.5])
     B = np.array([[1.0], [1e-4]])
     p = Problem.create(A, B, np.eye(2), [[1.0]], horizon=50, x0=[1, 1], xT=[0, 0])
-    K0 = lqr(A, B, np.eye(2), [[1.0]])[1] * 1.2
+    K0 = lqr(A, B, np.eye(2), [[1.0]])[0] * 1.2
     opts = LearningOptions(exploration_gain=K0)
     ep = explore(p, opts, t1=5.0)
     try:
         res = learn_regulator(ep, np.eye(2), [[1.0]], initial_gain=K0, options=opts)
     except (sprl.ExcitationError, sprl.ConvergenceError):
         return
-    K = lqr(A, B, np.eye(2), [[1.0]])[1]
+    K = lqr(A, B, np.eye(2), [[1.0]])[0]
     assert np.abs(res.K - K).max() < 1e-4 * np.abs(K).max()
 
 

@@ -13,6 +13,7 @@ from .composite import (
     Additive,
     ClosedLoop,
     CompositeGains,
+    Controller,
     Feedback,
     Form,
     Metrics,
@@ -56,6 +57,7 @@ from .learning import (
     learn_from_recorded,
     learn_regulator,
     learn_regulators,
+    learn_regulators_from_recorded,
     rows_from_samples,
 )
 from .problem import Problem, paper_example
@@ -76,12 +78,12 @@ __all__ = [
     # model-based
     "solve_exact", "solve_bvp_reference", "ExactSolution", "BVPReference", "lqr",
     "Regulator", "initial_regulator", "terminal_regulator", "regulator_from_matrices",
-    "CompositeGains", "ClosedLoop", "Metrics", "Form", "Additive", "Feedback", "Switching", "Replanned", "FORMS",
+    "CompositeGains", "Controller", "ClosedLoop", "Metrics", "Form", "Additive", "Feedback", "Switching", "Replanned", "FORMS",
     "as_form", "boundary_split", "simulate_composite", "compare", "switching_time",
     # learning
     "LearningOptions", "Episode", "ErrorEstimate", "WindowTrial", "LearnedRegulator", "LearningResult", "explore",
     "learn_regulator",
-    "learn_regulators", "learn_from_recorded", "rows_from_samples", "estimate_pair",
+    "learn_regulators", "learn_from_recorded", "learn_regulators_from_recorded", "rows_from_samples", "estimate_pair",
     # reports
     "solve_problem", "reproduce",
     # errors

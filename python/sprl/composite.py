@@ -11,6 +11,20 @@ frozen classes (:class:`Additive`, :class:`Feedback`, :class:`Switching`,
 Gains and layer matrices may come from any source: the model
 (:meth:`CompositeGains.from_regulators`) or learning
 (:meth:`CompositeGains.from_estimates`).
+
+:class:`Controller` is the same control law outside sprl's simulator,
+``u = controller(t, x)`` (:meth:`CompositeGains.controller`). Its forms:
+
+* additive: ``u = -K_a x_a(t) - K_b x_b(t)`` (open loop: ignores x);
+* feedback: ``u = -K_a x + (K_a - K_b) x_b(t)`` (the default);
+* switching: ``u = -K_a x`` before ``t_c``, ``-K_b x`` after (n = 1);
+* replanned: the feedback form, with ``b`` re-split from the measured
+  state at every sample time ``t_k = k·sample_time`` for the remaining
+  horizon, up to ``stop_before`` (default five sample times) before T. It
+  carries state between calls: call it at nondecreasing times, as a
+  sampled loop does (a hardware loop, or a fixed-step simulation);
+  :meth:`Controller.reset` starts a new run. Inside an adaptive ODE
+  solver, whose trial steps go back in time, use the feedback form.
 """
 
 from __future__ import annotations
@@ -20,14 +34,16 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
+from scipy.linalg import expm
 
 from . import _core
+from ._arrays import as_vector
 from .errors import InvalidArgumentError, ShapeError
 from .exact import ExactSolution
 from .layers import Regulator
 from .problem import Problem
 
-__all__ = ["CompositeGains", "ClosedLoop", "Metrics", "Form", "Additive", "Feedback", "Switching", "Replanned",
+__all__ = ["CompositeGains", "Controller", "ClosedLoop", "Metrics", "Form", "Additive", "Feedback", "Switching", "Replanned",
            "FORMS", "as_form", "boundary_split", "simulate_composite", "compare", "switching_time"]
 
 
@@ -144,6 +160,11 @@ class CompositeGains:
         Ka, Kb, A0, B0, A1, B1 = (np.asarray(v, dtype=float) for v in (Ka, Kb, A0, B0, A1, B1))
         return cls(Ka, Kb, A0 - B0 @ Ka, A1 - B1 @ Kb, source)
 
+    def controller(self, *, horizon: float, x0, xT, form: str | Form = "feedback",
+                   sample_time: float | None = None) -> Controller:
+        """A deployable :class:`Controller` ``u = c(t, x)`` for ``horizon`` and the endpoints."""
+        return Controller.build(self, horizon=horizon, x0=x0, xT=xT, form=form, sample_time=sample_time)
+
 
 @dataclass(frozen=True)
 class ClosedLoop:
@@ -244,3 +265,113 @@ def compare(run: ClosedLoop, exact: ExactSolution) -> Metrics:
     xs, _, us = exact.at(run.t)
     return Metrics(run.cost, exact.cost, run.terminal_error, float(np.abs(run.x - xs).max()),
                    float(np.abs(run.u - us).max()))
+
+
+@dataclass(frozen=True)
+class Controller:
+    """``u = controller(t, x)``: a composite controller for a horizon and endpoints.
+
+    Attributes
+    ----------
+    gains : CompositeGains
+        ``Ka``, ``Kb`` (m, n) and the layer matrices ``Ma``, ``Mb`` (n, n).
+    form : Form
+    horizon : float
+    x0, xT : (n,)
+    a, b : (n,)
+        The layer split ``x_a(0)`` and ``x_b(T)`` (``b`` is re-split by the replanned form).
+    switching_time : float or None
+        ``t_c`` of the switching form.
+    sample_time : float or None
+        The replanned form's re-split period.
+    """
+
+    gains: CompositeGains
+    form: Form
+    horizon: float
+    x0: np.ndarray
+    xT: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    switching_time: float | None = None
+    sample_time: float | None = None
+    _state: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def build(cls, gains: CompositeGains, *, horizon: float, x0, xT, form: str | Form = "feedback",
+              sample_time: float | None = None) -> Controller:
+        """The controller of ``gains`` in ``form`` for ``horizon`` and the endpoints.
+
+        ``sample_time`` (replanned form only, default ``min(0.01, T/200)``) is
+        the period of the re-split.
+        """
+        form = as_form(form)
+        T = float(horizon)
+        if not (math.isfinite(T) and T > 0):
+            raise InvalidArgumentError(f"horizon must be finite and > 0, got {horizon!r}")
+        n = gains.Ka.shape[1]
+        x0v, xTv = as_vector(x0, "x0", length=n), as_vector(xT, "xT", length=n)
+        a, b = boundary_split(gains, T, x0v, xTv)
+        tc = switching_time(gains, T, x0v, xTv) if form.name == "switching" else None
+        if isinstance(form, Replanned):
+            sample_time = min(0.01, T / 200) if sample_time is None else float(sample_time)
+            if not (math.isfinite(sample_time) and 0 < sample_time < T):
+                raise InvalidArgumentError(f"sample_time must be in (0, T), got {sample_time!r}")
+        elif sample_time is not None:
+            raise InvalidArgumentError("sample_time applies to the replanned form only")
+        ctrl = cls(gains, form, T, x0v, xTv, np.asarray(a), np.asarray(b), tc, sample_time)
+        ctrl.reset()
+        return ctrl
+
+    @property
+    def Ka(self) -> np.ndarray:
+        return self.gains.Ka
+
+    @property
+    def Kb(self) -> np.ndarray:
+        return self.gains.Kb
+
+    def reset(self) -> None:
+        """Starts a new run (the replanned form's re-split state)."""
+        self._state.update(b=np.array(self.b), next_sample=0.0, last_t=-math.inf)
+
+    def x_a(self, t: float) -> np.ndarray:
+        """The initial layer ``e^{M_a t} a``."""
+        return expm(self.gains.Ma * float(t)) @ self.a
+
+    def x_b(self, t: float) -> np.ndarray:
+        """The terminal layer ``e^{M_b (t - T)} b`` (with the latest re-split ``b``)."""
+        return expm(self.gains.Mb * (float(t) - self.horizon)) @ self._state["b"]
+
+    def __call__(self, t: float, x: Any) -> np.ndarray:
+        """The control ``u`` (m,) at time t for the measured state x (n,)."""
+        t = float(t)
+        x = np.asarray(x, dtype=float)
+        n = self.gains.Ka.shape[1]
+        if x.shape != (n,):
+            raise ShapeError(f"x has shape {x.shape}, expected ({n},)")
+        Ka, Kb = self.gains.Ka, self.gains.Kb
+        name = self.form.name
+        if name == "additive":
+            return -Ka @ self.x_a(t) - Kb @ self.x_b(t)
+        if name == "switching":
+            return -(Ka if t < self.switching_time else Kb) @ x
+        if name == "replanned":
+            self._replan(t, x)
+        return -Ka @ x + (Ka - Kb) @ self.x_b(t)
+
+    def _replan(self, t: float, x: np.ndarray) -> None:
+        st = self._state
+        if t < st["last_t"]:
+            raise InvalidArgumentError(
+                f"the replanned controller was called at t = {t:g} after t = {st['last_t']:g}: call it at "
+                "nondecreasing times (a sampled loop), reset() for a new run, or use the feedback form")
+        st["last_t"] = t
+        stop = self.form.stop_before if self.form.stop_before is not None else 5 * self.sample_time
+        if t + 1e-12 < st["next_sample"] or self.horizon - t <= stop:
+            return
+        # Re-split the measured state for the remaining horizon: x = x_a + x_b(t), xT = e^{M_a s} x_a + b.
+        s = self.horizon - t
+        _, b = boundary_split(self.gains, s, x, self.xT)
+        st["b"] = np.asarray(b)
+        st["next_sample"] = (math.floor(t / self.sample_time + 1e-9) + 1) * self.sample_time

@@ -138,10 +138,10 @@ def _endpoint_roots(problem: Problem) -> tuple[np.ndarray, np.ndarray, float]:
     and the slowest decay rate μ of the two boundary layers."""
     A0, B0, Q0, R0 = problem.at(0.0)
     A1, B1, Q1, R1 = problem.at(1.0)
-    Pa_T = lqr(A1, B1, Q1, R1)[0]
-    Pb_rev = lqr(-A0, -B0, Q0, R0)[0]
-    Ka = lqr(A0, B0, Q0, R0)[1]
-    Kb = lqr(-A1, -B1, Q1, R1)[1]
+    Pa_T = lqr(A1, B1, Q1, R1)[1]
+    Pb_rev = lqr(-A0, -B0, Q0, R0)[1]
+    Ka = lqr(A0, B0, Q0, R0)[0]
+    Kb = lqr(-A1, -B1, Q1, R1)[0]
     mu = min(-np.linalg.eigvals(A0 - B0 @ Ka).real.max(), np.linalg.eigvals(A1 - B1 @ Kb).real.min())
     return Pa_T, -Pb_rev, float(mu)
 

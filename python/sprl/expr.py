@@ -37,68 +37,71 @@ _BINOPS = {
     ast.Div: np.divide,
     ast.Pow: np.power,
 }
-_NAMES = {"tau", "pi"}
 
 
-_ALLOWED = ("Allowed: numbers, tau, pi, + - * / **, parentheses, sin cos tan exp log sqrt tanh, "
+def _allowed(variable: str = "tau") -> str:
+    return (f"Allowed: numbers, {variable}, pi, + - * / **, parentheses, sin cos tan exp log sqrt tanh, "
             "nested lists; change the expression to use only these")
 
 
-def _fail(source: str, node: ast.AST | None, what: str) -> ExpressionError:
+_ALLOWED = _allowed()
+
+
+def _fail(source: str, node: ast.AST | None, what: str, variable: str = "tau") -> ExpressionError:
     where = ""
     if node is not None and hasattr(node, "col_offset"):
         seg = ast.get_source_segment(source, node)
         where = f" at column {node.col_offset + 1}" + (f" ({seg!r})" if seg else "")
-    return ExpressionError(f"expression {source[:80]!r}: {what}{where}. {_ALLOWED}")
+    return ExpressionError(f"expression {source[:80]!r}: {what}{where}. {_allowed(variable)}")
 
 
-def _check(source: str, node: ast.AST) -> None:
+def _check(source: str, node: ast.AST, variable: str = "tau") -> None:
     """Rejects every node outside the whitelist, naming the offending token."""
     if isinstance(node, ast.Expression):
-        _check(source, node.body)
+        _check(source, node.body, variable)
     elif isinstance(node, (ast.List, ast.Tuple)):
         if not node.elts:
-            raise _fail(source, node, "empty list")
+            raise _fail(source, node, "empty list", variable)
         for e in node.elts:
-            _check(source, e)
+            _check(source, e, variable)
     elif isinstance(node, ast.Constant):
         if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
-            raise _fail(source, node, f"constant {node.value!r} is not a real number")
+            raise _fail(source, node, f"constant {node.value!r} is not a real number", variable)
     elif isinstance(node, ast.Name):
-        if node.id not in _NAMES:
-            raise _fail(source, node, f"name {node.id!r} is not allowed (only tau and pi)")
+        if node.id not in (variable, "pi"):
+            raise _fail(source, node, f"name {node.id!r} is not allowed (only {variable} and pi)", variable)
     elif isinstance(node, ast.BinOp):
         if type(node.op) not in _BINOPS:
-            raise _fail(source, node, f"operator {type(node.op).__name__} is not allowed")
+            raise _fail(source, node, f"operator {type(node.op).__name__} is not allowed", variable)
         if isinstance(node.op, ast.Pow):
             exponent = node.right
             if isinstance(exponent, ast.UnaryOp) and isinstance(exponent.operand, ast.Constant):
                 exponent = exponent.operand
             if isinstance(exponent, ast.Constant) and isinstance(exponent.value, (int, float)):
                 if abs(exponent.value) > MAX_EXPONENT:
-                    raise _fail(source, node, f"exponent {exponent.value!r} exceeds {MAX_EXPONENT:g}")
+                    raise _fail(source, node, f"exponent {exponent.value!r} exceeds {MAX_EXPONENT:g}", variable)
             elif isinstance(exponent, ast.BinOp) and isinstance(exponent.op, ast.Pow):
-                raise _fail(source, node, "nested powers (a**b**c) are not allowed")
-        _check(source, node.left)
-        _check(source, node.right)
+                raise _fail(source, node, "nested powers (a**b**c) are not allowed", variable)
+        _check(source, node.left, variable)
+        _check(source, node.right, variable)
     elif isinstance(node, ast.UnaryOp):
         if not isinstance(node.op, (ast.USub, ast.UAdd)):
-            raise _fail(source, node, f"unary operator {type(node.op).__name__} is not allowed")
-        _check(source, node.operand)
+            raise _fail(source, node, f"unary operator {type(node.op).__name__} is not allowed", variable)
+        _check(source, node.operand, variable)
     elif isinstance(node, ast.Call):
         if not isinstance(node.func, ast.Name):
-            raise _fail(source, node.func, "only plain function calls are allowed (no attribute access)")
+            raise _fail(source, node.func, "only plain function calls are allowed (no attribute access)", variable)
         if node.func.id not in _FUNCTIONS:
-            raise _fail(source, node.func, f"function {node.func.id!r} is not allowed")
+            raise _fail(source, node.func, f"function {node.func.id!r} is not allowed", variable)
         if len(node.args) != 1 or node.keywords:
-            raise _fail(source, node, f"{node.func.id} takes exactly one positional argument")
-        _check(source, node.args[0])
+            raise _fail(source, node, f"{node.func.id} takes exactly one positional argument", variable)
+        _check(source, node.args[0], variable)
     elif isinstance(node, ast.Attribute):
-        raise _fail(source, node, f"attribute access '.{node.attr}' is not allowed")
+        raise _fail(source, node, f"attribute access '.{node.attr}' is not allowed", variable)
     elif isinstance(node, ast.Subscript):
-        raise _fail(source, node, "subscripts are not allowed")
+        raise _fail(source, node, "subscripts are not allowed", variable)
     else:
-        raise _fail(source, node, f"{type(node).__name__} is not allowed")
+        raise _fail(source, node, f"{type(node).__name__} is not allowed", variable)
 
 
 def _evaluate(node: ast.AST, tau: np.ndarray):
@@ -108,8 +111,8 @@ def _evaluate(node: ast.AST, tau: np.ndarray):
         return [_evaluate(e, tau) for e in node.elts]
     if isinstance(node, ast.Constant):
         return np.full_like(tau, float(node.value))
-    if isinstance(node, ast.Name):
-        return tau if node.id == "tau" else np.full_like(tau, np.pi)
+    if isinstance(node, ast.Name):  # the checked variable, or pi
+        return np.full_like(tau, np.pi) if node.id == "pi" else tau
     if isinstance(node, ast.BinOp):
         left, right = _evaluate(node.left, tau), _evaluate(node.right, tau)
         if isinstance(left, list) or isinstance(right, list):
@@ -128,13 +131,16 @@ def _evaluate(node: ast.AST, tau: np.ndarray):
     raise ExpressionError(f"unexpected node {type(node).__name__}")  # unreachable after _check
 
 
-def compile_expression(source: str) -> Callable[[np.ndarray], np.ndarray]:
+def compile_expression(source: str, *, variable: str = "tau") -> Callable[[np.ndarray], np.ndarray]:
     """Compiles a whitelisted expression of ``tau`` into a vectorized function.
 
     Parameters
     ----------
     source : str
         e.g. ``"[[-(1 + 0.2*tau)]]"`` or ``"1 + 0.5*tau"`` (a scalar is a 1 × 1 matrix).
+    variable : {"tau", "t"}
+        The name of the expression's variable: ``tau`` (normalized time) or
+        ``t`` (physical time).
 
     Returns
     -------
@@ -153,11 +159,13 @@ def compile_expression(source: str) -> Callable[[np.ndarray], np.ndarray]:
     try:
         tree = ast.parse(source.strip(), mode="eval")
     except SyntaxError as exc:
-        raise ExpressionError(f"expression {source[:80]!r} is not valid syntax: {exc.msg}. {_ALLOWED}") from None
+        raise ExpressionError(f"expression {source[:80]!r} is not valid syntax: {exc.msg}. {_allowed(variable)}") from None
     except (ValueError, RecursionError, MemoryError) as exc:
-        raise ExpressionError(f"expression {source[:80]!r} cannot be parsed: {exc}. {_ALLOWED}") from None
+        raise ExpressionError(f"expression {source[:80]!r} cannot be parsed: {exc}. {_allowed(variable)}") from None
+    if variable not in ("tau", "t"):
+        raise ExpressionError(f"the expression variable must be 'tau' or 't', got {variable!r}")
     try:
-        _check(source.strip(), tree)
+        _check(source.strip(), tree, variable)
     except RecursionError:
         raise ExpressionError(f"expression {source[:80]!r} is nested too deeply; simplify it") from None
 

@@ -57,11 +57,11 @@ def regulator_from_matrices(name: str, A, B, Q, R) -> Regulator:
     """
     A, B, Q, R = (np.asarray(v, dtype=float) for v in (A, B, Q, R))
     if name == "initial":
-        P, K = lqr(A, B, Q, R)
+        K, P, _ = lqr(A, B, Q, R)
         tau = 0.0
     elif name == "terminal":
         # K_b is the LQR gain of the reversed pair (-A, -B); P_b = -P⁺(-A, -B).
-        P_rev, K = lqr(-A, -B, Q, R)
+        K, P_rev, _ = lqr(-A, -B, Q, R)
         P = -P_rev
         tau = 1.0
     else:

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import _core
 from ._arrays import as_matrix
-from .composite import CompositeGains
+from .composite import CompositeGains, Controller, Form
 from .errors import (
     AccuracyError,
     AssumptionError,
@@ -61,7 +61,7 @@ ErrorEstimate = _core.ErrorEstimate
 __all__ = ["DEFAULT_MAX_WINDOW", "DEFAULT_MAX_ERROR", "LearningOptions", "Episode", "ErrorEstimate", "WindowTrial",
            "ProbeDesign",
            "LearnedRegulator", "LearningResult", "explore", "learn_regulator", "learn_regulators",
-           "learn_from_recorded", "rows_from_samples", "estimate_pair"]
+           "learn_from_recorded", "learn_regulators_from_recorded", "rows_from_samples", "estimate_pair"]
 
 
 def _is_int(v: Any) -> bool:
@@ -403,6 +403,9 @@ class LearningResult:
     pair_error: dict
     designs: tuple = ()
     growths: int = 0
+    horizon: float | None = None
+    x0: np.ndarray | None = None
+    xT: np.ndarray | None = None
 
     @property
     def Ka(self) -> np.ndarray:
@@ -425,6 +428,19 @@ class LearningResult:
         A1, B1 = -self.terminal.A_estimate, -self.terminal.B_estimate
         return CompositeGains.from_estimates(self.Ka, self.Kb, self.initial.A_estimate, self.initial.B_estimate,
                                              A1, B1, source="learned")
+
+    def controller(self, form: str | Form = "feedback", *, horizon: float | None = None, x0=None, xT=None,
+                   sample_time: float | None = None) -> Controller:
+        """The learned composite as a deployable :class:`sprl.Controller` ``u = c(t, x)``.
+
+        The horizon and endpoints default to those the regulators were learned for.
+        """
+        horizon = self.horizon if horizon is None else horizon
+        x0 = self.x0 if x0 is None else x0
+        xT = self.xT if xT is None else xT
+        if horizon is None or x0 is None or xT is None:
+            raise InvalidArgumentError("the controller needs the horizon and both endpoints: pass horizon, x0 and xT")
+        return self.composite_gains().controller(horizon=horizon, x0=x0, xT=xT, form=form, sample_time=sample_time)
 
 
 @functools.lru_cache(maxsize=64)
@@ -660,7 +676,7 @@ def _learn(ep: Episode, Q: np.ndarray, R: np.ndarray, initial_gain, options: Lea
             raise ExcitationError("the data do not identify the frozen pair, so no K0 can be derived from them; "
                                   "use a longer window or a larger exploration amplitude, or pass K0")
         try:
-            k0 = lqr(A_est, B_est, Q, R)[1]
+            k0 = lqr(A_est, B_est, Q, R)[0]
         except AssumptionError as exc:
             raise DivergenceError(f"no stabilizing K0 could be derived from the data ({exc}); pass one explicitly") from None
         source = "data"
@@ -721,7 +737,7 @@ def learn_regulators(problem: Problem, options: LearningOptions = LearningOption
     A1, B1, _, _ = problem.at(1.0)
     errors = {"A0": float(np.abs(initial.A_estimate - A0).max()), "B0": float(np.abs(initial.B_estimate - B0).max()),
               "A1": float(np.abs(-terminal.A_estimate - A1).max()), "B1": float(np.abs(-terminal.B_estimate - B1).max())}
-    return LearningResult(initial, terminal, errors, designs, growth)
+    return LearningResult(initial, terminal, errors, designs, growth, T, problem.x0, problem.xT)
 
 
 def _learn_both(problem: Problem, options: LearningOptions, rows: int, weights) -> tuple:
@@ -825,6 +841,63 @@ def learn_from_recorded(t, x, u, Q, R, *, interval: float | None = None, reverse
         ep = ep.reversed(horizon)
     options = _with_interval(options, ep)
     return learn_regulator(ep, Q, R, initial_gain=initial_gain, options=options)
+
+
+def learn_regulators_from_recorded(t, x, u, *, Q=None, R=None, Q0=None, R0=None, Q1=None, R1=None,
+                                   window: float | str | None = None, interval: float | None = None,
+                                   estimator: str | None = None, xT=None,
+                                   options: LearningOptions = LearningOptions()) -> LearningResult:
+    """Learns both regulators from one recorded run over ``[t[0], t[-1]]``.
+
+    The initial regulator is learned from the start of the record, the
+    terminal one from its end read backwards in time (the horizon is the
+    record's span from ``t[0]``).
+
+    Parameters
+    ----------
+    t, x, u : arrays (k,), (k, n), (k, m)
+        Uniform samples of the run (see :func:`rows_from_samples`).
+    Q, R : weights for both regulators, or Q0, R0 (initial) and Q1, R1 (terminal).
+    window : float or "auto", optional
+        Length of each regulator's data (default ``options.window``; "auto"
+        chooses it, up to half the record).
+    interval, estimator : see :func:`learn_from_recorded`.
+    xT : (n,), optional
+        The target, for :meth:`LearningResult.controller` (default the last sample).
+
+    Returns
+    -------
+    LearningResult
+        With ``pair_error`` empty (there is no model to compare with).
+    """
+    def pick(both, one, name):
+        if one is None and both is None:
+            raise InvalidArgumentError(f"pass {name[0]} (for both regulators) or {name}")
+        return both if one is None else one
+    Q0, R0 = pick(Q, Q0, "Q0"), pick(R, R0, "R0")
+    Q1, R1 = pick(Q, Q1, "Q1"), pick(R, R1, "R1")
+    est = options.estimator if estimator is None else estimator
+    ep = rows_from_samples(t, x, u, interval=interval, estimator=est)
+    t = np.asarray(t, float)
+    T = float(t[-1] - t[0])
+    options = _with_interval(options, ep)
+    if window is not None:
+        options = replace(options, window=window)
+    if options.window == "auto":
+        rows = ep.rows // 2 if options.max_window is None else min(ep.rows // 2, int(options.max_window / options.interval))
+    else:
+        rows = int(math.floor(float(options.window) / options.interval + 1e-9))
+        if rows > ep.rows:
+            raise InvalidArgumentError(f"window = {options.window} needs {rows} rows, but the record has {ep.rows}")
+    opts = replace(options, window="auto", max_window=rows * options.interval) if options.window == "auto" else options
+    first = ep.select(0, rows)
+    initial = learn_regulator(first, Q0, R0, initial_gain=options.initial_gain, options=opts)
+    # Read backwards from the last boundary (β = t_end - t: only time differences matter to the rows).
+    back = ep.select(ep.rows - rows, ep.rows).reversed(float(ep.t[-1]))
+    terminal = learn_regulator(back, Q1, R1, initial_gain=options.terminal_gain, options=opts)
+    x = np.atleast_2d(np.asarray(x, float))
+    goal = x[-1] if xT is None else xT
+    return LearningResult(initial, terminal, {}, (), 0, T, x[0], np.asarray(goal, float))
 
 
 def _with_interval(options: LearningOptions, ep: Episode) -> LearningOptions:

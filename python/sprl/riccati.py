@@ -1,7 +1,8 @@
 """Algebraic Riccati equations and the standing assumptions they need.
 
-``lqr`` solves ``A'P + PA - PBR⁻¹B'P + Q = 0`` for the stabilizing root with
-:func:`scipy.linalg.solve_continuous_are`. The checks below are the
+``lqr`` solves ``A'S + SA - SBR⁻¹B'S + Q = 0`` for the stabilizing root with
+:func:`scipy.linalg.solve_continuous_are` and returns ``(K, S, E)`` as
+python-control's ``lqr`` does. The checks below are the
 assumptions of the method at a frozen time: the Hamiltonian has no
 eigenvalues on the imaginary axis, and a pair is stabilizable (PBH test).
 """
@@ -12,29 +13,42 @@ import numpy as np
 from scipy.linalg import solve_continuous_are
 
 from ._arrays import as_matrix
-from .errors import AssumptionError, ShapeError
+from .errors import AssumptionError, InvalidArgumentError, NonFiniteError, ShapeError
 
 __all__ = ["lqr", "hamiltonian", "check_hamiltonian", "check_stabilizable"]
 
 
-def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray]:
-    """Stabilizing ARE solution and gain: ``A'P + PA - PBR⁻¹B'P + Q = 0``, ``K = R⁻¹B'P``.
+def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Linear-quadratic regulator, in python-control's convention.
+
+    Solves ``A'S + SA - SBR⁻¹B'S + Q = 0`` for the stabilizing root with
+    :func:`scipy.linalg.solve_continuous_are`, the gain of ``u = -Kx``
+    minimizing ``∫ x'Qx + u'Ru dt`` (sprl's costs carry a ½ in front, which
+    changes neither S's role nor K).
 
     Parameters
     ----------
     A : (n, n) ; B : (n, m) ; Q : (n, n) ; R : (m, m)
-        Q and R are used through their symmetric parts.
+        Scalars are 1 × 1 matrices and a 1-D B is a column. Q and R are used
+        through their symmetric parts; R must be positive definite.
 
     Returns
     -------
-    P : (n, n)
-        The stabilizing root, symmetric.
     K : (m, n)
+        ``K = R⁻¹B'S``.
+    S : (n, n)
+        The stabilizing root, symmetric.
+    E : (n,)
+        The closed-loop eigenvalues, of ``A - BK``.
 
     Raises
     ------
     ShapeError
         Inconsistent shapes.
+    NonFiniteError
+        NaN or infinite entries.
+    InvalidArgumentError
+        R not positive definite.
     AssumptionError
         No stabilizing solution (an unstabilizable or undetectable pair).
     """
@@ -42,18 +56,26 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray]:
     n = A.shape[0]
     B = as_matrix(B, "B")
     m = B.shape[1]
-    Q = as_matrix(Q, "Q", shape=(n, n))
-    R = as_matrix(R, "R", shape=(m, m))
     if A.shape != (n, n) or B.shape[0] != n:
         raise ShapeError(f"A {A.shape} and B {B.shape} need shapes (n, n) and (n, m)")
+    Q = as_matrix(Q, "Q", shape=(n, n))
+    R = as_matrix(R, "R", shape=(m, m))
+    for name, v in (("A", A), ("B", B), ("Q", Q), ("R", R)):
+        if not np.all(np.isfinite(v)):
+            raise NonFiniteError(f"{name} contains NaN or infinity; pass finite values only")
     Q, R = 0.5 * (Q + Q.T), 0.5 * (R + R.T)
+    r_min = np.linalg.eigvalsh(R).min()
+    if not r_min > 0:
+        raise InvalidArgumentError(f"R must be positive definite (its smallest eigenvalue is {r_min:.3g}); "
+                                   "use a positive definite control weight")
     try:
-        P = solve_continuous_are(A, B, Q, R)
+        S = solve_continuous_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise AssumptionError(f"the algebraic Riccati equation has no stabilizing solution: {exc}; "
                               "check that (A, B) is stabilizable and (A, Q) detectable") from None
-    P = 0.5 * (P + P.T)
-    return P, np.linalg.solve(R, B.T @ P)
+    S = 0.5 * (S + S.T)
+    K = np.linalg.solve(R, B.T @ S)
+    return K, S, np.linalg.eigvals(A - B @ K)
 
 
 def hamiltonian(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:

@@ -1,0 +1,107 @@
+"""The deployable controller, run outside sprl's simulator."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import sprl
+
+
+def true_plant(p):
+    def f(t, x, ctrl):
+        A, B, _, _ = p.at(t / p.horizon)
+        return A @ x + B @ ctrl(t, x)
+    return f
+
+
+@pytest.mark.parametrize("form", ["feedback", "additive"])
+def test_learned_controller_in_solve_ivp_matches_sprls_own_run(form):
+    # The paper example (time-varying A(τ)) at ε = 0.1: the learned composite, as a Controller in an
+    # independent DOP853 simulation (rtol 1e-12) of the true plant, against simulate_composite (RK4,
+    # h = 1e-3): the two differ by their integration errors only, < 1e-6 (the test's bound).
+    p = sprl.paper_example(epsilon=0.1)
+    res = sprl.learn_regulators(p)
+    ctrl = res.controller(form)
+    f = true_plant(p)
+    run = sprl.simulate_composite(p, res.composite_gains(), form=form, step=1e-3)
+    sol = solve_ivp(lambda t, x: f(t, x, ctrl), (0, p.horizon), p.x0, method="DOP853", rtol=1e-12, atol=1e-14,
+                    t_eval=run.t, dense_output=False)
+    assert sol.success
+    np.testing.assert_allclose(sol.y.T, run.x, atol=1e-6)
+    u = np.array([ctrl(t, x) for t, x in zip(run.t, run.x)])
+    np.testing.assert_allclose(u, run.u, atol=1e-6)
+
+
+def test_controller_attributes_and_errors():
+    p = sprl.paper_example(epsilon=0.1)
+    model = sprl.CompositeGains.from_regulators(sprl.initial_regulator(p), sprl.terminal_regulator(p))
+    ctrl = model.controller(horizon=p.horizon, x0=p.x0, xT=p.xT)
+    np.testing.assert_allclose(ctrl.Ka, model.Ka)
+    # The layers reproduce the endpoint conditions: x_a(0) + x_b(0) = x0, x_a(T) + x_b(T) = xT.
+    np.testing.assert_allclose(ctrl.x_a(0) + ctrl.x_b(0), p.x0, atol=1e-12)
+    np.testing.assert_allclose(ctrl.x_a(p.horizon) + ctrl.x_b(p.horizon), p.xT, atol=1e-12)
+    with pytest.raises(sprl.ShapeError):
+        ctrl(0.0, np.zeros(3))
+    with pytest.raises(sprl.InvalidArgumentError):
+        model.controller(horizon=p.horizon, x0=p.x0, xT=p.xT, form="feedback", sample_time=0.1)
+    with pytest.raises(sprl.InvalidArgumentError):
+        model.controller(horizon=p.horizon, x0=p.x0, xT=p.xT, form="sideways")
+
+
+def test_replanned_controller_in_a_sampled_loop():
+    # A hardware-style loop: zero-order hold at 1 ms, the controller called once per sample. The
+    # re-split drives the terminal miss far below the feedback form's O(ε).
+    p = sprl.paper_example(epsilon=0.1)
+    model = sprl.CompositeGains.from_regulators(sprl.initial_regulator(p), sprl.terminal_regulator(p))
+    misses = {}
+    for form in ("feedback", "replanned"):
+        kw = dict(sample_time=1e-3) if form == "replanned" else {}
+        ctrl = model.controller(horizon=p.horizon, x0=p.x0, xT=p.xT, form=form, **kw)
+        x, dt = np.array(p.x0, float), 1e-3
+        for k in range(int(round(p.horizon / dt))):
+            t = k * dt
+            u = ctrl(t, x)
+            sol = solve_ivp(lambda s, z: p.at(s / p.horizon)[0] @ z + p.at(s / p.horizon)[1] @ u, (t, t + dt), x,
+                            rtol=1e-10, atol=1e-12)
+            x = sol.y[:, -1]
+        misses[form] = float(np.abs(x - p.xT).max())
+    assert misses["replanned"] < 0.1 * misses["feedback"], misses
+    ctrl = model.controller(horizon=p.horizon, x0=p.x0, xT=p.xT, form="replanned")
+    ctrl(0.5, p.x0)
+    with pytest.raises(sprl.InvalidArgumentError, match="nondecreasing"):
+        ctrl(0.1, p.x0)
+    ctrl.reset()
+    ctrl(0.1, p.x0)
+
+
+def test_learn_regulators_from_recorded_reads_both_ends():
+    # One recorded run of an LTI plant: both regulators from it, against the ARE gains.
+    A, B = np.array([[0.0, 1.0], [-1.0, -0.4]]), np.array([[0.0], [1.0]])
+    p = sprl.Problem.create(A, B, np.eye(2), [[1.0]], horizon=20.0, x0=[1.0, 0.0], xT=[0.0, 0.0])
+    opts = sprl.LearningOptions(substeps=10)
+    t, x, u = p.core.collect_samples(p.x0, 0.0, 20.0, interval=0.01, substeps=10, k0=np.zeros((1, 2)),
+                                     **dict(zip(("frequencies", "phases", "amplitude"),
+                                                sprl.learning._signal(2, 1, opts))))
+    res = sprl.learn_regulators_from_recorded(t, x, u, Q=np.eye(2), R=[[1.0]], interval=0.02)
+    Ka = sprl.lqr(A, B, np.eye(2), np.eye(1))[0]
+    Kb = sprl.lqr(-A, -B, np.eye(2), np.eye(1))[0]
+    for reg, K in ((res.initial, Ka), (res.terminal, Kb)):
+        err = np.abs(reg.K - K).max() / np.abs(K).max()
+        assert err <= reg.error_estimate.total and err < 1e-6
+    assert res.pair_error == {} and res.horizon == pytest.approx(20.0)
+    with pytest.raises(sprl.InvalidArgumentError, match="Q0"):
+        sprl.learn_regulators_from_recorded(t, x, u, R=[[1.0]])
+
+
+def test_lqr_follows_python_control():
+    A, B = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]])
+    K, S, E = sprl.lqr(A, B, np.eye(2), 1.0)  # a scalar R is a 1 × 1 matrix
+    np.testing.assert_allclose(K, [[1.0, np.sqrt(3.0)]], rtol=1e-12)  # closed form of the double integrator
+    np.testing.assert_allclose(np.sort_complex(E), np.sort_complex(np.linalg.eigvals(A - B @ K)))
+    np.testing.assert_allclose(S, S.T)
+    with pytest.raises(sprl.InvalidArgumentError, match="positive definite"):
+        sprl.lqr(A, B, np.eye(2), -1.0)
+    with pytest.raises(sprl.NonFiniteError):
+        sprl.lqr(A, B, np.eye(2), np.nan)
+    with pytest.raises(sprl.ShapeError):
+        sprl.lqr(A, B, np.eye(2), np.eye(2))
