@@ -61,7 +61,7 @@ def test_replanned_controller_in_a_sampled_loop():
         for k in range(int(round(p.horizon / dt))):
             t = k * dt
             u = ctrl(t, x)
-            sol = solve_ivp(lambda s, z: p.at(s / p.horizon)[0] @ z + p.at(s / p.horizon)[1] @ u, (t, t + dt), x,
+            sol = solve_ivp(lambda s, z, u=u: p.at(s / p.horizon)[0] @ z + p.at(s / p.horizon)[1] @ u, (t, t + dt), x,
                             rtol=1e-10, atol=1e-12)
             x = sol.y[:, -1]
         misses[form] = float(np.abs(x - p.xT).max())
