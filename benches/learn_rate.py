@@ -1,14 +1,14 @@
 """Learn rate on a collection of published plant models (COMPleib, n <= 10).
 
 For every continuous-time, stabilizable model of ``benches/data/compleib.json``:
-the behaviour gain ``K_e = lqr(A, B, I, I)`` (stabilizing), a horizon of 400,
-and the initial regulator learned at the default options from exploration
-under ``u = -K_e x + e(t)``. The truth is the ARE gain of ``(A, B, I, I)``.
+the behaviour gain ``K_e = lqr(A, B, I, I)`` (stabilizing),
+and the initial regulator learned at the default options from 100 s of
+exploration under ``u = -K_e x + e(t)`` from ``x0 = 1``. The truth is the ARE gain of ``(A, B, I, I)``.
 Each model ends in one of: learned to 1e-5 (``ok``), learned less accurately
 but within the error estimate (``loose``), refused with a typed error
 (``refused``), or a gain outside its error estimate (``WRONG``, must be 0).
-Models whose reversed pair ``(-A, -B)`` is not stabilizable are skipped: the
-fixed-endpoint problem's terminal regulator does not exist for them.
+The plant is a :class:`sprl.Plant` (no fixed-endpoint problem), so models
+whose reversed pair ``(-A, -B)`` is not stabilizable run too.
 
 Usage: python benches/learn_rate.py [--only NAME ...] [--json out.json]
 """
@@ -38,14 +38,11 @@ def run(model, options):
     n, m = B.shape
     Q, R = np.eye(n), np.eye(m)
     K = sprl.lqr(A, B, Q, R)[0]
-    try:
-        p = sprl.Problem.create(A, B, Q, R, horizon=400.0, x0=np.ones(n), xT=np.zeros(n))
-    except sprl.AssumptionError as exc:  # the fixed-endpoint problem also needs (-A, -B) stabilizable
-        return dict(outcome="skipped", error=str(exc)[:160], seconds=0.0)
+    p = sprl.Plant.from_matrices(A, B)  # the initial regulator only: no fixed-endpoint problem needed
     opts = sprl.LearningOptions(exploration_gain=K, **options)
     t0 = time.perf_counter()
     try:
-        ep = sprl.explore(p, opts, t1=100.0)
+        ep = sprl.explore(p, opts, t1=100.0, x0=np.ones(n))
         reg = sprl.learn_regulator(ep, Q, R, options=opts)
     except sprl.SprlError as exc:
         return dict(outcome="refused", error=f"{type(exc).__name__}: {str(exc)[:160]}", seconds=time.perf_counter() - t0)

@@ -22,7 +22,7 @@ def call_collect(**kw):
     weight = _core.Coefficient.constant(np.eye(max(n, 1)))
     lq = _core.LqProblem(a, b, weight, _core.Coefficient.constant(np.eye(b.shape[1])), args.pop("horizon"),
                          np.zeros(n), np.zeros(n))
-    return lq.collect(args.pop("x0"), args.pop("t0"), args.pop("t1"), **args)
+    return lq.plant.collect(args.pop("x0"), args.pop("t0"), args.pop("t1"), **args)
 
 
 def test_integer_and_float32_inputs_convert():

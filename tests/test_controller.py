@@ -79,7 +79,7 @@ def test_learn_regulators_from_recorded_reads_both_ends():
     A, B = np.array([[0.0, 1.0], [-1.0, -0.4]]), np.array([[0.0], [1.0]])
     p = sprl.Problem.create(A, B, np.eye(2), [[1.0]], horizon=20.0, x0=[1.0, 0.0], xT=[0.0, 0.0])
     opts = sprl.LearningOptions(substeps=10)
-    t, x, u = p.core.collect_samples(p.x0, 0.0, 20.0, interval=0.01, substeps=10, k0=np.zeros((1, 2)),
+    t, x, u = p.core.plant.collect_samples(p.x0, 0.0, 20.0, interval=0.01, substeps=10, k0=np.zeros((1, 2)),
                                      **dict(zip(("frequencies", "phases", "amplitude"),
                                                 sprl.learning._signal(2, 1, opts))))
     res = sprl.learn_regulators_from_recorded(t, x, u, Q=np.eye(2), R=[[1.0]], interval=0.02)

@@ -63,7 +63,7 @@ def collect(**args):
     n, m = a.shape[0], b.shape[1]
     lq = _core.LqProblem(a, b, _core.Coefficient.constant(np.eye(n)), _core.Coefficient.constant(np.eye(m)),
                          args.pop("horizon"), np.zeros(n), np.zeros(n))
-    return lq.collect(args.pop("x0"), args.pop("t0"), args.pop("t1"), **args)
+    return lq.plant.collect(args.pop("x0"), args.pop("t0"), args.pop("t1"), **args)
 
 
 GOOD = collect(**collect_args(t1=1.0))

@@ -94,7 +94,7 @@ def test_the_exact_step_is_fourth_order():
 
     errs, hs = [], []
     for substeps in (6, 12, 24):
-        t, x, _ = p.core.collect_samples(np.array([1.0, 0.0]), 0.0, 1.0, interval=0.01, substeps=substeps,
+        t, x, _ = p.core.plant.collect_samples(np.array([1.0, 0.0]), 0.0, 1.0, interval=0.01, substeps=substeps,
                                          k0=np.zeros((1, 2)), frequencies=freqs, phases=phases, amplitude=amp)
         ref = solve_ivp(lambda s, z: A @ z + B @ probe(s), (0, 1), [1.0, 0.0], method="DOP853", rtol=1e-13,
                         atol=1e-15, t_eval=t)

@@ -60,6 +60,7 @@ from .learning import (
     learn_regulators_from_recorded,
     rows_from_samples,
 )
+from .plant import Plant
 from .problem import Problem, paper_example
 from .problem_file import ProblemFile, load_problem, parse_problem
 from .reproduction import reproduce
@@ -78,7 +79,7 @@ __all__ = [
     # model-based
     "solve_exact", "solve_bvp_reference", "ExactSolution", "BVPReference", "lqr",
     "Regulator", "initial_regulator", "terminal_regulator", "regulator_from_matrices",
-    "CompositeGains", "Controller", "ClosedLoop", "Metrics", "Form", "Additive", "Feedback", "Switching", "Replanned", "FORMS",
+    "CompositeGains", "Controller", "ClosedLoop", "Plant", "Metrics", "Form", "Additive", "Feedback", "Switching", "Replanned", "FORMS",
     "as_form", "boundary_split", "simulate_composite", "compare", "switching_time",
     # learning
     "LearningOptions", "Episode", "ErrorEstimate", "WindowTrial", "LearnedRegulator", "LearningResult", "explore",

@@ -23,6 +23,9 @@ def as_real_array(value: Any, name: str) -> np.ndarray:
     """``value`` as a float64 array, refusing anything that is not real numbers."""
     if isinstance(value, (bool, np.bool_, str, bytes)):
         raise ShapeError(f"{name}: expected real numbers, got {type(value).__name__} {value!r}")
+    if not isinstance(value, np.ndarray) and (hasattr(value, "to_ss") or (hasattr(value, "A") and hasattr(value, "B"))):
+        raise ShapeError(f"{name}: got a {type(value).__name__} system, not a matrix; use "
+                         "sprl.Problem.from_statespace(sys, Q, R, ...) or sprl.Plant.from_statespace(sys)")
     try:
         arr = np.asarray(value)
     except (TypeError, ValueError) as exc:

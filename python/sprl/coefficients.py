@@ -122,6 +122,9 @@ def as_coefficient(value: Any, *, name: str = "coefficient", horizon: float | No
     """
     if isinstance(value, Coefficient):
         return value
+    if not isinstance(value, np.ndarray) and (hasattr(value, "to_ss") or (hasattr(value, "A") and hasattr(value, "B"))):
+        # A system is callable (its frequency response): say what was meant instead of tabulating it.
+        as_real_array(value, name)
     if time not in ("normalized", "physical"):
         raise ShapeError(f"time must be 'normalized' or 'physical', got {time!r}")
     scale = 1.0

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._arrays import as_matrix
+from ._arrays import as_matrix, as_vector
 from .composite import CompositeGains, Controller, Form
 from .errors import (
     AccuracyError,
@@ -33,6 +33,7 @@ from .errors import (
     NonFiniteError,
     ShapeError,
 )
+from .plant import Plant
 from .problem import Problem
 from .riccati import lqr
 
@@ -506,54 +507,68 @@ def _gain(value, m: int, n: int, name: str) -> np.ndarray:
     return g
 
 
-def explore(problem: Problem, options: LearningOptions = LearningOptions(), *, t0: float = 0.0,
+def explore(source: Problem | Plant, options: LearningOptions = LearningOptions(), *, t0: float = 0.0,
             t1: float | None = None, x0=None) -> Episode:
     """Runs one exploration episode on the plant (Rust core) and returns its rows.
 
     Parameters
     ----------
-    problem : Problem
-        Supplies the (black-box) plant; only x and u are recorded.
+    source : Problem or Plant
+        The (black-box) plant to explore; only x and u are recorded.
     options : LearningOptions
     t0, t1 : float
-        Physical span (default the whole horizon [0, T]).
+        Physical span (default the problem's whole horizon [0, T]; a plant needs t1).
     x0 : array (n,), optional
-        Start state (default ``problem.x0``).
+        Start state (default ``problem.x0``; a plant needs it).
 
     The probe used is in :attr:`Episode.design`.
     """
-    n, m = problem.states, problem.inputs
-    t1 = problem.horizon if t1 is None else float(t1)
+    plant = _as_plant(source)
+    n, m = plant.states, plant.inputs
+    if t1 is None or x0 is None:
+        if not isinstance(source, Problem):
+            raise InvalidArgumentError("exploring a Plant needs the span's end t1 and the start state x0")
+        t1 = source.horizon if t1 is None else t1
+        x0 = source.x0 if x0 is None else x0
+    t1 = float(t1)
     ke = np.zeros((m, n)) if options.exploration_gain is None else _gain(options.exploration_gain, m, n, "exploration_gain")
-    start = problem.x0 if x0 is None else x0
-    design = _design(problem, options, float(t0), t1, start, ke) if options.probe == "auto" else _fixed_design(options)
-    return replace(_run(problem, options, float(t0), t1, start, ke, design), design=design)
+    design = _design(plant, options, float(t0), t1, x0, ke) if options.probe == "auto" else _fixed_design(options)
+    return replace(_run(plant, options, float(t0), t1, x0, ke, design), design=design)
 
 
-def _run(problem: Problem, options: LearningOptions, t0: float, t1: float, start, ke: np.ndarray,
+def _as_plant(source: Problem | Plant) -> Plant:
+    if isinstance(source, Plant):
+        return source
+    if isinstance(source, Problem):
+        return Plant.from_problem(source)
+    raise InvalidArgumentError(f"expected a sprl.Problem or sprl.Plant, got {type(source).__name__}; for a "
+                               "python-control or scipy system use sprl.Plant.from_statespace(sys)")
+
+
+def _run(plant: Plant, options: LearningOptions, t0: float, t1: float, start, ke: np.ndarray,
          design: ProbeDesign) -> Episode:
-    n, m = problem.states, problem.inputs
+    n, m = plant.states, plant.inputs
     freqs, phases, amp = design.signal(m)
     kw = dict(interval=float(options.interval), substeps=int(options.substeps), k0=ke, frequencies=freqs,
               phases=phases, amplitude=amp)
     if options.measurement_noise is None or not np.any(np.asarray(options.measurement_noise) > 0):
-        return Episode._from_core(problem.core.collect(start, t0, t1, **kw))
+        return Episode._from_core(plant._collect(start, t0, t1, **kw))
     noise = np.broadcast_to(np.asarray(options.measurement_noise, float), (n,))
-    t, x, u = problem.core.collect_samples(start, t0, t1, **kw)
+    t, x, u = plant._collect_samples(start, t0, t1, **kw)
     # Seeded by the exploration's seed and the episode's start (two episodes, two streams).
     rng = np.random.default_rng([int(options.seed), 0x5EED, int(round(t0 * 1e6))])
     x = x + noise * rng.standard_normal(x.shape)
     return rows_from_samples(t, x, u, interval=float(options.interval), estimator=options.estimator)
 
 
-def _design(problem: Problem, options: LearningOptions, t0: float, t1: float, start, ke: np.ndarray
+def _design(plant: Plant, options: LearningOptions, t0: float, t1: float, start, ke: np.ndarray
             ) -> ProbeDesign:
     """``probe = "auto"``: the log-spaced band of the behaviour loop, from a pre-run (model-free)."""
     uniform = replace(options, probe="uniform")
     fallback = _fixed_design(uniform)
     span = min(t1 - t0, PRE_RUN_ROWS * float(options.interval))
     try:
-        pre = _run(problem, replace(uniform, measurement_noise=None), t0, t0 + span, start, ke, fallback)
+        pre = _run(plant, replace(uniform, measurement_noise=None), t0, t0 + span, start, ke, fallback)
     except (NonFiniteError, InvalidArgumentError):
         return fallback
     A, B = estimate_pair(pre)
@@ -695,8 +710,18 @@ def _learn(ep: Episode, Q: np.ndarray, R: np.ndarray, initial_gain, options: Lea
                             trials, A_est, B_est)
 
 
-def learn_regulators(problem: Problem, options: LearningOptions = LearningOptions()) -> LearningResult:
+def learn_regulators(source: Problem | Plant, options: LearningOptions = LearningOptions(), *, Q=None, R=None,
+                     horizon: float | None = None, x0=None, xT=None) -> LearningResult:
     """Learns K_a and K_b from exploration data, without the model.
+
+    Parameters
+    ----------
+    source : Problem or Plant
+        A problem (its plant, weights, horizon and endpoints), or a
+        :class:`sprl.Plant` (python-control or scipy state space, or a
+        function ``f(t, x, u)``) with ``Q``, ``R`` (both regulators),
+        ``horizon``, ``x0`` and ``xT`` given here.
+    options : LearningOptions
 
     The initial regulator uses rows from ``[0, w]`` with ``Q(0), R(0)``; the
     terminal one rows from ``[T - w, T]`` read backwards with ``Q(1), R(1)``,
@@ -710,9 +735,27 @@ def learn_regulators(problem: Problem, options: LearningOptions = LearningOption
     ``options.max_growth`` times; then the last error is raised.
 
     Returns a :class:`LearningResult` that also reports how far the estimated
-    frozen pairs are from the truth, and the probes used.
+    frozen pairs are from the truth (when the plant has a model), and the
+    probes used.
     """
-    T = problem.horizon
+    plant = _as_plant(source)
+    if isinstance(source, Problem):
+        if any(v is not None for v in (Q, R, horizon, x0, xT)):
+            raise InvalidArgumentError("Q, R, horizon, x0 and xT come from the problem; pass them with a Plant only")
+        T, x0, xT = source.horizon, source.x0, source.xT
+        _, _, Q0, R0 = source.at(0.0)
+        _, _, Q1, R1 = source.at(1.0)
+    else:
+        missing = [k for k, v in (("Q", Q), ("R", R), ("horizon", horizon), ("x0", x0), ("xT", xT)) if v is None]
+        if missing:
+            raise InvalidArgumentError(f"learning on a Plant needs {', '.join(missing)}")
+        T = float(horizon)
+        if not (math.isfinite(T) and T > 0):
+            raise InvalidArgumentError(f"horizon must be finite and > 0, got {horizon!r}")
+        n, m = plant.states, plant.inputs
+        Q0 = Q1 = as_matrix(Q, "Q", shape=(n, n))
+        R0 = R1 = as_matrix(R, "R", shape=(m, m))
+        x0, xT = as_vector(x0, "x0", length=n), as_vector(xT, "xT", length=n)
     if options.window == "auto":
         w = min(T / 2, DEFAULT_MAX_WINDOW if options.max_window is None else float(options.max_window))
     else:
@@ -721,34 +764,37 @@ def learn_regulators(problem: Problem, options: LearningOptions = LearningOption
             raise InvalidArgumentError(f"[learning] window = {options.window} is longer than the horizon "
                                        f"T = {T:g}; use a window <= T (or 'auto')")
     rows = max(1, int(math.floor(w / options.interval + 1e-9)))
-    _, _, Q0, R0 = problem.at(0.0)
-    _, _, Q1, R1 = problem.at(1.0)
     grown = options
     for growth in range(int(options.max_growth) + 1):
         try:
-            initial, terminal, designs = _learn_both(problem, grown, rows, (Q0, R0, Q1, R1))
+            initial, terminal, designs = _learn_both(plant, grown, rows, T, x0, (Q0, R0, Q1, R1))
             break
         except (ExcitationError, AccuracyError):
             if growth == options.max_growth:
                 raise
             # More excitation: twice the sines and the amplitude (the same seed).
             grown = replace(grown, sines=2 * int(grown.sines), amplitude=2 * float(grown.amplitude))
-    A0, B0, _, _ = problem.at(0.0)
-    A1, B1, _, _ = problem.at(1.0)
-    errors = {"A0": float(np.abs(initial.A_estimate - A0).max()), "B0": float(np.abs(initial.B_estimate - B0).max()),
-              "A1": float(np.abs(-terminal.A_estimate - A1).max()), "B1": float(np.abs(-terminal.B_estimate - B1).max())}
-    return LearningResult(initial, terminal, errors, designs, growth, T, problem.x0, problem.xT)
+    errors = {}
+    if isinstance(source, Problem):
+        (A0, B0), (A1, B1) = source.at(0.0)[:2], source.at(1.0)[:2]
+    elif plant.core is not None:
+        # A plant's coefficients are functions of τ = t/T_plant; the endpoints of this horizon.
+        (A0, B0), (A1, B1) = plant.model_at(0.0), plant.model_at(min(T / plant.core.horizon, 1.0))
+    if isinstance(source, Problem) or plant.core is not None:
+        errors = {"A0": float(np.abs(initial.A_estimate - A0).max()), "B0": float(np.abs(initial.B_estimate - B0).max()),
+                  "A1": float(np.abs(-terminal.A_estimate - A1).max()),
+                  "B1": float(np.abs(-terminal.B_estimate - B1).max())}
+    return LearningResult(initial, terminal, errors, designs, growth, T, np.asarray(x0, float), np.asarray(xT, float))
 
 
-def _learn_both(problem: Problem, options: LearningOptions, rows: int, weights) -> tuple:
+def _learn_both(plant: Plant, options: LearningOptions, rows: int, T: float, x0, weights) -> tuple:
     """Explores and learns both regulators from windows of ``rows`` rows."""
     Q0, R0, Q1, R1 = weights
-    T = problem.horizon
     if 2 * rows * options.interval < T * (1 - 1e-9):
-        first = explore(problem, options, t1=rows * options.interval)
-        last = explore(problem, options, t0=T - rows * options.interval, t1=T)
+        first = explore(plant, options, t1=rows * options.interval, x0=x0)
+        last = explore(plant, options, t0=T - rows * options.interval, t1=T, x0=x0)
     else:
-        first = last = explore(problem, options)
+        first = last = explore(plant, options, t1=T, x0=x0)
     initial = learn_regulator(first.select(0, rows), Q0, R0, initial_gain=options.initial_gain, options=options)
     back = last.select(last.rows - rows, last.rows).reversed(T)
     terminal = learn_regulator(back, Q1, R1, initial_gain=options.terminal_gain, options=options)

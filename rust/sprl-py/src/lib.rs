@@ -765,63 +765,10 @@ impl PyLqProblem {
         Ok((py.get_type::<PyLqProblem>(), args))
     }
 
-    /// One exploration episode under ``u = -K0 x + e(t)`` from ``x0`` over ``[t0, t1]``.
-    #[pyo3(signature = (x0, t0, t1, *, interval, substeps, k0, frequencies, phases, amplitude))]
-    #[allow(clippy::too_many_arguments)]
-    fn collect(
-        &self,
-        py: Python<'_>,
-        x0: &Bound<'_, PyAny>,
-        t0: f64,
-        t1: f64,
-        interval: f64,
-        substeps: i64,
-        k0: &Bound<'_, PyAny>,
-        frequencies: &Bound<'_, PyAny>,
-        phases: &Bound<'_, PyAny>,
-        amplitude: &Bound<'_, PyAny>,
-    ) -> PyResult<PyRows> {
-        let x0 = vector(py, x0, "x0")?;
-        let exploration = Exploration::new(
-            mat(py, k0, "k0")?,
-            mat(py, frequencies, "frequencies")?,
-            mat(py, phases, "phases")?,
-            vector(py, amplitude, "amplitude")?,
-        )
-        .or_raise(py)?;
-        let sampling = Sampling::over(t0, t1, interval, count(substeps)).or_raise(py)?;
-        Ok(PyRows(run(py, || sprl_core::collect(&self.0.plant, &exploration, &x0, &sampling))?))
-    }
-
-    /// The states and behaviour inputs of an exploration episode at every
-    /// RK4 step: ``(t (k,), x (k, n), u (k, m))`` with ``k = rows·substeps + 1``.
-    #[pyo3(signature = (x0, t0, t1, *, interval, substeps, k0, frequencies, phases, amplitude))]
-    #[allow(clippy::too_many_arguments)]
-    fn collect_samples(
-        &self,
-        py: Python<'_>,
-        x0: &Bound<'_, PyAny>,
-        t0: f64,
-        t1: f64,
-        interval: f64,
-        substeps: i64,
-        k0: &Bound<'_, PyAny>,
-        frequencies: &Bound<'_, PyAny>,
-        phases: &Bound<'_, PyAny>,
-        amplitude: &Bound<'_, PyAny>,
-    ) -> PyResult<SampleArrays> {
-        let x0 = vector(py, x0, "x0")?;
-        let exploration = Exploration::new(
-            mat(py, k0, "k0")?,
-            mat(py, frequencies, "frequencies")?,
-            mat(py, phases, "phases")?,
-            vector(py, amplitude, "amplitude")?,
-        )
-        .or_raise(py)?;
-        let sampling = Sampling::over(t0, t1, interval, count(substeps)).or_raise(py)?;
-        let (t, x, u) = run(py, || sprl_core::collect_samples(&self.0.plant, &exploration, &x0, &sampling))?;
-        let (k, n, m) = (t.len(), self.0.states(), self.0.inputs());
-        Ok((np1(py, t), np2(py, x, k, n), np2(py, u, k, m)))
+    /// The plant (A, B and the horizon), the thing exploration runs on.
+    #[getter]
+    fn plant(&self) -> PyPlant {
+        PyPlant(self.0.plant.clone())
     }
 
     /// The exact optimum on ``grid`` from ``P_a(T)`` and ``P_b(0)``.
@@ -929,6 +876,167 @@ fn rows_from_parts<'py>(
     let integrals = RowIntegrals { ixx, ixu, ix, iu, jxx, jxu, jx, ju, j2xx, j2xu, j2x, j2u };
     let (x, u) = (x.into_owned(), u.into_owned());
     Ok(PyRows(run(py, move || Rows::from_parts(n, m, t, x, u, integrals))?))
+}
+
+/// The exploration input ``-K0 x + Σ amplitude sin(ω t + φ)`` from numpy arrays.
+fn exploration_from(
+    py: Python<'_>,
+    k0: &Bound<'_, PyAny>,
+    frequencies: &Bound<'_, PyAny>,
+    phases: &Bound<'_, PyAny>,
+    amplitude: &Bound<'_, PyAny>,
+) -> PyResult<Exploration> {
+    Exploration::new(
+        mat(py, k0, "k0")?,
+        mat(py, frequencies, "frequencies")?,
+        mat(py, phases, "phases")?,
+        vector(py, amplitude, "amplitude")?,
+    )
+    .or_raise(py)
+}
+
+/// A linear plant ``dx/dt = A(τ) x + B(τ) u`` on ``[0, T]``: what exploration
+/// runs on (the learner reads only its rows).
+#[pyclass(frozen, module = "sprl._core", name = "Plant")]
+struct PyPlant(Plant);
+
+#[pymethods]
+impl PyPlant {
+    #[new]
+    fn new(py: Python<'_>, a: &PyCoefficient, b: &PyCoefficient, horizon: f64) -> PyResult<Self> {
+        let (a, b) = (a.0.clone(), b.0.clone());
+        Ok(PyPlant(run(py, move || Plant::new(a, b, horizon))?))
+    }
+
+    #[getter]
+    fn states(&self) -> usize {
+        self.0.states()
+    }
+
+    #[getter]
+    fn inputs(&self) -> usize {
+        self.0.inputs()
+    }
+
+    #[getter]
+    fn horizon(&self) -> f64 {
+        self.0.horizon
+    }
+
+    /// ``(A, B)`` as coefficients of τ.
+    #[getter]
+    fn coefficients(&self) -> (PyCoefficient, PyCoefficient) {
+        (PyCoefficient(self.0.a.clone()), PyCoefficient(self.0.b.clone()))
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyType>, Bound<'py, PyTuple>)> {
+        let py = slf.py();
+        let (a, b) = slf.get().coefficients();
+        let args = (a, b, slf.get().0.horizon).into_pyobject(py)?;
+        Ok((py.get_type::<PyPlant>(), args))
+    }
+
+    /// One exploration episode under ``u = -K0 x + e(t)`` from ``x0`` over ``[t0, t1]``.
+    #[pyo3(signature = (x0, t0, t1, *, interval, substeps, k0, frequencies, phases, amplitude))]
+    #[allow(clippy::too_many_arguments)]
+    fn collect(
+        &self,
+        py: Python<'_>,
+        x0: &Bound<'_, PyAny>,
+        t0: f64,
+        t1: f64,
+        interval: f64,
+        substeps: i64,
+        k0: &Bound<'_, PyAny>,
+        frequencies: &Bound<'_, PyAny>,
+        phases: &Bound<'_, PyAny>,
+        amplitude: &Bound<'_, PyAny>,
+    ) -> PyResult<PyRows> {
+        let x0 = vector(py, x0, "x0")?;
+        let exploration = exploration_from(py, k0, frequencies, phases, amplitude)?;
+        let sampling = Sampling::over(t0, t1, interval, count(substeps)).or_raise(py)?;
+        Ok(PyRows(run(py, || sprl_core::collect(&self.0, &exploration, &x0, &sampling))?))
+    }
+
+    /// The states and behaviour inputs of an exploration episode at every
+    /// RK4 step: ``(t (k,), x (k, n), u (k, m))`` with ``k = rows·substeps + 1``.
+    #[pyo3(signature = (x0, t0, t1, *, interval, substeps, k0, frequencies, phases, amplitude))]
+    #[allow(clippy::too_many_arguments)]
+    fn collect_samples(
+        &self,
+        py: Python<'_>,
+        x0: &Bound<'_, PyAny>,
+        t0: f64,
+        t1: f64,
+        interval: f64,
+        substeps: i64,
+        k0: &Bound<'_, PyAny>,
+        frequencies: &Bound<'_, PyAny>,
+        phases: &Bound<'_, PyAny>,
+        amplitude: &Bound<'_, PyAny>,
+    ) -> PyResult<SampleArrays> {
+        let x0 = vector(py, x0, "x0")?;
+        let exploration = exploration_from(py, k0, frequencies, phases, amplitude)?;
+        let sampling = Sampling::over(t0, t1, interval, count(substeps)).or_raise(py)?;
+        let (t, x, u) = run(py, || sprl_core::collect_samples(&self.0, &exploration, &x0, &sampling))?;
+        let (k, n, m) = (t.len(), self.0.states(), self.0.inputs());
+        Ok((np1(py, t), np2(py, x, k, n), np2(py, u, k, m)))
+    }
+}
+
+/// One exploration episode of a black-box plant ``f(t, x, u) -> dx/dt`` (a
+/// Python callable, called back at every RK4 stage with the GIL held), with
+/// the same episode at half the step attached for the error estimate. An
+/// exception raised by ``f`` propagates unchanged.
+#[pyfunction]
+#[pyo3(signature = (f, n, m, x0, t0, t1, *, interval, substeps, k0, frequencies, phases, amplitude))]
+#[allow(clippy::too_many_arguments)]
+fn collect_function(
+    py: Python<'_>,
+    f: &Bound<'_, PyAny>,
+    n: usize,
+    m: usize,
+    x0: &Bound<'_, PyAny>,
+    t0: f64,
+    t1: f64,
+    interval: f64,
+    substeps: i64,
+    k0: &Bound<'_, PyAny>,
+    frequencies: &Bound<'_, PyAny>,
+    phases: &Bound<'_, PyAny>,
+    amplitude: &Bound<'_, PyAny>,
+) -> PyResult<PyRows> {
+    let x0 = vector(py, x0, "x0")?;
+    let exploration = exploration_from(py, k0, frequencies, phases, amplitude)?;
+    let sampling = Sampling::over(t0, t1, interval, count(substeps)).or_raise(py)?;
+    let mut raised: Option<PyErr> = None;
+    let mut call = |t: f64, x: &[f64], u: &[f64], dx: &mut [f64]| -> Result<(), SprlError> {
+        let result = (|| -> PyResult<()> {
+            let out = f.call1((t, PyArray1::from_slice(py, x), PyArray1::from_slice(py, u)))?;
+            let v = vector(py, &out, "the plant function's dx/dt")?;
+            if v.len() != dx.len() {
+                return Err(to_py(
+                    py,
+                    SprlError::DimensionMismatch {
+                        what: "the plant function's dx/dt".into(),
+                        expected: format!("{} values (states)", dx.len()),
+                        found: format!("{}", v.len()),
+                    },
+                ));
+            }
+            dx.copy_from_slice(&v);
+            Ok(())
+        })();
+        result.map_err(|e| {
+            raised = Some(e);
+            SprlError::InvalidArgument { what: "plant function".into(), reason: "raised an exception".into() }
+        })
+    };
+    let rows = sprl_core::collect_function_refined((n, m), &mut call, &exploration, &x0, &sampling);
+    if let Some(e) = raised {
+        return Err(e);
+    }
+    Ok(PyRows(rows.or_raise(py)?))
 }
 
 /// Rows of ``per`` sample steps from uniform samples ``x`` (k, n) and ``u`` (k, m)
@@ -1275,6 +1383,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(window_pair, m)?)?;
     m.add_function(wrap_pyfunction!(rows_from_parts, m)?)?;
     m.add_function(wrap_pyfunction!(rows_from_samples, m)?)?;
+    m.add_function(wrap_pyfunction!(collect_function, m)?)?;
+    m.add_class::<PyPlant>()?;
     m.add_function(wrap_pyfunction!(policy_iteration, m)?)?;
     m.add_function(wrap_pyfunction!(excitation_rank, m)?)?;
     m.add_function(wrap_pyfunction!(require_excitation, m)?)?;

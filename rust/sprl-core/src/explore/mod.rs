@@ -1,6 +1,7 @@
 //! Exploration episodes: RK4 simulation under `u = -K0 x + e(t)` that records,
 //! for each data interval, the products Jiang & Jiang's off-policy iteration
 //! needs. The integrals are augmented RK4 states, not after-the-fact quadrature.
+mod callback;
 mod multisine;
 mod rows;
 mod samples;
@@ -18,6 +19,7 @@ pub use rows::{
     DriftBlocks, InstrumentBlocks, Instruments, Integrals, Regressors, RowIntegrals, Rows, SampledBy, Simulated,
     Transient, MAX_DRIFT_ORDER,
 };
+pub use callback::{collect_function, collect_function_refined, Dynamics};
 pub use samples::{noise_level, rows_from_samples, Estimator, AUTO_BIAS};
 
 /// The exploration input `e_j(t) = amplitude_j Σ_l sin(ω_jl t + φ_jl)` plus an

@@ -1,0 +1,110 @@
+"""Plants: what exploration runs on. The learner reads only the rows an
+episode records, never the plant's model.
+
+* :meth:`Plant.from_problem`: the linear plant of a :class:`Problem`.
+* :meth:`Plant.from_statespace`: a continuous-time python-control
+  ``StateSpace``, or scipy's ``StateSpace`` / ``lti``.
+* :meth:`Plant.from_matrices`: ``A(τ)``, ``B(τ)`` in any coefficient form.
+* :meth:`Plant.from_function`: any callable ``f(t, x, u) -> dx/dt``, also
+  nonlinear, integrated by RK4 with the same row integrals. It is called
+  back from Rust at every RK4 stage (four calls per step, plus the
+  step-doubling episode at half the step: twelve per step in all); the cost
+  per call is that of the Python function plus about a microsecond
+  (``benches/plant_function.py``). Without a model there is no step
+  control: choose ``substeps`` for the plant's fastest mode.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from .coefficients import as_coefficient
+from .errors import InvalidArgumentError
+from .problem import Problem, statespace_matrices
+
+__all__ = ["Plant"]
+
+
+@dataclass(frozen=True)
+class Plant:
+    """A plant ``dx/dt = f(t, x, u)`` with ``states`` and ``inputs``.
+
+    Attributes
+    ----------
+    states, inputs : int
+    kind : {"linear", "function"}
+    core : sprl._core.Plant or None
+        The linear plant (A(τ), B(τ), horizon) in the Rust core.
+    function : callable or None
+        ``f(t, x, u) -> dx/dt`` of a function plant.
+    """
+
+    states: int
+    inputs: int
+    kind: str
+    core: Any = None
+    function: Callable | None = None
+
+    @classmethod
+    def from_problem(cls, problem: Problem) -> Plant:
+        """The linear plant of a problem (today's exploration)."""
+        core = problem.core.plant
+        return cls(core.states, core.inputs, "linear", core)
+
+    @classmethod
+    def from_matrices(cls, A, B, *, horizon: float = 1.0, time: str = "normalized") -> Plant:
+        """A linear plant from coefficients of τ = t/T (any form :func:`sprl.as_coefficient` takes).
+
+        ``horizon`` is T, which maps t to τ (irrelevant for constant A and B).
+        """
+        a = as_coefficient(A, name="A", horizon=horizon, time=time)
+        b = as_coefficient(B, name="B", horizon=horizon, time=time)
+        core = _core.Plant(a, b, float(horizon))
+        return cls(core.states, core.inputs, "linear", core)
+
+    @classmethod
+    def from_statespace(cls, sys: Any) -> Plant:
+        """A continuous-time state-space model: python-control's ``StateSpace``,
+        or scipy's ``StateSpace`` or ``lti``. Only A and B are used (the
+        learner measures the state).
+
+        Raises
+        ------
+        InvalidArgumentError
+            A discrete-time system, or an object that is not a state-space model.
+        """
+        A, B = statespace_matrices(sys)
+        return cls.from_matrices(A, B)
+
+    @classmethod
+    def from_function(cls, f: Callable, *, states: int, inputs: int) -> Plant:
+        """A black-box plant ``f(t, x, u) -> dx/dt`` (t float, x (n,), u (m,); returns (n,))."""
+        if not callable(f):
+            raise InvalidArgumentError(f"f must be callable f(t, x, u) -> dx/dt, got {type(f).__name__}")
+        for name, v in (("states", states), ("inputs", inputs)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise InvalidArgumentError(f"{name} must be an integer >= 1, got {v!r}")
+        return cls(int(states), int(inputs), "function", None, f)
+
+    def model_at(self, tau: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(A(τ), B(τ))`` of a linear plant (for comparisons with the truth), else None."""
+        if self.core is None:
+            return None
+        a, b = self.core.coefficients
+        return a(np.array([tau]))[0], b(np.array([tau]))[0]
+
+    def _collect(self, x0, t0: float, t1: float, **kw):
+        """One episode's rows in the core (see :func:`sprl.explore`)."""
+        if self.kind == "function":
+            return _core.collect_function(self.function, self.states, self.inputs, x0, t0, t1, **kw)
+        return self.core.collect(x0, t0, t1, **kw)
+
+    def _collect_samples(self, x0, t0: float, t1: float, **kw):
+        if self.kind == "function":
+            raise InvalidArgumentError("measurement_noise needs a linear plant (its samples come from the core)")
+        return self.core.collect_samples(x0, t0, t1, **kw)
