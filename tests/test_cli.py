@@ -39,7 +39,8 @@ def test_solve_writes_every_json_key(tmp_path, capsys):
     assert set(d["learned"]["iterations"]) == {"initial", "terminal"}
     assert len(d["optimal"]["t"]) == 51 and len(d["optimal"]["x"]) == 51
     for which in ("model", "learned"):
-        assert set(d["composite"][which]) == {"cost", "terminal_error", "max_state_error", "max_control_error"}
+        assert set(d["composite"][which]) == {"cost", "terminal_error", "max_state_error", "max_control_error", "form",
+                                              "t", "x", "u"}
     assert d["model"]["Kb"][0][0] == pytest.approx(-2.76205, abs=1e-5)
     assert d["learned"]["Pb"][0][0] < 0
     assert png.stat().st_size > 1000
@@ -93,3 +94,69 @@ def test_points_below_two_exits_2_with_one_line(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.startswith("sprl: error:") and "--points" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_version_seed_form_and_trajectories(tmp_path, capsys):
+    import sprl
+
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0 and capsys.readouterr().out.strip() == f"sprl {sprl.__version__}"
+    f = tmp_path / "paper.toml"
+    f.write_text(PAPER)
+    out = tmp_path / "out.json"
+    assert main(["solve", str(f), "--json", str(out), "--seed", "7", "--form", "additive", "--quiet"]) == 0
+    d = json.loads(out.read_text())
+    assert d["form"] == "additive" and d["learned"]["seed"] == 7
+    for key in ("model", "model_replanned", "learned", "learned_replanned"):
+        run = d["composite"][key]
+        assert run["form"] == ("replanned" if key.endswith("replanned") else "additive")
+        assert len(run["t"]) == len(run["x"]) == len(run["u"]) >= 100
+        assert run["t"][0] == 0.0 and run["t"][-1] == pytest.approx(d["horizon"])
+
+
+def test_plot_shows_the_learned_composites_too(tmp_path):
+    f = tmp_path / "paper.toml"
+    f.write_text(PAPER)
+    with_learning, without = tmp_path / "a.png", tmp_path / "b.png"
+    assert main(["solve", str(f), "--plot", str(with_learning), "--quiet"]) == 0
+    assert main(["solve", str(f), "--plot", str(without), "--no-learning", "--quiet"]) == 0
+    assert with_learning.read_bytes() != without.read_bytes()
+
+
+def test_failed_learning_still_writes_the_model_based_results(tmp_path, capsys):
+    f = tmp_path / "paper.toml"
+    f.write_text(PAPER.replace("window = 2.0", "window = 2.0\nmax_error = 1e-16\nmax_growth = 0"))
+    out = tmp_path / "out.json"
+    assert main(["solve", str(f), "--json", str(out), "--quiet"]) == 3
+    d = json.loads(out.read_text())
+    assert d["learned"]["error"]["type"] == "AccuracyError" and "max_error" in d["learned"]["error"]["message"]
+    assert set(d["composite"]) == {"model", "model_replanned"} and d["optimal"]["cost"] > 0
+    assert "learned: failed (AccuracyError)" in capsys.readouterr().out
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path):
+    f = tmp_path / "paper.toml"
+    f.write_text(PAPER)
+    proc = subprocess.run(f"{sys.executable} -m sprl solve {f} --quiet | head -1", shell=True, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.stdout.startswith("problem ") and proc.stderr == ""
+    status = subprocess.run(["bash", "-c", f"set -o pipefail; {sys.executable} -m sprl solve {f} --quiet | head -c 10"],
+                            capture_output=True, timeout=120)
+    assert status.returncode in (0, 141) and b"Traceback" not in status.stderr
+
+
+def test_ctrl_c_ends_quietly(tmp_path):
+    import signal
+    import time
+
+    f = tmp_path / "long.toml"
+    f.write_text(PAPER.replace("epsilon = 0.1", "epsilon = 0.0005").replace("window = 2.0", "window = 'auto'"))
+    proc = subprocess.Popen([sys.executable, "-m", "sprl", "solve", str(f)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    line = proc.stderr.readline()  # the first progress message: the work has started
+    assert "exact optimum" in line
+    time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err and "interrupted" in err

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -27,25 +28,40 @@ def _fmt(m) -> str:
     return "[" + "; ".join(" ".join(f"{v:.6g}" for v in row) for row in m) + "]"
 
 
+#: Exit status when the model-based part succeeded and learning failed.
+LEARNING_FAILED = 3
+
+
 def _solve(args) -> int:
     # Imported here, not at the top, so that `sprl --help` starts fast.
+    from dataclasses import replace
+
+    from .composite import as_form
     from .problem_file import load_problem
     from .summary import solve_problem
 
     if args.points < 2:
         raise InvalidArgumentError(f"--points must be >= 2, got {args.points}")
+    form = as_form(args.form)
     pf = load_problem(args.problem)
-    summary = solve_problem(pf.problem, options=pf.learning, learning=not args.no_learning, points=args.points,
-                            progress=_progress(args.quiet))
+    options = pf.learning if args.seed is None else replace(pf.learning, seed=args.seed)
+    runs: dict = {}
+    summary = solve_problem(pf.problem, options=options, learning=not args.no_learning, points=args.points,
+                            form=form, progress=_progress(args.quiet), runs=runs)
     print(f"problem {args.problem}: n = {summary['states']}, m = {summary['inputs']}, "
-          f"T = {summary['horizon']:g} (epsilon = {summary['epsilon']:.4g})")
+          f"T = {summary['horizon']:g} (epsilon = {summary['epsilon']:.4g}), form {summary['form']}")
     print(f"  model   K_a = {_fmt(summary['model']['Ka'])}  K_b = {_fmt(summary['model']['Kb'])}")
-    if "learned" in summary:
+    failed = False
+    if "learned" in summary and "error" in summary["learned"]:
+        err = summary["learned"]["error"]
+        print(f"  learned: failed ({err['type']}): {err['message']}")
+        failed = True
+    elif "learned" in summary:
         lr = summary["learned"]
         est, win = lr["error_estimate"], lr["window"]
         print(f"  learned K_a = {_fmt(lr['Ka'])}  K_b = {_fmt(lr['Kb'])}  (iterations {lr['iterations']['initial']}/"
               f"{lr['iterations']['terminal']}, K0 from {lr['initial_gain_source']['initial']}/"
-              f"{lr['initial_gain_source']['terminal']})")
+              f"{lr['initial_gain_source']['terminal']}, seed {lr['seed']})")
         print(f"          estimated relative error K_a {est['initial']['total']:.1e} ({est['initial']['limited_by']}), "
               f"K_b {est['terminal']['total']:.1e} ({est['terminal']['limited_by']}); windows {win['initial']:g}/"
               f"{win['terminal']:g}")
@@ -57,18 +73,18 @@ def _solve(args) -> int:
         Path(args.json).write_text(json.dumps(summary, indent=1), encoding="utf-8")
         print(f"  wrote {args.json}")
     if args.plot:
-        _plot(summary, args.plot)
+        _plot(runs, args.plot)
         print(f"  wrote {args.plot}")
-    return 0
+    return LEARNING_FAILED if failed else 0
 
 
-def _plot(summary: dict, path: str) -> None:
-    import numpy as np
+def _plot(runs: dict, path: str) -> None:
+    from .plotting import compare
 
-    from .plotting import exact_optimum
-
-    opt = summary["optimal"]
-    fig = exact_optimum(np.array(opt["t"]), np.array(opt["x"]), np.array(opt["u"]), summary["horizon"])
+    labels = {"model": "model-based composite", "model_replanned": "model-based, re-planned",
+              "learned": "learned composite", "learned_replanned": "learned, re-planned"}
+    keys = [k for k in labels if k in runs]
+    fig = compare(runs["exact"], *(runs[k] for k in keys), labels=[f"{labels[k]} ({runs[k].form})" for k in keys])
     fig.savefig(path, dpi=100)
 
 
@@ -84,12 +100,18 @@ def _reproduce(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     p = argparse.ArgumentParser(prog="sprl", description=__doc__)
+    p.add_argument("--version", action="version", version=f"sprl {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("solve", help="solve one TOML problem: exact optimum, composites, learning")
     s.add_argument("problem", help="TOML problem file")
     s.add_argument("--json", metavar="OUT.json", help="write the summary as JSON")
-    s.add_argument("--plot", metavar="OUT.png", help="plot the exact optimum")
+    s.add_argument("--plot", metavar="OUT.png", help="plot the exact optimum and every composite, with a legend")
+    s.add_argument("--seed", type=int, help="exploration seed (overrides the file's [learning] seed)")
+    s.add_argument("--form", default="feedback", choices=["additive", "feedback", "switching", "replanned"],
+                   help="composite form of the model and learned entries (default feedback)")
     s.add_argument("--points", type=int, default=201, help="samples of the optimal trajectory in the JSON")
     s.add_argument("--no-learning", action="store_true", help="model-based results only")
     s.add_argument("--quiet", action="store_true", help="no progress messages")
@@ -102,9 +124,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Runs the command line; returns the exit status: 0, 2 (an error), 3 (learning failed, the
+    model-based results were still written), 130 (interrupted), 141 (the output pipe closed)."""
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
+    except BrokenPipeError:
+        # `sprl solve ... | head`: the reader left. Silence the flush at exit too.
+        try:
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115
+        except OSError:
+            pass
+        return 128 + 13
+    except KeyboardInterrupt:
+        print("sprl: interrupted", file=sys.stderr)
+        return 128 + 2
     except SprlError as exc:
         print(f"sprl: error: {exc}", file=sys.stderr)
         return 2

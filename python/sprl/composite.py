@@ -36,7 +36,7 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.linalg import expm
 
-from . import _core
+from . import _core, plotting
 from ._arrays import as_vector
 from .errors import InvalidArgumentError, ShapeError
 from .exact import ExactSolution
@@ -188,6 +188,13 @@ class ClosedLoop:
     u: np.ndarray
     cost: float
     terminal_error: float
+
+    def plot(self, ax=None, *, what: str = "x", label: str | None = None):
+        """Draws ``x(t)`` (``what="x"``) or ``u(t)`` (``"u"``) on a matplotlib Axes (a new one if None)."""
+        if what not in ("x", "u"):
+            raise InvalidArgumentError(f"what must be 'x' or 'u', got {what!r}")
+        return plotting.trajectory(self.t, getattr(self, what), ax=ax, label=label or self.form,
+                                   ylabel="state x(t)" if what == "x" else "control u(t)", style="--")
 
 
 @dataclass(frozen=True)

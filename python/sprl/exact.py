@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _core
+from . import _core, plotting
 from .errors import ConvergenceError, InvalidArgumentError
 from .problem import Problem
 from .riccati import lqr
@@ -60,6 +60,13 @@ class ExactSolution:
     def at(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(x, p, u)`` at arbitrary times, shapes (k, n), (k, n), (k, m)."""
         return self._dense(np.atleast_1d(np.asarray(t, dtype=float)))
+
+    def plot(self, ax=None, *, what: str = "x"):
+        """Draws ``x*(t)`` (``what="x"``) or ``u*(t)`` (``"u"``) on a matplotlib Axes (a new one if None)."""
+        if what not in ("x", "u"):
+            raise InvalidArgumentError(f"what must be 'x' or 'u', got {what!r}")
+        return plotting.trajectory(self.t, getattr(self, what), ax=ax, label=f"{what}* (exact)",
+                                   ylabel="state x*(t)" if what == "x" else "control u*(t)", style="k-", lw=2)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["new_figure", "figure1", "error_vs_epsilon", "exact_optimum"]
+__all__ = ["new_figure", "figure1", "error_vs_epsilon", "exact_optimum", "trajectory", "compare"]
 
 
 def new_figure(rows: int = 1, cols: int = 1, *, size: tuple[float, float] = (6.0, 4.5)):
@@ -74,5 +74,62 @@ def exact_optimum(t: np.ndarray, x: np.ndarray, u: np.ndarray, horizon: float):
     a2.set_ylabel("u*(t)")
     a2.set_xlabel("t")
     a1.set_title(f"exact optimum, T = {horizon:g}")
+    fig.tight_layout()
+    return fig
+
+
+def _axes(ax):
+    if ax is not None:
+        return ax
+    _, axes = new_figure()
+    return axes[0][0]
+
+
+def trajectory(t: np.ndarray, values: np.ndarray, *, ax=None, label: str = "", ylabel: str = "", style: str = "-",
+               components: Sequence[int] | None = None, **kw):
+    """Draws the columns of ``values`` (k, d) against t on ``ax`` (a new figure's if None) and returns ax.
+
+    All components share the style; the legend names the series once.
+    """
+    ax = _axes(ax)
+    values = np.asarray(values)
+    cols = range(values.shape[1]) if components is None else components
+    for j, i in enumerate(cols):
+        ax.plot(t, values[:, i], style, label=(label or None) if j == 0 else None, **kw)
+    ax.set_xlabel("t")
+    if ylabel:
+        ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    return ax
+
+
+def compare(exact, *runs, labels: Sequence[str] | None = None, size: tuple[float, float] = (7.0, 6.0)):
+    """x(t) (top) and u(t) (bottom) of the exact optimum and each closed-loop run, with a legend.
+
+    Parameters
+    ----------
+    exact : ExactSolution or None
+    runs : ClosedLoop
+        Labelled by ``labels`` or by their form.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, axes = new_figure(2, 1, size=size)
+    ax_x, ax_u = axes[0][0], axes[1][0]
+    if exact is not None:
+        trajectory(exact.t, exact.x, ax=ax_x, label="optimal (exact)", style="k-", lw=2)
+        trajectory(exact.t, exact.u, ax=ax_u, label="optimal (exact)", style="k-", lw=2)
+    names = list(labels) if labels is not None else [getattr(r, "form", f"run {i}") for i, r in enumerate(runs)]
+    styles = ("C0--", "C3:", "C2-.", "C1--", "C4:", "C5-.")
+    for i, (run, name) in enumerate(zip(runs, names)):
+        trajectory(run.t, run.x, ax=ax_x, label=name, style=styles[i % len(styles)], lw=1.4)
+        trajectory(run.t, run.u, ax=ax_u, label=name, style=styles[i % len(styles)], lw=1.4)
+    n = exact.x.shape[1] if exact is not None else (runs[0].x.shape[1] if runs else 1)
+    m = exact.u.shape[1] if exact is not None else (runs[0].u.shape[1] if runs else 1)
+    ax_x.set_ylabel("state x(t)" + (f", all {n} components" if n > 1 else ""))
+    ax_u.set_ylabel("control u(t)" + (f", all {m} components" if m > 1 else ""))
+    ax_x.legend(fontsize=8, loc="best")
     fig.tight_layout()
     return fig

@@ -28,8 +28,8 @@ pub use coeff::Coefficient;
 pub use error::{Result, SprlError};
 pub use exact::{solve_dichotomy, ExactTrajectory};
 pub use explore::{
-    collect, collect_function, collect_function_refined, collect_samples, noise_level, Dynamics, rows_from_samples, DriftBlocks, Estimator, Exploration, Integrals,
-    Regressors, RowIntegrals, Rows, Sampling,
+    collect, collect_function, collect_function_refined, collect_samples, noise_level, rows_from_samples, DriftBlocks,
+    Dynamics, Estimator, Exploration, Integrals, Regressors, RowIntegrals, Rows, Sampling,
 };
 pub use layers::{layer_split, solve_split, switching_time, CompositeGains, LAYER_CUTOFF};
 pub use learn::{

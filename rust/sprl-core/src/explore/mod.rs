@@ -12,6 +12,7 @@ use crate::plant::{with_dims, Dims, Plant, Rk4, MAX_STEPS, RHO_STEP, RK4_WEIGHTS
 
 /// Each RK4 stage's time within its step, as a fraction of h.
 const STAGE_OFFSET: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
+pub use callback::{collect_function, collect_function_refined, Dynamics};
 use multisine::ProbeGrid;
 use nalgebra::DMatrix;
 use rows::fill_dxx;
@@ -19,7 +20,6 @@ pub use rows::{
     DriftBlocks, InstrumentBlocks, Instruments, Integrals, Regressors, RowIntegrals, Rows, SampledBy, Simulated,
     Transient, MAX_DRIFT_ORDER,
 };
-pub use callback::{collect_function, collect_function_refined, Dynamics};
 pub use samples::{noise_level, rows_from_samples, Estimator, AUTO_BIAS};
 
 /// The exploration input `e_j(t) = amplitude_j Σ_l sin(ω_jl t + φ_jl)` plus an
