@@ -44,7 +44,9 @@ impl fmt::Display for SprlError {
                 "insufficient excitation: rank[Ixx, Ixu] = {rank} from {rows} data rows, \
                  but {needed} is needed (Assumption 3: n(n+1)/2 + mn, twice that when the drift \
                  across the window is modelled; relative singular-value tolerance {rtol:.1e}); use a \
-                 longer window, more sinusoids, more distinct frequencies or a larger exploration amplitude"
+                 longer window, more sinusoids, more distinct frequencies or a larger exploration amplitude \
+                 (a mode the input cannot move, an uncontrollable one, is excited only by the initial \
+                 state: no probe reaches it)"
             ),
             SprlError::Divergence { iteration, reason } => write!(
                 f,
