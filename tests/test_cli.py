@@ -160,3 +160,27 @@ def test_ctrl_c_ends_quietly(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "Traceback" not in err and "interrupted" in err
+
+
+def test_ctrl_c_stops_a_long_rust_phase_within_a_second(tmp_path):
+    # A closed loop of 1e8 RK4 steps runs in the core with the GIL released; it polls for signals.
+    import signal
+    import time
+
+    script = tmp_path / "long.py"
+    script.write_text("import sys, sprl\n"
+                      "p = sprl.paper_example(epsilon=0.01)\n"
+                      "g = sprl.CompositeGains.from_regulators(sprl.initial_regulator(p), sprl.terminal_regulator(p))\n"
+                      "print('start', flush=True)\n"
+                      "try:\n"
+                      "    sprl.simulate_composite(p, g, step=1e-6)\n"
+                      "except KeyboardInterrupt:\n"
+                      "    print('interrupted', flush=True); sys.exit(130)\n")
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "start"
+    time.sleep(1.0)
+    sent = time.perf_counter()
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and "interrupted" in out, (out, err)
+    assert time.perf_counter() - sent < 1.5

@@ -11,6 +11,8 @@ F64 = npt.NDArray[np.float64]
 DEFAULT_RANK_RTOL: float
 LAYER_CUTOFF: float
 MAX_SPLIT_GAIN: float
+MAX_STEPS: float
+RHO_STEP: float
 VERSION: str
 
 @final
@@ -135,6 +137,9 @@ class Plant:
     def horizon(self) -> float: ...
     @property
     def coefficients(self) -> tuple[Coefficient, Coefficient]: ...
+    @property
+    def is_time_invariant(self) -> bool: ...
+    def loop_spectral_radius(self, k: ArrayLike, t0: float, t1: float) -> float: ...
     def collect(self, x0: ArrayLike, t0: float, t1: float, *, interval: float, substeps: int, k0: ArrayLike,
                 frequencies: ArrayLike, phases: ArrayLike, amplitude: ArrayLike) -> Rows: ...
     def collect_samples(self, x0: ArrayLike, t0: float, t1: float, *, interval: float, substeps: int,

@@ -226,11 +226,24 @@ def switching_time(gains: CompositeGains, horizon: float, x0, xT) -> float:
     return gains.core.switching_time(float(horizon), x0, xT)
 
 
-def _grid(horizon: float, step: float | None) -> tuple[float, int]:
+def _grid(problem: Problem, gains: CompositeGains, step: float | None) -> tuple[float, int]:
+    """The closed loop's RK4 grid: ``min(0.01, T/200)``, and for a time-varying plant at most
+    ``RHO_STEP/ρ`` with ρ the largest spectral radius of ``A(τ) - B(τ)K`` for K in (0, K_a, K_b)
+    (constant plants too fast for RK4 take the exact step in the core)."""
+    horizon = problem.horizon
     h = min(0.01, horizon / 200) if step is None else float(step)
     if not (math.isfinite(h) and h > 0):
         raise InvalidArgumentError(f"step must be finite and > 0, got {step!r}")
+    plant = problem.core.plant
+    if step is None and not plant.is_time_invariant:
+        zero = np.zeros_like(gains.Ka)
+        rho = max(plant.loop_spectral_radius(k, 0.0, horizon) for k in (zero, gains.Ka, gains.Kb))
+        if rho > 0:
+            h = min(h, _core.RHO_STEP / rho)
     steps = max(1, int(math.ceil(horizon / h - 1e-9)))
+    if steps > _core.MAX_STEPS:
+        raise InvalidArgumentError(f"the closed loop needs {steps:.2e} RK4 steps of {h:.2e} over T = {horizon:g}, "
+                                   f"beyond the budget of {_core.MAX_STEPS:.0e}: the plant is too fast for this horizon")
     return horizon / steps, steps
 
 
@@ -247,7 +260,9 @@ def simulate_composite(problem: Problem, gains: CompositeGains, *, form: str | F
     form : Form or {"additive", "feedback", "switching", "replanned"}
         A form object (e.g. ``Replanned(replan_every=5)``) or its name.
     step : float, optional
-        RK4 step (default ``min(0.01, T/200)``, rounded so T is a whole number of steps).
+        RK4 step (default ``min(0.01, T/200)``, and at most ``0.01/ρ`` for a time-varying plant whose loop has
+        spectral radius ρ; rounded so T is a whole number of steps). Constant plants too fast for RK4 at
+        the step are integrated exactly.
     points : int
         About this many samples are recorded.
 
@@ -261,7 +276,7 @@ def simulate_composite(problem: Problem, gains: CompositeGains, *, form: str | F
                          ("Mb", gains.Mb, (n, n))):
         if np.shape(v) != shp:
             raise ShapeError(f"{name} has shape {np.shape(v)}, expected {shp}")
-    h, steps = _grid(problem.horizon, step)
+    h, steps = _grid(problem, gains, step)
     rec = max(1, steps // max(1, int(points) - 1))
     out = form._run(problem, gains, h=h, steps=steps, record_every=rec)
     return ClosedLoop(form.name, out.t, out.x, out.u, float(out.cost), float(np.linalg.norm(out.x[-1] - problem.xT)))

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from . import _core, plotting
-from .errors import ConvergenceError, InvalidArgumentError
+from .errors import ConvergenceError, InvalidArgumentError, NonFiniteError
 from .problem import Problem
 from .riccati import lqr
 
@@ -153,16 +153,34 @@ def _endpoint_roots(problem: Problem) -> tuple[np.ndarray, np.ndarray, float]:
     return Pa_T, -Pb_rev, float(mu)
 
 
+#: τ points at which the exact solver takes the Hamiltonian's spectral radius.
+RHO_TAUS = tuple(np.linspace(0.0, 1.0, 65))
+
+
 def _grid(problem: Problem, step: float | None, mu: float) -> np.ndarray:
     """RK4 grid: step ``h = min(0.02/ρ, T/1000)`` inside the two boundary layers and,
     when the horizon is long, ``0.5/ρ`` in between, where the layers have decayed
     below e^-LAYER_CUTOFF ≈ 2e-16 and P only follows the slow drift of the ARE root."""
     T = problem.horizon
-    rho = max(np.abs(np.linalg.eigvals(problem.hamiltonian(tau))).max() for tau in (0.0, 0.5, 1.0))
+    # ρ over the whole horizon (a mid-horizon spike must set the step too), constant coefficients once.
+    taus = (0.0,) if all(c.is_constant for c in (problem.A, problem.B, problem.Q, problem.R)) else RHO_TAUS
+    rho = max(np.abs(np.linalg.eigvals(problem.hamiltonian(tau))).max() for tau in taus)
+    if not np.isfinite(rho):
+        raise NonFiniteError("the Hamiltonian M_H has non-finite eigenvalues; check the coefficients' magnitudes")
     rho = max(rho, 1e-12)
     h = min(0.02 / rho, T / 1000) if step is None else float(step)
     if not (np.isfinite(h) and h > 0):
         raise InvalidArgumentError(f"step must be finite and > 0, got {step!r}")
+    if step is not None and (h > T or h * rho > 2.0):
+        raise InvalidArgumentError(f"step = {step!r} is too large: it must be below T = {T:g} and 2/ρ = "
+                                   f"{2 / rho:.3g} (RK4's stability on the Hamiltonian's spectral radius ρ)")
+    layer = _core.LAYER_CUTOFF / mu if mu > 0 else np.inf
+    fine = min(T, 2 * layer) / h + (max(T - 2 * layer, 0.0) * 2 * rho if step is None else (T - min(T, 2 * layer)) / h)
+    if fine > _core.MAX_STEPS:
+        raise InvalidArgumentError(
+            f"the exact solver needs about {fine:.2e} RK4 steps (step {h:.2e} for the Hamiltonian's spectral radius "
+            f"{rho:.3e} over T = {T:g}), beyond the budget of {_core.MAX_STEPS:.0e}: the problem is too stiff for "
+            "this horizon; use method='solve_ivp' or rescale it")
     if step is None:
         layer = _core.LAYER_CUTOFF / mu if mu > 0 else np.inf
         coarse = 0.5 / rho
@@ -225,8 +243,26 @@ def _solve_rk4(problem: Problem, *, points: int, step: float | None) -> ExactSol
     t = np.linspace(0.0, T, points)
     x, p, u = dense(t)
     x[0], x[-1], p[0], p[-1] = d.x[0], d.x[-1], d.p[0], d.p[-1]
-    return ExactSolution(t, x, p, u, float(d.cost), float(np.linalg.norm(d.x[-1] - problem.xT)),
-                         np.vstack([d.a, d.b]), dense)
+    cost, miss = float(d.cost), float(np.linalg.norm(d.x[-1] - problem.xT))
+    _check_result(problem, cost, miss, x, u)
+    return ExactSolution(t, x, p, u, cost, miss, np.vstack([d.a, d.b]), dense)
+
+
+#: The exact solution's terminal miss, relative to the endpoints' scale, above which it is refused.
+MAX_RELATIVE_MISS = 1e-6
+
+
+def _check_result(problem: Problem, cost: float, miss: float, x: np.ndarray, u: np.ndarray) -> None:
+    """A result is reported only when it is finite, its cost is not negative (Q ⪰ 0, R ≻ 0) and it
+    meets the terminal condition to MAX_RELATIVE_MISS."""
+    scale = max(1.0, float(np.abs(problem.x0).max()), float(np.abs(problem.xT).max()))
+    if not (np.isfinite(cost) and np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+        raise NonFiniteError("the exact solution is not finite (the problem overflows double precision); rescale it")
+    if cost < -1e-9 * max(1.0, abs(cost)) or miss > MAX_RELATIVE_MISS * scale:
+        raise ConvergenceError(
+            f"the exact solution is inaccurate (cost {cost:.6g}, terminal miss {miss:.2e}): the step is too coarse "
+            "for the problem or the problem is ill-conditioned at this horizon; use the default step or "
+            "method='solve_ivp'")
 
 
 class _LayerDense:

@@ -23,6 +23,8 @@ pub enum SprlError {
     NoConvergence { iterations: usize, last_change: f64, tol: f64 },
     /// A learned gain's estimated relative error exceeds what was asked for.
     Accuracy { estimate: crate::learn::ErrorEstimate, max_error: f64, window: f64 },
+    /// The host asked to stop (Ctrl-C), see [`crate::interrupt`].
+    Interrupted,
 }
 
 impl fmt::Display for SprlError {
@@ -35,6 +37,7 @@ impl fmt::Display for SprlError {
                 write!(f, "{what} contains NaN or infinity; pass finite values only")
             }
             SprlError::InvalidArgument { what, reason } => write!(f, "{what}: {reason}"),
+            SprlError::Interrupted => write!(f, "interrupted"),
             SprlError::NotPositiveDefinite { what, detail } => write!(
                 f,
                 "{what} must be symmetric positive definite ({detail}); use a symmetric matrix with positive eigenvalues"

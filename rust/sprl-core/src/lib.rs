@@ -16,6 +16,7 @@ pub mod coeff;
 pub mod error;
 pub mod exact;
 pub mod explore;
+pub mod interrupt;
 pub mod layers;
 pub mod learn;
 pub mod linalg;

@@ -63,6 +63,11 @@ fn error_types(py: Python<'_>) -> PyResult<&'static ErrorTypes> {
     })
 }
 
+/// Whether Python has a pending signal (Ctrl-C): briefly takes the GIL to run the handlers.
+fn signals_pending() -> bool {
+    Python::attach(|py| py.check_signals().is_err())
+}
+
 /// The `sprl.errors` instance for `err`, with its structured fields attached.
 fn to_py(py: Python<'_>, err: SprlError) -> PyErr {
     let build = || -> PyResult<PyErr> {
@@ -76,6 +81,7 @@ fn to_py(py: Python<'_>, err: SprlError) -> PyErr {
             SprlError::Divergence { .. } => &types.divergence,
             SprlError::NoConvergence { .. } => &types.no_convergence,
             SprlError::Accuracy { .. } => &types.accuracy,
+            SprlError::Interrupted => return Ok(PyErr::new::<pyo3::exceptions::PyKeyboardInterrupt, _>(())),
         };
         let exc = cls.bind(py).call1((err.to_string(),))?;
         match &err {
@@ -923,6 +929,27 @@ impl PyPlant {
         self.0.horizon
     }
 
+    /// The largest spectral radius of ``A(τ) − B(τ) K`` over ``t ∈ [t0, t1]``.
+    fn loop_spectral_radius(&self, py: Python<'_>, k: &Bound<'_, PyAny>, t0: f64, t1: f64) -> PyResult<f64> {
+        let k = mat(py, k, "K")?;
+        if k.shape() != (self.0.inputs(), self.0.states()) {
+            return Err(to_py(
+                py,
+                SprlError::DimensionMismatch {
+                    what: "K".into(),
+                    expected: format!("({}, {})", self.0.inputs(), self.0.states()),
+                    found: format!("{:?}", k.shape()),
+                },
+            ));
+        }
+        Ok(py.detach(|| self.0.loop_spectral_radius(&k, t0, t1)))
+    }
+
+    #[getter]
+    fn is_time_invariant(&self) -> bool {
+        self.0.is_time_invariant()
+    }
+
     /// ``(A, B)`` as coefficients of τ.
     #[getter]
     fn coefficients(&self) -> (PyCoefficient, PyCoefficient) {
@@ -1395,6 +1422,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DEFAULT_RANK_RTOL", sprl_core::DEFAULT_RANK_RTOL)?;
     m.add("LAYER_CUTOFF", sprl_core::LAYER_CUTOFF)?;
     m.add("MAX_SPLIT_GAIN", sprl_core::sim::MAX_SPLIT_GAIN)?;
+    m.add("RHO_STEP", sprl_core::plant::RHO_STEP)?;
+    // Long core loops poll for Ctrl-C (with the GIL released they cannot see it otherwise).
+    sprl_core::interrupt::set_check(signals_pending);
+    m.add("MAX_STEPS", sprl_core::plant::MAX_STEPS)?;
     m.add("VERSION", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -109,6 +109,7 @@ fn transition_pass(
     }
     let order: Vec<usize> = if forward { (0..chunks.count()).collect() } else { (0..chunks.count()).rev().collect() };
     for j in order {
+        crate::interrupt::poll()?;
         let (lo, hi) = chunks.bounds(j);
         let start = if forward { hi } else { lo };
         let (p, fr) = riccati_chunk(model, ts, (lo, hi), start, &checkpoints[chunks.checkpoint(start)], true)?;

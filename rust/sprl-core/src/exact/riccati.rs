@@ -121,6 +121,7 @@ pub(super) fn checkpoints(
     let mut p = p_end.clone();
     cps[if forward { 0 } else { count }] = p.clone();
     for j in order {
+        crate::interrupt::poll()?;
         let (lo, hi) = chunks.bounds(j);
         let (start, end) = if forward { (lo, hi) } else { (hi, lo) };
         let (vals, _) = riccati_chunk(model, ts, (lo, hi), start, &p, false)?;

@@ -101,6 +101,13 @@ pub fn collect_function(
     check_vector("x0", x0, n)?;
     crate::error::check_matrix("K0", &exploration.k0, m, n)?;
     let (rows, s) = (sampling.intervals, sampling.substeps);
+    if (rows as f64) * (s as f64) > crate::plant::MAX_STEPS {
+        return Err(invalid(
+            "substeps",
+            format!("{rows} intervals of {s} steps is beyond the budget of {:.0e} steps", crate::plant::MAX_STEPS),
+        ));
+    }
+    super::check_memory(super::rows_bytes(n, m, rows), "the episode's rows")?;
     let h = sampling.interval / s as f64;
     let nv = vech_len(n);
     let mut out = Rows {

@@ -10,6 +10,44 @@ use crate::error::{check_matrix, check_vector, invalid, Result, SprlError};
 use crate::linalg::{control_into, vech_len};
 use crate::plant::{with_dims, Dims, Plant, Rk4, MAX_STEPS, RHO_STEP, RK4_WEIGHTS};
 
+/// Rows between polls for an interrupt (see [`crate::interrupt`]).
+const POLL_ROWS: usize = 256;
+
+/// Largest memory one episode's data may take, in bytes.
+pub const MAX_MEMORY: f64 = 4.0 * 1024.0 * 1024.0 * 1024.0;
+
+/// Bytes of `rows` data rows of n states and m inputs.
+pub(crate) fn rows_bytes(n: usize, m: usize, rows: usize) -> f64 {
+    let nv = vech_len(n);
+    (rows as f64) * (4 * nv + 3 * n * m + 4 * n + 4 * m + 1) as f64 * 8.0
+}
+
+/// Refuses `bytes` beyond [`MAX_MEMORY`] before allocating them.
+pub(crate) fn check_memory(bytes: f64, what: &str) -> Result<()> {
+    if bytes > MAX_MEMORY {
+        return Err(invalid(
+            "window",
+            format!(
+                "{what} would take {:.1} GiB, beyond the budget of {:.0} GiB; use a shorter window or a longer \
+                 interval",
+                bytes / 1024f64.powi(3),
+                MAX_MEMORY / 1024f64.powi(3)
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Most sinusoids per input channel.
+pub const MAX_SINES: usize = 100_000;
+
+/// Most simulator steps per data interval.
+pub const MAX_SUBSTEPS: usize = 1_000_000;
+
+/// `h ω` at which the probe's fastest sinusoid is integrated to about the
+/// accuracy of the default (1 ms at 50 rad/s is 0.05).
+pub const PROBE_STEP: f64 = 0.1;
+
 /// Each RK4 stage's time within its step, as a fraction of h.
 const STAGE_OFFSET: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
 pub use callback::{collect_function, collect_function_refined, Dynamics};
@@ -44,7 +82,15 @@ impl Exploration {
         check_matrix("frequencies", &frequencies, m, s)?;
         check_matrix("phases", &phases, m, s)?;
         check_vector("amplitude", &amplitude, m)?;
+        if s > MAX_SINES {
+            return Err(invalid("sines", format!("{s} sinusoids per input is more than {MAX_SINES}; use fewer")));
+        }
         Ok(Exploration { k0, frequencies, phases, amplitude })
+    }
+
+    /// The fastest probe frequency, max |ω| (0 without sines).
+    pub fn max_frequency(&self) -> f64 {
+        self.frequencies.iter().fold(0.0, |a, w| a.max(w.abs()))
     }
 
     pub fn sines(&self) -> usize {
@@ -79,8 +125,11 @@ impl Sampling {
     /// `interval` finite and > 0, `substeps >= 1`.
     pub fn check(interval: f64, substeps: usize) -> Result<()> {
         crate::error::check_positive("interval", interval)?;
-        if substeps == 0 {
-            return Err(invalid("substeps", "must be >= 1 (RK4 steps per data interval)"));
+        if substeps == 0 || substeps > MAX_SUBSTEPS {
+            return Err(invalid(
+                "substeps",
+                format!("must be between 1 and {MAX_SUBSTEPS} (RK4 steps per data interval), got {substeps}"),
+            ));
         }
         Ok(())
     }
@@ -115,6 +164,7 @@ pub fn collect(plant: &Plant, exploration: &Exploration, x0: &[f64], sampling: &
     check_vector("x0", x0, n)?;
     check_matrix("K0", &exploration.k0, m, n)?;
     let (sampling, simulated) = step_control(plant, exploration, sampling)?;
+    check_memory(rows_bytes(n, m, sampling.intervals) * 2.0, "the episode's rows (and their half-step twin)")?;
     let transient = simulated.transient;
     let mut rows = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &sampling, transient))?;
     // The same episode at half the step, for the step-doubling error estimate.
@@ -147,26 +197,40 @@ pub fn step_control(plant: &Plant, exploration: &Exploration, sampling: &Samplin
         return Err(SprlError::NonFinite { what: "the behaviour loop A - B K0 (its eigenvalues)".into() });
     }
     let mut out = *sampling;
-    let h = sampling.interval / sampling.substeps as f64;
+    let omega = exploration.max_frequency();
     let raise = |needed: f64, out: &mut Sampling| -> Result<()> {
         if needed <= out.substeps as f64 {
             return Ok(());
         }
         let steps = needed * sampling.intervals as f64;
-        if steps > MAX_STEPS {
+        if steps > MAX_STEPS || needed > MAX_SUBSTEPS as f64 {
             return Err(invalid(
                 "substeps",
                 format!(
-                    "the behaviour loop's fastest mode (spectral radius {rho:.3e} rad/s) needs {needed:.0} steps per \
-                     interval for accuracy: {steps:.2e} steps for this episode, beyond the budget of {MAX_STEPS:.0e}. \
-                     The plant is stiff: explore over a shorter window, or use an exploration gain that does not \
-                     speed the loop up"
+                    "the behaviour loop's fastest mode (spectral radius {rho:.3e} rad/s) and the fastest probe \
+                     ({omega:.3e} rad/s) need {needed:.0} steps per interval for accuracy: {steps:.2e} steps for this \
+                     episode, beyond the budget of {MAX_STEPS:.0e}. Lower max_frequency, explore over a shorter \
+                     window, or (for a stiff plant) use an exploration gain that does not speed the loop up"
                 ),
             ));
         }
         out.substeps = (needed as usize).next_multiple_of(2);
         Ok(())
     };
+    let steps = sampling.substeps as f64 * sampling.intervals as f64;
+    if steps > MAX_STEPS {
+        return Err(invalid(
+            "substeps",
+            format!(
+                "{} intervals of {} steps is {steps:.2e} simulator steps, beyond the budget of {MAX_STEPS:.0e}; use \
+                 fewer substeps, a longer interval or a shorter window",
+                sampling.intervals, sampling.substeps
+            ),
+        ));
+    }
+    // The fastest probe needs h ω <= PROBE_STEP whatever integrates it.
+    raise((sampling.interval * exploration.max_frequency() / PROBE_STEP).ceil(), &mut out)?;
+    let h = out.interval / out.substeps as f64;
     let mut transient = Transient::NONE;
     let integrator = if !plant.is_time_invariant() {
         raise((sampling.interval * rho / RHO_STEP).ceil(), &mut out)?;
@@ -255,6 +319,7 @@ fn collect_with<D: Dims>(
     let (mut kxx, mut kxu, mut kx, mut ku) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
 
     for k in 0..=rows {
+        crate::interrupt::poll_every(k, POLL_ROWS)?;
         let tk = sampling.t0 + k as f64 * sampling.interval;
         signal.row(k, &mut e);
         out.t.push(tk);
@@ -368,6 +433,8 @@ pub fn collect_samples(
     check_vector("x0", x0, n)?;
     check_matrix("K0", &exploration.k0, m, n)?;
     let (sampling, _) = step_control(plant, exploration, sampling)?;
+    let samples = (sampling.intervals * sampling.substeps + 1) as f64;
+    check_memory(samples * (1 + n + m) as f64 * 8.0, "the episode's samples")?;
     with_dims!(n, m, |d| samples_with(d, plant, exploration, x0, &sampling))
 }
 
@@ -396,6 +463,7 @@ fn samples_with<D: Dims>(
         us.extend_from_slice(u_now.as_ref());
     };
     for row in 0..sampling.intervals {
+        crate::interrupt::poll_every(row, POLL_ROWS)?;
         let tk = sampling.t0 + row as f64 * sampling.interval;
         signal.row(row, &mut e);
         for i in 0..s {

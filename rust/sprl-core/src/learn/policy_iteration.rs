@@ -154,6 +154,7 @@ pub fn policy_iteration_refined(
     let mut p_prev: Option<DMatrix<f64>> = None;
     let mut history = Vec::new();
     for iteration in 1..=opts.max_iter {
+        crate::interrupt::poll()?;
         let step = solve_step(&factored, q, r, &k, n, m, iteration)
             .map_err(|e| blame_excitation(e, &excitation_sv, data, opts, None))?;
         check_value_matrix(&step.p, iteration).map_err(|e| {

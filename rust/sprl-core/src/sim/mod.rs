@@ -81,6 +81,7 @@ pub(crate) fn run_closed_loop(
     let mut u_now = vec![0.0; m];
     let inv_t = 1.0 / problem.horizon();
     for k in 0..steps {
+        crate::interrupt::poll_every(k, 1 << 14)?;
         if active + 1 < gains.len() && gains[active + 1].0 == k {
             active += 1;
             rk.set_gain(gains[active].1.as_slice());
