@@ -184,3 +184,66 @@ def test_ctrl_c_stops_a_long_rust_phase_within_a_second(tmp_path):
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 130 and "interrupted" in out, (out, err)
     assert time.perf_counter() - sent < 1.5
+
+
+@pytest.mark.parametrize("flags, words", [
+    (["--plot", "{tmp}/out.unknownext"], "extension"),
+    (["--plot", "{tmp}/out"], "extension"),
+    (["--json", "{problem}"], "problem file itself"),
+    (["--json", "{tmp}"], "not a regular file"),
+    (["--plot", "/dev/full"], "not a regular file"),
+    (["--json", ""], "needs a file name"),
+    (["--json", "{tmp}/no/such/dir/out.json"], "not writable"),
+    (["--points", "100000000"], "--points"),
+])
+def test_bad_outputs_are_refused_before_any_work(tmp_path, flags, words):
+    f = tmp_path / "paper.toml"
+    f.write_text(PAPER)
+    flags = [v.format(tmp=tmp_path, problem=f) for v in flags]
+    proc = subprocess.run([sys.executable, "-m", "sprl", "solve", str(f), *flags], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2 and words in proc.stderr and "Traceback" not in proc.stderr
+    assert "exact optimum" not in proc.stderr  # refused before the first phase
+    assert f.read_text() == PAPER
+
+
+def test_json_is_written_atomically_and_strictly(tmp_path, monkeypatch):
+    import os
+
+    f = tmp_path / "paper.toml"
+    f.write_text(PAPER)
+    out = tmp_path / "out.json"
+    out.write_text('{"old": true}')
+    # A failing write (a full disk) leaves the old file whole.
+    real_fsync = os.fsync
+
+    def full_disk(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full_disk)
+    assert main(["solve", str(f), "--json", str(out), "--quiet", "--no-learning"]) == 2
+    assert json.loads(out.read_text()) == {"old": True}
+    assert {p.name for p in tmp_path.iterdir()} == {"paper.toml", "out.json"}  # no temporary file left
+    monkeypatch.setattr(os, "fsync", real_fsync)
+    # Non-finite numbers become null: the file parses with a strict parser.
+    big = tmp_path / "big.toml"
+    big.write_text(PAPER.replace("x0 = [0.5]", "x0 = [1e150]"))
+    code = main(["solve", str(big), "--json", str(out), "--quiet", "--no-learning"])
+    if code == 0:
+        json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))
+
+
+@pytest.mark.parametrize("text, words", [
+    (PAPER.replace("epsilon = 0.1", "epsilon = " + "9" * 400), "too large"),
+    (PAPER.replace("epsilon = 0.1", "epsilon = 1e-320"), "epsilon"),
+    (PAPER.replace("epsilon = 0.1", "horizon = true"), "horizon must be a number"),
+    (PAPER.replace("epsilon = 0.1", 'horizon = "10"'), "horizon must be a number"),
+    (PAPER + "\n".join(f"k{i} = 1" for i in range(3000)), "and 2990 more"),
+])
+def test_numbers_and_keys_are_checked_once(tmp_path, text, words):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    proc = subprocess.run([sys.executable, "-m", "sprl", "solve", str(f), "--quiet"], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2 and words in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert len(proc.stderr) < 2000 and proc.stderr.count(str(f)) <= 1

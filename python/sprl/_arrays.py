@@ -10,11 +10,12 @@ definiteness) are checked by the Rust core, which owns those rules.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
-from .errors import ShapeError
+from .errors import InvalidArgumentError, ShapeError
 
 __all__ = ["as_matrix", "as_vector", "as_real_array"]
 
@@ -75,3 +76,46 @@ def as_vector(value: Any, name: str, *, length: int | None = None) -> np.ndarray
     if length is not None and arr.size != length:
         raise ShapeError(f"{name} has length {arr.size}, expected n = {length}")
     return arr
+
+
+def as_number(value: Any, name: str, *, low: float = -math.inf, high: float = math.inf, integer: bool = False,
+              low_open: bool = False) -> float | int:
+    """The one checked conversion of a scalar option: a real number (never a boolean or a string),
+    finite, in ``[low, high]`` (``(low, high]`` with ``low_open``), and a whole number when
+    ``integer``. Integers too large for a float are refused, not overflowed.
+
+    Raises
+    ------
+    InvalidArgumentError
+        Naming ``name``, the value and what it must be.
+    """
+    kind = "an integer" if integer else "a number"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidArgumentError(f"{name} must be {kind}, got {_short(value)}")
+    if integer and not isinstance(value, (int, np.integer)):
+        if not (isinstance(value, (float, np.floating)) and math.isfinite(value) and float(value).is_integer()):
+            raise InvalidArgumentError(f"{name} must be {kind}, got {_short(value)}")
+        value = int(value)
+    try:
+        as_float = float(value)
+    except OverflowError:
+        raise InvalidArgumentError(f"{name} = {_short(value)} is too large (beyond {np.finfo(float).max:.3g})") from None
+    if not math.isfinite(as_float):
+        raise InvalidArgumentError(f"{name} must be finite, got {value!r}")
+    below = as_float <= low if low_open else as_float < low
+    if below or as_float > high:
+        lo = "(" if low_open else "["
+        raise InvalidArgumentError(f"{name} must lie in {lo}{low:g}, {high:g}], got {_short(value)}")
+    return int(value) if integer else as_float
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+def list_keys(keys, limit: int = 10) -> str:
+    """``['a', 'b', ...]`` of at most ``limit`` sorted keys, and how many more."""
+    ordered = sorted(map(str, keys))
+    shown = ", ".join(repr(k[:40]) for k in ordered[:limit])
+    return f"[{shown}" + (f", ... and {len(ordered) - limit} more]" if len(ordered) > limit else "]")

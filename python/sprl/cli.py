@@ -40,8 +40,9 @@ def _solve(args) -> int:
     from .problem_file import load_problem
     from .summary import solve_problem
 
-    if args.points < 2:
-        raise InvalidArgumentError(f"--points must be >= 2, got {args.points}")
+    if not 2 <= args.points <= MAX_POINTS:
+        raise InvalidArgumentError(f"--points must be between 2 and {MAX_POINTS}, got {args.points}")
+    _check_outputs(args)
     form = as_form(args.form)
     pf = load_problem(args.problem)
     options = pf.learning if args.seed is None else replace(pf.learning, seed=args.seed)
@@ -70,7 +71,7 @@ def _solve(args) -> int:
         print(f"  {key:18s} J = {m['cost']:.8g}  |x(T)-xT| = {m['terminal_error']:.2e}  "
               f"max|x-x*| = {m['max_state_error']:.2e}  max|u-u*| = {m['max_control_error']:.2e}")
     if args.json:
-        Path(args.json).write_text(json.dumps(summary, indent=1), encoding="utf-8")
+        _write_atomic(args.json, json.dumps(_finite(summary), indent=1, allow_nan=False).encode("utf-8"))
         print(f"  wrote {args.json}")
     if args.plot:
         _plot(runs, args.plot)
@@ -78,14 +79,80 @@ def _solve(args) -> int:
     return LEARNING_FAILED if failed else 0
 
 
+#: The largest ``--points``.
+MAX_POINTS = 1_000_000
+
+
+def _finite(obj):
+    """The summary with every non-finite number replaced by None (JSON has no inf or nan)."""
+    if isinstance(obj, float):
+        return obj if obj == obj and obj not in (float("inf"), float("-inf")) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def _check_outputs(args) -> None:
+    """Refuses, before any work, output paths that cannot be written or would clobber the input."""
+    source = Path(args.problem).resolve()
+    for flag, value in (("--json", args.json), ("--plot", args.plot)):
+        if value is None:
+            continue
+        if not value:
+            raise InvalidArgumentError(f"{flag} needs a file name")
+        path = Path(value)
+        if path.exists() and not path.is_file():
+            raise InvalidArgumentError(f"{flag} {value}: not a regular file (a directory or a device); name a file")
+        if path.resolve() == source:
+            raise InvalidArgumentError(f"{flag} {value} is the problem file itself; name another file")
+        parent = path.resolve().parent
+        if not parent.is_dir() or not os.access(parent, os.W_OK):
+            raise InvalidArgumentError(f"{flag} {value}: the folder {parent} does not exist or is not writable")
+        if flag == "--plot":
+            from matplotlib.backend_bases import FigureCanvasBase
+
+            formats = FigureCanvasBase.get_supported_filetypes()
+            suffix = path.suffix.lstrip(".").lower()
+            if suffix not in formats:
+                raise InvalidArgumentError(f"--plot {value}: name the format by the file's extension, one of "
+                                           f"{', '.join(sorted(formats))} (e.g. out.png)")
+
+
+def _write_atomic(path: str, data: bytes) -> None:
+    """Writes to a temporary file beside ``path`` and renames it: a reader sees the old file or the new
+    one, never a truncated one (a full disk leaves the old file)."""
+    import tempfile
+
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.resolve().parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
 def _plot(runs: dict, path: str) -> None:
     from .plotting import compare
 
     labels = {"model": "model-based composite", "model_replanned": "model-based, re-planned",
               "learned": "learned composite", "learned_replanned": "learned, re-planned"}
+    import io
+
     keys = [k for k in labels if k in runs]
     fig = compare(runs["exact"], *(runs[k] for k in keys), labels=[f"{labels[k]} ({runs[k].form})" for k in keys])
-    fig.savefig(path, dpi=100)
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=100, format=Path(path).suffix.lstrip(".").lower())
+    _write_atomic(path, buf.getvalue())
 
 
 def _reproduce(args) -> int:
@@ -124,11 +191,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Runs the command line; returns the exit status: 0, 2 (an error), 3 (learning failed, the
-    model-based results were still written), 130 (interrupted), 141 (the output pipe closed)."""
+    """Runs the command line; returns the exit status: 0, 1 (an internal error, a bug), 2 (an
+    error in the input), 3 (learning failed, the model-based results were still written), 130
+    (interrupted), 141 (the output pipe closed)."""
+    import warnings
+
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        # One line per error: numpy's floating-point warnings never reach stderr.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            import numpy as np
+
+            with np.errstate(all="ignore"):
+                return args.func(args)
     except BrokenPipeError:
         # `sprl solve ... | head`: the reader left. Silence the flush at exit too.
         try:
@@ -145,6 +221,16 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"sprl: error: {exc}", file=sys.stderr)
         return 2
+    except (RecursionError, MemoryError, OverflowError) as exc:
+        print(f"sprl: error: the input is too large or too deeply nested ({type(exc).__name__}); simplify it",
+              file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bug: one line, not a traceback (SPRL_DEBUG=1 shows it)
+        if os.environ.get("SPRL_DEBUG"):
+            raise
+        print(f"sprl: error: internal error ({type(exc).__name__}: {str(exc)[:300]}); please report it with the "
+              "input that caused it", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

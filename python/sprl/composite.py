@@ -243,7 +243,8 @@ def _grid(problem: Problem, gains: CompositeGains, step: float | None) -> tuple[
     steps = max(1, int(math.ceil(horizon / h - 1e-9)))
     if steps > _core.MAX_STEPS:
         raise InvalidArgumentError(f"the closed loop needs {steps:.2e} RK4 steps of {h:.2e} over T = {horizon:g}, "
-                                   f"beyond the budget of {_core.MAX_STEPS:.0e}: the plant is too fast for this horizon")
+                                   f"beyond the budget of {_core.MAX_STEPS:.0e}: shorten the horizon, or pass a larger "
+                                   "step if the plant allows it")
     return horizon / steps, steps
 
 

@@ -153,6 +153,9 @@ def _endpoint_roots(problem: Problem) -> tuple[np.ndarray, np.ndarray, float]:
     return Pa_T, -Pb_rev, float(mu)
 
 
+#: The exact solver's step budget (measured: about 7 µs per step for n = 1).
+MAX_EXACT_STEPS = 4e6
+
 #: τ points at which the exact solver takes the Hamiltonian's spectral radius.
 RHO_TAUS = tuple(np.linspace(0.0, 1.0, 65))
 
@@ -176,11 +179,12 @@ def _grid(problem: Problem, step: float | None, mu: float) -> np.ndarray:
                                    f"{2 / rho:.3g} (RK4's stability on the Hamiltonian's spectral radius ρ)")
     layer = _core.LAYER_CUTOFF / mu if mu > 0 else np.inf
     fine = min(T, 2 * layer) / h + (max(T - 2 * layer, 0.0) * 2 * rho if step is None else (T - min(T, 2 * layer)) / h)
-    if fine > _core.MAX_STEPS:
+    if fine > MAX_EXACT_STEPS:
         raise InvalidArgumentError(
             f"the exact solver needs about {fine:.2e} RK4 steps (step {h:.2e} for the Hamiltonian's spectral radius "
-            f"{rho:.3e} over T = {T:g}), beyond the budget of {_core.MAX_STEPS:.0e}: the problem is too stiff for "
-            "this horizon; use method='solve_ivp' or rescale it")
+            f"{rho:.3e} over T = {T:g}), beyond its budget of {MAX_EXACT_STEPS:.0e} (about 30 s): the horizon is "
+            "too long or the problem too stiff for it; shorten the horizon, rescale the problem, or use "
+            "method='solve_ivp'")
     if step is None:
         layer = _core.LAYER_CUTOFF / mu if mu > 0 else np.inf
         coarse = 0.5 / rho

@@ -6,14 +6,13 @@ minimize ``J = ½∫₀ᵀ x'Q(τ)x + u'R(τ)u dt`` subject to ``x(0) = x0``, ``
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from . import _core
-from ._arrays import as_matrix, as_vector
+from ._arrays import as_matrix, as_number, as_vector
 from .coefficients import Coefficient, as_coefficient
 from .errors import InvalidArgumentError, ShapeError
 from .riccati import check_hamiltonian, check_stabilizable, hamiltonian
@@ -71,11 +70,7 @@ class Problem:
         AssumptionError
             M_H has eigenvalues on the imaginary axis, or a frozen pair is not stabilizable.
         """
-        if isinstance(horizon, (bool, str)) or not isinstance(horizon, (int, float, np.floating, np.integer)):
-            raise InvalidArgumentError(f"horizon must be a number, got {horizon!r}")
-        T = float(horizon)
-        if not math.isfinite(T) or T <= 0:
-            raise InvalidArgumentError(f"horizon must be finite and > 0, got {horizon!r}")
+        T = as_number(horizon, "horizon", low=0.0, low_open=True)
         coeffs = [as_coefficient(v, name=k, horizon=T, time=time) for k, v in (("A", A), ("B", B), ("Q", Q), ("R", R))]
         core = _core.LqProblem(*coeffs, T, as_vector(x0, "x0"), as_vector(xT, "xT"))
         prob = cls._from_core(core)

@@ -6,6 +6,7 @@ evaluated as code; expression strings go through :mod:`sprl.expr`'s whitelist.
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
@@ -14,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ._arrays import as_number, list_keys
 from .errors import InvalidArgumentError, ProblemFileError, SprlError
 from .learning import LearningOptions
 from .problem import Problem
@@ -53,7 +55,7 @@ def learning_options(data: Mapping[str, Any]) -> LearningOptions:
     known = {f.name for f in fields(LearningOptions)}
     unknown = set(data) - known
     if unknown:
-        raise ProblemFileError(f"unknown [learning] keys {sorted(unknown)}; allowed: {sorted(known)}")
+        raise ProblemFileError(f"unknown [learning] keys {list_keys(unknown)}; allowed: {sorted(known)}")
     kw = dict(data)
     for k in _GAINS:
         if k in kw:
@@ -80,30 +82,34 @@ def parse_problem(data: Mapping[str, Any], *, path: str | None = None) -> Proble
 def _parse(data: Mapping[str, Any], path: str | None) -> ProblemFile:
     unknown = set(data) - _TOP_KEYS
     if unknown:
-        raise ProblemFileError(f"unknown top-level keys {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}")
+        raise ProblemFileError(f"unknown top-level keys {list_keys(unknown)}; allowed: {sorted(_TOP_KEYS)}")
     coeffs = data.get("coefficients")
     if not isinstance(coeffs, Mapping):
         raise ProblemFileError("missing [coefficients] table with A, B, Q, R")
     missing = {"A", "B", "Q", "R"} - set(coeffs)
     extra = set(coeffs) - {"A", "B", "Q", "R"}
     if missing or extra:
-        raise ProblemFileError(f"[coefficients] needs exactly A, B, Q, R (missing {sorted(missing)}, unknown {sorted(extra)})")
+        raise ProblemFileError(f"[coefficients] needs exactly A, B, Q, R (missing {sorted(missing)}, unknown "
+                               f"{list_keys(extra)})")
     if ("horizon" in data) == ("epsilon" in data):
         raise ProblemFileError("give exactly one of 'horizon' (T) or 'epsilon' (1/T)")
     for key in ("x0", "xT"):
         if key not in data:
             raise ProblemFileError(f"missing '{key}'")
     if "horizon" in data:
-        horizon = data["horizon"]
+        horizon = as_number(data["horizon"], "horizon", low=0.0, low_open=True)
     else:
-        eps = data["epsilon"]
-        if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not eps > 0:
-            raise InvalidArgumentError(f"epsilon must be a number > 0, got {eps!r}")
-        horizon = 1.0 / eps
+        horizon = 1.0 / as_number(data["epsilon"], "epsilon", low=0.0, low_open=True)
+        if not math.isfinite(horizon):
+            raise InvalidArgumentError(f"epsilon = {data['epsilon']!r} is too small: T = 1/epsilon overflows")
     time = data.get("time", "normalized")
     problem = Problem.create(coeffs["A"], coeffs["B"], coeffs["Q"], coeffs["R"], horizon=horizon,
                              x0=data["x0"], xT=data["xT"], time=time)
     return ProblemFile(problem, learning_options(data.get("learning", {})), path)
+
+
+#: The largest problem file read.
+MAX_FILE_BYTES = 16 << 20
 
 
 def load_problem(path: str | Path) -> ProblemFile:
@@ -118,9 +124,14 @@ def load_problem(path: str | Path) -> ProblemFile:
     """
     p = Path(path)
     try:
-        text = p.read_bytes()
+        if p.is_dir():
+            raise ProblemFileError(f"{str(p)!r} is a directory, not a problem file")
+        with p.open("rb") as f:
+            text = f.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
         raise ProblemFileError(f"cannot read problem file {str(p)!r}: {exc.strerror}") from None
+    if len(text) > MAX_FILE_BYTES:
+        raise ProblemFileError(f"{p}: larger than {MAX_FILE_BYTES >> 20} MiB; a problem file is a few lines of TOML")
     try:
         data = tomllib.loads(text.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
