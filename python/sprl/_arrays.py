@@ -93,9 +93,7 @@ def as_number(value: Any, name: str, *, low: float = -math.inf, high: float = ma
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise InvalidArgumentError(f"{name} must be {kind}, got {_short(value)}")
     if integer and not isinstance(value, (int, np.integer)):
-        if not (isinstance(value, (float, np.floating)) and math.isfinite(value) and float(value).is_integer()):
-            raise InvalidArgumentError(f"{name} must be {kind}, got {_short(value)}")
-        value = int(value)
+        raise InvalidArgumentError(f"{name} must be {kind}, got {_short(value)}")
     try:
         as_float = float(value)
     except OverflowError:

@@ -51,6 +51,7 @@ def _fail(source: str, node: ast.AST | None, what: str, variable: str = "tau") -
     where = ""
     if node is not None and hasattr(node, "col_offset"):
         seg = ast.get_source_segment(source, node)
+        seg = seg if seg is None or len(seg) <= 40 else seg[:40] + "..."
         where = f" at column {node.col_offset + 1}" + (f" ({seg!r})" if seg else "")
     return ExpressionError(f"expression {source[:80]!r}: {what}{where}. {_allowed(variable)}")
 
@@ -69,7 +70,8 @@ def _check(source: str, node: ast.AST, variable: str = "tau") -> None:
             raise _fail(source, node, f"constant {node.value!r} is not a real number", variable)
     elif isinstance(node, ast.Name):
         if node.id not in (variable, "pi"):
-            raise _fail(source, node, f"name {node.id!r} is not allowed (only {variable} and pi)", variable)
+            name = node.id if len(node.id) <= 40 else node.id[:40] + "..."
+            raise _fail(source, node, f"name {name!r} is not allowed (only {variable} and pi)", variable)
     elif isinstance(node, ast.BinOp):
         if type(node.op) not in _BINOPS:
             raise _fail(source, node, f"operator {type(node.op).__name__} is not allowed", variable)

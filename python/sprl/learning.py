@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._arrays import as_matrix, as_vector
+from ._arrays import as_matrix, as_number, as_vector
 from .composite import CompositeGains, Controller, Form
 from .errors import (
     AccuracyError,
@@ -190,14 +190,25 @@ class LearningOptions:
         """
         def bad(msg):
             raise InvalidArgumentError(f"[learning] {msg}")
-        if self.window != "auto" and not (_is_real(self.window) and self.window > 0):
-            bad(f"window must be a positive number or 'auto', got {self.window!r}")
-        for k in ("substeps", "sines", "max_iter", "seed"):
-            if not _is_int(getattr(self, k)):
-                bad(f"{k} must be an integer, got {getattr(self, k)!r}")
-        for k in ("interval", "amplitude", "max_frequency", "tol", "rank_rtol", "row_margin"):
-            if not _is_real(getattr(self, k)):
-                bad(f"{k} must be a finite number, got {getattr(self, k)!r}")
+
+        def number(name, **kw):
+            try:
+                as_number(getattr(self, name), name, **kw)
+            except InvalidArgumentError as exc:
+                bad(str(exc))
+        if self.window != "auto":
+            if isinstance(self.window, str):
+                bad(f"window must be a positive number or 'auto', got {self.window!r}")
+            number("window", low=0.0, low_open=True)
+        for k, hi in (("substeps", 2**62), ("sines", 2**62), ("max_iter", 2**62), ("seed", 2**63 - 1),
+                      ("max_growth", 64)):
+            number(k, low=0, high=hi, integer=True)
+        for k in ("interval", "amplitude", "max_frequency", "tol", "rank_rtol", "row_margin", "min_frequency"):
+            number(k)
+        if not (isinstance(self.max_error, float) and self.max_error == math.inf):
+            number("max_error", low=0.0, low_open=True)
+        if self.max_window is not None:
+            number("max_window", low=0.0, low_open=True)
         if not (isinstance(self.drift, (bool, np.bool_)) or self.drift == "auto"):
             bad(f"drift must be true, false or 'auto', got {self.drift!r}")
         if self.sines < 0:
@@ -208,16 +219,10 @@ class LearningOptions:
             bad("amplitude and max_frequency must be >= 0")
         if self.row_margin < 1:
             bad(f"row_margin must be >= 1 (rows per unknown), got {self.row_margin!r}")
-        if isinstance(self.max_error, (bool, str)) or not (isinstance(self.max_error, (int, float)) and self.max_error > 0):
-            bad(f"max_error must be a number > 0 (inf accepts any estimate), got {self.max_error!r}")
-        if self.max_window is not None and not (_is_real(self.max_window) and self.max_window > 0):
-            bad(f"max_window must be a positive number, got {self.max_window!r}")
         if self.probe not in PROBES:
             bad(f"probe must be one of {', '.join(map(repr, PROBES))}, got {self.probe!r}")
         if not (_is_real(self.min_frequency) and 0 < self.min_frequency <= self.max_frequency):
             bad(f"min_frequency must be a number in (0, max_frequency], got {self.min_frequency!r}")
-        if not _is_int(self.max_growth) or self.max_growth < 0:
-            bad(f"max_growth must be an integer >= 0, got {self.max_growth!r}")
         if self.estimator not in ESTIMATORS:
             bad(f"estimator must be one of {', '.join(map(repr, ESTIMATORS))}, got {self.estimator!r}")
         if self.measurement_noise is not None:

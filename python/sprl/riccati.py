@@ -86,7 +86,11 @@ def hamiltonian(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> n
 
 def check_hamiltonian(H: np.ndarray, tau: float, *, rtol: float = 1e-9) -> None:
     """Raises :class:`AssumptionError` if ``M_H`` has eigenvalues on the imaginary axis."""
-    ev = np.linalg.eigvals(H)
+    try:
+        ev = np.linalg.eigvals(H)
+    except np.linalg.LinAlgError:
+        raise AssumptionError(f"the Hamiltonian M_H at tau = {tau:g} cannot be decomposed (its entries overflow "
+                              "double precision); rescale A, B, Q or R") from None
     scale = max(np.abs(ev).max(), 1.0)
     close = ev[np.abs(ev.real) <= rtol * scale]
     if close.size:
@@ -99,7 +103,11 @@ def check_hamiltonian(H: np.ndarray, tau: float, *, rtol: float = 1e-9) -> None:
 def check_stabilizable(A: np.ndarray, B: np.ndarray, what: str, *, rtol: float = 1e-9) -> None:
     """PBH test: ``rank[A - λI, B] = n`` for every eigenvalue with Re λ >= 0."""
     n = A.shape[0]
-    for lam in np.linalg.eigvals(A):
+    try:
+        eigenvalues = np.linalg.eigvals(A)
+    except np.linalg.LinAlgError:
+        raise AssumptionError(f"{what}: A cannot be decomposed (its entries overflow); rescale A or B") from None
+    for lam in eigenvalues:
         if lam.real >= -rtol * max(1.0, abs(lam)):
             M = np.hstack([A - lam * np.eye(n), B])
             s = np.linalg.svd(M, compute_uv=False)

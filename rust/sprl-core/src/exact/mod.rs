@@ -137,7 +137,7 @@ fn transition_pass(
         }
     }
     if !z.iter().all(|v| v.is_finite()) {
-        return Err(SprlError::NonFinite { what: "layer transition matrices (use a smaller step)".into() });
+        return Err(SprlError::NonFinite { what: "layer transition matrices (the problem is too stiff for this grid: pass a smaller step to solve_exact, or use method='solve_ivp')".into() });
     }
     Ok((z, rec))
 }
