@@ -11,6 +11,7 @@ F64 = npt.NDArray[np.float64]
 DEFAULT_RANK_RTOL: float
 LAYER_CUTOFF: float
 MAX_SPLIT_GAIN: float
+MAX_SINES: int
 MAX_STEPS: float
 RHO_STEP: float
 VERSION: str

@@ -200,7 +200,7 @@ class LearningOptions:
             if isinstance(self.window, str):
                 bad(f"window must be a positive number or 'auto', got {self.window!r}")
             number("window", low=0.0, low_open=True)
-        for k, hi in (("substeps", 2**62), ("sines", 2**62), ("max_iter", 2**62), ("seed", 2**63 - 1),
+        for k, hi in (("substeps", 2**62), ("sines", _core.MAX_SINES), ("max_iter", 2**62), ("seed", 2**63 - 1),
                       ("max_growth", 64)):
             number(k, low=0, high=hi, integer=True)
         for k in ("interval", "amplitude", "max_frequency", "tol", "rank_rtol", "row_margin", "min_frequency"):

@@ -1426,6 +1426,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     // Long core loops poll for Ctrl-C (with the GIL released they cannot see it otherwise).
     sprl_core::interrupt::set_check(signals_pending);
     m.add("MAX_STEPS", sprl_core::plant::MAX_STEPS)?;
+    m.add("MAX_SINES", sprl_core::explore::MAX_SINES)?;
     m.add("VERSION", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
