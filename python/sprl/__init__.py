@@ -66,6 +66,7 @@ from .problem_file import ProblemFile, load_problem, parse_problem
 from .reproduction import reproduce
 from .riccati import lqr
 from .summary import solve_problem
+from .sweep import Study, SweepResult, load_study, sweep
 
 try:
     __version__ = version("sprl")
@@ -86,7 +87,7 @@ __all__ = [
     "learn_regulator",
     "learn_regulators", "learn_from_recorded", "learn_regulators_from_recorded", "rows_from_samples", "estimate_pair",
     # reports
-    "solve_problem", "reproduce",
+    "solve_problem", "reproduce", "sweep", "load_study", "Study", "SweepResult",
     # errors
     "SprlError", "InvalidProblemError", "ShapeError", "NonFiniteError", "InvalidArgumentError",
     "NotPositiveDefiniteError", "ExpressionError", "ProblemFileError", "AssumptionError", "ExcitationError",

@@ -155,6 +155,23 @@ def _plot(runs: dict, path: str) -> None:
     _write_atomic(path, buf.getvalue())
 
 
+def _sweep(args) -> int:
+    from .sweep import sweep
+
+    if not args.out:
+        raise InvalidArgumentError("--out needs a folder")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InvalidArgumentError(f"--out {args.out} is not a folder")
+    res = sweep(args.study, client=args.scheduler, out=out, inline=args.inline, workers=args.workers,
+                chunk=args.chunk, progress=_progress(args.quiet))
+    failed = sum(1 for r in res.rows if r.get("error_type"))
+    print(f"study {args.study}: {len(res.rows)} runs ({res.skipped} resumed, {failed} failed) in {res.seconds:.1f} s")
+    for path in res.files.values():
+        print(f"  wrote {path}")
+    return 0
+
+
 def _reproduce(args) -> int:
     from .reproduction import reproduce
 
@@ -183,6 +200,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-learning", action="store_true", help="model-based results only")
     s.add_argument("--quiet", action="store_true", help="no progress messages")
     s.set_defaults(func=_solve)
+    w = sub.add_parser("sweep", help="run a study: a grid of runs over epsilon, seeds and learning options, on Dask")
+    w.add_argument("study", help="TOML study file")
+    w.add_argument("--out", required=True, help="output folder (runs.csv, summary.csv, plots); reruns resume")
+    w.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask scheduler (default: a local cluster)")
+    w.add_argument("--workers", type=int, help="local cluster size (default: the machine's cores)")
+    w.add_argument("--chunk", type=int, help="runs per Dask task (default: automatic)")
+    w.add_argument("--inline", action="store_true", help="run in this process, without Dask")
+    w.add_argument("--quiet", action="store_true", help="no progress messages")
+    w.set_defaults(func=_sweep)
     r = sub.add_parser("reproduce", help="reproduce the paper's simulation example")
     r.add_argument("--out", default="reproduction", help="output folder (default ./reproduction)")
     r.add_argument("--quiet", action="store_true", help="no progress messages")

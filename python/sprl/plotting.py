@@ -50,16 +50,27 @@ def figure1(cases: Sequence[Mapping[str, Any]]):
     return fig
 
 
-def error_vs_epsilon(eps: np.ndarray, errors: Mapping[str, np.ndarray], slopes: Mapping[str, float]):
-    """Max state error against ε on log-log axes, one line per composite, with fitted slopes."""
-    fig, axes = new_figure(size=(5.6, 4.2))
+def error_vs_epsilon(eps: np.ndarray, errors: Mapping[str, np.ndarray], slopes: Mapping[str, Any], *,
+                     bands: Mapping[str, np.ndarray] | None = None):
+    """Max state error against ε on log-log axes, one line per composite, with fitted slopes.
+
+    ``slopes`` maps each name to a slope or to ``(slope, half-width of its 95 % interval)``;
+    ``bands`` (optional) to the standard deviation drawn as a band around the line.
+    """
+    fig, axes = new_figure(size=(5.8, 4.4))
     ax = axes[0][0]
-    for marker, (name, err) in zip(("o-", "s--", "^:"), errors.items()):
-        ax.loglog(eps, err, marker, label=f"{name} (slope {slopes[name]:.2f})")
+    for marker, (name, err) in zip(("o-", "s--", "^:", "d-."), errors.items()):
+        s = slopes[name]
+        s, ci = (s, None) if np.isscalar(s) else s
+        label = f"{name} (slope {s:.2f}" + (f" ± {ci:.2f})" if ci is not None and np.isfinite(ci) else ")")
+        line, = ax.loglog(eps, err, marker, label=label)
+        if bands is not None and name in bands:
+            lo = np.maximum(err - bands[name], err * 1e-3)
+            ax.fill_between(eps, lo, err + bands[name], color=line.get_color(), alpha=0.2)
     ax.set_xlabel("ε = 1/T")
     ax.set_ylabel("max |x(t) - x*(t)|")
     ax.grid(alpha=0.3, which="both")
-    ax.legend()
+    ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
 

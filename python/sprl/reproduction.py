@@ -19,10 +19,13 @@ import numpy as np
 
 from . import plotting
 from .composite import CompositeGains, compare, simulate_composite
+from .errors import ConvergenceError
 from .exact import solve_exact
 from .layers import initial_regulator, terminal_regulator
 from .learning import LearningOptions, learn_regulators
 from .problem import paper_example
+from .sweep import Study, slope_with_interval
+from .sweep import sweep as run_sweep
 
 __all__ = ["reproduce", "Reproduction", "PAPER_GAINS"]
 
@@ -44,10 +47,18 @@ class Reproduction:
     slope_model: float
     slope_learned: float
     seconds: float
+    #: Half-widths of the slopes' 95 % intervals, by composite.
+    slope_intervals: dict | None = None
 
 
-def _fit_slope(eps: np.ndarray, err: np.ndarray) -> float:
-    return float(np.polyfit(np.log(eps), np.log(err), 1)[0])
+#: The paper's example as problem-file data (what a study's runs parse on the workers).
+PAPER_DATA = {"horizon": 10.0, "x0": [0.5], "xT": [0.9],
+              "coefficients": {"A": {"polynomial": [[[-1.0]], [[-0.2]]]}, "B": [[1.0]], "Q": [[1.0]], "R": [[1.0]]}}
+
+
+def _slope_text(slope: tuple[float, float]) -> str:
+    s, ci = slope
+    return f"{s:.3f} ± {ci:.3f}" if math.isfinite(ci) else f"{s:.3f}"
 
 
 def _run(eps: float, options: LearningOptions):
@@ -61,11 +72,12 @@ def _run(eps: float, options: LearningOptions):
 
 
 def reproduce(out: str | Path = "reproduction", *, epsilons=(0.9, 0.5, 0.1),
-              sweep=tuple(np.geomspace(0.9, 0.01, 10)), options: LearningOptions | None = None,
+              sweep=tuple(np.geomspace(0.9, 0.01, 10)), seeds=(0, 1, 2, 3), options: LearningOptions | None = None,
               progress: Progress | None = None) -> Reproduction:
     """Reproduces the paper's simulation example into ``out``.
 
-    Writes ``figure1.png``, ``error_vs_epsilon.png`` and ``report.md``.
+    Writes ``figure1.png``, ``error_vs_epsilon.png`` (mean and ±1 sd over ``seeds`` for each ε of
+    ``sweep``, with fitted slopes and 95 % intervals, from :func:`sprl.sweep`) and ``report.md``.
     """
     say = progress or (lambda s: None)
     start = time.perf_counter()
@@ -87,19 +99,31 @@ def reproduce(out: str | Path = "reproduction", *, epsilons=(0.9, 0.5, 0.1),
     figure = outdir / "figure1.png"
     plotting.figure1(cases).savefig(figure, dpi=110)
 
-    eps_arr = np.array(sorted(sweep, reverse=True), float)
+    say(f"error against epsilon: {len(sweep)} values x {len(seeds)} seeds (sprl.sweep, in this process)")
+    study = Study(PAPER_DATA, {"epsilon": tuple(float(e) for e in sorted(sweep, reverse=True)), "seed": tuple(seeds)},
+                  forms=("feedback", "replanned"), learning=True)
+    res = run_sweep(study, inline=True)
+    failed = [r for r in res.rows if r["error_type"]]
+    if failed:
+        raise ConvergenceError(f"{len(failed)} runs of the error sweep failed, e.g. {failed[0]['error_message']}")
+    eps_arr = np.array(study.axes["epsilon"])
+    kinds = {"model-based composite": "model_feedback_state_error", "learned composite": "learned_feedback_state_error",
+             "learned, re-planned": "learned_replanned_state_error"}
+    errors, bands, slopes = {}, {}, {}
+    for label, col in kinds.items():
+        per = np.array([[float(r[col]) for r in res.rows if r["epsilon"] == e] for e in eps_arr])
+        errors[label], bands[label] = per.mean(axis=1), per.std(axis=1)
+        slopes[label] = slope_with_interval(np.repeat(eps_arr, per.shape[1]), per.ravel())
     rows = []
-    for eps in eps_arr:
-        say(f"error sweep: epsilon = {eps:.3g}")
-        _, exact, cm, cl, _ = _run(float(eps), options)
-        ml = compare(cl, exact)
-        rows.append((compare(cm, exact).max_state_error, ml.max_state_error, ml.relative_cost_gap, cl.terminal_error))
-    err_model, err_learned = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
-    slope_model, slope_learned = _fit_slope(eps_arr, err_model), _fit_slope(eps_arr, err_learned)
+    for i, e in enumerate(eps_arr):
+        sel = [r for r in res.rows if r["epsilon"] == e]
+        rows.append((errors["model-based composite"][i], errors["learned composite"][i],
+                     float(np.mean([float(r["learned_feedback_cost_gap"]) for r in sel])),
+                     float(np.mean([float(r["learned_feedback_terminal_error"]) for r in sel])),
+                     errors["learned, re-planned"][i]))
     error_plot = outdir / "error_vs_epsilon.png"
-    plotting.error_vs_epsilon(eps_arr, {"model-based composite": err_model, "learned composite": err_learned},
-                              {"model-based composite": slope_model, "learned composite": slope_learned}
-                              ).savefig(error_plot, dpi=110)
+    plotting.error_vs_epsilon(eps_arr, errors, slopes, bands=bands).savefig(error_plot, dpi=110)
+    slope_model, slope_learned = slopes["model-based composite"][0], slopes["learned composite"][0]
 
     seconds = time.perf_counter() - start
     ka, kb = math.sqrt(2) - 1, -1.2 - math.sqrt(2.44)
@@ -112,9 +136,12 @@ def reproduce(out: str | Path = "reproduction", *, epsilons=(0.9, 0.5, 0.1),
         est_ka=", ".join(f"{g['est_a']:.1e}" for g in gains), est_kb=", ".join(f"{g['est_b']:.1e}" for g in gains),
         err_ka=", ".join(f"{abs(g['Ka'] - ka) / ka:.1e}" for g in gains),
         err_kb=", ".join(f"{abs(g['Kb'] - kb) / abs(kb):.1e}" for g in gains),
-        error_rows="\n".join(f"| {e:.4g} | {a:.3e} | {b:.3e} | {c:.3e} | {d:.2e} |" for e, (a, b, c, d) in zip(eps_arr, rows)),
-        eps_min=f"{eps_arr.min():.3g}", eps_max=f"{eps_arr.max():.3g}",
-        slope_model=f"{slope_model:.3f}", slope_learned=f"{slope_learned:.3f}", seconds=f"{seconds:.1f}")
+        error_rows="\n".join(f"| {e:.4g} | {a:.3e} | {b:.3e} | {f:.3e} | {c:.3e} | {d:.2e} |"
+                              for e, (a, b, c, d, f) in zip(eps_arr, rows)),
+        eps_min=f"{eps_arr.min():.3g}", eps_max=f"{eps_arr.max():.3g}", seeds=len(seeds),
+        slope_model=_slope_text(slopes["model-based composite"]), slope_learned=_slope_text(slopes["learned composite"]),
+        slope_replanned=_slope_text(slopes["learned, re-planned"]), seconds=f"{seconds:.1f}")
     report = outdir / "report.md"
     report.write_text(text, encoding="utf-8")
-    return Reproduction(outdir, figure, error_plot, report, gains, slope_model, slope_learned, seconds)
+    return Reproduction(outdir, figure, error_plot, report, gains, slope_model, slope_learned, seconds,
+                        {k: v[1] for k, v in slopes.items()})
