@@ -412,7 +412,7 @@ def _plots(study: Study, rows: list[dict], out: Path) -> dict:
 
 
 def _chunks(tasks: list, workers: int, chunk: int | None) -> list[list]:
-    size = chunk or max(1, min(64, math.ceil(len(tasks) / max(1, 8 * workers))))
+    size = chunk or max(1, min(64, math.ceil(len(tasks) / max(1, 4 * workers))))
     return [tasks[i:i + size] for i in range(0, len(tasks), size)]
 
 
@@ -433,7 +433,7 @@ def sweep(study: Study | str | Path, *, client: Any = None, out: str | Path | No
     inline : bool
         Run in this process, without Dask.
     chunk : int, optional
-        Runs per Dask task (default: the grid split into about 8 tasks per worker, at most 64 runs each).
+        Runs per Dask task (default: the grid split into about 4 tasks per worker, at most 64 runs each).
 
     Returns
     -------
@@ -515,8 +515,9 @@ def _run_dask(study: Study, tasks: list, client: Any, workers: int | None, chunk
         n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
         dash = getattr(client, "dashboard_link", None)
         say(f"Dask: {n_workers} workers" + (f", dashboard {dash}" if dash else ""))
-        problem = client.scatter(study.problem, broadcast=True)
-        futures = [client.submit(_run_chunk, problem, c, study.forms, study.learning, pure=False, retries=1)
+        # The problem is a small dict: sent with each task (a scattered copy would be shared by key
+        # between studies on one client, and could be released under another's feet).
+        futures = [client.submit(_run_chunk, study.problem, c, study.forms, study.learning, pure=False, retries=1)
                    for c in _chunks(tasks, n_workers, chunk)]
         for fut in as_completed(futures):
             record(fut.result())
