@@ -19,9 +19,15 @@ estimate (which sees the nonlinearity as a misfit) covers each gap.
 Run: python examples/gallery/pendulum.py
 """
 
+import os
+from pathlib import Path
+
 import numpy as np
+from matplotlib.figure import Figure
 
 import sprl
+
+OUT = Path(os.environ.get("SPRL_GALLERY_OUT", "."))
 
 G_OVER_L, DAMPING = 1.0, 0.5
 
@@ -36,6 +42,7 @@ def main():
     K_lin = sprl.lqr(A_lin, B_lin, np.eye(2), np.eye(1))[0]
     plant = sprl.Plant.from_function(pendulum, states=2, inputs=1)
     print(f"LQR gain of the linearization: {np.round(K_lin, 6).tolist()}")
+    spread, gaps = [], []
     for amplitude in (0.05, 0.1, 0.2):
         opts = sprl.LearningOptions(amplitude=amplitude, window=20.0, drift=False, max_error=np.inf)
         episode = sprl.explore(plant, opts, t1=20.0, x0=[0.0, 0.0])
@@ -45,6 +52,18 @@ def main():
         print(f"amplitude {amplitude:4.2f}: K = {np.round(learned.K, 6).tolist()}, theta_rms {theta_rms:.3f}, "
               f"gap {gap:.1e} (predicted theta_rms^2/6 = {theta_rms ** 2 / 6:.1e}, "
               f"estimate {learned.error_estimate.total:.1e})")
+        spread.append(theta_rms)
+        gaps.append(gap)
+    if "SPRL_GALLERY_OUT" in os.environ:
+        fig = Figure(figsize=(5.2, 3.8), layout="constrained")
+        ax = fig.add_subplot()
+        ax.loglog(spread, gaps, "o-", label="learned gain vs the linearization's LQR")
+        ax.loglog(spread, np.square(spread) / 6, "k:", label="θ_rms² / 6")
+        ax.set_xlabel("θ_rms of the exploration")
+        ax.set_ylabel("relative gain gap")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+        fig.savefig(OUT / "pendulum.png", dpi=100)
 
 
 if __name__ == "__main__":

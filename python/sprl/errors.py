@@ -39,8 +39,20 @@ __all__ = [
 ]
 
 
+#: Longest error message: longer ones (an input echoed back) are cut in the middle.
+MAX_MESSAGE = 1000
+
+
 class SprlError(Exception):
-    """Base class of every error sprl raises on purpose."""
+    """Base class of every error sprl raises on purpose. Its message is at most
+    :data:`MAX_MESSAGE` characters: a longer one keeps its start and end."""
+
+    def __init__(self, *args):
+        if len(args) == 1 and isinstance(args[0], str) and len(args[0]) > MAX_MESSAGE:
+            text = args[0]
+            cut = len(text) - MAX_MESSAGE + 60
+            args = (f"{text[:MAX_MESSAGE - 260]} ... ({cut} characters cut) ... {text[-200:]}",)
+        super().__init__(*args)
 
 
 class InvalidProblemError(SprlError, ValueError):
