@@ -16,7 +16,14 @@ nav:
       - Noisy data: howto/noisy-data.md
       - Reading the error estimates: howto/error-estimates.md
       - Running a study: howto/studies.md
-  - Gallery: gallery/index.md
+  - Gallery:
+      - gallery/index.md
+      - gallery/figure1.md
+      - gallery/error_vs_epsilon.md
+      - gallery/mimo_ltv.md
+      - gallery/recorded_noisy.md
+      - gallery/pendulum.md
+      - gallery/exact_vs_bvp.md
   - Reference:
       - Problem files: reference/problem-files.md
       - Command line and JSON: reference/cli.md

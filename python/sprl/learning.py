@@ -526,7 +526,10 @@ def explore(source: Problem | Plant, options: LearningOptions = LearningOptions(
     x0 : array (n,), optional
         Start state (default ``problem.x0``; a plant needs it).
 
-    The probe used is in :attr:`Episode.design`.
+    Returns
+    -------
+    Episode
+        The rows; the probe used is in :attr:`Episode.design`.
     """
     plant = _as_plant(source)
     n, m = plant.states, plant.inputs
@@ -719,29 +722,46 @@ def learn_regulators(source: Problem | Plant, options: LearningOptions = Learnin
                      horizon: float | None = None, x0=None, xT=None) -> LearningResult:
     """Learns K_a and K_b from exploration data, without the model.
 
-    Parameters
-    ----------
-    source : Problem or Plant
-        A problem (its plant, weights, horizon and endpoints), or a
-        :class:`sprl.Plant` (python-control or scipy state space, or a
-        function ``f(t, x, u)``) with ``Q``, ``R`` (both regulators),
-        ``horizon``, ``x0`` and ``xT`` given here.
-    options : LearningOptions
-
     The initial regulator uses rows from ``[0, w]`` with ``Q(0), R(0)``; the
     terminal one rows from ``[T - w, T]`` read backwards with ``Q(1), R(1)``,
     where ``w ≤ max_window`` (default ``min(T/2, 100)``). When the horizon is
     longer than both windows, the middle is not simulated: the terminal data
     come from a second run of the plant from ``x0`` starting at ``T - w``.
-
     When a regulator cannot be learned to ``max_error`` (an
     :class:`ExcitationError` or :class:`AccuracyError`), both episodes are
     explored again with twice the sines and amplitude, up to
     ``options.max_growth`` times; then the last error is raised.
 
-    Returns a :class:`LearningResult` that also reports how far the estimated
-    frozen pairs are from the truth (when the plant has a model), and the
-    probes used.
+    Parameters
+    ----------
+    source : Problem or Plant
+        A problem (its plant, weights, horizon and endpoints), or a
+        :class:`sprl.Plant` (python-control or scipy state space, or a
+        function ``f(t, x, u)``) with the keywords below.
+    options : LearningOptions
+    Q : (n, n), optional
+        With a Plant: the state weight of both regulators.
+    R : (m, m), optional
+        With a Plant: the control weight.
+    horizon : float, optional
+        With a Plant: T.
+    x0, xT : (n,), optional
+        With a Plant: the endpoints (x0 starts the episodes; xT is kept for the controller).
+
+    Returns
+    -------
+    LearningResult
+        Both regulators, how far the estimated frozen pairs are from the
+        truth (when the plant has a model), and the probes used.
+
+    Examples
+    --------
+    >>> import sprl
+    >>> res = sprl.learn_regulators(sprl.paper_example(epsilon=0.1))
+    >>> round(float(res.Ka[0, 0]), 5), round(float(res.Kb[0, 0]), 5)
+    (0.41421, -2.76205)
+    >>> bool(res.initial.error_estimate.total < 1e-6)
+    True
     """
     plant = _as_plant(source)
     if isinstance(source, Problem):
