@@ -9,13 +9,17 @@ build. ``SPRL_DOCS_QUICK=1`` asks the scripts for their quick settings (CI).
 from __future__ import annotations
 
 import ast
+import logging
 import os
+import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 GALLERY = ROOT / "examples" / "gallery"
+log = logging.getLogger("mkdocs.hooks.gallery")
 
 
 def _docstring(path: Path) -> tuple[str, str]:
@@ -29,14 +33,16 @@ def _gallery(docs: Path) -> None:
     pages = []
     for script in sorted(GALLERY.glob("*.py")):
         out = out_root / script.stem
-        out.mkdir(parents=True, exist_ok=True)
-        for old in out.glob("*.png"):
-            old.unlink()
+        # a fresh folder: a study left by an earlier build would be resumed, not rerun
+        shutil.rmtree(out, ignore_errors=True)
+        out.mkdir(parents=True)
+        start = time.perf_counter()
         env = {**os.environ, "SPRL_GALLERY_OUT": str(out), "MPLBACKEND": "Agg"}
         proc = subprocess.run([sys.executable, str(script)], cwd=ROOT, env=env, capture_output=True, text=True,
                               timeout=900)
         if proc.returncode != 0:
             raise RuntimeError(f"gallery example {script.name} failed:\n{proc.stderr[-3000:]}")
+        log.info("gallery: %s ran in %.1f s", script.name, time.perf_counter() - start)
         title, text = _docstring(script)
         figures = sorted(out.glob("*.png"))
         body = [f"# {title}", "", text, "", "## Output", "", "```text", proc.stdout.strip(), "```", ""]
@@ -44,11 +50,11 @@ def _gallery(docs: Path) -> None:
         code = script.read_text(encoding="utf-8")
         body += ["## Source", "", f"`examples/gallery/{script.name}`:", "", "```python", code.rstrip(), "```", ""]
         (out_root / f"{script.stem}.md").write_text("\n".join(body), encoding="utf-8")
-        pages.append((script.stem, title, figures))
+        pages.append((script.stem, title))
     index = ["# Gallery", "",
              "Executed example scripts: the documentation build runs each one (`examples/gallery/`), so a broken "
              "example fails the build, and shows what it printed and drew.", ""]
-    for stem, title, figures in pages:
+    for stem, title in pages:
         index.append(f"- [{title}]({stem}.md)")
     (out_root / "index.md").write_text("\n".join(index) + "\n", encoding="utf-8")
 
