@@ -138,6 +138,14 @@ class CompositeGains:
     ShapeError, NonFiniteError
         On construction, from the core's checks (a learned pair the data could
         not identify is NaN, and so is its layer matrix).
+
+    Examples
+    --------
+    >>> import sprl
+    >>> p = sprl.paper_example(epsilon=0.1)
+    >>> gains = sprl.CompositeGains.from_regulators(sprl.initial_regulator(p), sprl.terminal_regulator(p))
+    >>> gains.Ka, gains.Mb
+    (array([[0.41421356]]), array([[1.56204994]]))
     """
 
     Ka: np.ndarray
@@ -270,6 +278,28 @@ def simulate_composite(problem: Problem, gains: CompositeGains, *, form: str | F
     Returns
     -------
     ClosedLoop
+
+    Raises
+    ------
+    InvalidArgumentError
+        An unknown form, a step that is not positive or too many steps.
+    ShapeError
+        Gains that do not fit the problem.
+
+    Examples
+    --------
+    The composite is O(ε) from the optimum; re-planning removes the terminal miss:
+
+    >>> import sprl
+    >>> p = sprl.paper_example(epsilon=0.1)
+    >>> gains = sprl.CompositeGains.from_regulators(sprl.initial_regulator(p), sprl.terminal_regulator(p))
+    >>> exact = sprl.solve_exact(p)
+    >>> m = sprl.compare(sprl.simulate_composite(p, gains, form="feedback"), exact)
+    >>> f"{m.max_state_error:.1e}, {m.terminal_error:.1e}"
+    '2.1e-03, 1.8e-03'
+    >>> m = sprl.compare(sprl.simulate_composite(p, gains, form=sprl.Replanned(replan_every=5)), exact)
+    >>> f"{m.terminal_error:.0e}"
+    '7e-06'
     """
     form = as_form(form)
     n, m = problem.states, problem.inputs
@@ -284,7 +314,29 @@ def simulate_composite(problem: Problem, gains: CompositeGains, *, form: str | F
 
 
 def compare(run: ClosedLoop, exact: ExactSolution) -> Metrics:
-    """Cost, terminal error and the largest state and control errors against the exact optimum on ``run.t``."""
+    """Cost, terminal error and the largest state and control errors against the exact optimum on ``run.t``.
+
+    Parameters
+    ----------
+    run : ClosedLoop
+    exact : ExactSolution
+        Interpolated (cubic Hermite) onto ``run.t``.
+
+    Returns
+    -------
+    Metrics
+        ``cost``, ``optimal_cost``, ``terminal_error = |x(T) − xT|``,
+        ``max_state_error = max_t |x(t) − x*(t)|`` and ``max_control_error``.
+
+    Examples
+    --------
+    >>> import sprl
+    >>> p = sprl.paper_example(epsilon=0.1)
+    >>> gains = sprl.CompositeGains.from_regulators(sprl.initial_regulator(p), sprl.terminal_regulator(p))
+    >>> m = sprl.compare(sprl.simulate_composite(p, gains), sprl.solve_exact(p))
+    >>> f"{m.relative_cost_gap:.1e}"
+    '3.8e-03'
+    """
     xs, _, us = exact.at(run.t)
     return Metrics(run.cost, exact.cost, run.terminal_error, float(np.abs(run.x - xs).max()),
                    float(np.abs(run.u - us).max()))
@@ -307,6 +359,16 @@ class Controller:
         ``t_c`` of the switching form.
     sample_time : float or None
         The replanned form's re-split period.
+
+    Examples
+    --------
+    A learned composite, deployed: call it with the measured state at each sample.
+
+    >>> import sprl
+    >>> p = sprl.paper_example(epsilon=0.1)
+    >>> ctrl = sprl.learn_regulators(p).controller(horizon=p.horizon, x0=p.x0, xT=p.xT)
+    >>> ctrl(0.0, p.x0).round(6)
+    array([-0.207106])
     """
 
     gains: CompositeGains

@@ -130,6 +130,13 @@ def solve_exact(problem: Problem, *, points: int = 2001, method: str = "rk4", st
     Returns
     -------
     ExactSolution
+
+    Examples
+    --------
+    >>> import sprl
+    >>> ex = sprl.solve_exact(sprl.paper_example(epsilon=0.1))
+    >>> ex.x.shape, round(ex.cost, 6), bool(ex.terminal_error < 1e-9)
+    ((2001, 1), 1.165539, True)
     """
     if int(points) < 2:
         raise InvalidArgumentError(f"points must be >= 2, got {points}")
@@ -362,6 +369,16 @@ def solve_bvp_reference(problem: Problem, *, tol: float = 1e-10, nodes: int | No
     -------
     BVPReference
         With ``success``, ``status`` and ``message`` always set.
+
+    Examples
+    --------
+    The independent reference agrees with the Riccati dichotomy:
+
+    >>> import numpy as np, sprl
+    >>> p = sprl.paper_example(epsilon=0.1)
+    >>> ref = sprl.solve_bvp_reference(p)
+    >>> ref.success, bool(np.max(np.abs(ref.x - sprl.solve_exact(p).x)) < 1e-8)
+    (True, True)
     """
     from scipy.integrate import solve_bvp  # on first use, as in _solve_ivp
 

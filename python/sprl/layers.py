@@ -74,6 +74,27 @@ def initial_regulator(problem: Problem) -> Regulator:
 
     ``P_a(0)`` is the stabilizing root of ``A'P + PA - PSP + Q = 0`` at τ = 0 and
     ``K_a = R(0)⁻¹ B(0)' P_a(0)``.
+
+    Parameters
+    ----------
+    problem : Problem
+
+    Returns
+    -------
+    Regulator
+        ``K`` (m, n), ``P`` (n, n) ⪰ 0 and the Hurwitz ``closed_loop = A(0) - B(0)K``.
+
+    Raises
+    ------
+    AssumptionError
+        ``(A(0), B(0))`` is not stabilizable (no stabilizing root).
+
+    Examples
+    --------
+    >>> import sprl
+    >>> ra = sprl.initial_regulator(sprl.paper_example(epsilon=0.1))
+    >>> ra.K, ra.closed_loop
+    (array([[0.41421356]]), array([[-1.41421356]]))
     """
     return regulator_from_matrices("initial", *problem.at(0.0))
 
@@ -83,5 +104,26 @@ def terminal_regulator(problem: Problem) -> Regulator:
 
     ``dx_b/dβ = -A(1) x_b - B(1) u_b``; ``P_b(1) ⪯ 0`` is the anti-stabilizing root
     ``-P⁺(-A(1), -B(1))`` and ``K_b = R(1)⁻¹ B(1)' P_b(1)``.
+
+    Parameters
+    ----------
+    problem : Problem
+
+    Returns
+    -------
+    Regulator
+        ``K`` (m, n), ``P`` (n, n) ⪯ 0 and the anti-Hurwitz ``closed_loop = A(1) - B(1)K``.
+
+    Raises
+    ------
+    AssumptionError
+        ``(-A(1), -B(1))`` is not stabilizable.
+
+    Examples
+    --------
+    >>> import sprl
+    >>> rb = sprl.terminal_regulator(sprl.paper_example(epsilon=0.1))
+    >>> rb.K, rb.P, rb.closed_loop
+    (array([[-2.76204994]]), array([[-2.76204994]]), array([[1.56204994]]))
     """
     return regulator_from_matrices("terminal", *problem.at(1.0))

@@ -530,6 +530,13 @@ def explore(source: Problem | Plant, options: LearningOptions = LearningOptions(
     -------
     Episode
         The rows; the probe used is in :attr:`Episode.design`.
+
+    Examples
+    --------
+    >>> import sprl
+    >>> ep = sprl.explore(sprl.paper_example(epsilon=0.1))
+    >>> ep.rows, ep.design.sines, ep.ixx.shape
+    (1000, 100, (1000, 1))
     """
     plant = _as_plant(source)
     n, m = plant.states, plant.inputs
@@ -649,6 +656,23 @@ def learn_regulator(ep: Episode, Q, R, *, initial_gain=None, options: LearningOp
         ``max_iter`` reached.
     AccuracyError
         The estimated gain error exceeds ``options.max_error``.
+
+    Returns
+    -------
+    LearnedRegulator
+        ``K`` (m, n), ``P`` (n, n), the :class:`ErrorEstimate` and the diagnostics.
+
+    Examples
+    --------
+    On a time-invariant plant the learned gain equals the ARE gain:
+
+    >>> import numpy as np, sprl
+    >>> A, B = [[0, 1], [-1, -0.5]], [[0], [1]]
+    >>> ep = sprl.explore(sprl.Plant.from_matrices(A, B), t1=10.0, x0=[1.0, 0.0])
+    >>> reg = sprl.learn_regulator(ep, np.eye(2), 1.0)
+    >>> K, S, E = sprl.lqr(A, B, np.eye(2), 1.0)
+    >>> bool(np.max(np.abs(reg.K - K)) <= reg.error_estimate.total * np.max(np.abs(K)))
+    True
     """
     n, m = ep.states, ep.inputs
     Q = as_matrix(Q, "Q", shape=(n, n))
@@ -859,6 +883,30 @@ def rows_from_samples(t, x, u, *, interval: float | None = None, estimator: str 
     ``(2ωh)⁴/180``: sample at least ~20× faster than the fastest probe
     frequency for 1e-6 (``tests/test_learning.py`` measures the learned-gain
     error against the rate).
+
+    Returns
+    -------
+    Episode
+        ``rows`` data rows, the noise estimate ``noise`` (n,), ``ls_bias`` and the ``estimator`` used.
+
+    Raises
+    ------
+    ShapeError, NonFiniteError
+        Inconsistent shapes, NaN or infinite samples.
+    InvalidArgumentError
+        A non-uniform ``t``, or an ``interval`` that is not an even number of steps.
+
+    Examples
+    --------
+    >>> import numpy as np, sprl
+    >>> from scipy.integrate import solve_ivp
+    >>> t = np.linspace(0.0, 10.0, 5001)
+    >>> probe = lambda s: 0.1 * (np.sin(3 * s) + np.sin(7.3 * s) + np.cos(1.1 * s))
+    >>> run = solve_ivp(lambda s, x: -x + probe(s), (0.0, 10.0), [0.5], t_eval=t, rtol=1e-12, atol=1e-12)
+    >>> x, u = run.y.T, probe(t)[:, None]
+    >>> ep = sprl.rows_from_samples(t, x, u)
+    >>> ep.rows, ep.estimator, bool(ep.noise[0] < 1e-9)
+    (2500, 'ls', True)
     """
     t = np.asarray(t, float)
     x = np.atleast_2d(np.asarray(x, float))
@@ -904,6 +952,40 @@ def learn_from_recorded(t, x, u, Q, R, *, interval: float | None = None, reverse
     estimator : {"auto", "ls", "iv"}, optional
         How noisy samples are handled (default ``options.estimator``); see
         :func:`rows_from_samples`.
+
+    interval : float, optional
+        Row length δt (default two sample steps).
+    horizon : float, optional
+        T, for ``reverse``.
+    initial_gain : (m, n), optional
+        K0 (default: LQR on the data's least-squares frozen pair).
+    options : LearningOptions
+        ``window``, ``max_error`` and the policy-iteration settings.
+
+    Returns
+    -------
+    LearnedRegulator
+
+    Raises
+    ------
+    ShapeError, NonFiniteError, InvalidArgumentError
+        Inconsistent or non-finite samples, a non-uniform ``t``.
+    ExcitationError, DivergenceError, NoConvergenceError, AccuracyError
+        As :func:`learn_regulator`.
+
+    Examples
+    --------
+    A record of ``dx/dt = -x + u`` under a three-sine probe (here simulated):
+
+    >>> import numpy as np, sprl
+    >>> from scipy.integrate import solve_ivp
+    >>> t = np.linspace(0.0, 10.0, 5001)
+    >>> probe = lambda s: 0.1 * (np.sin(3 * s) + np.sin(7.3 * s) + np.cos(1.1 * s))
+    >>> run = solve_ivp(lambda s, x: -x + probe(s), (0.0, 10.0), [0.5], t_eval=t, rtol=1e-12, atol=1e-12)
+    >>> x, u = run.y.T, probe(t)[:, None]
+    >>> reg = sprl.learn_from_recorded(t, x, u, 1.0, 1.0)
+    >>> round(float(reg.K[0, 0]), 6), bool(reg.error_estimate.total < 1e-6)
+    (0.414214, True)
     """
     ep = rows_from_samples(t, x, u, interval=interval, estimator=options.estimator if estimator is None else estimator)
     if reverse:
@@ -940,6 +1022,18 @@ def learn_regulators_from_recorded(t, x, u, *, Q=None, R=None, Q0=None, R0=None,
     -------
     LearningResult
         With ``pair_error`` empty (there is no model to compare with).
+
+    Examples
+    --------
+    >>> import numpy as np, sprl
+    >>> from scipy.integrate import solve_ivp
+    >>> t = np.linspace(0.0, 10.0, 5001)
+    >>> probe = lambda s: 0.1 * (np.sin(3 * s) + np.sin(7.3 * s) + np.cos(1.1 * s))
+    >>> run = solve_ivp(lambda s, x: -x + probe(s), (0.0, 10.0), [0.5], t_eval=t, rtol=1e-12, atol=1e-12)
+    >>> x, u = run.y.T, probe(t)[:, None]
+    >>> res = sprl.learn_regulators_from_recorded(t, x, u, Q=1.0, R=1.0)
+    >>> round(float(res.Ka[0, 0]), 6), round(float(res.Kb[0, 0]), 6)
+    (0.414214, -2.414214)
     """
     def pick(both, one, name):
         if one is None and both is None:

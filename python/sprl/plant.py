@@ -62,6 +62,20 @@ class Plant:
         """A linear plant from coefficients of τ = t/T (any form :func:`sprl.as_coefficient` takes).
 
         ``horizon`` is T, which maps t to τ (irrelevant for constant A and B).
+
+        Returns
+        -------
+        Plant
+
+        Examples
+        --------
+        >>> import sprl
+        >>> plant = sprl.Plant.from_matrices([[0, 1], [-1, -0.5]], [[0], [1]])
+        >>> plant.states, plant.inputs, plant.kind
+        (2, 1, 'linear')
+        >>> ep = sprl.explore(plant, t1=10.0, x0=[1.0, 0.0])
+        >>> ep.rows
+        1000
         """
         a = as_coefficient(A, name="A", horizon=horizon, time=time)
         b = as_coefficient(B, name="B", horizon=horizon, time=time)
@@ -84,7 +98,34 @@ class Plant:
 
     @classmethod
     def from_function(cls, f: Callable, *, states: int, inputs: int) -> Plant:
-        """A black-box plant ``f(t, x, u) -> dx/dt`` (t float, x (n,), u (m,); returns (n,))."""
+        """A black-box plant ``f(t, x, u) -> dx/dt`` (t float, x (n,), u (m,); returns (n,)).
+
+        The learner calls ``f`` from the Rust RK4 loop (four calls per step), so a
+        nonlinear plant is explored exactly like a linear one; only ``x`` and ``u``
+        are recorded.
+
+        Returns
+        -------
+        Plant
+
+        Raises
+        ------
+        InvalidArgumentError
+            ``f`` is not callable, or ``states``/``inputs`` are not positive integers.
+
+        Examples
+        --------
+        A black box that happens to be ``dx/dt = -x + u``: the learned gains equal the
+        ARE gains of ``(-1, 1)`` and of the reversed pair ``(1, -1)``.
+
+        >>> import sprl
+        >>> plant = sprl.Plant.from_function(lambda t, x, u: -x + u, states=1, inputs=1)
+        >>> res = sprl.learn_regulators(plant, Q=1.0, R=1.0, horizon=10.0, x0=[0.5], xT=[0.9])
+        >>> round(float(res.Ka[0, 0]), 6), round(float(res.Kb[0, 0]), 6)
+        (0.414214, -2.414214)
+        >>> round(float(sprl.lqr(1.0, -1.0, 1.0, 1.0)[0][0, 0]), 6)
+        -2.414214
+        """
         if not callable(f):
             raise InvalidArgumentError(f"f must be callable f(t, x, u) -> dx/dt, got {type(f).__name__}")
         for name, v in (("states", states), ("inputs", inputs)):

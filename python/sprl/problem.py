@@ -24,6 +24,9 @@ __all__ = ["Problem", "paper_example"]
 class Problem:
     """A validated problem. Build it with :meth:`Problem.create`.
 
+    ``dx/dt = A(τ)x + B(τ)u`` on ``t ∈ [0, T]``, ``τ = t/T``, ``ε = 1/T``; minimize
+    ``J = ½∫₀ᵀ x'Q(τ)x + u'R(τ)u dt`` subject to ``x(0) = x0`` and ``x(T) = xT``.
+
     Attributes
     ----------
     A, B, Q, R : Coefficient
@@ -33,6 +36,13 @@ class Problem:
         T > 0.
     x0, xT : ndarray, shape (n,)
         Fixed endpoints.
+
+    Examples
+    --------
+    >>> import sprl
+    >>> p = sprl.Problem.create("-(1 + 0.2*tau)", 1.0, 1.0, 1.0, horizon=10.0, x0=[0.5], xT=[0.9])
+    >>> p.epsilon, p.A(0.5)
+    (0.1, array([[-1.1]]))
     """
 
     A: Coefficient
@@ -62,6 +72,10 @@ class Problem:
         check_assumptions : bool
             Check the Hamiltonian and stabilizability assumptions at τ = 0 and 1.
 
+        Returns
+        -------
+        Problem
+
         Raises
         ------
         InvalidProblemError
@@ -69,6 +83,21 @@ class Problem:
             PD somewhere on [0, 1] (checked by the core), T <= 0.
         AssumptionError
             M_H has eigenvalues on the imaginary axis, or a frozen pair is not stabilizable.
+
+        Examples
+        --------
+        A two-state plant with a stiffening spring, ``A`` a function of τ:
+
+        >>> import sprl
+        >>> A = lambda tau: [[0, 1], [-(1 + tau), -0.5]]
+        >>> p = sprl.Problem.create(A, [[0], [1]], [[1, 0], [0, 1]], 1.0, horizon=20.0, x0=[1, 0], xT=[0, 0])
+        >>> p.A(1.0)
+        array([[ 0. ,  1. ],
+               [-2. , -0.5]])
+        >>> sprl.Problem.create(-1.0, 1.0, 1.0, -1.0, horizon=10.0, x0=[0.5], xT=[0.9])
+        Traceback (most recent call last):
+        ...
+        sprl.errors.NotPositiveDefiniteError: R(tau) at tau = 0.000000 must be symmetric positive definite ...
         """
         T = as_number(horizon, "horizon", low=0.0, low_open=True)
         coeffs = [as_coefficient(v, name=k, horizon=T, time=time) for k, v in (("A", A), ("B", B), ("Q", Q), ("R", R))]
@@ -133,8 +162,30 @@ def paper_example(*, epsilon: float | None = None, horizon: float | None = None)
     """The paper's dissipating-mass example.
 
     ``A(τ) = -(1 + 0.2τ)`` (from ``m(t) = -1/(1 + 0.2t)`` read in normalized
-    time), ``B = 1``, ``q = r = 1``, ``x0 = 0.5``, ``xT = 0.9``. Give either
-    ``epsilon`` or ``horizon`` (default ε = 0.1).
+    time), ``B = 1``, ``q = r = 1``, ``x0 = 0.5``, ``xT = 0.9``.
+
+    Parameters
+    ----------
+    epsilon : float, optional
+        ε = 1/T > 0 (default 0.1).
+    horizon : float, optional
+        T, instead of ``epsilon``.
+
+    Returns
+    -------
+    Problem
+
+    Raises
+    ------
+    InvalidArgumentError
+        Both given, or ε ≤ 0.
+
+    Examples
+    --------
+    >>> import sprl
+    >>> p = sprl.paper_example(epsilon=0.05)
+    >>> p.horizon, p.A(0.0), p.A(1.0)
+    (20.0, array([[-1.]]), array([[-1.2]]))
     """
     if epsilon is not None and horizon is not None:
         raise InvalidArgumentError("give epsilon or horizon, not both")

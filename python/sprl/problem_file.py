@@ -70,6 +70,41 @@ def parse_problem(data: Mapping[str, Any], *, path: str | None = None) -> Proble
     """Builds a :class:`ProblemFile` from the parsed TOML mapping (see the README for the keys).
 
     Every error names the file (when given) once.
+
+    Parameters
+    ----------
+    data : mapping
+        ``tomllib.load`` output: ``horizon`` or ``epsilon``, ``x0``, ``xT``, ``[coefficients]`` and an
+        optional ``[learning]``.
+    path : str, optional
+        The file's name, for messages.
+
+    Returns
+    -------
+    ProblemFile
+
+    Raises
+    ------
+    ProblemFileError
+        Unknown or missing keys, wrong types.
+    InvalidProblemError, AssumptionError, ExpressionError
+        From the problem's own checks.
+
+    Examples
+    --------
+    The mapping a TOML file parses to (``tomllib.load``):
+
+    >>> import sprl
+    >>> pf = sprl.parse_problem({
+    ...     "horizon": 10.0, "x0": [0.5], "xT": [0.9],
+    ...     "coefficients": {"A": "[[-(1 + 0.2*tau)]]", "B": [[1.0]], "Q": [[1.0]], "R": [[1.0]]},
+    ...     "learning": {"sines": 50}})
+    >>> pf.problem.A(1.0), pf.learning.sines
+    (array([[-1.2]]), 50)
+    >>> sprl.parse_problem({"horizon": 10.0, "A": 1.0})
+    Traceback (most recent call last):
+    ...
+    sprl.errors.ProblemFileError: unknown top-level keys ['A']; allowed: [...]
     """
     try:
         return _parse(data, path)
@@ -121,6 +156,23 @@ def load_problem(path: str | Path) -> ProblemFile:
         The file cannot be read or is not valid TOML.
     InvalidProblemError, AssumptionError
         From :func:`parse_problem`.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile, sprl
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "mass.toml"
+    >>> _ = path.write_text('''
+    ... epsilon = 0.1
+    ... x0 = [0.5]
+    ... xT = [0.9]
+    ... [coefficients]
+    ... A = "[[-(1 + 0.2*tau)]]"
+    ... B = [[1.0]]
+    ... Q = [[1.0]]
+    ... R = [[1.0]]
+    ... ''')
+    >>> sprl.load_problem(path).problem.horizon
+    10.0
     """
     p = Path(path)
     try:

@@ -51,6 +51,16 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         R not positive definite.
     AssumptionError
         No stabilizing solution (an unstabilizable or undetectable pair).
+
+    Examples
+    --------
+    The scalar closed form ``S = a + √(a² + b²q/r)``, here ``1 + √2`` for the
+    unstable ``a = 1``:
+
+    >>> import sprl
+    >>> K, S, E = sprl.lqr(1.0, 1.0, 1.0, 1.0)
+    >>> round(float(S[0, 0]), 6), round(float(E[0].real), 6)
+    (2.414214, -1.414214)
     """
     A = as_matrix(A, "A")
     n = A.shape[0]

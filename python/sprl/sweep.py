@@ -89,6 +89,15 @@ class Study:
         Axes to draw the errors against (besides ε).
     seed : int
         Root of the runs' seeds (``SeedSequence``) when there is no ``seed`` axis.
+
+    Examples
+    --------
+    >>> import sprl
+    >>> mass = {"horizon": 10.0, "x0": [0.5], "xT": [0.9],
+    ...         "coefficients": {"A": "[[-(1 + 0.2*tau)]]", "B": [[1.0]], "Q": [[1.0]], "R": [[1.0]]}}
+    >>> study = sprl.Study(mass, {"epsilon": (0.2, 0.1), "seed": (0, 1)}, forms=("feedback",))
+    >>> len(sprl.sweep(study, inline=True).rows)
+    4
     """
 
     problem: dict
@@ -438,6 +447,19 @@ def sweep(study: Study | str | Path, *, client: Any = None, out: str | Path | No
     Returns
     -------
     SweepResult
+
+    Examples
+    --------
+    Two horizons of the paper example, run in this process (no Dask):
+
+    >>> import sprl
+    >>> mass = {"horizon": 10.0, "x0": [0.5], "xT": [0.9],
+    ...         "coefficients": {"A": "[[-(1 + 0.2*tau)]]", "B": [[1.0]], "Q": [[1.0]], "R": [[1.0]]}}
+    >>> res = sprl.sweep(sprl.Study(mass, {"epsilon": (0.2, 0.1)}), inline=True)
+    >>> [(float(r["epsilon"]), r["error_type"], r["covered"]) for r in res.rows]
+    [(0.2, '', True), (0.1, '', True)]
+
+    A cluster instead: ``sprl.sweep(study, client="tcp://scheduler:8786", out="study")``.
     """
     say = progress or (lambda s: None)
     if not isinstance(study, Study):
