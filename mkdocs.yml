@@ -4,7 +4,7 @@ docs_dir: docs
 strict: true
 theme:
   name: material
-  features: [navigation.sections, navigation.top, content.code.copy]
+  features: [navigation.sections, navigation.indexes, navigation.top, content.code.copy]
   palette:
     primary: indigo
 nav:
@@ -42,10 +42,14 @@ plugins:
             show_root_heading: true
             heading_level: 3
             merge_init_into_class: true
+            extensions:
+              - docs/hooks/roles.py:SphinxRoles
 hooks:
   - docs/hooks/gallery.py
 markdown_extensions:
   - admonition
+  - attr_list
+  - md_in_html
   - tables
   - toc:
       permalink: true

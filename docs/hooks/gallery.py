@@ -50,13 +50,16 @@ def _gallery(docs: Path) -> None:
         code = script.read_text(encoding="utf-8")
         body += ["## Source", "", f"`examples/gallery/{script.name}`:", "", "```python", code.rstrip(), "```", ""]
         (out_root / f"{script.stem}.md").write_text("\n".join(body), encoding="utf-8")
-        pages.append((script.stem, title))
+        pages.append((script.stem, title, text.split("\n\n")[0].replace("\n", " "), figures))
     index = ["# Gallery", "",
              "Executed example scripts: the documentation build runs each one (`examples/gallery/`), so a broken "
              "example fails the build, and shows what it printed and drew.", ""]
-    for stem, title in pages:
-        index.append(f"- [{title}]({stem}.md)")
-    (out_root / "index.md").write_text("\n".join(index) + "\n", encoding="utf-8")
+    index += ['<div class="grid cards" markdown>', ""]
+    for stem, title, summary, figures in pages:
+        thumb = f"[![{title}]({stem}/{figures[0].name}){{ loading=lazy }}]({stem}.md)" if figures else ""
+        index += [f"-   **[{title}]({stem}.md)**", "", "    ---", "", f"    {thumb}", "", f"    {summary}", ""]
+    index += ["</div>", ""]
+    (out_root / "index.md").write_text("\n".join(index), encoding="utf-8")
 
 
 def _cli_reference(docs: Path) -> None:

@@ -245,13 +245,20 @@ class Episode:
 
     Attributes
     ----------
-    t : (N+1,) ; x : (N+1, n) ; u : (N+1, m)
-    dxx, ixx : (N, n(n+1)/2)  vech of ``x x'|`` and ``∫x x' dt``
-    ixu : (N, nm)              ``∫ x ⊗ u dt``
-    ix : (N, n) ; iu : (N, m)  ``∫x dt``, ``∫u dt``
-    jxx, jxu, jx, ju           the same integrals weighted by ``t - t_k``
-    j2xx, j2xu, j2x, j2u       and by ``(t - t_k)²``
-    core : sprl._core.Rows     the rows in the Rust core
+    t, x, u : ndarray, shapes (N+1,), (N+1, n), (N+1, m)
+        The samples at the row boundaries.
+    dxx, ixx : ndarray, shape (N, n(n+1)/2)
+        vech of ``x x'|`` (its change over the row) and of ``∫x x' dt``.
+    ixu : ndarray, shape (N, nm)
+        ``∫ x ⊗ u dt``.
+    ix, iu : ndarray, shapes (N, n), (N, m)
+        ``∫x dt`` and ``∫u dt``.
+    jxx, jxu, jx, ju : ndarray
+        The same integrals weighted by ``t - t_k``.
+    j2xx, j2xu, j2x, j2u : ndarray
+        And weighted by ``(t - t_k)²``.
+    core : sprl._core.Rows
+        The rows in the Rust core.
 
     Rows from samples (:func:`rows_from_samples`) also report ``estimator``
     (``"iv"`` when they carry instruments), ``noise`` (the estimated
@@ -344,7 +351,7 @@ class LearnedRegulator:
 
     Attributes
     ----------
-    K : (m, n) ; P : (n, n)
+    K, P : ndarray, shapes (m, n), (n, n)
         Learned gain and value matrix of the regulator's own (forward or reversed) time.
     error_estimate : ErrorEstimate
         Estimate of ``max|K − K*|/max|K*|`` against the gain that exact data of
@@ -360,7 +367,10 @@ class LearnedRegulator:
         PI diagnostics: solves, relative ‖ΔP‖ per solve, rank of the
         excitation matrix, regressor condition number, standard errors of
         K, the fit's relative residual.
-    initial_gain : (m, n) ; initial_gain_source : {"given", "data"}
+    initial_gain : ndarray, shape (m, n)
+        K0 of the first policy.
+    initial_gain_source : {"given", "data"}
+        Whether K0 was given or designed from the data's frozen pair.
     window : float
         Physical length of the window used; ``rows`` its data rows.
     drift : bool
@@ -521,6 +531,8 @@ def explore(source: Problem | Plant, options: LearningOptions = LearningOptions(
     source : Problem or Plant
         The (black-box) plant to explore; only x and u are recorded.
     options : LearningOptions
+        The probe (``sines``, ``amplitude``, ``max_frequency``, ``probe``, ``seed``), the row
+        ``interval``, the RK4 ``substeps`` and the ``exploration_gain``.
     t0, t1 : float
         Physical span (default the problem's whole horizon [0, T]; a plant needs t1).
     x0 : array (n,), optional
@@ -610,7 +622,7 @@ def estimate_pair(ep: Episode, *, drift: bool = False) -> tuple[np.ndarray, np.n
 
     Returns
     -------
-    A : (n, n) ; B : (n, m)
+    A, B : ndarray, shapes (n, n), (n, m)
         All NaN when the regressor is numerically rank deficient (too few
         rows, or pivot ratio ≤ max(N, p)·ε as in ``numpy.linalg.lstsq``):
         the data do not identify the pair.
@@ -642,7 +654,8 @@ def learn_regulator(ep: Episode, Q, R, *, initial_gain=None, options: LearningOp
         :meth:`Episode.reversed` for the terminal regulator). With
         ``options.window = "auto"`` the best prefix is chosen; with a number,
         the first ``window`` time units are used.
-    Q : (n, n) ; R : (m, m)
+    Q, R : array_like, shapes (n, n), (m, m)
+        The regulator's weights.
     initial_gain : (m, n), optional
         K0; if absent, an LQR design on the least-squares frozen pair of the rows.
 
@@ -763,6 +776,7 @@ def learn_regulators(source: Problem | Plant, options: LearningOptions = Learnin
         :class:`sprl.Plant` (python-control or scipy state space, or a
         function ``f(t, x, u)``) with the keywords below.
     options : LearningOptions
+        Windows, probe, accuracy target ``max_error`` and policy-iteration settings.
     Q : (n, n), optional
         With a Plant: the state weight of both regulators.
     R : (m, m), optional
@@ -855,7 +869,7 @@ def rows_from_samples(t, x, u, *, interval: float | None = None, estimator: str 
 
     Parameters
     ----------
-    t : (k,) ; x : (k, n) ; u : (k, m)
+    t, x, u : array_like, shapes (k,), (k, n), (k, m)
         Samples at a uniform rate h. ``u`` is the input applied to the plant.
     interval : float, optional
         Row length δt; a whole even number of sample steps (default ``2 h``).
@@ -946,7 +960,8 @@ def learn_from_recorded(t, x, u, Q, R, *, interval: float | None = None, reverse
     ----------
     t, x, u : arrays (k,), (k, n), (k, m)
         Uniformly sampled data (see :func:`rows_from_samples` for the accuracy).
-    Q, R : weights of the regulator.
+    Q, R : array_like, shapes (n, n), (m, m)
+        Weights of the regulator.
     reverse : bool
         Read the data backwards in time (terminal regulator); needs ``horizon``.
     estimator : {"auto", "ls", "iv"}, optional
@@ -1010,11 +1025,15 @@ def learn_regulators_from_recorded(t, x, u, *, Q=None, R=None, Q0=None, R0=None,
     ----------
     t, x, u : arrays (k,), (k, n), (k, m)
         Uniform samples of the run (see :func:`rows_from_samples`).
-    Q, R : weights for both regulators, or Q0, R0 (initial) and Q1, R1 (terminal).
+    Q, R : array_like, shapes (n, n), (m, m), optional
+        Weights for both regulators.
+    Q0, R0, Q1, R1 : array_like, optional
+        Or the initial (``Q0, R0``) and terminal (``Q1, R1``) regulators' own.
     window : float or "auto", optional
         Length of each regulator's data (default ``options.window``; "auto"
         chooses it, up to half the record).
-    interval, estimator : see :func:`learn_from_recorded`.
+    interval, estimator : optional
+        As in :func:`learn_from_recorded`.
     xT : (n,), optional
         The target, for :meth:`LearningResult.controller` (default the last sample).
 

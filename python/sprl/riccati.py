@@ -28,7 +28,7 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
     Parameters
     ----------
-    A : (n, n) ; B : (n, m) ; Q : (n, n) ; R : (m, m)
+    A, B, Q, R : array_like, shapes (n, n), (n, m), (n, n), (m, m)
         Scalars are 1 × 1 matrices and a 1-D B is a column. Q and R are used
         through their symmetric parts; R must be positive definite.
 
