@@ -45,6 +45,8 @@ def _gallery(docs: Path) -> None:
         log.info("gallery: %s ran in %.1f s", script.name, time.perf_counter() - start)
         title, text = _docstring(script)
         figures = sorted(out.glob("*.png"))
+        if not figures:
+            raise RuntimeError(f"gallery example {script.name} wrote no figure into SPRL_GALLERY_OUT")
         body = [f"# {title}", "", text, "", "## Output", "", "```text", proc.stdout.strip(), "```", ""]
         body += [f"![{f.stem}]({script.stem}/{f.name})\n" for f in figures]
         code = script.read_text(encoding="utf-8")
@@ -63,8 +65,7 @@ def _gallery(docs: Path) -> None:
 
 
 def _cli_reference(docs: Path) -> None:
-    sys.path.insert(0, str(ROOT / "python"))
-    from sprl.cli import build_parser
+    from sprl.cli import build_parser  # the installed package, as the gallery scripts use it
 
     parser = build_parser()
     parts = ["# Command line and JSON", "",

@@ -100,9 +100,9 @@ class Plant:
     def from_function(cls, f: Callable, *, states: int, inputs: int) -> Plant:
         """A black-box plant ``f(t, x, u) -> dx/dt`` (t float, x (n,), u (m,); returns (n,)).
 
-        The learner calls ``f`` from the Rust RK4 loop (four calls per step), so a
-        nonlinear plant is explored exactly like a linear one; only ``x`` and ``u``
-        are recorded.
+        The learner calls ``f`` at every stage of the Rust RK4 loop, so a nonlinear
+        plant is explored exactly like a linear one; only ``x`` and ``u`` are
+        recorded.
 
         Returns
         -------
