@@ -1,6 +1,8 @@
 import json
+import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -77,8 +79,14 @@ def test_missing_file_exits_nonzero(tmp_path):
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
 
 
-def test_reproduce_writes_figures_and_report(tmp_path):
-    assert main(["reproduce", "--out", str(tmp_path), "--quiet"]) == 0
+def test_reproduce_writes_figures_and_report(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path)]) == 0
+    # what it prints is what the site's getting-started page shows (but the paths and the time)
+    printed = capsys.readouterr().out.replace(str(tmp_path), "reproduction")
+    page = (Path(__file__).resolve().parents[1] / "docs" / "index.md").read_text(encoding="utf-8")
+    shown = re.search(r"```text\n(wrote .*?)```", page, re.S).group(1)
+    in_seconds = re.compile(r" in [0-9.]+ s$", re.M)
+    assert in_seconds.sub("", printed).strip() == in_seconds.sub("", shown).strip()
     for name in ("figure1.png", "error_vs_epsilon.png", "report.md"):
         assert (tmp_path / name).stat().st_size > 500
     report = (tmp_path / "report.md").read_text()
