@@ -1,3 +1,6 @@
+import math
+import re
+
 import numpy as np
 import pytest
 
@@ -93,3 +96,13 @@ def test_physical_time_expressions_use_t():
     with pytest.raises(sprl.ExpressionError, match="only t and pi"):
         sprl.Problem.create("[[-1 - 0.01*tau]]", [[1.0]], [[1.0]], [[1.0]], horizon=100.0, x0=[1.0], xT=[0.0],
                             time="physical")
+
+
+@pytest.mark.parametrize("value", [math.nan, [[math.inf]], {"polynomial": [[[1.0]], [[math.nan]]]},
+                                   {"tau": [0, 1], "values": [[[1.0]], [[math.nan]]]}, "tau +", "nan",
+                                   lambda tau: [[math.nan]]])
+def test_every_bad_form_names_the_coefficient(value):
+    # A scalar NaN used to say only "constant coefficient contains NaN" (found by the grammar fuzzer).
+    with pytest.raises(sprl.SprlError) as info:
+        sprl.as_coefficient(value, name="Q")
+    assert re.match(r"Q\b", str(info.value)), str(info.value)

@@ -88,7 +88,7 @@ def test_every_problem_file_solves_finitely_or_names_the_key(data):
         named = keys_of(data) | {"A", "B", "Q", "R", "x0", "xT", "horizon", "epsilon", "coefficients", "learning",
                                  "tau", "expression", "time"}
         assert any(k and k in msg for k in named), msg
-        assert len(msg) < 2000
+        assert len(msg) <= sprl.errors.MAX_MESSAGE
         return
     try:
         with np.errstate(all="raise"):

@@ -20,13 +20,14 @@ code the integrators use, and it pickles.
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import numpy as np
 
 from . import _core
 from ._arrays import as_matrix, as_real_array
-from .errors import NonFiniteError, ShapeError
+from .errors import NonFiniteError, ShapeError, SprlError
 from .expr import compile_expression
 
 __all__ = ["Coefficient", "as_coefficient", "DEFAULT_GRID", "TABULATION_RTOL", "MAX_GRID", "TABLE_KINDS"]
@@ -118,10 +119,21 @@ def as_coefficient(value: Any, *, name: str = "coefficient", horizon: float | No
     Raises
     ------
     ShapeError, NonFiniteError, ExpressionError
-        Input that is not a coefficient, with the reason.
+        Input that is not a coefficient, with the reason; the message starts with ``name``.
     """
     if isinstance(value, Coefficient):
         return value
+    try:
+        return _as_coefficient(value, name, horizon, time, grid)
+    except SprlError as exc:
+        if re.match(rf"{re.escape(name)}\b", str(exc)):
+            raise
+        # the core's checks (finiteness of a constant, a polynomial term) and the expression parser
+        # do not know which coefficient they were given
+        raise type(exc)(f"{name}: {exc}") from None
+
+
+def _as_coefficient(value: Any, name: str, horizon: float | None, time: str, grid: np.ndarray | None) -> Coefficient:
     if not isinstance(value, np.ndarray) and (hasattr(value, "to_ss") or (hasattr(value, "A") and hasattr(value, "B"))):
         # A system is callable (its frequency response): say what was meant instead of tabulating it.
         as_real_array(value, name)
