@@ -105,3 +105,23 @@ def test_lqr_follows_python_control():
         sprl.lqr(A, B, np.eye(2), np.nan)
     with pytest.raises(sprl.ShapeError):
         sprl.lqr(A, B, np.eye(2), np.eye(2))
+
+
+@pytest.mark.parametrize("q, r", [(1.0, 2.2e-308), (0.0, 1.0)])
+def test_lqr_refuses_a_root_that_is_not_stabilizing(q, r):
+    # scipy returns S = 0 (closed loop λ = 0, the ARE unsolved) for these scalar problems with a = 0, where
+    # the true root is S = √(qr) (or, for q = 0, no stabilizing root exists); lqr used to return it as is.
+    with pytest.raises(sprl.AssumptionError, match="not the stabilizing solution"):
+        sprl.lqr(0.0, 1.0, q, r)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_lqr_accepts_scipys_root_on_random_well_posed_plants(seed):
+    # the residual check must not refuse good roots: random (A, B) with n = 2..6, Q = I, R = I
+    rng = np.random.default_rng(seed)
+    n, m = int(rng.integers(2, 7)), int(rng.integers(1, 3))
+    A, B = rng.standard_normal((n, n)), rng.standard_normal((n, m))
+    K, S, E = sprl.lqr(A, B, np.eye(n), np.eye(m))
+    assert np.max(E.real) < 0
+    residual = A.T @ S + S @ A - S @ B @ B.T @ S + np.eye(n)
+    assert np.linalg.norm(residual, 1) <= 1e-9 * np.linalg.norm(S, 1) ** 2

@@ -179,6 +179,9 @@ def _grid(problem: Problem, step: float | None, mu: float) -> np.ndarray:
         raise NonFiniteError("the Hamiltonian M_H has non-finite eigenvalues; check the coefficients' magnitudes")
     rho = max(rho, 1e-12)
     h = min(0.02 / rho, T / 1000) if step is None else float(step)
+    if step is None and not h > 0:
+        raise InvalidArgumentError(f"the horizon T = {T:g} is too short for the exact solver: its step T/1000 "
+                                   "underflows to 0; use a horizon above 1e-300, or rescale time")
     if not (np.isfinite(h) and h > 0):
         raise InvalidArgumentError(f"step must be finite and > 0, got {step!r}")
     if step is not None and (h > T or h * rho > 2.0):

@@ -15,7 +15,10 @@ from scipy.linalg import solve_continuous_are
 from ._arrays import as_matrix
 from .errors import AssumptionError, InvalidArgumentError, NonFiniteError, ShapeError
 
-__all__ = ["lqr", "hamiltonian", "check_hamiltonian", "check_stabilizable"]
+__all__ = ["lqr", "hamiltonian", "check_hamiltonian", "check_stabilizable", "ARE_RESIDUAL"]
+
+# the largest relative ARE residual lqr accepts from scipy (see lqr's Notes)
+ARE_RESIDUAL = 1e-8
 
 
 def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -50,12 +53,21 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     InvalidArgumentError
         R not positive definite.
     AssumptionError
-        No stabilizing solution (an unstabilizable or undetectable pair).
+        No stabilizing solution (an unstabilizable pair, or a mode of A on the
+        imaginary axis that Q does not see), or scipy's root fails the checks
+        below (weights too badly scaled for the solver).
+
+    Notes
+    -----
+    The root is checked, not trusted: ``A - BK`` must be Hurwitz and the ARE's
+    relative residual ``‖A'S + SA - SBR⁻¹B'S + Q‖ / (2‖A'S‖ + ‖SBR⁻¹B'S‖ + ‖Q‖)``
+    at most ``1e-8`` (scipy's is about 1e-15 on well-scaled weights; with
+    ``R = 1e-308`` it returns ``S = 0``).
 
     Examples
     --------
-    The scalar closed form ``S = a + √(a² + b²q/r)``, here ``1 + √2`` for the
-    unstable ``a = 1``:
+    The scalar closed form ``S = r(a + √(a² + b²q/r))/b²``, here ``1 + √2`` for
+    the unstable ``a = 1`` and ``b = q = r = 1``:
 
     >>> import sprl
     >>> K, S, E = sprl.lqr(1.0, 1.0, 1.0, 1.0)
@@ -79,13 +91,25 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         raise InvalidArgumentError(f"R must be positive definite (its smallest eigenvalue is {r_min:.3g}); "
                                    "use a positive definite control weight")
     try:
-        S = solve_continuous_are(A, B, Q, R)
+        with np.errstate(under="ignore"):  # scipy's symmetry test takes np.spacing of tiny norms: harmless
+            S = solve_continuous_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise AssumptionError(f"the algebraic Riccati equation has no stabilizing solution: {exc}; "
                               "check that (A, B) is stabilizable and (A, Q) detectable") from None
     S = 0.5 * (S + S.T)
-    K = np.linalg.solve(R, B.T @ S)
-    return K, S, np.linalg.eigvals(A - B @ K)
+    with np.errstate(all="ignore"):  # a wild root overflows here; the checks below then refuse it
+        K = np.linalg.solve(R, B.T @ S)
+        E = np.linalg.eigvals(A - B @ K) if np.all(np.isfinite(K)) else np.full(n, np.nan)
+        quad = S @ B @ K
+        scale = 2 * np.linalg.norm(A.T @ S, 1) + np.linalg.norm(quad, 1) + np.linalg.norm(Q, 1)
+        residual = np.linalg.norm(A.T @ S + S @ A - quad + Q, 1) / scale if scale > 0 else 0.0
+    if not (np.max(E.real) < 0 and residual <= ARE_RESIDUAL):
+        raise AssumptionError(
+            f"solve_continuous_are returned a root that is not the stabilizing solution (largest closed-loop Re λ = "
+            f"{np.max(E.real):.3g}, relative ARE residual {residual:.2g}): either A has a mode on the imaginary "
+            f"axis that Q does not see, or the weights are too badly scaled for the solver (R's smallest eigenvalue "
+            f"{r_min:.3g}, ‖Q‖ = {np.linalg.norm(Q, 1):.3g}); make (A, Q) detectable, or rescale Q and R")
+    return K, S, E
 
 
 def hamiltonian(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
