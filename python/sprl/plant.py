@@ -92,6 +92,19 @@ class Plant:
         ------
         InvalidArgumentError
             A discrete-time system, or an object that is not a state-space model.
+
+        Returns
+        -------
+        Plant
+
+        Examples
+        --------
+        >>> import numpy as np, scipy.signal, sprl
+        >>> sys = scipy.signal.StateSpace([[0, 1], [-1, -0.5]], [[0], [1]], np.eye(2), np.zeros((2, 1)))
+        >>> plant = sprl.Plant.from_statespace(sys)
+        >>> res = sprl.learn_regulators(plant, Q=np.eye(2), R=1.0, horizon=20.0, x0=[1, 0], xT=[0, 0])
+        >>> bool(np.allclose(res.Ka, sprl.lqr(sys.A, sys.B, np.eye(2), 1.0)[0], atol=1e-6))
+        True
         """
         A, B = statespace_matrices(sys)
         return cls.from_matrices(A, B)

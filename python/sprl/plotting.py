@@ -126,6 +126,18 @@ def compare(exact, *runs, labels: Sequence[str] | None = None, size: tuple[float
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import sprl
+    >>> from sprl.plotting import compare
+    >>> p = sprl.paper_example(epsilon=0.1)
+    >>> run = sprl.simulate_composite(p, sprl.learn_regulators(p).composite_gains(), form="feedback")
+    >>> fig = compare(sprl.solve_exact(p), run, labels=["learned, feedback form"])
+    >>> [ax.get_ylabel() for ax in fig.axes]
+    ['state x(t)', 'control u(t)']
+
+    ``fig.savefig("compare.png")`` writes it; no pyplot state is touched.
     """
     fig, axes = new_figure(2, 1, size=size)
     ax_x, ax_u = axes[0][0], axes[1][0]
