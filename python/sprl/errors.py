@@ -3,19 +3,17 @@
 Every failure that input can cause raises a subclass of :class:`SprlError`.
 Each typed error of the Rust core maps onto exactly one class here:
 
-=========================  ==============================
-Rust ``SprlError`` variant  Python class
-=========================  ==============================
-``DimensionMismatch``       :class:`ShapeError`
-``NonFinite``               :class:`NonFiniteError`
-``InvalidArgument``         :class:`InvalidArgumentError`
-``NotPositiveDefinite``     :class:`NotPositiveDefiniteError`
-``RankDeficient``           :class:`ExcitationError`
-``Divergence``              :class:`DivergenceError`
-``NoConvergence``           :class:`NoConvergenceError`
-``Accuracy``                :class:`AccuracyError`
-(a caught panic)            :class:`InternalError`
-=========================  ==============================
+| Rust ``SprlError`` variant | Python class |
+|---|---|
+| ``DimensionMismatch`` | :class:`ShapeError` |
+| ``NonFinite`` | :class:`NonFiniteError` |
+| ``InvalidArgument`` | :class:`InvalidArgumentError` |
+| ``NotPositiveDefinite`` | :class:`NotPositiveDefiniteError` |
+| ``RankDeficient`` | :class:`ExcitationError` |
+| ``Divergence`` | :class:`DivergenceError` |
+| ``NoConvergence`` | :class:`NoConvergenceError` |
+| ``Accuracy`` | :class:`AccuracyError` |
+| (a caught panic) | :class:`InternalError` |
 """
 
 from __future__ import annotations
