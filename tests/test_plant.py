@@ -127,3 +127,19 @@ def test_problem_from_statespace_and_a_system_passed_as_a_matrix():
     np.testing.assert_array_equal(p.at(0.5)[0], A)
     with pytest.raises(sprl.ShapeError, match="from_statespace"):
         sprl.Problem.create(sys, B, np.eye(2), [[1.0]], horizon=20.0, x0=[1.0, 0.0], xT=[0.0, 0.0])
+
+
+def test_a_time_varying_plant_is_not_run_past_its_horizon():
+    # Plant.from_matrices defaults to horizon = 1; learning over T = 10 used to extrapolate A(τ) to τ = 10 and
+    # return K_b = -6.16 (pair error 1.8) for the paper's plant instead of -2.76205.
+    A = "-(1 + 0.2*tau)"
+    with pytest.raises(sprl.InvalidArgumentError, match="horizon"):
+        sprl.learn_regulators(sprl.Plant.from_matrices(A, 1.0), Q=1.0, R=1.0, horizon=10.0, x0=[0.5], xT=[0.9])
+    with pytest.raises(sprl.InvalidArgumentError, match="horizon"):
+        sprl.explore(sprl.Plant.from_matrices(A, 1.0), t1=2.0, x0=[0.5])
+    res = sprl.learn_regulators(sprl.Plant.from_matrices(A, 1.0, horizon=10.0), Q=1.0, R=1.0, horizon=10.0,
+                                x0=[0.5], xT=[0.9])
+    Kb = sprl.terminal_regulator(sprl.paper_example(epsilon=0.1)).K
+    assert abs(res.Kb[0, 0] - Kb[0, 0]) <= res.terminal.error_estimate.total * abs(Kb[0, 0])
+    # constant plants have no τ: any horizon
+    sprl.explore(sprl.Plant.from_matrices(-1.0, 1.0), t1=50.0, x0=[0.5])

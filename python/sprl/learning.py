@@ -7,8 +7,9 @@ Exploration runs on the plant under the behaviour input
 is learned from a window ``[0, w]``; the terminal regulator from
 ``[T - w, T]`` read backwards in time, which is exactly the data of the
 reversed pair ``(-A(1), -B(1))``. Within a window the plant drifts; by
-default the regression models that drift as linear in time, so the gain it
-converges to is the endpoint's with an O((w/T)²) remainder. Policy iteration,
+default (``drift="auto"``) the regression also models that drift as linear
+in time, so the gain it converges to is the endpoint's with an O((w/T)²)
+remainder, and the frozen model is kept only where it estimates better. Policy iteration,
 the error estimate and the choice of window run in the Rust core.
 """
 
@@ -81,8 +82,9 @@ class LearningOptions:
     Attributes
     ----------
     window : float or "auto"
-        Physical length of each data window. ``"auto"`` (default) tries
-        windows of ``min_window · 2^j`` up to ``max_window`` and keeps the one
+        Physical length of each data window. ``"auto"`` (default) tries the
+        shortest learnable window (``row_margin`` × the unknowns, in rows)
+        doubled up to ``max_window``, and ``max_window``, and keeps the one
         with the smallest estimated gain error: longer windows average out
         row-to-row errors until the plant's drift across them makes the
         estimate rise again.
@@ -109,11 +111,12 @@ class LearningOptions:
         Exploration ``e_j(t) = amplitude Σ_l sin(ω_l t + φ_l)``, φ uniform
         in [0, 2π) (seeded). With ``probe = "uniform"`` ω is uniform in
         ``[-max_frequency, max_frequency]`` rad/s.
-    probe : {"auto", "uniform", "log"}
-        The probe frequencies. ``"log"``: ``sines`` log-spaced frequencies
+    probe : {"uniform", "log", "auto"}
+        The probe frequencies. ``"uniform"`` (default): ``sines`` frequencies
+        uniform in ``±max_frequency``. ``"log"``: ``sines`` log-spaced frequencies
         per input in ``[min_frequency, max_frequency]``, interleaved across
-        the inputs (the system-identification standard). ``"auto"``
-        (default): ``"log"`` over the band of the behaviour loop, from a
+        the inputs (the system-identification standard). ``"auto"``:
+        ``"log"`` over the band of the behaviour loop, from a
         short pre-run of the episode: the frozen pair's closed-loop
         eigenvalues λ give ``[0.1 min|λ|, 10 max|λ|]`` (within
         ``[4π/window, max_frequency]``); ``"uniform"`` if the pre-run does
@@ -356,12 +359,15 @@ class LearnedRegulator:
     error_estimate : ErrorEstimate
         Estimate of ``max|K − K*|/max|K*|`` against the gain that exact data of
         the frozen pair at the window's start (the endpoint) would give:
-        ``total = statistical + drift``, with ``limited_by`` and ``advice``.
-        The statistical part is 3× the largest least-squares standard error
-        of K (row-to-row errors: integration error, noise, weak excitation);
-        the drift part comes from the change of K when the window is halved
-        (the remaining drift bias, and what the regressor absorbs). Not
-        included: errors common to every row (a biased sensor) and the bias
+        ``total = statistical + drift + discretization`` (each part already
+        carries a safety factor 2), and at least the fit's first-order bound
+        (capped at 1e-8); with ``limited_by`` and ``advice``. The statistical
+        part is 6× the largest least-squares standard error of K (row-to-row
+        errors: integration error, noise, weak excitation); the drift part
+        comes from the change of K when the window is shortened and from the
+        next drift order; the discretization part from re-simulating at half
+        the step (simulated data). See the how-to on reading the estimates.
+        Not included: errors common to every row (a biased sensor) and the bias
         of noisy regressors.
     iterations, history, rank, condition, k_std_error, relative_residual
         PI diagnostics: solves, relative ‖ΔP‖ per solve, rank of the

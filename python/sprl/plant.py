@@ -153,8 +153,21 @@ class Plant:
         a, b = self.core.coefficients
         return a(np.array([tau]))[0], b(np.array([tau]))[0]
 
+    def _check_span(self, t0: float, t1: float) -> None:
+        # A time-varying linear plant is defined for τ = t/T_plant in [0, 1]; past it the coefficients
+        # would be extrapolated (a plant built with the default horizon=1 and explored over T = 10).
+        if self.core is None or self.core.is_time_invariant:
+            return
+        T = float(self.core.horizon)
+        if t0 < -1e-12 * T or t1 > T * (1 + 1e-9):
+            raise InvalidArgumentError(
+                f"the plant's coefficients are functions of tau = t/{T:g} on [0, 1], but this run covers t in "
+                f"[{t0:g}, {t1:g}]: build the plant with the horizon T you learn over, "
+                "Plant.from_matrices(A, B, horizon=T)")
+
     def _collect(self, x0, t0: float, t1: float, **kw):
         """One episode's rows in the core (see :func:`sprl.explore`)."""
+        self._check_span(t0, t1)
         if self.kind == "function":
             return _core.collect_function(self.function, self.states, self.inputs, x0, t0, t1, **kw)
         return self.core.collect(x0, t0, t1, **kw)
@@ -162,4 +175,5 @@ class Plant:
     def _collect_samples(self, x0, t0: float, t1: float, **kw):
         if self.kind == "function":
             raise InvalidArgumentError("measurement_noise needs a linear plant (its samples come from the core)")
+        self._check_span(t0, t1)
         return self.core.collect_samples(x0, t0, t1, **kw)

@@ -112,7 +112,8 @@ impl Limit {
 /// The estimate of a learned gain's relative error `max|K̂ − K|/max|K|`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ErrorEstimate {
-    /// `statistical + drift`.
+    /// `SAFETY · (statistical + drift + discretization)` before scaling, i.e. the sum of the three
+    /// reported (scaled) parts, and at least the fit's first-order bound capped at [`FLOOR_CAP`].
     pub total: f64,
     pub statistical: f64,
     pub drift: f64,
