@@ -141,6 +141,20 @@ def test_bad_studies_are_refused_by_key(tmp_path, text, words):
         sprl.load_study(f)
 
 
+def test_unreadable_study_files_are_problem_file_errors(tmp_path):
+    # a study file is read like a problem file (read_toml): a non-UTF-8 one raised a raw UnicodeDecodeError
+    f = tmp_path / "study.toml"
+    f.write_bytes(b"\xff\xfe[axes]\n")
+    with pytest.raises(sprl.ProblemFileError, match="not valid TOML"):
+        sprl.load_study(f)
+    with pytest.raises(sprl.ProblemFileError, match="directory"):
+        sprl.load_study(tmp_path)
+    (tmp_path / "bad.toml").write_bytes(b"\xff")
+    f.write_text('problem = "bad.toml"\n[axes]\nepsilon = [0.1]\n')
+    with pytest.raises(sprl.ProblemFileError, match="study: .*not valid TOML"):
+        sprl.load_study(f)
+
+
 def test_parse_study_inline_problem():
     from sprl.problem_file import tomllib  # tomli on 3.10
 

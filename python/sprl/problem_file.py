@@ -175,17 +175,22 @@ def load_problem(path: str | Path) -> ProblemFile:
     10.0
     """
     p = Path(path)
+    return parse_problem(read_toml(p, "problem file"), path=str(p))
+
+
+def read_toml(path: Path, what: str) -> dict:
+    """The parsed TOML of a problem or study file (``what`` names it in messages), at most
+    ``MAX_FILE_BYTES`` read; every failure is a :class:`ProblemFileError`."""
     try:
-        if p.is_dir():
-            raise ProblemFileError(f"{str(p)!r} is a directory, not a problem file")
-        with p.open("rb") as f:
+        if path.is_dir():
+            raise ProblemFileError(f"{str(path)!r} is a directory, not a {what}")
+        with path.open("rb") as f:
             text = f.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
-        raise ProblemFileError(f"cannot read problem file {str(p)!r}: {exc.strerror}") from None
+        raise ProblemFileError(f"cannot read {what} {str(path)!r}: {exc.strerror}") from None
     if len(text) > MAX_FILE_BYTES:
-        raise ProblemFileError(f"{p}: larger than {MAX_FILE_BYTES >> 20} MiB; a problem file is a few lines of TOML")
+        raise ProblemFileError(f"{path}: larger than {MAX_FILE_BYTES >> 20} MiB; a {what} is a few lines of TOML")
     try:
-        data = tomllib.loads(text.decode("utf-8"))
+        return tomllib.loads(text.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ProblemFileError(f"{p}: not valid TOML: {exc}") from None
-    return parse_problem(data, path=str(p))
+        raise ProblemFileError(f"{path}: not valid TOML: {exc}") from None

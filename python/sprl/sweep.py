@@ -58,7 +58,7 @@ from .exact import solve_exact
 from .layers import initial_regulator, terminal_regulator
 from .learning import LearningOptions, learn_regulators
 from .plotting import new_figure
-from .problem_file import parse_problem, tomllib
+from .problem_file import parse_problem, read_toml
 
 __all__ = ["Study", "SweepResult", "load_study", "parse_study", "sweep", "grid_points", "run_point"]
 
@@ -171,11 +171,9 @@ def parse_study(data: Mapping[str, Any], *, base: Path | None = None, path: str 
     if isinstance(spec, str):
         ppath = (base / spec) if not Path(spec).is_absolute() else Path(spec)
         try:
-            problem = tomllib.loads(ppath.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise ProblemFileError(f"study: cannot read problem file {str(ppath)!r}: {exc.strerror}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ProblemFileError(f"study: {ppath}: not valid TOML: {exc}") from None
+            problem = read_toml(ppath, "problem file")
+        except ProblemFileError as exc:
+            raise ProblemFileError(f"study: {exc}") from None
     elif isinstance(spec, Mapping):
         problem = dict(spec)
     else:
@@ -218,12 +216,7 @@ def parse_study(data: Mapping[str, Any], *, base: Path | None = None, path: str 
 def load_study(path: str | Path) -> Study:
     """Reads a study file (TOML, parsed, never evaluated)."""
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ProblemFileError(f"cannot read study file {str(p)!r}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ProblemFileError(f"{p}: not valid TOML: {exc}") from None
+    data = read_toml(p, "study file")
     try:
         return parse_study(data, base=p.resolve().parent, path=str(p))
     except SprlError as exc:
