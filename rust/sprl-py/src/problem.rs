@@ -1,0 +1,164 @@
+//! The validated LQ problem, its exact optimum and closed-loop runs.
+use numpy::{PyArray1, PyArray2};
+use pyo3::prelude::*;
+use pyo3::types::{PyTuple, PyType};
+use sprl_core::{Form, LqProblem, Plant, SimGrid, SprlError};
+
+use crate::coefficient::PyCoefficient;
+use crate::controller::PyCompositeGains;
+use crate::convert::{count, mat, np1, np2, vector};
+use crate::errors::{run, to_py};
+use crate::explore::PyPlant;
+
+/// The exact optimum at the recorded grid points.
+#[pyclass(frozen, get_all, module = "sprl._core", name = "ExactTrajectory")]
+pub(crate) struct PyExactTrajectory {
+    t: Py<PyArray1<f64>>,
+    x: Py<PyArray2<f64>>,
+    p: Py<PyArray2<f64>>,
+    u: Py<PyArray2<f64>>,
+    a: Py<PyArray1<f64>>,
+    b: Py<PyArray1<f64>>,
+    cost: f64,
+}
+
+/// A closed-loop run.
+#[pyclass(frozen, get_all, module = "sprl._core", name = "Trajectory")]
+pub(crate) struct PyTrajectory {
+    t: Py<PyArray1<f64>>,
+    x: Py<PyArray2<f64>>,
+    u: Py<PyArray2<f64>>,
+    cost: f64,
+}
+
+/// The validated fixed-endpoint LQ problem, built once and kept by
+/// :class:`sprl.Problem`.
+#[pyclass(frozen, module = "sprl._core", name = "LqProblem")]
+pub(crate) struct PyLqProblem(pub(crate) LqProblem);
+
+#[pymethods]
+impl PyLqProblem {
+    #[new]
+    #[pyo3(signature = (a, b, q, r, horizon, x0, xt))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        a: &PyCoefficient,
+        b: &PyCoefficient,
+        q: &PyCoefficient,
+        r: &PyCoefficient,
+        horizon: f64,
+        x0: &Bound<'_, PyAny>,
+        xt: &Bound<'_, PyAny>,
+    ) -> PyResult<Self> {
+        let (x0, xt) = (vector(py, x0, "x0")?, vector(py, xt, "xT")?);
+        let (a, b, q, r) = (a.0.clone(), b.0.clone(), q.0.clone(), r.0.clone());
+        let problem = run(py, move || LqProblem::new(Plant::new(a, b, horizon)?, q, r, x0, xt))?;
+        Ok(PyLqProblem(problem))
+    }
+
+    #[getter]
+    fn states(&self) -> usize {
+        self.0.states()
+    }
+
+    #[getter]
+    fn inputs(&self) -> usize {
+        self.0.inputs()
+    }
+
+    #[getter]
+    fn horizon(&self) -> f64 {
+        self.0.horizon()
+    }
+
+    #[getter]
+    fn x0(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
+        np1(py, self.0.x0.clone())
+    }
+
+    #[getter(xT)]
+    fn xt(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
+        np1(py, self.0.xt.clone())
+    }
+
+    /// The coefficients as validated: A, B and the symmetric parts of Q, R.
+    #[getter]
+    fn coefficients(&self) -> (PyCoefficient, PyCoefficient, PyCoefficient, PyCoefficient) {
+        let p = &self.0;
+        (
+            PyCoefficient(p.plant.a.clone()),
+            PyCoefficient(p.plant.b.clone()),
+            PyCoefficient(p.q.clone()),
+            PyCoefficient(p.r.clone()),
+        )
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyType>, Bound<'py, PyTuple>)> {
+        let py = slf.py();
+        let p = &slf.get().0;
+        let (a, b, q, r) = slf.get().coefficients();
+        let args = (a, b, q, r, p.horizon(), np1(py, p.x0.clone()), np1(py, p.xt.clone())).into_pyobject(py)?;
+        Ok((py.get_type::<PyLqProblem>(), args))
+    }
+
+    /// The plant (A, B and the horizon), the thing exploration runs on.
+    #[getter]
+    fn plant(&self) -> PyPlant {
+        PyPlant(self.0.plant.clone())
+    }
+
+    /// The exact optimum on ``grid`` from ``P_a(T)`` and ``P_b(0)``.
+    fn solve_dichotomy(
+        &self,
+        py: Python<'_>,
+        pa_end: &Bound<'_, PyAny>,
+        pb_start: &Bound<'_, PyAny>,
+        grid: &Bound<'_, PyAny>,
+        record_every: i64,
+    ) -> PyResult<PyExactTrajectory> {
+        let (pa, pb) = (mat(py, pa_end, "pa_end")?, mat(py, pb_start, "pb_start")?);
+        let grid = vector(py, grid, "grid")?;
+        let res = run(py, || sprl_core::solve_dichotomy(&self.0, &pa, &pb, &grid, count(record_every)))?;
+        let (len, n, m) = (res.t.len(), self.0.states(), self.0.inputs());
+        Ok(PyExactTrajectory {
+            t: np1(py, res.t),
+            x: np2(py, res.x, len, n),
+            p: np2(py, res.p, len, n),
+            u: np2(py, res.u, len, m),
+            a: np1(py, res.a),
+            b: np1(py, res.b),
+            cost: res.cost,
+        })
+    }
+
+    /// A composite controller in closed loop on this plant, RK4 step ``h``.
+    #[pyo3(signature = (gains, form, *, h, steps, record_every, replan_every = 1, stop_before = None))]
+    #[allow(clippy::too_many_arguments)]
+    fn simulate_composite(
+        &self,
+        py: Python<'_>,
+        gains: &PyCompositeGains,
+        form: &str,
+        h: f64,
+        steps: i64,
+        record_every: i64,
+        replan_every: i64,
+        stop_before: Option<f64>,
+    ) -> PyResult<PyTrajectory> {
+        let form = match form {
+            "additive" => Form::Additive,
+            "feedback" => Form::Feedback,
+            "switching" => Form::Switching,
+            "replanned" => Form::Replanned { every: count(replan_every), stop_before },
+            other => {
+                let reason = format!("unknown form {other:?}; use 'additive', 'feedback', 'switching' or 'replanned'");
+                return Err(to_py(py, SprlError::InvalidArgument { what: "form".into(), reason }));
+            }
+        };
+        let grid = SimGrid { h, steps: count(steps), record_every: count(record_every) };
+        let traj = run(py, || sprl_core::simulate_composite(&self.0, &gains.0, form, &grid))?;
+        let (len, n, m) = (traj.t.len(), self.0.states(), self.0.inputs());
+        Ok(PyTrajectory { t: np1(py, traj.t), x: np2(py, traj.x, len, n), u: np2(py, traj.u, len, m), cost: traj.cost })
+    }
+}
