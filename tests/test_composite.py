@@ -76,3 +76,114 @@ def test_every_form_is_the_optimum_on_an_lti_plant(third_order):
         m = compare(simulate_composite(p, model_gains(p), form=form), exact)
         assert m.max_state_error < 1e-8 and m.terminal_error < 1e-8, (form, m)
         assert m.cost == pytest.approx(exact.cost, rel=1e-8)
+
+
+# Issue 25: the closed loop is stable for every plant the exact solver accepts.
+
+CHAIN_A = np.array([[-0.6, 0.3, 0.0], [0.3, -0.6, 0.3], [0.0, 0.3, -0.5]])
+CHAIN_B = np.array([[1.0], [0.0], [0.0]])
+
+# Jiang & Jiang (2012)'s turbocharged diesel engine (6 states, 2 inputs; modes -85 ... -0.023 1/s).
+ENGINE_A = np.array([[-0.4125, -0.0248, 0.0741, 0.0089, 0, 0], [101.5873, -7.2651, 2.7608, 2.8068, 0, 0],
+                     [0.0704, 0.0085, -0.0741, -0.0089, 0, 0.0200], [0.0878, 0.2672, 0, -0.3674, 0.0044, 0.3962],
+                     [-1.8414, 0.0990, 0, 0, -0.0343, -0.0330], [0, 0, 0, -359.0, 187.5364, -87.0316]])
+ENGINE_B = np.array([[-0.0042, 0.0064], [-1.0360, 1.5849], [0.0042, 0], [0.1261, 0], [0, -0.0168], [0, 0]])
+
+
+def run_controller_in_dop853(p, ctrl, t, rtol=1e-12, method="DOP853", **kw):
+    from scipy.integrate import solve_ivp
+
+    def f(s, x):
+        A, B, _, _ = p.at(s / p.horizon)
+        return A @ x + B @ ctrl(s, x)
+    sol = solve_ivp(f, (0.0, p.horizon), p.x0, method=method, rtol=rtol, atol=1e-2 * rtol, dense_output=True, **kw)
+    assert sol.success
+    return sol.sol(t).T
+
+
+@pytest.mark.parametrize("T", [10.0, 100.0, 1000.0, 1e4])
+def test_the_terminal_layer_does_not_blow_up_on_a_three_state_chain(T):
+    # Issue 25: the terminal layer (eigenvalues up to 2.34) walked forward from t = 0 amplified rounding by
+    # e^94: a miss of 5.3e4 at T = 20 and 7e21 at T = 40. Propagated backward from T it is exact, and the
+    # simulation matches the same Controller in an independent DOP853 run (rtol 1e-12) to 1e-8 (the RK4
+    # step's error at h rho = 0.023 is ~1e-9).
+    from sprl import Problem
+
+    p = Problem.create(CHAIN_A, CHAIN_B, np.eye(3), [[0.2]], horizon=T, x0=np.zeros(3), xT=[1.0, 0.8, 0.6])
+    g = model_gains(p)
+    run = simulate_composite(p, g, form="feedback")
+    ref = run_controller_in_dop853(p, g.controller(horizon=T, x0=p.x0, xT=p.xT), run.t)
+    assert np.abs(run.x - ref).max() < 1e-8
+    exact = solve_exact(p)
+    # On a time-invariant plant the composite is the optimum.
+    assert run.terminal_error < 1e-8 and run.cost == pytest.approx(exact.cost, rel=1e-8)
+
+
+def test_the_stiff_engine_runs_in_every_form():
+    # Issue 25: the 6-state engine (a -85 1/s mode, T = 50) raised NonFiniteError in the additive and feedback
+    # forms. On this LTI plant every form is the optimum: the step control resolves the fast layer
+    # (h|lambda| <= 0.01 while it lives), so cost and states match the exact solve to RK4 accuracy
+    # (measured: cost 1e-11 relative, states 1.5e-9).
+    from sprl import Problem
+
+    p = Problem.create(ENGINE_A, ENGINE_B, np.eye(6), np.eye(2), horizon=50.0, x0=np.ones(6), xT=np.zeros(6))
+    exact = solve_exact(p)
+    for form in ("additive", "feedback", "replanned"):
+        m = compare(simulate_composite(p, model_gains(p), form=form), exact)
+        assert m.cost == pytest.approx(m.optimal_cost, rel=1e-8)
+        assert m.terminal_error < 1e-8 and m.max_state_error < 1e-7, (form, m)
+
+
+@pytest.mark.parametrize("a", [-1e4])
+def test_a_fast_scalar_layer_is_resolved(a):
+    # Issue 25: A = -1e4 gave J = 270 000 against J* = 8 100 and a miss of 0.85 (a 1e-4 s layer on a 0.01 s
+    # step). Target: J within 1e-3 relative of J* (measured: ~1e-10).
+    from sprl import Problem
+
+    p = Problem.create([[a]], [[1.0]], [[1.0]], [[1.0]], horizon=10.0, x0=[0.5], xT=[0.9])
+    exact = solve_exact(p)
+    for form in ("feedback", "replanned", "additive"):
+        run = simulate_composite(p, model_gains(p), form=form)
+        assert run.cost == pytest.approx(exact.cost, rel=1e-3) and run.terminal_error < 1e-6, (form, run.cost)
+        # The recorded grid resolves the layer, so the metrics see it.
+        assert np.sum(run.t > p.horizon - 10 / abs(a)) >= 100
+
+
+def test_composites_refuse_layers_that_do_not_decay():
+    from sprl import AssumptionError, CompositeGains
+
+    with pytest.raises(AssumptionError, match="left half-plane"):
+        CompositeGains([[0.0]], [[-3.0]], [[0.1]], [[1.5]])
+    with pytest.raises(AssumptionError, match="right half-plane"):
+        CompositeGains([[0.4]], [[-3.0]], [[-1.4]], [[-0.2]])
+
+
+def random_plant(seed):
+    """n <= 6 states, modes log-uniform in magnitude over 1e-2 ... 1e3, stable and unstable."""
+    from sprl import Problem
+
+    rng = np.random.default_rng(seed)
+    n, m = int(rng.integers(1, 7)), int(rng.integers(1, 3))
+    mags = 10 ** rng.uniform(-2, 3, n)
+    A = np.diag(mags * rng.choice([-1.0, 1.0], n))
+    S = rng.normal(size=(n, n)) + 2 * np.eye(n)
+    A = S @ A @ np.linalg.inv(S)
+    B = rng.normal(size=(n, m))
+    return Problem.create(A, B, np.eye(n), np.eye(m), horizon=float(rng.choice([5.0, 20.0])), x0=rng.normal(size=n),
+                          xT=rng.normal(size=n))
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_simulation_and_controller_agree_in_an_independent_solver(seed):
+    # The core's simulation against the deployable Controller integrated by scipy's Radau (implicit: the
+    # closed loops are stiff, and DOP853 at rtol 1e-10 was itself 2e-6 off on seed 4), rtol 1e-10: the same
+    # law, integrated two ways, agrees to 1e-7 of the state's scale on random stable and unstable plants
+    # whose layer rates span 1e-2 ... 1e3 (measured at rtol 1e-11: up to 3e-9 of it).
+    p = random_plant(seed)
+    g = model_gains(p)
+    run = simulate_composite(p, g, form="feedback")
+    A, B, _, _ = p.at(0.0)
+    ref = run_controller_in_dop853(p, g.controller(horizon=p.horizon, x0=p.x0, xT=p.xT), run.t, rtol=1e-10,
+                                   method="Radau", jac=A - B @ g.Ka)
+    scale = max(1.0, np.abs(ref).max())
+    assert np.abs(run.x - ref).max() <= 1e-7 * scale

@@ -125,3 +125,91 @@ def test_lqr_accepts_scipys_root_on_random_well_posed_plants(seed):
     assert np.max(E.real) < 0
     residual = A.T @ S + S @ A - S @ B @ B.T @ S + np.eye(n)
     assert np.linalg.norm(residual, 1) <= 1e-9 * np.linalg.norm(S, 1) ** 2
+
+
+def rk4_with_controller(p, ctrl, grid):
+    """A user's fixed-step RK4 loop on sprl's own grid: each step's first stage is the measurement."""
+    def f(t, x, u):
+        A, B, _, _ = p.at(t / p.horizon)
+        return A @ x + B @ u
+    x = np.array(p.x0, float)
+    xs, us = [x.copy()], [ctrl(0.0, x, sample=False)]
+    for t0, h, steps, _ in grid:
+        for i in range(steps):
+            t = t0 + i * h
+            k1 = f(t, x, ctrl(t, x))
+            x2 = x + 0.5 * h * k1
+            k2 = f(t + 0.5 * h, x2, ctrl(t + 0.5 * h, x2, sample=False))
+            x3 = x + 0.5 * h * k2
+            k3 = f(t + 0.5 * h, x3, ctrl(t + 0.5 * h, x3, sample=False))
+            x4 = x + h * k3
+            k4 = f(t + h, x4, ctrl(t + h, x4, sample=False))
+            x = x + h / 6 * (k1 + 2 * (k2 + k3) + k4)
+            xs.append(x.copy())
+            us.append(ctrl(t + h, x, sample=False))
+    return np.array(xs), np.array(us)
+
+
+@pytest.mark.parametrize("form", [sprl.Additive(), sprl.Feedback(), sprl.Switching(), sprl.Replanned(),
+                                  sprl.Replanned(replan_every=7)])
+def test_the_controller_in_an_rk4_loop_is_the_simulation(form):
+    # Issue 23: one control law. The Controller in a fixed-step RK4 loop at sprl's own step (the core's grid)
+    # reproduces simulate_composite to 1e-9 in x and u, for every form: the same split, stop rule and
+    # replan_every (the re-split at each sampled step start, the switch at the first sample at t_c, which
+    # the grid makes a step boundary). Only the arithmetic order differs (measured: ~1e-15).
+    p = sprl.paper_example(epsilon=0.1)
+    g = sprl.CompositeGains.from_regulators(sprl.initial_regulator(p), sprl.terminal_regulator(p))
+    grid = p.core.closed_loop_grid(g.core, form.name, points=10**6)
+    hs = {h for _, h, _, _ in grid}
+    run = sprl.simulate_composite(p, g, form=form, points=10**6)
+    kw = {"sample_time": min(hs)} if form.name == "replanned" else {}
+    ctrl = g.controller(horizon=p.horizon, x0=p.x0, xT=p.xT, form=form, **kw)
+    x, u = rk4_with_controller(p, ctrl, grid)
+    assert x.shape == run.x.shape
+    np.testing.assert_allclose(x, run.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(u[1:], run.u[1:], rtol=0, atol=1e-9)
+    if form.name == "replanned":
+        assert ctrl.stop_before == pytest.approx(5.5 * min(hs))
+
+
+def test_the_controller_refuses_calls_outside_its_domain():
+    # Issue 25: u = 1.7e7 at 2T, inf at 100T and NaN for a NaN state, without an error.
+    p = sprl.paper_example(epsilon=0.1)
+    g = sprl.CompositeGains.from_regulators(sprl.initial_regulator(p), sprl.terminal_regulator(p))
+    for form in ("additive", "feedback", "switching", "replanned"):
+        ctrl = g.controller(horizon=p.horizon, x0=p.x0, xT=p.xT, form=form)
+        for t in (-0.1, 2 * p.horizon, 100 * p.horizon, np.nan, np.inf):
+            with pytest.raises(sprl.InvalidArgumentError, match="outside the controller's horizon|t must be finite"):
+                ctrl(t, p.x0)
+        with pytest.raises(sprl.NonFiniteError, match="measured state"):
+            ctrl(1.0, [np.nan])
+        assert np.all(np.isfinite(ctrl(p.horizon, p.xT)))
+
+
+def test_a_stage_time_computed_as_t_plus_h_is_the_same_time():
+    # Issue 23: 0.05 + 0.01 != 0.06 in floating point; a replanned sample there once raised
+    # "called at t = 0.06 after t = 0.06".
+    p = sprl.paper_example(epsilon=0.1)
+    g = sprl.CompositeGains.from_regulators(sprl.initial_regulator(p), sprl.terminal_regulator(p))
+    ctrl = g.controller(horizon=p.horizon, x0=p.x0, xT=p.xT, form="replanned")
+    ctrl(0.06, p.x0)
+    ctrl(0.05 + 0.01, p.x0)
+    ctrl(0.07 - 0.01, p.x0)
+
+
+def test_a_controller_keeps_the_time_of_its_start():
+    # Issue 25: a controller learned from a record over t in [100, 110] returned -3.5e57 at t = 105. Its t0
+    # is the record's start: called at absolute times, it is the controller of the record's own horizon.
+    A, B = np.array([[0.0, 1.0], [-1.0, -0.4]]), np.array([[0.0], [1.0]])
+    p = sprl.Problem.create(A, B, np.eye(2), [[1.0]], horizon=10.0, x0=[1.0, 0.0], xT=[0.0, 0.0])
+    opts = sprl.LearningOptions(substeps=10)
+    t, x, u = p.core.plant.collect_samples(p.x0, 0.0, 10.0, interval=0.01, substeps=10, k0=np.zeros((1, 2)),
+                                           **dict(zip(("frequencies", "phases", "amplitude"),
+                                                      sprl.learning._signal(2, 1, opts))))
+    res = sprl.learn_regulators_from_recorded(t + 100.0, x, u, Q=np.eye(2), R=[[1.0]], interval=0.02)
+    ctrl = res.controller()
+    assert ctrl.t0 == pytest.approx(100.0) and ctrl.horizon == pytest.approx(10.0)
+    shifted = res.composite_gains().controller(horizon=10.0, x0=x[0], xT=x[-1])
+    np.testing.assert_allclose(ctrl(105.0, x[2500]), shifted(5.0, x[2500]), rtol=1e-12)
+    with pytest.raises(sprl.InvalidArgumentError, match="outside"):
+        ctrl(5.0, x[2500])

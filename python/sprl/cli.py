@@ -36,7 +36,7 @@ def _solve(args) -> int:
     # Imported here, not at the top, so that `sprl --help` starts fast.
     from dataclasses import replace
 
-    from .composite import as_form
+    from .composite import MAX_POINTS, as_form
     from .problem_file import load_problem
     from .summary import solve_problem
 
@@ -77,10 +77,6 @@ def _solve(args) -> int:
         _plot(runs, args.plot)
         print(f"  wrote {args.plot}")
     return LEARNING_FAILED if failed else 0
-
-
-#: The largest ``--points``.
-MAX_POINTS = 1_000_000
 
 
 def _finite(obj):
@@ -183,6 +179,12 @@ def _reproduce(args) -> int:
     return 0
 
 
+def _core_forms() -> tuple[str, ...]:
+    from ._core import FORMS
+
+    return tuple(FORMS)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -194,7 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", metavar="OUT.json", help="write the summary as JSON")
     s.add_argument("--plot", metavar="OUT.png", help="plot the exact optimum and every composite, with a legend")
     s.add_argument("--seed", type=int, help="exploration seed (overrides the file's [learning] seed)")
-    s.add_argument("--form", default="feedback", choices=["additive", "feedback", "switching", "replanned"],
+    s.add_argument("--form", default="feedback", choices=list(_core_forms()),
                    help="composite form of the model and learned entries (default feedback)")
     s.add_argument("--points", type=int, default=201, help="samples of the optimal trajectory in the JSON")
     s.add_argument("--no-learning", action="store_true", help="model-based results only")

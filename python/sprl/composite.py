@@ -19,26 +19,27 @@ Gains and layer matrices may come from any source: the model
 * feedback: ``u = -K_a x + (K_a - K_b) x_b(t)`` (the default);
 * switching: ``u = -K_a x`` before ``t_c``, ``-K_b x`` after (n = 1);
 * replanned: the feedback form, with ``b`` re-split from the measured
-  state at every sample time ``t_k = k·sample_time`` for the remaining
-  horizon, up to ``stop_before`` (default five sample times) before T. It
-  carries state between calls: call it at nondecreasing times, as a
-  sampled loop does (a hardware loop, or a fixed-step simulation);
-  :meth:`Controller.reset` starts a new run. Inside an adaptive ODE
-  solver, whose trial steps go back in time, use the feedback form.
+  state at every ``replan_every``-th sample time ``t_k = k·sample_time``
+  for the remaining horizon, up to ``stop_before`` before T (by default
+  where the split would amplify a state error by more than
+  ``MAX_SPLIT_GAIN``, and at least five sample times). It carries state
+  between calls: sample it at nondecreasing times, as a sampled loop does
+  (a hardware loop, or a fixed-step simulation whose intermediate stages
+  pass ``sample=False``); :meth:`Controller.reset` starts a new run. Inside
+  an adaptive ODE solver, whose trial steps go back in time, use the
+  feedback form.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.linalg import expm
 
 from . import _core, plotting
-from ._arrays import as_vector
-from .errors import InvalidArgumentError, ShapeError
+from ._arrays import as_number
+from .errors import InvalidArgumentError
 from .exact import ExactSolution
 from .layers import Regulator
 from .problem import Problem
@@ -53,8 +54,12 @@ class Form:
 
     name: ClassVar[str] = ""
 
-    def _run(self, problem: Problem, gains: CompositeGains, *, h: float, steps: int, record_every: int):
-        return problem.core.simulate_composite(gains.core, self.name, h=h, steps=steps, record_every=record_every)
+    def _options(self) -> dict:
+        """The form's options as the core's keywords."""
+        return {}
+
+    def _run(self, problem: Problem, gains: CompositeGains, *, step: float | None, points: int):
+        return problem.core.simulate_composite(gains.core, self.name, step=step, points=points, **self._options())
 
 
 @dataclass(frozen=True)
@@ -102,14 +107,14 @@ class Replanned(Form):
         if isinstance(self.replan_every, bool) or not isinstance(self.replan_every, int) or self.replan_every < 1:
             raise InvalidArgumentError(f"replan_every must be an integer >= 1, got {self.replan_every!r}")
 
-    def _run(self, problem: Problem, gains: CompositeGains, *, h: float, steps: int, record_every: int):
+    def _options(self) -> dict:
         stop = None if self.stop_before is None else float(self.stop_before)
-        return problem.core.simulate_composite(gains.core, self.name, h=h, steps=steps, record_every=record_every,
-                                               replan_every=self.replan_every, stop_before=stop)
+        return {"replan_every": self.replan_every, "stop_before": stop}
 
 
-#: The forms by name, with their default options.
+#: The forms by name (the core's list, ``sprl._core.FORMS``), with their default options.
 FORMS: dict[str, Form] = {f.name: f for f in (Additive(), Feedback(), Switching(), Replanned())}
+assert tuple(FORMS) == tuple(_core.FORMS), "the forms are the core's"
 
 
 def as_form(form: str | Form) -> Form:
@@ -169,9 +174,9 @@ class CompositeGains:
         return cls(Ka, Kb, A0 - B0 @ Ka, A1 - B1 @ Kb, source)
 
     def controller(self, *, horizon: float, x0, xT, form: str | Form = "feedback",
-                   sample_time: float | None = None) -> Controller:
+                   sample_time: float | None = None, t0: float = 0.0) -> Controller:
         """A deployable :class:`Controller` ``u = c(t, x)`` for ``horizon`` and the endpoints."""
-        return Controller.build(self, horizon=horizon, x0=x0, xT=xT, form=form, sample_time=sample_time)
+        return Controller(self, horizon=horizon, x0=x0, xT=xT, form=form, sample_time=sample_time, t0=t0)
 
 
 @dataclass(frozen=True)
@@ -234,26 +239,8 @@ def switching_time(gains: CompositeGains, horizon: float, x0, xT) -> float:
     return gains.core.switching_time(float(horizon), x0, xT)
 
 
-def _grid(problem: Problem, gains: CompositeGains, step: float | None) -> tuple[float, int]:
-    """The closed loop's RK4 grid: ``min(0.01, T/200)``, and for a time-varying plant at most
-    ``RHO_STEP/ρ`` with ρ the largest spectral radius of ``A(τ) - B(τ)K`` for K in (0, K_a, K_b)
-    (constant plants too fast for RK4 take the exact step in the core)."""
-    horizon = problem.horizon
-    h = min(0.01, horizon / 200) if step is None else float(step)
-    if not (math.isfinite(h) and h > 0):
-        raise InvalidArgumentError(f"step must be finite and > 0, got {step!r}")
-    plant = problem.core.plant
-    if step is None and not plant.is_time_invariant:
-        zero = np.zeros_like(gains.Ka)
-        rho = max(plant.loop_spectral_radius(k, 0.0, horizon) for k in (zero, gains.Ka, gains.Kb))
-        if rho > 0:
-            h = min(h, _core.RHO_STEP / rho)
-    steps = max(1, int(math.ceil(horizon / h - 1e-9)))
-    if steps > _core.MAX_STEPS:
-        raise InvalidArgumentError(f"the closed loop needs {steps:.2e} RK4 steps of {h:.2e} over T = {horizon:g}, "
-                                   f"beyond the budget of {_core.MAX_STEPS:.0e}: shorten the horizon, or pass a larger "
-                                   "step if the plant allows it")
-    return horizon / steps, steps
+#: The most samples a closed loop records per segment of equal steps.
+MAX_POINTS = 1_000_000
 
 
 def simulate_composite(problem: Problem, gains: CompositeGains, *, form: str | Form = "feedback",
@@ -269,11 +256,14 @@ def simulate_composite(problem: Problem, gains: CompositeGains, *, form: str | F
     form : Form or {"additive", "feedback", "switching", "replanned"}
         A form object (e.g. ``Replanned(replan_every=5)``) or its name.
     step : float, optional
-        RK4 step (default ``min(0.01, T/200)``, and at most ``0.01/ρ`` for a time-varying plant whose loop has
-        spectral radius ρ; rounded so T is a whole number of steps). Constant plants too fast for RK4 at
-        the step are integrated exactly.
+        A uniform RK4 step (rounded so T is a whole number of steps). By default the core's step control:
+        ``min(0.01, T/200)``, at most ``RHO_STEP/ρ`` for a time-varying plant whose loop has spectral
+        radius ρ, and refined inside each boundary layer while its modes are alive (``h|λ| ≤ RHO_STEP``
+        for each mode λ of ``M_a`` near 0 and of ``M_b`` near T), so a fast layer is resolved without a
+        fine step everywhere. Constant plants too fast for RK4 at a step are integrated exactly.
     points : int
-        About this many samples are recorded.
+        About this many samples are recorded per segment of equal steps (the fine layer segments are
+        recorded too, so the metrics see the layers).
 
     Returns
     -------
@@ -302,14 +292,9 @@ def simulate_composite(problem: Problem, gains: CompositeGains, *, form: str | F
     '7e-06'
     """
     form = as_form(form)
-    n, m = problem.states, problem.inputs
-    for name, v, shp in (("Ka", gains.Ka, (m, n)), ("Kb", gains.Kb, (m, n)), ("Ma", gains.Ma, (n, n)),
-                         ("Mb", gains.Mb, (n, n))):
-        if np.shape(v) != shp:
-            raise ShapeError(f"{name} has shape {np.shape(v)}, expected {shp}")
-    h, steps = _grid(problem, gains, step)
-    rec = max(1, steps // max(1, int(points) - 1))
-    out = form._run(problem, gains, h=h, steps=steps, record_every=rec)
+    step = None if step is None else as_number(step, "step", low=0.0, low_open=True)
+    points = as_number(points, "points", low=2, high=MAX_POINTS, integer=True)
+    out = form._run(problem, gains, step=step, points=points)
     return ClosedLoop(form.name, out.t, out.x, out.u, float(out.cost), float(np.linalg.norm(out.x[-1] - problem.xT)))
 
 
@@ -342,23 +327,49 @@ def compare(run: ClosedLoop, exact: ExactSolution) -> Metrics:
                    float(np.abs(run.u - us).max()))
 
 
-@dataclass(frozen=True)
 class Controller:
     """``u = controller(t, x)``: a composite controller for a horizon and endpoints.
+
+    The control law is the Rust core's, the one :func:`simulate_composite` runs (the same split, stop
+    rule and ``replan_every``); it evaluates the layers at any t in their decaying directions.
+
+    Parameters
+    ----------
+    gains : CompositeGains
+    horizon : float
+        T.
+    x0, xT : array_like, shape (n,)
+    form : Form or str
+    sample_time : float, optional
+        The replanned form's sample period (default ``min(0.01, T/200)``): at or after each multiple of it, a
+        call with ``sample=True`` is a measurement, and every ``replan_every``-th one re-splits.
+    t0 : float
+        The time of ``x(0)``: calls take absolute times in ``[t0, t0 + T]`` (a controller learned from a
+        record starting at ``t[0]`` has ``t0 = t[0]``).
 
     Attributes
     ----------
     gains : CompositeGains
         ``Ka``, ``Kb`` (m, n) and the layer matrices ``Ma``, ``Mb`` (n, n).
     form : Form
-    horizon : float
+    horizon, t0 : float
     x0, xT : (n,)
     a, b : (n,)
         The layer split ``x_a(0)`` and ``x_b(T)`` (``b`` is re-split by the replanned form).
     switching_time : float or None
         ``t_c`` of the switching form.
-    sample_time : float or None
-        The replanned form's re-split period.
+    sample_time : float
+        The replanned form's sample period.
+    stop_before : float
+        The replanned form's stop: no re-split within this time of T.
+
+    Raises
+    ------
+    InvalidArgumentError
+        A call outside ``[t0, t0 + T]``, a replanned sample earlier than the last one, ``sample_time`` for a
+        form other than replanned.
+    NonFiniteError
+        A NaN or infinite measured state.
 
     Examples
     --------
@@ -369,94 +380,55 @@ class Controller:
     >>> ctrl = sprl.learn_regulators(p).controller(horizon=p.horizon, x0=p.x0, xT=p.xT)
     >>> ctrl(0.0, p.x0).round(6)
     array([-0.207106])
+
+    In a fixed-step RK4 loop, each step's first stage is the measurement and the others only evaluate
+    the law (``sample=False``), as sprl's own simulator does.
     """
 
-    gains: CompositeGains
-    form: Form
-    horizon: float
-    x0: np.ndarray
-    xT: np.ndarray
-    a: np.ndarray
-    b: np.ndarray
-    switching_time: float | None = None
-    sample_time: float | None = None
-    _state: dict = field(default_factory=dict, repr=False, compare=False)
+    def __init__(self, gains: CompositeGains, *, horizon: float, x0, xT, form: str | Form = "feedback",
+                 sample_time: float | None = None, t0: float = 0.0):
+        form = as_form(form)
+        horizon = as_number(horizon, "horizon", low=0.0, low_open=True)
+        sample = None if sample_time is None else as_number(sample_time, "sample_time", low=0.0, low_open=True)
+        self.gains, self.form = gains, form
+        self._law = _core.Controller(gains.core, form.name, horizon, x0, xT, sample_time=sample,
+                                     t0=as_number(t0, "t0"), **form._options())
 
     @classmethod
     def build(cls, gains: CompositeGains, *, horizon: float, x0, xT, form: str | Form = "feedback",
-              sample_time: float | None = None) -> Controller:
-        """The controller of ``gains`` in ``form`` for ``horizon`` and the endpoints.
+              sample_time: float | None = None, t0: float = 0.0) -> Controller:
+        """The controller of ``gains`` in ``form`` for ``horizon`` and the endpoints (as the constructor)."""
+        return cls(gains, horizon=horizon, x0=x0, xT=xT, form=form, sample_time=sample_time, t0=t0)
 
-        ``sample_time`` (replanned form only, default ``min(0.01, T/200)``) is
-        the period of the re-split.
-        """
-        form = as_form(form)
-        T = float(horizon)
-        if not (math.isfinite(T) and T > 0):
-            raise InvalidArgumentError(f"horizon must be finite and > 0, got {horizon!r}")
-        n = gains.Ka.shape[1]
-        x0v, xTv = as_vector(x0, "x0", length=n), as_vector(xT, "xT", length=n)
-        a, b = boundary_split(gains, T, x0v, xTv)
-        tc = switching_time(gains, T, x0v, xTv) if form.name == "switching" else None
-        if isinstance(form, Replanned):
-            sample_time = min(0.01, T / 200) if sample_time is None else float(sample_time)
-            if not (math.isfinite(sample_time) and 0 < sample_time < T):
-                raise InvalidArgumentError(f"sample_time must be in (0, T), got {sample_time!r}")
-        elif sample_time is not None:
-            raise InvalidArgumentError("sample_time applies to the replanned form only")
-        ctrl = cls(gains, form, T, x0v, xTv, np.asarray(a), np.asarray(b), tc, sample_time)
-        ctrl.reset()
-        return ctrl
+    def __repr__(self) -> str:
+        return (f"Controller(form={self.form.name!r}, horizon={self.horizon:g}, t0={self.t0:g}, "
+                f"states={self.gains.Ka.shape[1]}, inputs={self.gains.Ka.shape[0]})")
 
-    @property
-    def Ka(self) -> np.ndarray:
-        return self.gains.Ka
-
-    @property
-    def Kb(self) -> np.ndarray:
-        return self.gains.Kb
+    horizon = property(lambda self: self._law.horizon, doc="T.")
+    t0 = property(lambda self: self._law.t0, doc="The time of x(0).")
+    x0 = property(lambda self: self._law.x0, doc="The start state.")
+    xT = property(lambda self: self._law.xT, doc="The target.")
+    a = property(lambda self: self._law.a, doc="x_a(0).")
+    b = property(lambda self: self._law.b, doc="x_b(T), the latest split.")
+    switching_time = property(lambda self: self._law.switching_time, doc="t_c of the switching form.")
+    sample_time = property(lambda self: self._law.sample_time, doc="The replanned form's sample period.")
+    stop_before = property(lambda self: self._law.stop_before, doc="No re-split within this time of T.")
+    Ka = property(lambda self: self.gains.Ka)
+    Kb = property(lambda self: self.gains.Kb)
 
     def reset(self) -> None:
-        """Starts a new run (the replanned form's re-split state)."""
-        self._state.update(b=np.array(self.b), next_sample=0.0, last_t=-math.inf)
+        """Starts a new run (the replanned form's split and sample clock)."""
+        self._law.reset()
 
     def x_a(self, t: float) -> np.ndarray:
-        """The initial layer ``e^{M_a t} a``."""
-        return expm(self.gains.Ma * float(t)) @ self.a
+        """The initial layer ``e^{M_a (t - t0)} a``."""
+        return self._law.x_a(float(t))
 
     def x_b(self, t: float) -> np.ndarray:
-        """The terminal layer ``e^{M_b (t - T)} b`` (with the latest re-split ``b``)."""
-        return expm(self.gains.Mb * (float(t) - self.horizon)) @ self._state["b"]
+        """The terminal layer ``e^{M_b (t - t0 - T)} b`` (with the latest re-split ``b``)."""
+        return self._law.x_b(float(t))
 
-    def __call__(self, t: float, x: Any) -> np.ndarray:
-        """The control ``u`` (m,) at time t for the measured state x (n,)."""
-        t = float(t)
-        x = np.asarray(x, dtype=float)
-        n = self.gains.Ka.shape[1]
-        if x.shape != (n,):
-            raise ShapeError(f"x has shape {x.shape}, expected ({n},)")
-        Ka, Kb = self.gains.Ka, self.gains.Kb
-        name = self.form.name
-        if name == "additive":
-            return -Ka @ self.x_a(t) - Kb @ self.x_b(t)
-        if name == "switching":
-            return -(Ka if t < self.switching_time else Kb) @ x
-        if name == "replanned":
-            self._replan(t, x)
-        return -Ka @ x + (Ka - Kb) @ self.x_b(t)
-
-    def _replan(self, t: float, x: np.ndarray) -> None:
-        st = self._state
-        if t < st["last_t"]:
-            raise InvalidArgumentError(
-                f"the replanned controller was called at t = {t:g} after t = {st['last_t']:g}: call it at "
-                "nondecreasing times (a sampled loop), reset() for a new run, or use the feedback form")
-        st["last_t"] = t
-        stop = self.form.stop_before if self.form.stop_before is not None else 5 * self.sample_time
-        if t + 1e-12 < st["next_sample"] or self.horizon - t <= stop:
-            return
-        # Re-split the measured state for the remaining horizon: x = x_a + x_b(t), xT = e^{M_a s} x_a + b.
-        s = self.horizon - t
-        _, b = boundary_split(self.gains, s, x, self.xT)
-        st["b"] = np.asarray(b)
-        st["next_sample"] = (math.floor(t / self.sample_time + 1e-9) + 1) * self.sample_time
+    def __call__(self, t: float, x: Any, sample: bool = True) -> np.ndarray:
+        """The control ``u`` (m,) at time t for the measured state x (n,); ``sample=False`` marks an
+        integrator's intermediate stage (the replanned form does not re-split there)."""
+        return self._law(as_number(t, "t"), x, bool(sample))

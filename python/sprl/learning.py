@@ -428,6 +428,8 @@ class LearningResult:
     horizon: float | None = None
     x0: np.ndarray | None = None
     xT: np.ndarray | None = None
+    #: The time of ``x0``: a record's first sample time (0 for simulated episodes).
+    t0: float = 0.0
 
     @property
     def Ka(self) -> np.ndarray:
@@ -452,17 +454,19 @@ class LearningResult:
                                              A1, B1, source="learned")
 
     def controller(self, form: str | Form = "feedback", *, horizon: float | None = None, x0=None, xT=None,
-                   sample_time: float | None = None) -> Controller:
+                   sample_time: float | None = None, t0: float | None = None) -> Controller:
         """The learned composite as a deployable :class:`sprl.Controller` ``u = c(t, x)``.
 
-        The horizon and endpoints default to those the regulators were learned for.
+        The horizon, endpoints and start time ``t0`` default to those the regulators were learned for (for
+        a record, its first sample time: the controller then takes the record's own clock).
         """
         horizon = self.horizon if horizon is None else horizon
         x0 = self.x0 if x0 is None else x0
         xT = self.xT if xT is None else xT
         if horizon is None or x0 is None or xT is None:
             raise InvalidArgumentError("the controller needs the horizon and both endpoints: pass horizon, x0 and xT")
-        return self.composite_gains().controller(horizon=horizon, x0=x0, xT=xT, form=form, sample_time=sample_time)
+        return self.composite_gains().controller(horizon=horizon, x0=x0, xT=xT, form=form, sample_time=sample_time,
+                                                 t0=self.t0 if t0 is None else t0)
 
 
 @functools.lru_cache(maxsize=64)
@@ -1087,7 +1091,7 @@ def learn_regulators_from_recorded(t, x, u, *, Q=None, R=None, Q0=None, R0=None,
     terminal = learn_regulator(back, Q1, R1, initial_gain=options.terminal_gain, options=opts)
     x = np.atleast_2d(np.asarray(x, float))
     goal = x[-1] if xT is None else xT
-    return LearningResult(initial, terminal, {}, (), 0, T, x[0], np.asarray(goal, float))
+    return LearningResult(initial, terminal, {}, (), 0, T, x[0], np.asarray(goal, float), t0=float(t[0]))
 
 
 def _with_interval(options: LearningOptions, ep: Episode) -> LearningOptions:

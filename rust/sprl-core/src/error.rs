@@ -13,6 +13,9 @@ pub enum SprlError {
     NonFinite { what: String },
     /// A scalar option is out of range (a zero substep count, a negative interval, ...).
     InvalidArgument { what: String, reason: String },
+    /// A standing assumption of the method fails for these data: a boundary
+    /// layer that does not decay, a frozen pair with no stabilizing root.
+    Assumption { what: String, detail: String },
     /// A matrix that must be symmetric positive definite (R) is not.
     NotPositiveDefinite { what: String, detail: String },
     /// The excitation is not rich enough: Assumption 3 fails.
@@ -37,6 +40,7 @@ impl fmt::Display for SprlError {
                 write!(f, "{what} contains NaN or infinity; pass finite values only")
             }
             SprlError::InvalidArgument { what, reason } => write!(f, "{what}: {reason}"),
+            SprlError::Assumption { what, detail } => write!(f, "{what}: {detail}"),
             SprlError::Interrupted => write!(f, "interrupted"),
             SprlError::NotPositiveDefinite { what, detail } => write!(
                 f,
@@ -123,7 +127,7 @@ pub(crate) fn check_matrix(what: &str, m: &DMatrix<f64>, rows: usize, cols: usiz
 }
 
 /// A finite number strictly above `lower` (and finite).
-pub(crate) fn check_positive(what: &str, value: f64) -> Result<()> {
+pub fn check_positive(what: &str, value: f64) -> Result<()> {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {

@@ -29,7 +29,9 @@ pub struct CompositeGains {
 
 impl CompositeGains {
     /// Checks shapes and finiteness (a learned pair the data could not
-    /// identify is NaN, and so is its layer matrix).
+    /// identify is NaN, and so is its layer matrix), and that the layers
+    /// decay: `M_a` Hurwitz forward, `M_b` anti-Hurwitz (Hurwitz in reversed
+    /// time). A layer that does not decay has no split and no composite.
     pub fn new(ka: DMatrix<f64>, kb: DMatrix<f64>, ma: DMatrix<f64>, mb: DMatrix<f64>) -> Result<Self> {
         let (m, n) = ka.shape();
         for (what, mat, rows, cols) in [("Kb", &kb, m, n), ("Ma", &ma, n, n), ("Mb", &mb, n, n), ("Ka", &ka, m, n)] {
@@ -43,12 +45,54 @@ impl CompositeGains {
                 other => other,
             })?;
         }
+        require_decay("Ma = A(0) - B(0) K_a", &ma, 1.0)?;
+        require_decay("Mb = A(1) - B(1) K_b", &mb, -1.0)?;
         Ok(CompositeGains { ka, kb, ma, mb })
     }
 
     pub fn states(&self) -> usize {
         self.ma.nrows()
     }
+}
+
+/// `sign · Re λ < 0` for every eigenvalue λ of `m` (sign 1: Hurwitz, -1:
+/// anti-Hurwitz), else an `Assumption` error naming the mode.
+pub fn require_decay(what: &str, m: &DMatrix<f64>, sign: f64) -> Result<()> {
+    let eig = m.complex_eigenvalues();
+    let worst = eig.iter().copied().max_by(|a, b| (sign * a.re).total_cmp(&(sign * b.re)));
+    match worst {
+        Some(z) if (sign * z.re).is_nan() || sign * z.re >= 0.0 => Err(SprlError::Assumption {
+            what: what.into(),
+            detail: format!(
+                "its eigenvalue {:.4e}{:+.4e}i is not in the open {} half-plane, so the boundary layer does not \
+                 decay {}; the gain does not stabilize its frozen pair (for learned gains: the data were not \
+                 good enough, see the regulator's error estimate)",
+                z.re,
+                z.im,
+                if sign > 0.0 { "left" } else { "right" },
+                if sign > 0.0 { "forward in time" } else { "backward from T" }
+            ),
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// The time s after which `e^{m s}` (m Hurwitz) has fallen below
+/// [`layer_tolerance`] in norm: found by squaring from a step resolving m's
+/// fastest mode, so transient growth of a non-normal m is counted; at most `cap`.
+pub fn decay_time(m: &DMatrix<f64>, cap: f64) -> f64 {
+    let rho = m.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max);
+    if !(rho > 0.0 && rho.is_finite()) {
+        return cap;
+    }
+    let mut s = 0.125 / rho;
+    let mut e = (m * s).exp();
+    let tol = layer_tolerance();
+    while s < cap && e.norm() > tol {
+        e = &e * &e;
+        s *= 2.0;
+    }
+    s.min(cap)
 }
 
 /// Solves the layer split `[[I, Ψ], [Φ, I]] [a; b] = [x0; xT]` for
@@ -109,18 +153,4 @@ pub fn switching_time(gains: &CompositeGains, horizon: f64, x0: &[f64], xt: &[f6
         ));
     }
     Ok(tc)
-}
-
-/// The number of half-steps of length `h/2` after which `e^{-M_b s}` has
-/// fallen below [`layer_tolerance`] (a power of two, found by squaring), or
-/// `cap` if it has not by then. Counts transient growth of a non-normal M_b.
-pub fn terminal_reach(mb: &DMatrix<f64>, h: f64, cap: usize) -> usize {
-    let mut e = (mb * (-0.5 * h)).exp();
-    let mut j = 1usize;
-    let tol = layer_tolerance();
-    while j < cap && e.norm() > tol {
-        e = &e * &e;
-        j = j.saturating_mul(2);
-    }
-    j.min(cap)
 }

@@ -42,4 +42,4 @@ pub use linalg::{unknowns, vech_index, vech_len};
 pub use nalgebra;
 pub use plant::Plant;
 pub use problem::LqProblem;
-pub use sim::{simulate_composite, Form, SimGrid, Trajectory};
+pub use sim::{closed_loop_grid, composite_grid, simulate_composite, ControlLaw, Form, Segment, SimGrid, Trajectory};

@@ -215,7 +215,7 @@ fn composite_forms_are_exact_on_a_scalar_lti_plant() {
     let e = (-s2 * horizon).exp();
     let b = (xt - e * x0) / (1.0 - e * e);
     let a = x0 - e * b;
-    let grid = SimGrid { h: 0.01, steps: 800, record_every: 10 };
+    let grid = SimGrid::uniform(horizon, 0.01, 800, 10).unwrap();
     for form in [
         Form::Additive,
         Form::Feedback,
@@ -230,6 +230,51 @@ fn composite_forms_are_exact_on_a_scalar_lti_plant() {
         }
         let last = *run.x.last().unwrap();
         assert!((last - xt).abs() < 1e-9, "{form:?}: x(T) = {last}");
+    }
+}
+
+#[test]
+fn the_terminal_layer_is_propagated_in_its_decaying_direction() {
+    // A constant 3-state plant whose terminal layer has eigenvalues 1.005, 1.41 and 4.1: walked forward from
+    // t = 0, the fast mode's rounding grew like e^{3.1 T} (issue 25: a miss of 7e21 at T = 40 on a chain).
+    // With the ARE gains the composite of an LTI plant is the optimum, so the run must end at xT to RK4
+    // accuracy for any T, and the law evaluated at arbitrary times (the deployable controller) must give
+    // the inputs the run recorded.
+    let a = DMatrix::from_row_slice(3, 3, &[-0.1, 0.2, 0.0, 0.0, -1.0, 0.3, 0.0, 0.0, -4.0]);
+    let b = DMatrix::<f64>::identity(3, 3);
+    let q = DMatrix::<f64>::identity(3, 3);
+    let r = DMatrix::<f64>::identity(3, 3);
+    // The ARE gains, by Kleinman's iteration on the exact model from a stabilizing K0.
+    let ka = kleinman(&a, &b, &q, &r, DMatrix::zeros(3, 3));
+    let kb = kleinman(&(-&a), &(-&b), &q, &r, DMatrix::from_diagonal_element(3, 3, -10.0));
+    let gains = CompositeGains::new(ka.clone(), kb.clone(), &a - &b * &ka, &a - &b * &kb).unwrap();
+    let xt = [1.0, 0.8, 0.6];
+    for horizon in [10.0, 40.0, 400.0] {
+        let plant =
+            Plant::new(Coefficient::constant(a.clone()).unwrap(), Coefficient::constant(b.clone()).unwrap(), horizon)
+                .unwrap();
+        let problem = LqProblem::new(
+            plant,
+            Coefficient::constant(q.clone()).unwrap(),
+            Coefficient::constant(r.clone()).unwrap(),
+            vec![0.0; 3],
+            xt.to_vec(),
+        )
+        .unwrap();
+        let grid = sprl_core::composite_grid(&problem, &gains, Form::Feedback, None, 200).unwrap();
+        let run = simulate_composite(&problem, &gains, Form::Feedback, &grid).unwrap();
+        let last = &run.x[run.x.len() - 3..];
+        let miss = last.iter().zip(&xt).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        assert!(miss < 1e-8, "T = {horizon}: miss {miss}");
+        let law = sprl_core::ControlLaw::new(&gains, Form::Feedback, horizon, &[0.0; 3], &xt, 0.01).unwrap();
+        for (k, &t) in run.t.iter().enumerate().skip(1) {
+            let mut u = [0.0; 3];
+            law.control(t, &run.x[3 * k..3 * k + 3], &mut u);
+            for (i, ui) in u.iter().enumerate() {
+                let recorded = run.u[3 * k + i];
+                assert!((ui - recorded).abs() < 1e-9 * (1.0 + ui.abs()), "T = {horizon} t = {t}: {ui} vs {recorded}");
+            }
+        }
     }
 }
 

@@ -1,10 +1,27 @@
-//! Composite controllers: gains and layer matrices, and the layer split.
+//! Composite controllers: gains and layer matrices, the layer split, and the
+//! deployable controller (the core's control law, the one the simulator runs).
+use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyTuple, PyType};
-use sprl_core::CompositeGains;
+use sprl_core::sim::{default_step, Controller};
+use sprl_core::{CompositeGains, ControlLaw, Form, SprlError};
 
-use crate::convert::{mat, np1, npm, vector, VectorPair};
-use crate::errors::{run, OrRaise};
+use crate::convert::{count, mat, np1, npm, vector, VectorPair};
+use crate::errors::{run, to_py, OrRaise};
+
+/// The form named ``name`` (one of ``FORMS``), with the re-planned options.
+pub(crate) fn form_from(py: Python<'_>, name: &str, replan_every: i64, stop_before: Option<f64>) -> PyResult<Form> {
+    Ok(match name {
+        "additive" => Form::Additive,
+        "feedback" => Form::Feedback,
+        "switching" => Form::Switching,
+        "replanned" => Form::Replanned { every: count(replan_every), stop_before },
+        other => {
+            let reason = format!("unknown form {other:?}; use one of {:?}", Form::NAMES);
+            return Err(to_py(py, SprlError::InvalidArgument { what: "form".into(), reason }));
+        }
+    })
+}
 
 /// Gains and layer matrices of a composite controller (checked: shapes, finite).
 #[pyclass(frozen, module = "sprl._core", name = "CompositeGains")]
@@ -70,4 +87,118 @@ pub(crate) fn solve_split<'py>(
     let (x0, xt) = (vector(py, x0, "x0")?, vector(py, xt, "xT")?);
     let (a, b) = run(py, || sprl_core::solve_split(&phi, &psi, &x0, &xt))?;
     Ok((np1(py, a), np1(py, b)))
+}
+
+/// ``u = controller(t, x)``: the composite control law for one horizon and
+/// pair of endpoints, on ``[t0, t0 + T]``; the re-planned form re-splits at
+/// samples (calls with ``sample=True``) ``sample_time`` apart.
+#[pyclass(module = "sprl._core", name = "Controller")]
+pub(crate) struct PyController(Controller);
+
+#[pymethods]
+impl PyController {
+    #[new]
+    #[pyo3(signature = (gains, form, horizon, x0, xt, *, replan_every = 1, stop_before = None, sample_time = None, t0 = 0.0))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        gains: &PyCompositeGains,
+        form: &str,
+        horizon: f64,
+        x0: &Bound<'_, PyAny>,
+        xt: &Bound<'_, PyAny>,
+        replan_every: i64,
+        stop_before: Option<f64>,
+        sample_time: Option<f64>,
+        t0: f64,
+    ) -> PyResult<Self> {
+        let form = form_from(py, form, replan_every, stop_before)?;
+        let (x0, xt) = (vector(py, x0, "x0")?, vector(py, xt, "xT")?);
+        let g = &gains.0;
+        let ctrl = run(py, || {
+            sprl_core::error::check_positive("horizon", horizon)?;
+            let law =
+                ControlLaw::new(g, form, horizon, &x0, &xt, sample_time.unwrap_or_else(|| default_step(horizon)))?;
+            Controller::new(law, sample_time, t0)
+        })?;
+        Ok(PyController(ctrl))
+    }
+
+    /// The control ``u`` (m,) at time ``t`` for the measured state ``x`` (n,);
+    /// ``sample=False`` for an integrator's intermediate stages (no re-split).
+    #[pyo3(signature = (t, x, sample = true))]
+    fn __call__(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>, sample: bool) -> PyResult<Py<PyArray1<f64>>> {
+        let x = vector(py, x, "x")?;
+        let mut u = vec![0.0; self.0.law.gains.ka.nrows()];
+        self.0.control(t, &x, sample, &mut u).or_raise(py)?;
+        Ok(np1(py, u))
+    }
+
+    /// Starts a new run (the re-planned form's split and sample clock).
+    fn reset(&mut self) {
+        self.0.reset();
+    }
+
+    /// The initial layer ``e^{M_a (t - t0)} a``.
+    fn x_a(&self, py: Python<'_>, t: f64) -> Py<PyArray1<f64>> {
+        np1(py, self.0.law.x_a(t - self.0.t0))
+    }
+
+    /// The terminal layer ``e^{-M_b (T - (t - t0))} b`` with the latest split ``b``.
+    fn x_b(&self, py: Python<'_>, t: f64) -> Py<PyArray1<f64>> {
+        np1(py, self.0.law.x_b(t - self.0.t0))
+    }
+
+    /// ``x_a(0)`` of the split of the endpoints.
+    #[getter]
+    fn a(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
+        np1(py, self.0.law.a.clone())
+    }
+
+    /// The current ``x_b(T)`` (re-split by the re-planned form).
+    #[getter]
+    fn b(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
+        np1(py, self.0.law.b().to_vec())
+    }
+
+    #[getter]
+    fn switching_time(&self) -> Option<f64> {
+        self.0.law.switching_time
+    }
+
+    /// The re-planned form's stop: no re-split within this time of T.
+    #[getter]
+    fn stop_before(&self) -> f64 {
+        self.0.law.stop_before
+    }
+
+    #[getter]
+    fn sample_time(&self) -> f64 {
+        self.0.sample_time
+    }
+
+    #[getter]
+    fn t0(&self) -> f64 {
+        self.0.t0
+    }
+
+    #[getter]
+    fn horizon(&self) -> f64 {
+        self.0.law.horizon
+    }
+
+    #[getter]
+    fn x0(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
+        np1(py, self.0.law.x0.clone())
+    }
+
+    #[getter(xT)]
+    fn xt(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
+        np1(py, self.0.law.xt.clone())
+    }
+
+    #[getter]
+    fn form(&self) -> &'static str {
+        self.0.law.form.name()
+    }
 }

@@ -22,6 +22,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<problem::PyExactTrajectory>()?;
     m.add_class::<problem::PyTrajectory>()?;
     m.add_class::<controller::PyCompositeGains>()?;
+    m.add_class::<controller::PyController>()?;
     m.add_function(wrap_pyfunction!(controller::solve_split, m)?)?;
     m.add_class::<explore::PyPlant>()?;
     m.add_class::<explore::PyRows>()?;
@@ -40,6 +41,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("LAYER_CUTOFF", sprl_core::LAYER_CUTOFF)?;
     m.add("MAX_SPLIT_GAIN", sprl_core::sim::MAX_SPLIT_GAIN)?;
     m.add("RHO_STEP", sprl_core::plant::RHO_STEP)?;
+    m.add("FORMS", sprl_core::Form::NAMES)?;
     m.add("MAX_STEPS", sprl_core::plant::MAX_STEPS)?;
     m.add("MAX_SINES", sprl_core::explore::MAX_SINES)?;
     m.add("VERSION", env!("CARGO_PKG_VERSION"))?;

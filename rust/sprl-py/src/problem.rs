@@ -2,12 +2,12 @@
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyTuple, PyType};
-use sprl_core::{Form, LqProblem, Plant, SimGrid, SprlError};
+use sprl_core::{LqProblem, Plant};
 
 use crate::coefficient::PyCoefficient;
-use crate::controller::PyCompositeGains;
+use crate::controller::{form_from, PyCompositeGains};
 use crate::convert::{count, mat, np1, np2, vector};
-use crate::errors::{run, to_py};
+use crate::errors::run;
 use crate::explore::PyPlant;
 
 /// The exact optimum at the recorded grid points.
@@ -132,32 +132,41 @@ impl PyLqProblem {
         })
     }
 
-    /// A composite controller in closed loop on this plant, RK4 step ``h``.
-    #[pyo3(signature = (gains, form, *, h, steps, record_every, replan_every = 1, stop_before = None))]
+    /// The closed loop's RK4 grid for ``gains`` in ``form`` (step control in the
+    /// core): ``[(t0, h, steps, record_every), ...]``, segments of equal steps.
+    #[pyo3(signature = (gains, form = "feedback", *, step = None, points = 2001))]
+    fn closed_loop_grid(
+        &self,
+        py: Python<'_>,
+        gains: &PyCompositeGains,
+        form: &str,
+        step: Option<f64>,
+        points: i64,
+    ) -> PyResult<Vec<(f64, f64, usize, usize)>> {
+        let form = form_from(py, form, 1, None)?;
+        let grid = run(py, || sprl_core::composite_grid(&self.0, &gains.0, form, step, count(points)))?;
+        Ok(grid.segments.iter().map(|s| (s.t0, s.h, s.steps, s.record_every)).collect())
+    }
+
+    /// A composite controller in closed loop on this plant, on the core's grid
+    /// (:meth:`closed_loop_grid`).
+    #[pyo3(signature = (gains, form, *, step = None, points = 2001, replan_every = 1, stop_before = None))]
     #[allow(clippy::too_many_arguments)]
     fn simulate_composite(
         &self,
         py: Python<'_>,
         gains: &PyCompositeGains,
         form: &str,
-        h: f64,
-        steps: i64,
-        record_every: i64,
+        step: Option<f64>,
+        points: i64,
         replan_every: i64,
         stop_before: Option<f64>,
     ) -> PyResult<PyTrajectory> {
-        let form = match form {
-            "additive" => Form::Additive,
-            "feedback" => Form::Feedback,
-            "switching" => Form::Switching,
-            "replanned" => Form::Replanned { every: count(replan_every), stop_before },
-            other => {
-                let reason = format!("unknown form {other:?}; use 'additive', 'feedback', 'switching' or 'replanned'");
-                return Err(to_py(py, SprlError::InvalidArgument { what: "form".into(), reason }));
-            }
-        };
-        let grid = SimGrid { h, steps: count(steps), record_every: count(record_every) };
-        let traj = run(py, || sprl_core::simulate_composite(&self.0, &gains.0, form, &grid))?;
+        let form = form_from(py, form, replan_every, stop_before)?;
+        let traj = run(py, || {
+            let grid = sprl_core::composite_grid(&self.0, &gains.0, form, step, count(points))?;
+            sprl_core::simulate_composite(&self.0, &gains.0, form, &grid)
+        })?;
         let (len, n, m) = (traj.t.len(), self.0.states(), self.0.inputs());
         Ok(PyTrajectory { t: np1(py, traj.t), x: np2(py, traj.x, len, n), u: np2(py, traj.u, len, m), cost: traj.cost })
     }
