@@ -123,12 +123,19 @@ def test_auto_window_reports_its_length_and_trials(third_order):
     A, B = third_order
     p = lti(A, B)
     res = learn_regulators(p, LearningOptions(window="auto"))
-    trials = res.initial.trials
+    reg = res.initial
+    trials = reg.trials
     assert len(trials) >= 2 and all(t.rows > 0 for t in trials)
-    chosen = [t for t in trials if t.rows == res.initial.rows]
-    assert chosen and chosen[0].estimate.total == pytest.approx(res.initial.error_estimate.total)
-    # The chosen window has the smallest estimate among those that could be learned.
-    assert res.initial.error_estimate.total == min(t.estimate.total for t in trials if t.estimate is not None)
+    chosen = [t for t in trials if (t.rows, t.drift, t.gain) == (reg.rows, reg.drift, reg.gain)]
+    assert len(chosen) == 1 and chosen[0].estimate.total == reg.error_estimate.total
+    # The chosen fit has the smallest estimate of its drift model, and the other model's is not 4x smaller
+    # (drift = "auto" keeps the drift model unless the frozen one is clearly better).
+    own = [t.estimate.total for t in trials if t.estimate is not None and t.drift == reg.drift]
+    other = [t.estimate.total for t in trials if t.estimate is not None and t.drift != reg.drift]
+    assert reg.error_estimate.total == min(own)
+    assert not other or reg.drift or \
+        reg.error_estimate.total < 0.25 * min(other)
+    assert {"pi", "ce"} == set(reg.alternatives) and reg.gain in ("pi", "ce")
     assert 0 < res.initial.window <= p.horizon / 2
     assert rel(res.Ka, initial_regulator(p).K) < 1e-7
 
@@ -158,7 +165,7 @@ def test_default_window_is_capped_by_the_horizon_and_max_window():
     res = learn_regulators(paper_example(epsilon=0.01), LearningOptions(max_window=3.0))
     assert res.initial.window <= 3.0 and res.terminal.window <= 3.0
     res = learn_regulators(paper_example(epsilon=0.1), LearningOptions(window=2.0))
-    assert res.initial.window == pytest.approx(2.0) and res.initial.trials == ()
+    assert res.initial.window == pytest.approx(2.0) and {t.rows for t in res.initial.trials} == {res.initial.rows}
 
 
 def test_estimate_pair_matches_numpy_lstsq_and_the_truth(third_order):

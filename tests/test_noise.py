@@ -52,11 +52,13 @@ def truth(plant: str) -> np.ndarray:
 
 
 @functools.cache
-def learned(plant: str, seed: int, sigma: float, estimator: str):
+def learned(plant: str, seed: int, sigma: float, estimator: str, gain: str = "pi"):
+    # Policy iteration's gain by default: these tests are about its rows (least squares against
+    # instrumental variables); certainty equivalence is tested on the same data below.
     t, x, u = noisy(plant, seed, sigma)
     n, m = x.shape[1], u.shape[1]
     L = sprl.learn_from_recorded(t, x, u, np.eye(n), np.eye(m), interval=0.02, estimator=estimator,
-                                 options=sprl.LearningOptions(max_error=np.inf))
+                                 options=sprl.LearningOptions(max_error=np.inf, gain=gain))
     K = truth(plant)
     return np.abs(L.K - K).max() / np.abs(K).max(), L
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -27,8 +27,6 @@ from ._arrays import as_matrix, as_number, as_vector
 from .composite import CompositeGains, Controller, Form
 from .errors import (
     AccuracyError,
-    AssumptionError,
-    DivergenceError,
     ExcitationError,
     InvalidArgumentError,
     NonFiniteError,
@@ -36,14 +34,16 @@ from .errors import (
 )
 from .plant import Plant
 from .problem import Problem
-from .riccati import lqr
 
 #: The longest default window: beyond it the exploration data grow without
 #: telling much more (the automatic window rarely wants it).
 DEFAULT_MAX_WINDOW = 100.0
 
-#: Default bound on the estimated relative gain error.
-DEFAULT_MAX_ERROR = 1e-2
+#: The learning policy's options with the core's defaults (one home for each default and range).
+CORE_DEFAULTS = _core.LearnOptions()
+
+#: Default bound on the estimated relative gain error (the core's).
+DEFAULT_MAX_ERROR = CORE_DEFAULTS.max_error
 
 #: How rows are made from noisy samples (see :func:`rows_from_samples`).
 ESTIMATORS = ("auto", "ls", "iv")
@@ -51,9 +51,8 @@ ESTIMATORS = ("auto", "ls", "iv")
 #: How probe frequencies are chosen (see :class:`LearningOptions`).
 PROBES = ("auto", "uniform", "log")
 
-#: ``drift = "auto"`` keeps the frozen model only when its estimate is below this fraction of the
-#: drift model's.
-FROZEN_PREFERENCE = 0.25
+#: Which gain is returned (see :class:`LearningOptions`).
+GAINS = ("auto", "pi", "ce")
 
 #: Length of the pre-run that ``probe = "auto"`` designs the band from, in rows.
 PRE_RUN_ROWS = 500
@@ -134,9 +133,11 @@ class LearningOptions:
     tol, max_iter
         Policy-iteration stopping test.
     rank_rtol : float
-        Relative singular-value floor of the rank test (Assumption 3); the
-        core raises it to the data's own accuracy (10× the fit's relative
-        residual), so only directions the data cannot resolve count as missing.
+        Relative singular-value floor of the rank test (Assumption 3), 1e-12:
+        singular to rounding. When a gain fails ``max_error`` for weak
+        excitation the core recounts the rank at the data's own accuracy
+        (10× the fit's relative residual), so only directions the data
+        cannot resolve count as missing.
     row_margin : float
         ``window = "auto"``: the shortest window has ``row_margin`` times the
         unknowns in rows, in each half.
@@ -147,6 +148,14 @@ class LearningOptions:
         picks instrumental variables when the estimated noise would bias
         least squares by more than 1e-9. Applies to recorded data and to
         simulated data with ``measurement_noise``.
+    gain : {"auto", "pi", "ce"}
+        Which gain is returned. ``"pi"``: the paper's off-policy policy
+        iteration. ``"ce"``: certainty equivalence, the stabilizing Riccati
+        root of the frozen pair least squares fits to the same rows (the pair
+        regression is linear in the state, so its condition number is about
+        the square root of policy iteration's). ``"auto"`` (default): the one
+        with the smaller error estimate. Both are computed either way, and
+        each checks the other (see :class:`ErrorEstimate`'s ``disagreement``).
     measurement_noise : float or array (n,), optional
         Simulation studies: white Gaussian noise of this standard deviation
         (per state, in the state's units) added to the recorded states at
@@ -168,15 +177,16 @@ class LearningOptions:
     initial_gain: np.ndarray | None = None
     terminal_gain: np.ndarray | None = None
     exploration_gain: np.ndarray | None = None
-    tol: float = 1e-10
-    max_iter: int = 50
-    rank_rtol: float = 1e-12
-    row_margin: float = 2.0
+    tol: float = CORE_DEFAULTS.tol
+    max_iter: int = CORE_DEFAULTS.max_iter
+    rank_rtol: float = CORE_DEFAULTS.rank_rtol
+    row_margin: float = CORE_DEFAULTS.row_margin
     estimator: str = "auto"
     measurement_noise: float | np.ndarray | None = None
     probe: str = "uniform"
     min_frequency: float = 0.1
     max_growth: int = 2
+    gain: str = CORE_DEFAULTS.gain
 
     def __post_init__(self):
         self.check()
@@ -187,9 +197,9 @@ class LearningOptions:
         Raises
         ------
         InvalidArgumentError
-            Naming the option and what it must be. The numeric options the
-            core consumes (interval, substeps, tol, max_iter, rank_rtol) are
-            checked by the core's own rules.
+            Naming the option and what it must be. The ranges of the options
+            the core consumes (interval, substeps, tol, max_iter, rank_rtol,
+            max_error, window, max_window, row_margin) are the core's own.
         """
         def bad(msg):
             raise InvalidArgumentError(f"[learning] {msg}")
@@ -209,9 +219,9 @@ class LearningOptions:
         for k in ("interval", "amplitude", "max_frequency", "tol", "rank_rtol", "row_margin", "min_frequency"):
             number(k)
         if not (isinstance(self.max_error, float) and self.max_error == math.inf):
-            number("max_error", low=0.0, low_open=True)
+            number("max_error")
         if self.max_window is not None:
-            number("max_window", low=0.0, low_open=True)
+            number("max_window")
         if not (isinstance(self.drift, (bool, np.bool_)) or self.drift == "auto"):
             bad(f"drift must be true, false or 'auto', got {self.drift!r}")
         if self.sines < 0:
@@ -220,12 +230,12 @@ class LearningOptions:
             bad(f"seed must be >= 0, got {self.seed}")
         if self.amplitude < 0 or self.max_frequency < 0:
             bad("amplitude and max_frequency must be >= 0")
-        if self.row_margin < 1:
-            bad(f"row_margin must be >= 1 (rows per unknown), got {self.row_margin!r}")
         if self.probe not in PROBES:
             bad(f"probe must be one of {', '.join(map(repr, PROBES))}, got {self.probe!r}")
         if not (_is_real(self.min_frequency) and 0 < self.min_frequency <= self.max_frequency):
             bad(f"min_frequency must be a number in (0, max_frequency], got {self.min_frequency!r}")
+        if self.gain not in GAINS:
+            bad(f"gain must be one of {', '.join(map(repr, GAINS))}, got {self.gain!r}")
         if self.estimator not in ESTIMATORS:
             bad(f"estimator must be one of {', '.join(map(repr, ESTIMATORS))}, got {self.estimator!r}")
         if self.measurement_noise is not None:
@@ -235,11 +245,21 @@ class LearningOptions:
             if self.substeps % 2:
                 bad(f"measurement_noise needs an even substeps (rows are made from the samples), got {self.substeps}")
         try:
-            _core.check_learning_options(interval=float(self.interval), substeps=int(self.substeps),
-                                         tol=float(self.tol), max_iter=int(self.max_iter),
-                                         rank_rtol=float(self.rank_rtol))
+            _core.check_sampling(interval=float(self.interval), substeps=int(self.substeps))
+            self.learn_options()
         except InvalidArgumentError as exc:
             raise InvalidArgumentError(f"[learning] {exc}") from None
+
+    def learn_options(self, *, max_window: float | None = None) -> Any:
+        """The core's learning-policy options (``sprl._core.LearnOptions``): the window, drift models,
+        ``max_error`` and the policy-iteration settings; ``max_window`` overrides the option's."""
+        window = None if self.window == "auto" else float(self.window)
+        longest = self.max_window if max_window is None else max_window
+        return _core.LearnOptions(tol=float(self.tol), max_iter=int(self.max_iter), rank_rtol=float(self.rank_rtol),
+                                  drift=self.drift if self.drift == "auto" else bool(self.drift),
+                                  max_error=float(self.max_error), window=window,
+                                  max_window=None if longest is None else float(longest),
+                                  row_margin=float(self.row_margin), gain=str(self.gain))
 
 
 @dataclass(frozen=True, eq=False)
@@ -339,11 +359,13 @@ class Episode:
 
 @dataclass(frozen=True)
 class WindowTrial:
-    """One window tried by the automatic window: rows, length, and its
-    estimate or why it could not be learned."""
+    """One window and drift model tried: rows, length, whether the drift was
+    modelled, and its estimate or why it could not be learned."""
 
     rows: int
     window: float
+    drift: bool
+    gain: str
     estimate: ErrorEstimate | None
     error: str | None
 
@@ -387,6 +409,13 @@ class LearnedRegulator:
         The least-squares frozen pair at the window's start (in the
         regulator's time), drift-corrected with ``drift``; NaN if the data
         do not identify it.
+    gain : {"pi", "ce"}
+        Which estimator gave ``K``: policy iteration or certainty
+        equivalence (for ``"ce"``, ``condition``, ``k_std_error`` and
+        ``relative_residual`` are the pair regression's).
+    alternatives : dict
+        Both estimators' :class:`ErrorEstimate` on the returned window and
+        drift model, ``{"pi": ..., "ce": ...}``.
     """
 
     K: np.ndarray
@@ -406,6 +435,8 @@ class LearnedRegulator:
     trials: tuple
     A_estimate: np.ndarray
     B_estimate: np.ndarray
+    gain: str = "pi"
+    alternatives: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -643,38 +674,35 @@ def estimate_pair(ep: Episode, *, drift: bool = False) -> tuple[np.ndarray, np.n
     return pair
 
 
-def _window_rows(options: LearningOptions, available: int, n: int, m: int, drift: bool) -> tuple[int, int] | None:
-    """``(min_rows, max_rows)`` for the automatic window, or None for a fixed one."""
-    if options.window != "auto":
-        return None
-    unknowns = _core.unknowns(n, m) * (2 if drift else 1)
-    min_rows = int(math.ceil(2 * options.row_margin * unknowns))
-    limit = available if options.max_window is None else min(available, int(options.max_window / options.interval + 1e-9))
-    return min(min_rows, limit), limit
-
-
 def learn_regulator(ep: Episode, Q, R, *, initial_gain=None, options: LearningOptions = LearningOptions()
                     ) -> LearnedRegulator:
     """Off-policy policy iteration on the rows of ``ep``, with an error estimate.
+
+    The learning policy is the Rust core's: each drift model (``options.drift``) on each window
+    (``options.window``, or the automatic windows up to ``options.max_window``), from K0 (given, or the
+    stabilizing Riccati root of the data's estimated frozen pair); every learned gain must make its
+    window's estimated loop ``Â − B̂K`` Hurwitz; fits that disagree beyond their estimates have their
+    estimates raised (the ``disagreement`` part); the fit with the smallest estimate is returned (the drift
+    model unless the frozen one's is below a quarter of it) and accepted by ``max_error``.
 
     Parameters
     ----------
     ep : Episode
         Rows in the regulator's own time, starting at its endpoint (use
-        :meth:`Episode.reversed` for the terminal regulator). With
-        ``options.window = "auto"`` the best prefix is chosen; with a number,
-        the first ``window`` time units are used.
+        :meth:`Episode.reversed` for the terminal regulator).
     Q, R : array_like, shapes (n, n), (m, m)
         The regulator's weights.
     initial_gain : (m, n), optional
-        K0; if absent, an LQR design on the least-squares frozen pair of the rows.
+        K0; it must stabilize the data's estimated frozen pair. If absent, the
+        stabilizing Riccati root of that pair.
 
     Raises
     ------
     ExcitationError
         Too few rows, or ``[Ixx, Ixu]`` rank deficient to the data's accuracy.
     DivergenceError
-        K0 does not stabilize (P_k indefinite or the regressor singular).
+        K0 does not stabilize the estimated pair, no stabilizing K0 can be
+        derived, or the learned gain does not stabilize it (naming the mode).
     NoConvergenceError
         ``max_iter`` reached.
     AccuracyError
@@ -697,72 +725,26 @@ def learn_regulator(ep: Episode, Q, R, *, initial_gain=None, options: LearningOp
     >>> bool(np.max(np.abs(reg.K - K)) <= reg.error_estimate.total * np.max(np.abs(K)))
     True
     """
+    return _learn(ep, Q, R, initial_gain, options, options.learn_options())
+
+
+def _learn(ep: Episode, Q, R, initial_gain, options: LearningOptions, core_options: Any) -> LearnedRegulator:
     n, m = ep.states, ep.inputs
     Q = as_matrix(Q, "Q", shape=(n, n))
     R = as_matrix(R, "R", shape=(m, m))
-    if options.window != "auto":
-        rows = int(math.floor(float(options.window) / options.interval + 1e-9))
-        if rows > ep.rows:
-            raise InvalidArgumentError(f"[learning] window = {options.window} needs {rows} rows, but the data have "
-                                       f"{ep.rows}; use a shorter window (or 'auto')")
-        ep = ep.select(0, rows)
-    if options.drift != "auto":
-        return _learn(ep, Q, R, initial_gain, options, bool(options.drift))
-    # Both models, kept by estimated error: the drift model removes the drift's
-    # bias but has twice the unknowns, which on a plant that hardly drifts (or
-    # data that cannot resolve it) costs more accuracy than it gains.
-    learned, errors = [], []
-    for drift in (True, False):
-        try:
-            learned.append(_learn(ep, Q, R, initial_gain, options, drift))
-        except (ExcitationError, AccuracyError) as exc:
-            errors.append(exc)
-    if learned:
-        # The drift model unless the frozen one is clearly better (by FROZEN_PREFERENCE): picking the
-        # smaller of two estimates favours an underestimate, and the drift model is the one whose bias
-        # is known to be smaller.
-        drifted = [reg for reg in learned if reg.drift]
-        frozen = [reg for reg in learned if not reg.drift]
-        if drifted and frozen:
-            better = frozen[0].error_estimate.total < FROZEN_PREFERENCE * drifted[0].error_estimate.total
-            return frozen[0] if better else drifted[0]
-        return learned[0]
-    accuracy = [e for e in errors if isinstance(e, AccuracyError)]
-    if accuracy:
-        raise min(accuracy, key=lambda e: e.estimate.total)
-    raise errors[-1]  # the frozen model's: it needs the fewest rows
-
-
-def _learn(ep: Episode, Q: np.ndarray, R: np.ndarray, initial_gain, options: LearningOptions, drift: bool
-           ) -> LearnedRegulator:
-    n, m = ep.states, ep.inputs
-    A_est, B_est = estimate_pair(ep, drift=drift)
-    if initial_gain is not None:
-        k0, source = _gain(initial_gain, m, n, "initial gain K0"), "given"
-    else:
-        # Deriving K0 needs the pair identified: the rank test first (it names the shortfall).
-        _core.require_excitation(ep.ixx, ep.ixu, n, m, rtol=float(options.rank_rtol))
-        if not np.all(np.isfinite(A_est)):
-            raise ExcitationError("the data do not identify the frozen pair, so no K0 can be derived from them; "
-                                  "use a longer window or a larger exploration amplitude, or pass K0")
-        try:
-            k0 = lqr(A_est, B_est, Q, R)[0]
-        except AssumptionError as exc:
-            raise DivergenceError(f"no stabilizing K0 could be derived from the data ({exc}); pass one explicitly") from None
-        source = "data"
-    kw = dict(tol=float(options.tol), max_iter=int(options.max_iter), rank_rtol=float(options.rank_rtol),
-              drift=drift, max_error=float(options.max_error))
-    auto = _window_rows(options, ep.rows, n, m, drift)
-    if auto is not None:
-        kw.update(min_rows=auto[0], max_rows=auto[1])
-    res = _core.learn(ep.core, Q, R, k0, **kw)
+    k0 = None if initial_gain is None else _gain(initial_gain, m, n, "initial gain K0")
+    res = _core.learn_regulator(ep.core, Q, R, k0, core_options)
     pi = res.pi
-    if res.pair is not None:
+    if res.pair is None:
+        A_est, B_est = np.full((n, n), np.nan), np.full((n, m), np.nan)
+    else:
         A_est, B_est = res.pair
-    trials = tuple(WindowTrial(*t) for t in res.trials)
-    return LearnedRegulator(pi.K, pi.P, res.estimate, pi.iterations, pi.history, pi.rank, pi.condition,
-                            pi.k_std_error, pi.relative_residual, k0, source, res.window, res.rows, res.drift,
-                            trials, A_est, B_est)
+    return LearnedRegulator(
+        K=pi.K, P=pi.P, error_estimate=res.estimate, iterations=pi.iterations, history=pi.history, rank=pi.rank,
+        condition=pi.condition, k_std_error=pi.k_std_error, relative_residual=pi.relative_residual,
+        initial_gain=res.initial_gain, initial_gain_source=res.initial_gain_source, window=res.window,
+        rows=res.rows, drift=res.drift, trials=tuple(WindowTrial(*t) for t in res.trials), A_estimate=A_est,
+        B_estimate=B_est, gain=res.method, alternatives=dict(res.alternatives))
 
 
 def learn_regulators(source: Problem | Plant, options: LearningOptions = LearningOptions(), *, Q=None, R=None,
@@ -836,11 +818,10 @@ def learn_regulators(source: Problem | Plant, options: LearningOptions = Learnin
         if w > T * (1 + 1e-12):
             raise InvalidArgumentError(f"[learning] window = {options.window} is longer than the horizon "
                                        f"T = {T:g}; use a window <= T (or 'auto')")
-    rows = max(1, int(math.floor(w / options.interval + 1e-9)))
     grown = options
     for growth in range(int(options.max_growth) + 1):
         try:
-            initial, terminal, designs = _learn_both(plant, grown, rows, T, x0, (Q0, R0, Q1, R1))
+            initial, terminal, designs = _learn_both(plant, grown, w, T, x0, (Q0, R0, Q1, R1))
             break
         except (ExcitationError, AccuracyError):
             if growth == options.max_growth:
@@ -860,17 +841,18 @@ def learn_regulators(source: Problem | Plant, options: LearningOptions = Learnin
     return LearningResult(initial, terminal, errors, designs, growth, T, np.asarray(x0, float), np.asarray(xT, float))
 
 
-def _learn_both(plant: Plant, options: LearningOptions, rows: int, T: float, x0, weights) -> tuple:
-    """Explores and learns both regulators from windows of ``rows`` rows."""
+def _learn_both(plant: Plant, options: LearningOptions, w: float, T: float, x0, weights) -> tuple:
+    """Explores and learns both regulators from windows of at most ``w`` time units at each end."""
     Q0, R0, Q1, R1 = weights
-    if 2 * rows * options.interval < T * (1 - 1e-9):
-        first = explore(plant, options, t1=rows * options.interval, x0=x0)
-        last = explore(plant, options, t0=T - rows * options.interval, t1=T, x0=x0)
+    if 2 * w < T * (1 - 1e-9):
+        first = explore(plant, options, t1=w, x0=x0)
+        last = explore(plant, options, t0=T - w, t1=T, x0=x0)
     else:
         first = last = explore(plant, options, t1=T, x0=x0)
-    initial = learn_regulator(first.select(0, rows), Q0, R0, initial_gain=options.initial_gain, options=options)
-    back = last.select(last.rows - rows, last.rows).reversed(T)
-    terminal = learn_regulator(back, Q1, R1, initial_gain=options.terminal_gain, options=options)
+    core = options.learn_options(max_window=w)
+    initial = _learn(first, Q0, R0, options.initial_gain, options, core)
+    # Read backwards from T: the core counts the window's rows from the reversed start.
+    terminal = _learn(last.reversed(T), Q1, R1, options.terminal_gain, options, core)
     return initial, terminal, (first.design, last.design)
 
 
@@ -1017,7 +999,6 @@ def learn_from_recorded(t, x, u, Q, R, *, interval: float | None = None, reverse
         if horizon is None:
             raise InvalidArgumentError("reverse=True needs the horizon T")
         ep = ep.reversed(horizon)
-    options = _with_interval(options, ep)
     return learn_regulator(ep, Q, R, initial_gain=initial_gain, options=options)
 
 
@@ -1074,27 +1055,17 @@ def learn_regulators_from_recorded(t, x, u, *, Q=None, R=None, Q0=None, R0=None,
     ep = rows_from_samples(t, x, u, interval=interval, estimator=est)
     t = np.asarray(t, float)
     T = float(t[-1] - t[0])
-    options = _with_interval(options, ep)
     if window is not None:
         options = replace(options, window=window)
-    if options.window == "auto":
-        rows = ep.rows // 2 if options.max_window is None else min(ep.rows // 2, int(options.max_window / options.interval))
-    else:
-        rows = int(math.floor(float(options.window) / options.interval + 1e-9))
-        if rows > ep.rows:
-            raise InvalidArgumentError(f"window = {options.window} needs {rows} rows, but the record has {ep.rows}")
-    opts = replace(options, window="auto", max_window=rows * options.interval) if options.window == "auto" else options
-    first = ep.select(0, rows)
-    initial = learn_regulator(first, Q0, R0, initial_gain=options.initial_gain, options=opts)
+    # Each regulator's data: at most half the record from its end (the core counts the rows).
+    span = float(ep.t[-1] - ep.t[0])
+    if options.window != "auto" and float(options.window) > span * (1 + 1e-9):
+        raise InvalidArgumentError(f"window = {options.window} is longer than the record ({span:g})")
+    half = span / 2 if options.max_window is None else min(span / 2, float(options.max_window))
+    core = options.learn_options(max_window=half)
+    initial = _learn(ep, Q0, R0, options.initial_gain, options, core)
     # Read backwards from the last boundary (β = t_end - t: only time differences matter to the rows).
-    back = ep.select(ep.rows - rows, ep.rows).reversed(float(ep.t[-1]))
-    terminal = learn_regulator(back, Q1, R1, initial_gain=options.terminal_gain, options=opts)
+    terminal = _learn(ep.reversed(float(ep.t[-1])), Q1, R1, options.terminal_gain, options, core)
     x = np.atleast_2d(np.asarray(x, float))
     goal = x[-1] if xT is None else xT
     return LearningResult(initial, terminal, {}, (), 0, T, x[0], np.asarray(goal, float), t0=float(t[0]))
-
-
-def _with_interval(options: LearningOptions, ep: Episode) -> LearningOptions:
-    """The options with the rows' own interval (windows are counted in rows of it)."""
-    dt = float(ep.t[1] - ep.t[0]) if ep.rows else options.interval
-    return options if math.isclose(dt, options.interval, rel_tol=1e-9) else replace(options, interval=abs(dt))

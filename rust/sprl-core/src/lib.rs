@@ -22,6 +22,7 @@ pub mod learn;
 pub mod linalg;
 pub mod plant;
 pub mod problem;
+pub mod riccati;
 pub mod sim;
 pub mod simd;
 
@@ -34,9 +35,9 @@ pub use explore::{
 };
 pub use layers::{layer_split, solve_split, switching_time, CompositeGains, LAYER_CUTOFF};
 pub use learn::{
-    accept, excitation_rank, frozen_pair, learn_auto, learn_window, policy_iteration, require_excitation,
-    ErrorEstimate, LearnOptions, Learned, Limit, PiOptions, PiResult, Trial, Window, DEFAULT_RANK_RTOL,
-    RANK_NOISE_FACTOR,
+    accept, excitation_rank, frozen_pair, learn_regulator, learn_window, policy_iteration, require_excitation, Drift,
+    ErrorEstimate, FitOptions, GainChoice, GainSource, LearnOptions, Learned, Learning, Limit, Method, PiOptions,
+    PiResult, Trial, Window, WindowChoice, DEFAULT_RANK_RTOL, RANK_NOISE_FACTOR,
 };
 pub use linalg::{unknowns, vech_index, vech_len};
 pub use nalgebra;

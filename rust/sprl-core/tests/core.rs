@@ -340,11 +340,34 @@ fn the_drift_model_learns_the_endpoint_gain_of_a_drifting_plant() {
     assert!(e1 < 1e-8, "drift model error {e1:e}");
     assert_eq!(drift.rank, 4);
     // The estimate covers the truth, and the gate refuses a max_error below it.
-    let opts =
-        LearnOptions { pi: PiOptions { rank_rtol: 1e-12, ..PiOptions::default() }, drift: true, max_error: 1e-2 };
-    let learned = learn_window(&rows, &id, &id, &DMatrix::zeros(1, 1), &opts).unwrap();
+    let fit = FitOptions { pi: PiOptions::default(), order: 1 };
+    let learned = learn_window(&rows, &id, &id, &DMatrix::zeros(1, 1), &fit).unwrap();
     let err = (learned.pi.k[(0, 0)] - truth).abs() / truth;
     assert!(err <= learned.estimate.total && learned.estimate.total < 1e-6, "{err:e} vs {:?}", learned.estimate);
-    let strict = LearnOptions { max_error: learned.estimate.total / 10.0, ..opts };
-    assert!(matches!(accept(learned, &strict), Err(SprlError::Accuracy { .. })));
+    let strict = learned.estimate.total / 10.0;
+    assert!(matches!(accept(learned, strict, 1e-12), Err(SprlError::Accuracy { .. })));
+}
+
+#[test]
+fn the_policy_checks_stability_and_returns_the_certainty_equivalent_gain() {
+    // Issue 25: A = diag(-1, 0.1), B = [1; 1], Q = diag(1, 0): a given K0 = 0 leaves the unweighted +0.1
+    // mode unstable, and policy iteration from it returned K = [0.414, 0] (81 % off, estimate 1e-8). The
+    // policy refuses K0 on the data's estimated pair; derived from the data, both estimators learn the ARE
+    // gain [0.339, 0.275] of this LTI plant.
+    let a = DMatrix::from_row_slice(2, 2, &[-1.0, 0.0, 0.0, 0.1]);
+    let b = DMatrix::from_row_slice(2, 1, &[1.0, 1.0]);
+    let plant = constant_plant(a.clone(), b.clone());
+    let exp = exploration(1, 2, 40, 0.5, DMatrix::zeros(1, 2), 7);
+    let rows = collect(&plant, &exp, &[1.0, 1.0], &Sampling::over(0.0, 10.0, 0.01, 10).unwrap()).unwrap();
+    let q = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 0.0]);
+    let r = DMatrix::identity(1, 1);
+    let opts = LearnOptions { max_error: f64::INFINITY, ..LearnOptions::default() };
+    let refused = learn_regulator(&rows, &q, &r, Some(&DMatrix::zeros(1, 2)), &opts);
+    assert!(matches!(refused, Err(SprlError::Divergence { .. })), "{refused:?}");
+    let truth = sprl_core::riccati::care(&a, &b, &q, &r).unwrap().k;
+    for gain in [GainChoice::Pi, GainChoice::Ce] {
+        let learned = learn_regulator(&rows, &q, &r, None, &LearnOptions { gain, ..opts }).unwrap().best;
+        let err = rel(&learned.pi.k, &truth);
+        assert!(err <= learned.estimate.total && err < 1e-7, "{gain:?}: {err:e} vs {:?}", learned.estimate);
+    }
 }

@@ -2,16 +2,15 @@
 //! rank test and the option checks the core owns.
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
-use sprl_core::{
-    ErrorEstimate, Integrals, LearnOptions, Learned, PiOptions, PiResult, Regressors, Sampling, SprlError, Trial,
-};
+use sprl_core::{ErrorEstimate, Integrals, Learning, PiOptions, PiResult, Regressors, Sampling, SprlError};
 
 use crate::convert::{arr2, count, mat, np1, npm, rows_of, MatrixPair};
 use crate::errors::{run, to_py, OrRaise};
 use crate::explore::PyRows;
+use crate::options::PyLearnOptions;
 
-/// One window tried: rows, length, estimate or None, error message or None.
-type TrialTuple = (usize, f64, Option<Py<PyErrorEstimate>>, Option<String>);
+/// One window tried: rows, length, drift, method, estimate or None, error message or None.
+type TrialTuple = (usize, f64, bool, &'static str, Option<Py<PyErrorEstimate>>, Option<String>);
 
 /// What policy iteration learned.
 #[pyclass(frozen, get_all, module = "sprl._core", name = "PiResult")]
@@ -88,6 +87,8 @@ pub(crate) struct PyErrorEstimate {
     embedded_noise: f64,
     /// Simulated data: the step-doubling estimate of the simulator's discretization error.
     discretization: f64,
+    /// ``|K − K_j| + e_j`` of another fit of the same data that contradicts this estimate, else 0.
+    disagreement: f64,
     /// ``"noise"``, ``"excitation"``, ``"drift"`` or ``"step"``.
     limited_by: &'static str,
     /// What to change to improve it.
@@ -106,6 +107,7 @@ impl From<ErrorEstimate> for PyErrorEstimate {
             embedded: e.embedded,
             embedded_noise: e.embedded_noise,
             discretization: e.discretization,
+            disagreement: e.disagreement,
             limited_by: e.limited_by.name(),
             advice: e.limited_by.advice(),
         }
@@ -132,8 +134,15 @@ pub(crate) struct PyLearned {
     drift: bool,
     /// ``(A0, B0)`` at the window's start, or None if the data do not identify it.
     pair: Option<MatrixPair>,
-    /// Windows tried: ``(rows, length, estimate or None, error message or None)``.
+    /// Windows tried: ``(rows, length, drift, estimate or None, error message or None)``.
     trials: Vec<TrialTuple>,
+    /// K0 of the returned fit's model, and ``"given"`` or ``"data"``.
+    initial_gain: Py<PyArray2<f64>>,
+    initial_gain_source: &'static str,
+    /// ``"pi"`` (policy iteration) or ``"ce"`` (certainty equivalence).
+    method: &'static str,
+    /// Both methods' estimates on the returned window and model: ``{"pi": ..., "ce": ...}``.
+    alternatives: Vec<(&'static str, Py<PyErrorEstimate>)>,
 }
 
 fn pi_result(py: Python<'_>, res: &PiResult) -> PyPiResult {
@@ -151,18 +160,29 @@ fn pi_result(py: Python<'_>, res: &PiResult) -> PyPiResult {
     }
 }
 
-fn learned(py: Python<'_>, l: &Learned, trials: &[Trial]) -> PyResult<PyLearned> {
-    let trials = trials
+fn learned(py: Python<'_>, res: &Learning) -> PyResult<PyLearned> {
+    let l = &res.best;
+    let trials = res
+        .trials
         .iter()
         .map(|t| {
             let (est, err) = match &t.outcome {
                 Ok(e) => (Some(Py::new(py, PyErrorEstimate::from(*e))?), None),
                 Err(e) => (None, Some(e.to_string())),
             };
-            Ok((t.rows, t.window, est, err))
+            Ok((t.rows, t.window, t.drift, t.method.name(), est, err))
         })
         .collect::<PyResult<Vec<_>>>()?;
+    let alternatives = res
+        .alternatives
+        .iter()
+        .map(|(m, e)| Ok((m.name(), Py::new(py, PyErrorEstimate::from(*e))?)))
+        .collect::<PyResult<Vec<_>>>()?;
     Ok(PyLearned {
+        method: l.method.name(),
+        alternatives,
+        initial_gain: npm(py, &res.initial_gain),
+        initial_gain_source: res.initial_gain_source.name(),
         pi: Py::new(py, pi_result(py, &l.pi))?,
         estimate: Py::new(py, PyErrorEstimate::from(l.estimate))?,
         rows: l.rows,
@@ -174,43 +194,26 @@ fn learned(py: Python<'_>, l: &Learned, trials: &[Trial]) -> PyResult<PyLearned>
 }
 
 /// Learns a regulator from ``rows`` (a window in the regulator's own time,
-/// starting at its endpoint): from all rows, or, with ``min_rows`` and
-/// ``max_rows``, from the prefix of ``min_rows · 2^j`` rows whose estimated
-/// error is smallest. Raises ``AccuracyError`` when the estimate exceeds
-/// ``max_error``.
+/// starting at its endpoint) by the core's policy (``options``): the drift
+/// models and windows, the stability and consistency checks, the choice and
+/// the acceptance by ``max_error`` (``AccuracyError``). ``k0`` None derives
+/// the first policy from the data's estimated pair.
 #[pyfunction]
-#[pyo3(signature = (rows, q, r, k0, *, tol, max_iter, rank_rtol, drift, max_error, min_rows = None, max_rows = None))]
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn learn<'py>(
+#[pyo3(signature = (rows, q, r, k0, options))]
+pub(crate) fn learn_regulator<'py>(
     py: Python<'py>,
     rows: &PyRows,
     q: &Bound<'py, PyAny>,
     r: &Bound<'py, PyAny>,
-    k0: &Bound<'py, PyAny>,
-    tol: f64,
-    max_iter: i64,
-    rank_rtol: f64,
-    drift: bool,
-    max_error: f64,
-    min_rows: Option<usize>,
-    max_rows: Option<usize>,
+    k0: Option<&Bound<'py, PyAny>>,
+    options: &PyLearnOptions,
 ) -> PyResult<PyLearned> {
-    let (q, r, k0) = (mat(py, q, "q")?, mat(py, r, "r")?, mat(py, k0, "k0")?);
-    if max_error.is_nan() || max_error <= 0.0 {
-        return Err(to_py(
-            py,
-            SprlError::InvalidArgument { what: "max_error".into(), reason: format!("must be > 0, got {max_error}") },
-        ));
-    }
-    let opts = LearnOptions { pi: PiOptions { tol, max_iter: count(max_iter), rank_rtol }, drift, max_error };
+    let (q, r) = (mat(py, q, "Q")?, mat(py, r, "R")?);
+    let k0 = k0.map(|k| mat(py, k, "initial gain K0")).transpose()?;
+    let opts = options.0;
     let data = &rows.0;
-    let (best, trials) = run(py, || match (min_rows, max_rows) {
-        (Some(lo), Some(hi)) => sprl_core::learn_auto(data, &q, &r, &k0, &opts, lo, hi),
-        _ => sprl_core::learn_window(data, &q, &r, &k0, &opts).map(|l| (l, Vec::new())),
-    })?;
-    let out = learned(py, &best, &trials)?;
-    run(py, || sprl_core::accept(best, &opts))?;
-    Ok(out)
+    let res = run(py, || sprl_core::learn_regulator(data, &q, &r, k0.as_ref(), &opts))?;
+    learned(py, &res)
 }
 
 /// The frozen pair ``(A0, B0)`` at the start of ``rows`` (with ``drift``:
@@ -279,19 +282,11 @@ pub(crate) fn frozen_pair<'py>(
     Ok(pair.map(|(a, b)| (npm(py, &a), npm(py, &b))))
 }
 
-/// Checks the numeric learning options; raises ``InvalidArgumentError`` naming the first bad one.
+/// Checks the sampling options the core consumes; raises ``InvalidArgumentError`` naming the bad one.
 #[pyfunction]
-#[pyo3(signature = (*, interval, substeps, tol, max_iter, rank_rtol))]
-pub(crate) fn check_learning_options(
-    py: Python<'_>,
-    interval: f64,
-    substeps: i64,
-    tol: f64,
-    max_iter: i64,
-    rank_rtol: f64,
-) -> PyResult<()> {
-    Sampling::check(interval, count(substeps)).or_raise(py)?;
-    PiOptions { tol, max_iter: count(max_iter), rank_rtol }.validate().or_raise(py)
+#[pyo3(signature = (*, interval, substeps))]
+pub(crate) fn check_sampling(py: Python<'_>, interval: f64, substeps: i64) -> PyResult<()> {
+    Sampling::check(interval, count(substeps)).or_raise(py)
 }
 
 /// ``n(n+1)/2 + mn``: the unknowns of one policy-iteration solve, and the

@@ -12,6 +12,7 @@ mod convert;
 mod errors;
 mod explore;
 mod learn;
+mod options;
 mod problem;
 
 #[pymodule]
@@ -31,12 +32,13 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<learn::PyPiResult>()?;
     m.add_class::<learn::PyErrorEstimate>()?;
     m.add_class::<learn::PyLearned>()?;
-    m.add_function(wrap_pyfunction!(learn::learn, m)?)?;
+    m.add_class::<options::PyLearnOptions>()?;
+    m.add_function(wrap_pyfunction!(learn::learn_regulator, m)?)?;
     m.add_function(wrap_pyfunction!(learn::window_pair, m)?)?;
     m.add_function(wrap_pyfunction!(learn::policy_iteration, m)?)?;
     m.add_function(wrap_pyfunction!(learn::require_excitation, m)?)?;
     m.add_function(wrap_pyfunction!(learn::frozen_pair, m)?)?;
-    m.add_function(wrap_pyfunction!(learn::check_learning_options, m)?)?;
+    m.add_function(wrap_pyfunction!(learn::check_sampling, m)?)?;
     m.add_function(wrap_pyfunction!(learn::unknowns, m)?)?;
     m.add("LAYER_CUTOFF", sprl_core::LAYER_CUTOFF)?;
     m.add("MAX_SPLIT_GAIN", sprl_core::sim::MAX_SPLIT_GAIN)?;

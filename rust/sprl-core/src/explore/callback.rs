@@ -114,6 +114,7 @@ pub fn collect_function(
         n,
         m,
         t: Vec::with_capacity(rows + 1),
+        origin: sampling.t0,
         x: Vec::with_capacity((rows + 1) * n),
         u: Vec::with_capacity((rows + 1) * m),
         dxx: vec![0.0; rows * nv],

@@ -284,6 +284,7 @@ fn collect_with<D: Dims>(
         n,
         m,
         t: Vec::with_capacity(rows + 1),
+        origin: sampling.t0,
         x: Vec::with_capacity((rows + 1) * n),
         u: Vec::with_capacity((rows + 1) * m),
         dxx: vec![0.0; rows * nv],

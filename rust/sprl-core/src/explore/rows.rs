@@ -11,6 +11,10 @@ pub struct Rows {
     pub m: usize,
     /// Interval boundary times, length N + 1.
     pub t: Vec<f64>,
+    /// The regulator's endpoint in the rows' clock, where the drift model's
+    /// frozen pair is placed (`t[0]` of an episode or record; 0 once reversed,
+    /// β = T − t, even when the last row ends short of T).
+    pub origin: f64,
     /// States at the boundaries, (N + 1) × n.
     pub x: Vec<f64>,
     /// Behaviour input at the boundaries, (N + 1) × m.
@@ -195,6 +199,7 @@ impl Rows {
         Ok(Rows {
             n,
             m,
+            origin: t[0],
             t,
             x,
             u,
@@ -228,6 +233,7 @@ impl Rows {
             n,
             m,
             t: cut1(&self.t, 1),
+            origin: self.origin,
             x: cut1(&self.x, n),
             u: cut1(&self.u, m),
             dxx: cut(&self.dxx, nv),
@@ -273,6 +279,7 @@ impl Rows {
             n,
             m,
             t: self.t.iter().rev().map(|t| horizon - t).collect(),
+            origin: 0.0,
             x: rev_blocks(&self.x, n),
             u: rev_blocks(&self.u, m),
             dxx: rev_blocks(&self.dxx, nv).into_iter().map(|v| -v).collect(),

@@ -341,6 +341,7 @@ pub fn rows_from_samples(
         n,
         m,
         t: boundaries.iter().map(|&b| t0 + b as f64 * h).collect(),
+        origin: t0,
         x: block(&b0, ox, n),
         u: block(&b0, ou, m),
         dxx,

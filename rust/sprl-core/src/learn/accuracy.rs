@@ -55,14 +55,18 @@ pub const SAFETY: f64 = 2.0;
 /// The first-order bound serves as a floor up to this value.
 pub const FLOOR_CAP: f64 = 1e-8;
 
-/// Options of [`learn_window`] and [`learn_auto`].
+/// No estimate is below this: double-precision rounding in the rows, in the
+/// Riccati solves and in any reference gain a learned one is compared with
+/// (seen: 4e-13 between two exact solves of one clean pair).
+pub const ROUNDING_FLOOR: f64 = 1e-12;
+
+/// Options of one fit ([`learn_window`], [`fit_windows`]).
 #[derive(Debug, Clone, Copy)]
-pub struct LearnOptions {
+pub struct FitOptions {
     pub pi: PiOptions,
-    /// Model a linear drift of A and B across the window (see `regressor.rs`).
-    pub drift: bool,
-    /// The largest acceptable estimated relative gain error.
-    pub max_error: f64,
+    /// The drift order across the window: 0 the frozen model, 1 a linear
+    /// drift of A and B (see `regressor.rs`).
+    pub order: usize,
 }
 
 /// What limited the accuracy of a learned gain.
@@ -77,6 +81,9 @@ pub enum Limit {
     Drift,
     /// The simulator's step (simulated data only).
     Step,
+    /// Fits of the same data (the other drift model, other windows) that
+    /// disagree beyond their estimates.
+    Disagreement,
 }
 
 impl Limit {
@@ -86,6 +93,7 @@ impl Limit {
             Limit::Excitation => "excitation",
             Limit::Drift => "drift",
             Limit::Step => "step",
+            Limit::Disagreement => "disagreement",
         }
     }
 
@@ -105,6 +113,11 @@ impl Limit {
                              across the window"
             }
             Limit::Step => "raise substeps: the simulator's step limits the accuracy of the data",
+            Limit::Disagreement => {
+                "the fits of these data (frozen and drift models, shorter and longer windows) disagree beyond \
+                 their own estimates, so the data do not pin the gain down: excite the plant better (more \
+                 sinusoids, a larger amplitude), use a longer horizon (less drift per window) or pass a window"
+            }
         }
     }
 }
@@ -131,17 +144,46 @@ pub struct ErrorEstimate {
     /// discretization error, `16/15 max|K(h/2) − K(h)|/max|K|` (RK4 and the
     /// exact step's forcing interpolation are fourth order); 0 otherwise.
     pub discretization: f64,
+    /// The largest `|K − K_j| + e_j` over other fits j of the same data that
+    /// contradict this one's estimate (`|K − K_j| > e + e_j`), else 0: when
+    /// two fits disagree beyond their estimates, at least one is wrong, and the
+    /// truth may be the other.
+    pub disagreement: f64,
     pub limited_by: Limit,
+}
+
+/// How a gain was computed from the rows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// Off-policy policy iteration (the paper's).
+    PolicyIteration,
+    /// The stabilizing Riccati root of the pair fitted to the same rows.
+    CertaintyEquivalence,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::PolicyIteration => "pi",
+            Method::CertaintyEquivalence => "ce",
+        }
+    }
 }
 
 /// A gain learned from one window, with its estimate.
 #[derive(Debug, Clone)]
 pub struct Learned {
+    /// The gain and its diagnostics. For certainty equivalence, `k`, `p`, the
+    /// standard errors, `condition` and `relative_residual` are the pair
+    /// regression's and its Riccati root's; the rest is policy iteration's on
+    /// the same window.
     pub pi: PiResult,
+    pub method: Method,
     pub estimate: ErrorEstimate,
     /// Rows and physical length of the window.
     pub rows: usize,
     pub window: f64,
+    /// Whether the fit modelled a linear drift across the window.
     pub drift: bool,
     /// The frozen pair at the window's start, `None` if unidentifiable.
     pub pair: Option<(DMatrix<f64>, DMatrix<f64>)>,
@@ -153,6 +195,8 @@ pub struct Learned {
 pub struct Trial {
     pub rows: usize,
     pub window: f64,
+    pub drift: bool,
+    pub method: Method,
     pub outcome: std::result::Result<ErrorEstimate, SprlError>,
 }
 
@@ -164,15 +208,44 @@ fn relative(k: &DMatrix<f64>) -> f64 {
 /// problem (weakly excited directions) rather than plain noise.
 const EXCITATION_CONDITION: f64 = 1e6;
 
+/// What an error estimate reads of one gain fit (policy iteration or
+/// certainty equivalence).
+pub(crate) struct GainStats {
+    pub k: DMatrix<f64>,
+    /// The largest standard error of K's entries, i.i.d. or batch means.
+    pub std: f64,
+    /// With refined rows (the same episode at half the step), `K(refined) − K`.
+    pub discretization: Option<DMatrix<f64>>,
+    pub condition: f64,
+    pub relative_residual: f64,
+}
+
+impl From<&PiResult> for GainStats {
+    fn from(r: &PiResult) -> Self {
+        GainStats {
+            k: r.k.clone(),
+            std: r.k_std_error.abs().max().max(r.k_std_error_batch.abs().max()),
+            discretization: r.k_discretization.clone(),
+            condition: r.condition,
+            relative_residual: r.relative_residual,
+        }
+    }
+}
+
 /// The estimate of `full`'s error, given the gain learned from its first
-/// half and, when it could be learned, from the same window with the next
-/// drift order.
-fn estimate(full: &PiResult, half: &Partner, higher: Option<&PiResult>, order: usize) -> ErrorEstimate {
-    let (fraction, half) = (half.fraction, &half.pi);
+/// `fraction` and, when it could be learned, from the same window with the
+/// next drift order.
+pub(crate) fn estimate(
+    full: &GainStats,
+    half: &GainStats,
+    fraction: f64,
+    higher: Option<&GainStats>,
+    order: usize,
+) -> ErrorEstimate {
     let scale = relative(&full.k);
-    let std = |r: &PiResult| r.k_std_error.abs().max().max(r.k_std_error_batch.abs().max()) / scale;
+    let std = |r: &GainStats| r.std / scale;
     let se = std(full);
-    let noise = |other: &PiResult| (std(other).powi(2) - se * se).max(0.0).sqrt();
+    let noise = |other: &GainStats| (std(other).powi(2) - se * se).max(0.0).sqrt();
     let statistical = STATISTICAL_FACTOR * se;
     let halving = (&full.k - &half.k).abs().max() / scale;
     let embedded = higher.map_or(f64::NAN, |d| (&full.k - &d.k).abs().max() / scale);
@@ -182,7 +255,7 @@ fn estimate(full: &PiResult, half: &Partner, higher: Option<&PiResult>, order: u
     // the frozen model's own), so the halving is extrapolated more cautiously.
     let q = if embedded.is_nan() { order.max(1) } else { order + 1 };
     let drift_part = halving / (1.0 - fraction.powi(q as i32)) + if embedded.is_nan() { 0.0 } else { embedded };
-    let discretization = full.k_discretization.as_ref().map_or(0.0, |d| 16.0 / 15.0 * d.abs().max() / scale);
+    let discretization = full.discretization.as_ref().map_or(0.0, |d| 16.0 / 15.0 * d.abs().max() / scale);
     let limited_by = if discretization > statistical.max(drift_part) {
         Limit::Step
     } else if drift_part > statistical {
@@ -192,7 +265,8 @@ fn estimate(full: &PiResult, half: &Partner, higher: Option<&PiResult>, order: u
     } else {
         Limit::Noise
     };
-    let floor = (full.relative_residual * full.condition).min(FLOOR_CAP);
+    let bound = full.relative_residual * full.condition;
+    let floor = if bound.is_nan() { ROUNDING_FLOOR } else { bound.clamp(ROUNDING_FLOOR, FLOOR_CAP) };
     let total = (SAFETY * (statistical + drift_part + discretization)).max(floor);
     ErrorEstimate {
         total,
@@ -204,16 +278,17 @@ fn estimate(full: &PiResult, half: &Partner, higher: Option<&PiResult>, order: u
         embedded,
         embedded_noise,
         discretization: SAFETY * discretization,
+        disagreement: 0.0,
         limited_by,
     }
 }
 
-/// The drift order of the fits: 1 with the drift model, 0 without.
-fn order(opts: &LearnOptions) -> usize {
-    usize::from(opts.drift)
+/// The drift order of the fits.
+fn order(opts: &FitOptions) -> usize {
+    opts.order
 }
 
-fn solve(rows: &Rows, q: &DMatrix<f64>, r: &DMatrix<f64>, k0: &DMatrix<f64>, opts: &LearnOptions) -> Result<PiResult> {
+fn solve(rows: &Rows, q: &DMatrix<f64>, r: &DMatrix<f64>, k0: &DMatrix<f64>, opts: &FitOptions) -> Result<PiResult> {
     solve_order(rows, order(opts), q, r, k0, opts)
 }
 
@@ -225,7 +300,7 @@ fn solve_order(
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
     k0: &DMatrix<f64>,
-    opts: &LearnOptions,
+    opts: &FitOptions,
 ) -> Result<PiResult> {
     let window = Window::new(rows);
     let refined_window = rows.refined.as_deref().map(Window::new);
@@ -250,7 +325,7 @@ fn partner(
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
     k0: &DMatrix<f64>,
-    opts: &LearnOptions,
+    opts: &FitOptions,
     known: Option<Result<PiResult>>,
 ) -> Result<Partner> {
     let mut last = None;
@@ -262,6 +337,7 @@ fn partner(
         };
         match res {
             Ok(pi) => return Ok(Partner { fraction: size as f64 / rows.len() as f64, pi }),
+            Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
             Err(e) => last = Some((size, e)),
         }
     }
@@ -289,11 +365,23 @@ pub fn learn_window(
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
     k0: &DMatrix<f64>,
-    opts: &LearnOptions,
+    opts: &FitOptions,
 ) -> Result<Learned> {
+    Ok(fit_window(rows, q, r, k0, opts)?.swap_remove(0))
+}
+
+/// [`learn_window`] and, when the window identifies its pair, the
+/// certainty-equivalent gain of the same window with its estimate.
+pub fn fit_window(
+    rows: &Rows,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    k0: &DMatrix<f64>,
+    opts: &FitOptions,
+) -> Result<Vec<Learned>> {
     let full = solve(rows, q, r, k0, opts)?;
     let shorter = partner(rows, q, r, k0, opts, None)?;
-    Ok(finish(rows, full, &shorter, q, r, opts))
+    finish(rows, full, &shorter, q, r, opts)
 }
 
 fn finish(
@@ -302,46 +390,85 @@ fn finish(
     half: &Partner,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
-    opts: &LearnOptions,
-) -> Learned {
+    opts: &FitOptions,
+) -> Result<Vec<Learned>> {
     let window = Window::new(rows);
     // The next drift order on the same window shows a bias the halving may miss.
-    let higher = solve_order(rows, order(opts) + 1, q, r, &full.k, opts).ok();
-    Learned {
-        estimate: estimate(&full, half, higher.as_ref(), order(opts)),
+    let higher = match solve_order(rows, order(opts) + 1, q, r, &full.k, opts) {
+        Ok(pi) => Some(pi),
+        Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
+        Err(_) => None,
+    };
+    let stats = |r: &PiResult| GainStats::from(r);
+    let d = order(opts);
+    let pair = window.frozen_pair(d);
+    let ce = certainty(rows, &full, half, q, r, d);
+    let pi = Learned {
+        estimate: estimate(&stats(&full), &stats(&half.pi), half.fraction, higher.as_ref().map(stats).as_ref(), d),
         rows: rows.len(),
         window: window.length(),
-        drift: opts.drift,
-        pair: window.frozen_pair(order(opts)),
-        pi: full,
+        drift: d > 0,
+        pair: pair.clone(),
+        method: Method::PolicyIteration,
+        pi: full.clone(),
+    };
+    let mut out = vec![pi];
+    if let Some((ce, estimate)) = ce {
+        let as_pi = PiResult {
+            k: ce.stats.k.clone(),
+            p: ce.p,
+            k_std_error: ce.se_iid,
+            k_std_error_batch: ce.se_batch,
+            condition: ce.stats.condition,
+            relative_residual: ce.stats.relative_residual,
+            k_discretization: ce.stats.discretization,
+            ..full
+        };
+        out.push(Learned {
+            pi: as_pi,
+            method: Method::CertaintyEquivalence,
+            estimate,
+            rows: rows.len(),
+            window: window.length(),
+            drift: d > 0,
+            pair,
+        });
     }
+    Ok(out)
 }
 
-/// Learns from prefixes of `rows` of `min_rows · 2^j` rows (up to
-/// `max_rows`, which is tried too) and keeps the one with the smallest
-/// estimated error: longer
-/// windows average out row-to-row errors, until the plant's drift across
-/// them makes the estimate rise again (the paper's Algorithm 1 grows its
-/// data window the same way, but stops at the rank condition). Each
-/// window's halving partner is the previous one. When no window can be
-/// learned, the error of the longest one is returned (it had the most data).
-pub fn learn_auto(
+/// The certainty-equivalent gain of the window with its estimate, built as
+/// policy iteration's: the same partner window and next drift order.
+fn certainty(
     rows: &Rows,
+    full: &PiResult,
+    half: &Partner,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
-    k0: &DMatrix<f64>,
-    opts: &LearnOptions,
-    min_rows: usize,
-    max_rows: usize,
-) -> Result<(Learned, Vec<Trial>)> {
-    let max_rows = max_rows.min(rows.len());
+    order: usize,
+) -> Option<(super::certainty::CertaintyEquivalent, ErrorEstimate)> {
+    use super::certainty::certainty_equivalent;
+    let _ = half;
+    let ce = certainty_equivalent(rows, q, r, &full.k, order)?;
+    // Its own shorter window: the pair regression has fewer unknowns than policy
+    // iteration, so it often fits the half that policy iteration cannot.
+    let (fraction, ce_half) = PARTNER_FRACTIONS.iter().find_map(|&(num, den)| {
+        let size = rows.len() * num / den;
+        certainty_equivalent(&rows.select(0, size), q, r, &ce.stats.k, order)
+            .map(|h| (size as f64 / rows.len() as f64, h))
+    })?;
+    let ce_higher = certainty_equivalent(rows, q, r, &ce.stats.k, order + 1);
+    let est = estimate(&ce.stats, &ce_half.stats, fraction, ce_higher.as_ref().map(|h| &h.stats), order);
+    Some((ce, est))
+}
+
+/// The window sizes of the automatic window: `min_rows · 2^j` up to
+/// `max_rows`, and `max_rows` itself (all the data).
+pub fn auto_sizes(min_rows: usize, max_rows: usize) -> Result<Vec<usize>> {
     if min_rows < 2 || min_rows > max_rows {
         return Err(invalid(
             "window",
-            format!(
-                "the automatic window needs 2 <= min_rows <= max_rows, got {min_rows} and {max_rows} (of {} rows)",
-                rows.len()
-            ),
+            format!("the automatic window needs 2 <= min_rows <= max_rows, got {min_rows} and {max_rows}"),
         ));
     }
     let mut sizes = vec![min_rows];
@@ -351,35 +478,52 @@ pub fn learn_auto(
     if sizes[sizes.len() - 1] < max_rows {
         sizes.push(max_rows); // all the data, too
     }
+    Ok(sizes)
+}
+
+/// Learns from the prefixes of `rows` of the given sizes (ascending), each
+/// with its estimate: longer windows average out row-to-row errors, until
+/// the plant's drift across them makes the estimate rise again (the paper's
+/// Algorithm 1 grows its data window the same way, but stops at the rank
+/// condition). A window's halving partner is the previous one when the
+/// sizes double. Returns every fit and every trial (with its failure).
+pub fn fit_windows(
+    rows: &Rows,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    k0: &DMatrix<f64>,
+    opts: &FitOptions,
+    sizes: &[usize],
+) -> Result<(Vec<Learned>, Vec<Trial>)> {
     let mut previous: Option<(usize, Result<PiResult>)> = None;
-    let (mut best, mut trials): (Option<Learned>, Vec<Trial>) = (None, Vec::new());
-    let mut last_error = None;
-    for size in sizes {
-        let window = rows.select(0, size);
+    let (mut fits, mut trials) = (Vec::new(), Vec::new());
+    for &size in sizes {
+        let window = rows.select(0, size.min(rows.len()));
         let current = solve(&window, q, r, k0, opts);
+        if matches!(current, Err(SprlError::Interrupted)) {
+            return Err(SprlError::Interrupted);
+        }
         // The previous window is this one's half when the sizes double.
         let known = previous.take().filter(|(s, _)| *s == size / 2).map(|(_, res)| res);
+        let length = Window::new(&window).length();
+        let trial =
+            |method, outcome| Trial { rows: window.len(), window: length, drift: opts.order > 0, method, outcome };
         let outcome = match &current {
-            Ok(full) => partner(&window, q, r, k0, opts, known).map(|half| {
-                let learned = finish(&window, full.clone(), &half, q, r, opts);
-                let est = learned.estimate;
-                if best.as_ref().is_none_or(|b| est.total < b.estimate.total) {
-                    best = Some(learned);
-                }
-                est
-            }),
+            Ok(full) => partner(&window, q, r, k0, opts, known)
+                .and_then(|half| finish(&window, full.clone(), &half, q, r, opts)),
             Err(e) => Err(e.clone()),
         };
-        if let Err(e) = &outcome {
-            last_error = Some(e.clone());
+        match outcome {
+            Ok(learned) => {
+                trials.extend(learned.iter().map(|l| trial(l.method, Ok(l.estimate))));
+                fits.extend(learned);
+            }
+            Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
+            Err(e) => trials.push(trial(Method::PolicyIteration, Err(e))),
         }
-        trials.push(Trial { rows: size, window: Window::new(&window).length(), outcome });
         previous = Some((size, current));
     }
-    match best {
-        Some(b) => Ok((b, trials)),
-        None => Err(last_error.expect("at least one window was tried")),
-    }
+    Ok((fits, trials))
 }
 
 /// Singular values of the excitation matrix below this many times the fit's
@@ -393,14 +537,14 @@ pub const RANK_NOISE_FACTOR: f64 = 10.0;
 /// `rank_rtol`), the
 /// `RankDeficient` error (Assumption 3 fails, to the data's accuracy); else
 /// an `Accuracy` error naming what limited it and what to change.
-pub fn accept(learned: Learned, opts: &LearnOptions) -> Result<Learned> {
-    let (e, max_error) = (learned.estimate, opts.max_error);
+pub fn accept(learned: Learned, max_error: f64, rank_rtol: f64) -> Result<Learned> {
+    let e = learned.estimate;
     if e.total <= max_error {
         return Ok(learned);
     }
     if e.limited_by == Limit::Excitation {
         let sv = &learned.pi.excitation_sv;
-        let tol = opts.pi.rank_rtol.max(RANK_NOISE_FACTOR * learned.pi.relative_residual);
+        let tol = rank_rtol.max(RANK_NOISE_FACTOR * learned.pi.relative_residual);
         let top = sv.first().copied().unwrap_or(0.0);
         let rank = sv.iter().filter(|&&s| s > tol * top).count();
         if rank < sv.len() {

@@ -5,12 +5,12 @@ use crate::explore::Integrals;
 use crate::linalg::{unknowns, vech_len};
 use faer::{Mat, MatRef};
 
-/// Default rank tolerance. RK4 integrals at the default step carry relative
-/// errors of about 1e-9 to 1e-8 (one sinusoid in steady state, which excites
-/// only 3 of 9 directions for n = 3, shows its "missing" singular values at
-/// 3e-9). A normalized singular value below 1e-6 would leave the gain with
-/// fewer than about two correct digits, so it does not count toward the rank.
-pub const DEFAULT_RANK_RTOL: f64 = 1e-6;
+/// Default rank tolerance: singular to rounding. A direction the data excite
+/// only weakly counts toward the rank, and the error estimate says what it
+/// costs (the gain is refused by `max_error`, and then the rank is recounted
+/// at the data's own accuracy, see `accept`); a fixed 1e-6 refused gains the
+/// data determine to 1e-9 (n = 20 from 2000 rows).
+pub const DEFAULT_RANK_RTOL: f64 = 1e-12;
 
 /// Singular values of the column-normalized excitation matrix `[Ixx, Ixu]`
 /// and its numerical rank at `rtol`.

@@ -39,6 +39,29 @@ pub fn frozen_pair(
 /// `(z_j, w_j)` is N × w_j row-major; `None` when the blocks are numerically
 /// rank deficient. Inputs are already checked.
 pub(crate) fn regress_increments(n: usize, x: &[f64], blocks: &[(&[f64], usize)]) -> Option<Vec<DMatrix<f64>>> {
+    regress(n, x, blocks, 0).map(|fit| fit.coefficients)
+}
+
+/// A pair regression with what its error estimate needs.
+pub(crate) struct Regression {
+    /// `C_j` per block, n × w_j.
+    pub coefficients: Vec<DMatrix<f64>>,
+    /// `(Z'Z)⁻¹` of the raw regressors, p × p.
+    pub gram_inverse: DMatrix<f64>,
+    /// The residuals' covariance `E'E/(N − p)`, n × n.
+    pub sigma: DMatrix<f64>,
+    /// The coefficients' response `E_b' Z_b (Z'Z)⁻¹` (n × p) to each batch
+    /// b's residuals: the batch-means error of the coefficients.
+    pub batch_errors: Vec<DMatrix<f64>>,
+    /// `‖E‖/‖ΔX‖` and the column-scaled regressor's 2-norm condition number.
+    pub relative_residual: f64,
+    pub condition: f64,
+}
+
+/// [`regress_increments`] with the residual covariance, `(Z'Z)⁻¹` and the
+/// coefficients' batch-means errors over `batches` contiguous batches (none
+/// when 0).
+pub(crate) fn regress(n: usize, x: &[f64], blocks: &[(&[f64], usize)], batches: usize) -> Option<Regression> {
     let cols: usize = blocks.iter().map(|b| b.1).sum();
     let nr = x.len() / n - 1;
     if nr < cols {
@@ -50,11 +73,12 @@ pub(crate) fn regress_increments(n: usize, x: &[f64], blocks: &[(&[f64], usize)]
         starts.push(acc);
         acc += w;
     }
-    let mut z = Mat::<f64>::from_fn(nr, cols, |r, c| {
+    let entry = |r: usize, c: usize| {
         let j = starts.iter().rposition(|&s| s <= c).expect("a block starts at 0");
         let (data, w) = blocks[j];
         data[r * w + (c - starts[j])]
-    });
+    };
+    let mut z = Mat::<f64>::from_fn(nr, cols, entry);
     let scales = normalize_columns(&mut z);
     let dx = Mat::<f64>::from_fn(nr, n, |r, i| x[(r + 1) * n + i] - x[r * n + i]);
     let qr = z.col_piv_qr();
@@ -65,11 +89,49 @@ pub(crate) fn regress_increments(n: usize, x: &[f64], blocks: &[(&[f64], usize)]
     }
     let sol = qr.solve_lstsq(&dx); // cols × n: row c is the coefficient of column c
     crate::simd::clear_upper_state();
-    Some(
-        blocks
-            .iter()
-            .zip(&starts)
-            .map(|(&(_, w), &s)| DMatrix::from_fn(n, w, |i, j| sol[(s + j, i)] / scales[s + j]))
-            .collect(),
-    )
+    let coef = DMatrix::from_fn(n, cols, |i, c| sol[(c, i)] / scales[c]);
+    let coefficients =
+        blocks.iter().zip(&starts).map(|(&(_, w), &s)| coef.view((0, s), (n, w)).clone_owned()).collect();
+    if batches == 0 {
+        let empty = DMatrix::zeros(0, 0);
+        return Some(Regression {
+            coefficients,
+            gram_inverse: empty.clone(),
+            sigma: empty,
+            batch_errors: Vec::new(),
+            relative_residual: f64::NAN,
+            condition: f64::NAN,
+        });
+    }
+    // Residuals E (N × n) and (Z'Z)⁻¹ of the raw regressors.
+    let zraw = DMatrix::from_fn(nr, cols, entry);
+    let dxm = DMatrix::from_fn(nr, n, |r, i| dx[(r, i)]);
+    let resid = &dxm - &zraw * coef.transpose();
+    let scaled = DMatrix::from_fn(nr, cols, |r, c| z[(r, c)]);
+    let svd = scaled.clone().svd(false, false);
+    let (smax, smin) = (svd.singular_values.max(), svd.singular_values.min());
+    // (Z'Z)⁻¹ = R⁻¹R⁻ᵀ from the QR, not by inverting Z'Z (which squares the condition).
+    let rinv = scaled.qr().r().solve_upper_triangular(&DMatrix::identity(cols, cols))?;
+    let gram_scaled = &rinv * rinv.transpose();
+    let gram_inverse = DMatrix::from_fn(cols, cols, |a, b| gram_scaled[(a, b)] / (scales[a] * scales[b]));
+    let dof = (nr - cols).max(1) as f64;
+    let sigma = resid.transpose() * &resid / dof;
+    let batches = batches.clamp(1, nr);
+    let batch_errors = (0..batches)
+        .map(|b| {
+            let (lo, hi) = (b * nr / batches, (b + 1) * nr / batches);
+            let zb = zraw.rows(lo, hi - lo);
+            let eb = resid.rows(lo, hi - lo);
+            eb.transpose() * zb * &gram_inverse
+        })
+        .collect();
+    let relative_residual = resid.norm() / dxm.norm().max(f64::MIN_POSITIVE);
+    Some(Regression {
+        coefficients,
+        gram_inverse,
+        sigma,
+        batch_errors,
+        relative_residual,
+        condition: if smin > 0.0 { smax / smin } else { f64::INFINITY },
+    })
 }

@@ -4,22 +4,31 @@
 //!   paper's eqs. iterationeq1–compacted2) on the n(n+1)/2 distinct entries of P;
 //! * `excitation`: the rank test of Assumption 3;
 //! * `frozen_pair`: the least-squares frozen pair (A, B) of a window;
+//! * `certainty`: the certainty-equivalent gain of that pair and its errors;
 //! * `regressor`: the one QR of the fixed data that every iteration reuses;
 //! * `window`: a window's rows with its drift blocks and frozen pair;
-//! * `accuracy`: learning with an error estimate, automatic windows, acceptance.
+//! * `accuracy`: one fit with its error estimate, the automatic windows, acceptance;
+//! * `policy`: the drift models and windows fitted, the stability and
+//!   consistency checks, and which fit is returned.
 mod accuracy;
+mod certainty;
 mod excitation;
 mod frozen_pair;
+mod policy;
 mod policy_iteration;
 mod regressor;
 mod window;
 
 pub use accuracy::{
-    accept, learn_auto, learn_window, ErrorEstimate, LearnOptions, Learned, Limit, Trial, RANK_NOISE_FACTOR,
-    STATISTICAL_FACTOR,
+    accept, auto_sizes, fit_window, fit_windows, learn_window, ErrorEstimate, FitOptions, Learned, Limit, Method,
+    Trial, RANK_NOISE_FACTOR, STATISTICAL_FACTOR,
 };
 pub use excitation::{excitation_rank, require_excitation, DEFAULT_RANK_RTOL};
 pub use frozen_pair::frozen_pair;
+pub use policy::{
+    learn_regulator, rows_within, Drift, GainChoice, GainSource, LearnOptions, Learning, WindowChoice,
+    DEFAULT_MAX_ERROR, FROZEN_PREFERENCE,
+};
 pub use policy_iteration::{policy_iteration, PiOptions, PiResult};
 pub use window::Window;
 

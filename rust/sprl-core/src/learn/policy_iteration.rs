@@ -11,8 +11,14 @@ use faer::linalg::solvers::SolveLstsq;
 use faer::Mat;
 use nalgebra::DMatrix;
 
+/// Default relative stopping tolerance of policy iteration.
+pub const DEFAULT_TOL: f64 = 1e-10;
+
+/// Default largest number of least-squares solves.
+pub const DEFAULT_MAX_ITER: usize = 50;
+
 /// Options of [`policy_iteration`].
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PiOptions {
     /// Relative stopping test `‖P_k − P_{k−1}‖_F ≤ tol ‖P_k‖_F`. It is raised
     /// to the regressor's rounding floor `100 ε cond` when that is larger, so
@@ -27,7 +33,7 @@ pub struct PiOptions {
 
 impl Default for PiOptions {
     fn default() -> Self {
-        PiOptions { tol: 1e-10, max_iter: 50, rank_rtol: DEFAULT_RANK_RTOL }
+        PiOptions { tol: DEFAULT_TOL, max_iter: DEFAULT_MAX_ITER, rank_rtol: DEFAULT_RANK_RTOL }
     }
 }
 

@@ -2,7 +2,7 @@
 //! initial regulator, reversed for the terminal one) that start at the
 //! endpoint whose regulator is wanted, with the drift blocks measured from
 //! that start.
-use super::frozen_pair::regress_increments;
+use super::frozen_pair::{regress, regress_increments, Regression};
 use crate::explore::{DriftBlocks, Rows, MAX_DRIFT_ORDER};
 use nalgebra::DMatrix;
 
@@ -16,10 +16,12 @@ pub struct Window<'a> {
 }
 
 impl<'a> Window<'a> {
-    /// From each row's own moments, with `c_k = t_k − t_0`:
+    /// From each row's own moments, with `c_k = t_k − t_0` measured from the
+    /// rows' origin (the regulator's endpoint, so the drift model's pair is the
+    /// endpoint's even when the first row starts after it):
     /// `S1_k = J_k + c_k I_k` and `S2_k = J2_k + 2 c_k J_k + c_k² I_k`.
     pub fn new(rows: &'a Rows) -> Self {
-        let t0 = rows.t.first().copied().unwrap_or(0.0);
+        let t0 = rows.origin;
         let (n, m, nv) = (rows.n, rows.m, crate::linalg::vech_len(rows.n));
         let shift = |[i, j, j2]: [&[f64]; 3], w: usize, order: usize| -> Vec<f64> {
             let w = w.max(1);
@@ -54,9 +56,9 @@ impl<'a> Window<'a> {
         Window { rows, blocks: [block(1), block(2)], instrument_blocks }
     }
 
-    /// Physical length of the window.
+    /// Physical length of the window, from its origin (the endpoint).
     pub fn length(&self) -> f64 {
-        self.rows.t.last().copied().unwrap_or(0.0) - self.rows.t.first().copied().unwrap_or(0.0)
+        self.rows.t.last().copied().unwrap_or(self.rows.origin) - self.rows.origin
     }
 
     /// The regressor blocks with the drift blocks of orders 1..=`order`.
@@ -78,14 +80,27 @@ impl<'a> Window<'a> {
     /// (a drift of that order, which removes the O(window) bias of the frozen
     /// fit). `None` when the data do not identify it.
     pub fn frozen_pair(&self, order: usize) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
+        let (n, r) = (self.rows.n, self.rows);
+        let blocks = self.pair_blocks(order);
+        let mut c = regress_increments(n, &r.x, &blocks)?;
+        c.truncate(2);
+        let b0 = c.pop()?;
+        Some((c.pop()?, b0))
+    }
+
+    /// The pair regression's blocks `[∫x, ∫u, (∫s^j x, ∫s^j u)_j]`.
+    fn pair_blocks(&self, order: usize) -> Vec<(&[f64], usize)> {
         let (n, m, r) = (self.rows.n, self.rows.m, self.rows);
         let mut blocks = vec![(&r.ix[..], n), (&r.iu[..], m)];
         for b in self.blocks.iter().take(order.min(MAX_DRIFT_ORDER)) {
             blocks.extend([(&b[2][..], n), (&b[3][..], m)]);
         }
-        let mut c = regress_increments(n, &r.x, &blocks)?;
-        c.truncate(2);
-        let b0 = c.pop()?;
-        Some((c.pop()?, b0))
+        blocks
+    }
+
+    /// The pair regression at `order` with its error model (residual
+    /// covariance, `(Z'Z)⁻¹`, batch-means errors over `batches` batches).
+    pub(crate) fn pair_regression(&self, order: usize, batches: usize) -> Option<Regression> {
+        regress(self.rows.n, &self.rows.x, &self.pair_blocks(order), batches)
     }
 }

@@ -1,0 +1,471 @@
+//! The learning policy: which drift models and windows are fitted, the
+//! checks every learned gain passes, and which fit is returned.
+//!
+//! For each drift model (the frozen pair and a linear drift, or one of them)
+//! the windows are fitted with their estimates (`accuracy.rs`), from a K0 that
+//! is given or designed from the data's frozen pair (the Riccati root of the
+//! estimated pair, `riccati::care`). Then:
+//!
+//! * **stability**: a fit whose gain does not make its window's estimated loop
+//!   `Â − B̂K` Hurwitz is refused (policy iteration from a K0 that does not
+//!   stabilize converges, when it converges, to a root that does not either;
+//!   a given K0 is checked the same way before it is used);
+//! * **consistency**: a fit of the frozen model is checked against the drift
+//!   model's fits of the same data, as the next drift order checks a fit's
+//!   bias on its own window (the embedded pair): when they disagree by more
+//!   than the sum of their estimates, the frozen fit's estimate is wrong or the
+//!   truth lies within `e_j` of the drift fit, so it is raised to
+//!   `|K_i − K_j| + e_j`. Fits whose estimates cover their truth never
+//!   trigger it. This is what catches a frozen fit on a window too short for
+//!   the embedded pair, whose drift the regressor absorbs and whose halving
+//!   partner is biased alike (issue 25: K_b 103 % off with an estimate of
+//!   0.7 %, on a weakly controllable reversed pair);
+//! * **choice**: among the fits within `max_error` (else all), the one with
+//!   the smallest estimate; with `Drift::Auto` the drift model unless the
+//!   frozen one's estimate is below [`FROZEN_PREFERENCE`] of it.
+use super::accuracy::{accept, auto_sizes, fit_window, fit_windows, FitOptions, Learned, Limit, Method, Trial};
+use super::excitation::{rank_of, require_excitation};
+use super::normalize_columns;
+use super::policy_iteration::PiOptions;
+use super::window::Window;
+use crate::error::{invalid, Result, SprlError};
+use crate::explore::Rows;
+use crate::linalg::unknowns;
+use crate::riccati::{care, max_real_part};
+use faer::Mat;
+use nalgebra::DMatrix;
+
+/// What the regression models of the plant across a window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Drift {
+    /// The frozen pair (A, B).
+    Frozen,
+    /// A linear drift `A(s) = A_0 + s A_1`, `B(s) = B_0 + s B_1`.
+    Linear,
+    /// Both, the drift model kept unless the frozen one is clearly better.
+    Auto,
+}
+
+impl Drift {
+    /// The drift orders fitted.
+    fn orders(self) -> &'static [usize] {
+        match self {
+            Drift::Frozen => &[0],
+            Drift::Linear => &[1],
+            Drift::Auto => &[1, 0],
+        }
+    }
+}
+
+/// How long the data window is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum WindowChoice {
+    /// The first `length` time units of the rows.
+    Fixed(f64),
+    /// Windows of `row_margin` × the unknowns (in each half) doubled up to
+    /// `max` time units (all the rows when `None`), and `max` itself.
+    Auto { max: Option<f64> },
+}
+
+/// Which gain is returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GainChoice {
+    /// Policy iteration's (the paper's).
+    Pi,
+    /// The certainty-equivalent gain of the same rows.
+    Ce,
+    /// The one with the smaller estimate.
+    Auto,
+}
+
+impl GainChoice {
+    fn allows(self, method: Method) -> bool {
+        match self {
+            GainChoice::Pi => method == Method::PolicyIteration,
+            GainChoice::Ce => method == Method::CertaintyEquivalence,
+            GainChoice::Auto => true,
+        }
+    }
+}
+
+/// Options of [`learn_regulator`], with their defaults in one place.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LearnOptions {
+    pub pi: PiOptions,
+    pub drift: Drift,
+    /// Which estimator's gain is returned (both are computed: each checks the other).
+    pub gain: GainChoice,
+    pub window: WindowChoice,
+    /// The largest acceptable estimated relative gain error (`inf` accepts any).
+    pub max_error: f64,
+    /// The shortest automatic window has this many rows per unknown, in each half.
+    pub row_margin: f64,
+}
+
+/// Default bound on the estimated relative gain error.
+pub const DEFAULT_MAX_ERROR: f64 = 1e-2;
+
+/// `Drift::Auto` keeps the frozen model only when its estimate is below this
+/// fraction of the drift model's: picking the smaller of two estimates favours
+/// an underestimate, and the drift model is the one whose bias is smaller.
+pub const FROZEN_PREFERENCE: f64 = 0.25;
+
+impl Default for LearnOptions {
+    fn default() -> Self {
+        LearnOptions {
+            pi: PiOptions::default(),
+            drift: Drift::Auto,
+            gain: GainChoice::Auto,
+            window: WindowChoice::Auto { max: None },
+            max_error: DEFAULT_MAX_ERROR,
+            row_margin: 2.0,
+        }
+    }
+}
+
+impl LearnOptions {
+    /// Every field in range, or `InvalidArgument` naming the first that is not.
+    pub fn validate(&self) -> Result<()> {
+        self.pi.validate()?;
+        if self.max_error.is_nan() || self.max_error <= 0.0 {
+            return Err(invalid("max_error", format!("must be > 0 (inf accepts any gain), got {}", self.max_error)));
+        }
+        if !(self.row_margin.is_finite() && self.row_margin >= 1.0) {
+            return Err(invalid("row_margin", format!("must be >= 1 (rows per unknown), got {}", self.row_margin)));
+        }
+        let length = match self.window {
+            WindowChoice::Fixed(w) => Some(("window", w)),
+            WindowChoice::Auto { max } => max.map(|w| ("max_window", w)),
+        };
+        if let Some((what, w)) = length {
+            crate::error::check_positive(what, w)?;
+        }
+        Ok(())
+    }
+}
+
+/// Where the first policy's gain came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GainSource {
+    Given,
+    Data,
+}
+
+impl GainSource {
+    pub fn name(self) -> &'static str {
+        match self {
+            GainSource::Given => "given",
+            GainSource::Data => "data",
+        }
+    }
+}
+
+/// A learned regulator: the fit returned, every window and model tried, and
+/// the first policy of the returned fit's model.
+#[derive(Debug, Clone)]
+pub struct Learning {
+    pub best: Learned,
+    /// The estimates of both methods on the returned fit's window and model.
+    pub alternatives: Vec<(Method, super::ErrorEstimate)>,
+    pub trials: Vec<Trial>,
+    pub initial_gain: DMatrix<f64>,
+    pub initial_gain_source: GainSource,
+}
+
+/// A candidate fit, the first policy of its model and where that came from.
+type Fit = (Learned, DMatrix<f64>, GainSource);
+
+/// The number of rows whose end lies within `length` of the rows' origin
+/// (the endpoint): the one rule for "rows in a window" (the rows' own times,
+/// so a record whose length is one row short is not rounded up).
+pub fn rows_within(rows: &Rows, length: f64) -> usize {
+    let t0 = rows.origin;
+    let tol = 1e-9 * length.abs().max(f64::MIN_POSITIVE);
+    rows.t.iter().skip(1).take_while(|&&t| t - t0 <= length + tol).count()
+}
+
+/// Learns a regulator from `rows` (in the regulator's own time, starting at
+/// its endpoint): every drift model and window of `opts`, checked and
+/// chosen as the module docs say, then accepted by `max_error`.
+pub fn learn_regulator(
+    rows: &Rows,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    k0: Option<&DMatrix<f64>>,
+    opts: &LearnOptions,
+) -> Result<Learning> {
+    opts.validate()?;
+    let max_rows = match opts.window {
+        WindowChoice::Fixed(length) => {
+            let have = rows_within(rows, length);
+            let span = rows.t.last().copied().unwrap_or(rows.origin) - rows.origin;
+            if length > span * (1.0 + 1e-9) || have == 0 {
+                return Err(invalid(
+                    "window",
+                    format!(
+                        "window = {length} is longer than the data ({} rows over {span:.6}); use a shorter window \
+                         (or 'auto')",
+                        rows.len()
+                    ),
+                ));
+            }
+            have
+        }
+        WindowChoice::Auto { max } => max.map_or(rows.len(), |w| rows_within(rows, w).min(rows.len())),
+    };
+    let data = rows.select(0, max_rows);
+    let (n, m) = (rows.n, rows.m);
+    let (mut fits, mut trials): (Vec<Fit>, Vec<Trial>) = (Vec::new(), Vec::new());
+    let mut failures: Vec<(usize, SprlError)> = Vec::new();
+    for &order in opts.drift.orders() {
+        let fit = FitOptions { pi: opts.pi, order };
+        let start = match k0 {
+            Some(k) => check_given_gain(&data, k, order).map(|()| (k.clone(), GainSource::Given)),
+            None => derive_gain(&data, q, r, order, opts.pi.rank_rtol).map(|k| (k, GainSource::Data)),
+        };
+        let (k_start, source) = match start {
+            Ok(s) => s,
+            Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
+            Err(e) => {
+                failures.push((order, e));
+                continue;
+            }
+        };
+        let sizes = match opts.window {
+            WindowChoice::Fixed(_) => vec![max_rows],
+            WindowChoice::Auto { .. } => {
+                let min_rows = (2.0 * opts.row_margin * (unknowns(n, m) * (1 + order)) as f64).ceil() as usize;
+                auto_sizes(min_rows.min(max_rows).max(2), max_rows.max(2))?
+            }
+        };
+        let (found, tried) = match opts.window {
+            WindowChoice::Fixed(_) => single_window(&data, q, r, &k_start, &fit)?,
+            WindowChoice::Auto { .. } => fit_windows(&data, q, r, &k_start, &fit, &sizes)?,
+        };
+        let before = trials.len();
+        trials.extend(tried);
+        let mut kept = 0;
+        for learned in found {
+            match check_stable(&learned) {
+                Ok(()) => {
+                    fits.push((learned, k_start.clone(), source));
+                    kept += 1;
+                }
+                Err(e) => {
+                    // Mark the trial refused by the check.
+                    let tried =
+                        trials[before..].iter_mut().find(|t| t.rows == learned.rows && t.method == learned.method);
+                    if let Some(t) = tried {
+                        t.outcome = Err(e.clone());
+                    }
+                    failures.push((order, e));
+                }
+            }
+        }
+        if kept == 0 {
+            if let Some(e) = trials[before..].iter().rev().find_map(|t| t.outcome.clone().err()) {
+                failures.push((order, e));
+            }
+        }
+    }
+    if fits.is_empty() {
+        // The frozen model's failure when both were tried: it needs the fewest rows.
+        let e = failures
+            .iter()
+            .rev()
+            .find(|(order, _)| *order == 0)
+            .or(failures.last())
+            .map(|(_, e)| e.clone())
+            .unwrap_or_else(|| invalid("window", "no window could be fitted"));
+        return Err(e);
+    }
+    reconcile(&mut fits);
+    // The trials report the estimates the choice saw.
+    for (l, _, _) in &fits {
+        let same = |t: &&mut Trial| t.rows == l.rows && t.drift == l.drift && t.method == l.method;
+        if let Some(t) = trials.iter_mut().find(|t| same(t) && t.outcome.is_ok()) {
+            t.outcome = Ok(l.estimate);
+        }
+    }
+    let Some(chosen) = choose(&fits, opts) else {
+        return Err(invalid("gain", "no fit of the chosen estimator could be made; use gain = 'auto'"));
+    };
+    let (rows_used, drift_used) = (fits[chosen].0.rows, fits[chosen].0.drift);
+    let alternatives = fits
+        .iter()
+        .filter(|(l, _, _)| l.rows == rows_used && l.drift == drift_used)
+        .map(|(l, _, _)| (l.method, l.estimate))
+        .collect();
+    let (best, initial_gain, initial_gain_source) = fits.swap_remove(chosen);
+    let best = accept(best, opts.max_error, opts.pi.rank_rtol)?;
+    Ok(Learning { best, alternatives, trials, initial_gain, initial_gain_source })
+}
+
+/// A fixed window's one fit, as a trial.
+fn single_window(
+    rows: &Rows,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    k0: &DMatrix<f64>,
+    fit: &FitOptions,
+) -> Result<(Vec<Learned>, Vec<Trial>)> {
+    let trial = |method, outcome| Trial {
+        rows: rows.len(),
+        window: Window::new(rows).length(),
+        drift: fit.order > 0,
+        method,
+        outcome,
+    };
+    match fit_window(rows, q, r, k0, fit) {
+        Ok(found) => {
+            let trials = found.iter().map(|l| trial(l.method, Ok(l.estimate))).collect();
+            Ok((found, trials))
+        }
+        Err(SprlError::Interrupted) => Err(SprlError::Interrupted),
+        Err(e) => Ok((Vec::new(), vec![trial(Method::PolicyIteration, Err(e))])),
+    }
+}
+
+/// The estimated pair of `rows` at `order`, or `RankDeficient` with the
+/// regressor's rank when the data do not identify it.
+fn estimated_pair(rows: &Rows, order: usize) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+    Window::new(rows).frozen_pair(order).ok_or_else(|| {
+        let (n, m) = (rows.n, rows.m);
+        let mut z = Mat::<f64>::from_fn(rows.len(), n + m, |row, c| {
+            if c < n {
+                rows.ix[row * n + c]
+            } else {
+                rows.iu[row * m + (c - n)]
+            }
+        });
+        normalize_columns(&mut z);
+        // The rank of [∫x, ∫u]; when it is full, the drift columns are what is missing.
+        let rank = rank_of(z.as_ref(), 1e-12).map(|(k, _)| k).unwrap_or(0);
+        let needed = if rank < n + m { n + m } else { (n + m) * (order + 1) };
+        SprlError::RankDeficient { rank, needed, rows: rows.len(), rtol: 1e-12 }
+    })
+}
+
+/// K0 from the data: the stabilizing root of the estimated pair's Riccati
+/// equation (after the rank test, which names a shortfall of excitation).
+fn derive_gain(rows: &Rows, q: &DMatrix<f64>, r: &DMatrix<f64>, order: usize, rank_rtol: f64) -> Result<DMatrix<f64>> {
+    require_excitation(&rows.regressors().integrals, rank_rtol)?;
+    let (a, b) = estimated_pair(rows, order)?;
+    match care(&a, &b, q, r) {
+        Ok(root) => Ok(root.k),
+        Err(SprlError::Assumption { detail, .. }) => Err(SprlError::Divergence {
+            iteration: 0,
+            reason: format!(
+                "no stabilizing K0 could be derived from the data's estimated frozen pair ({detail}); pass one \
+                 (initial_gain, or terminal_gain for the terminal regulator)"
+            ),
+        }),
+        Err(e) => Err(e),
+    }
+}
+
+/// A given K0 must stabilize the data's estimated pair: policy iteration
+/// from one that does not converges, if at all, to a root that does not.
+fn check_given_gain(rows: &Rows, k0: &DMatrix<f64>, order: usize) -> Result<()> {
+    let Ok((a, b)) = estimated_pair(rows, order) else { return Ok(()) };
+    if k0.shape() != (b.ncols(), a.nrows()) {
+        return Ok(()); // policy iteration names the shape
+    }
+    let re = max_real_part(&(&a - &b * k0));
+    if re < 0.0 {
+        return Ok(());
+    }
+    Err(SprlError::Divergence {
+        iteration: 0,
+        reason: format!(
+            "the given K0 does not stabilize the frozen pair the data estimate: the loop A - B K0 has an \
+             eigenvalue with Re λ = {re:.3e} >= 0; pass a stabilizing K0 (for the terminal regulator one that \
+             stabilizes -A(1) + B(1) K0), or none to derive it from the data"
+        ),
+    })
+}
+
+/// The learned gain must make its window's estimated loop Hurwitz.
+fn check_stable(learned: &Learned) -> Result<()> {
+    let Some((a, b)) = &learned.pair else {
+        return Err(SprlError::RankDeficient {
+            rank: 0,
+            needed: a_b_unknowns(learned),
+            rows: learned.rows,
+            rtol: 1e-12,
+        });
+    };
+    let f = a - b * &learned.pi.k;
+    let eig = f.complex_eigenvalues();
+    let worst = eig.iter().copied().max_by(|x, y| x.re.total_cmp(&y.re));
+    match worst {
+        Some(z) if z.re < 0.0 => Ok(()),
+        Some(z) => Err(SprlError::Divergence {
+            iteration: learned.pi.iterations,
+            reason: format!(
+                "the learned gain does not stabilize the window's estimated frozen pair: A - B K has the \
+                 eigenvalue {:.4e}{:+.4e}i (policy iteration reached a Riccati root that is not the stabilizing \
+                 one, from a K0 that did not stabilize, or the data do not determine the unstable mode); pass a \
+                 stabilizing K0 or excite the plant better",
+                z.re, z.im
+            ),
+        }),
+        None => Ok(()),
+    }
+}
+
+fn a_b_unknowns(learned: &Learned) -> usize {
+    let (m, n) = learned.pi.k.shape();
+    (n + m) * (1 + usize::from(learned.drift))
+}
+
+/// The consistency pass (module docs): each fit's estimate is raised to
+/// `|K_i − K_j| + e_j` for every arbiter j that it contradicts: a frozen
+/// fit's arbiters are the drift model's fits, and policy iteration and
+/// certainty equivalence on the same window and model are each other's.
+fn reconcile(fits: &mut [Fit]) {
+    let scale = |k: &DMatrix<f64>| k.abs().max().max(f64::MIN_POSITIVE);
+    let snapshot: Vec<(DMatrix<f64>, f64, bool, usize, Method)> =
+        fits.iter().map(|(l, _, _)| (l.pi.k.clone(), l.estimate.total, l.drift, l.rows, l.method)).collect();
+    for (i, (learned, _, _)) in fits.iter_mut().enumerate() {
+        let (ki, ei) = (&snapshot[i].0, snapshot[i].1);
+        let si = scale(ki);
+        let mut bound = 0.0f64;
+        for (kj, ej, drift, rows, method) in &snapshot {
+            let arbiter = (!learned.drift && *drift)
+                || (*drift == learned.drift && *rows == learned.rows && *method != learned.method);
+            if !arbiter {
+                continue;
+            }
+            let d = (ki - kj).abs().max() / si;
+            let ej = ej * scale(kj) / si;
+            if d > ei + ej {
+                bound = bound.max(d + ej);
+            }
+        }
+        let e = &mut learned.estimate;
+        e.disagreement = bound;
+        if bound > e.total {
+            e.total = bound;
+            e.limited_by = Limit::Disagreement;
+        }
+    }
+}
+
+/// The index of the fit to return (module docs).
+fn choose(fits: &[Fit], opts: &LearnOptions) -> Option<usize> {
+    let allowed: Vec<usize> = (0..fits.len()).filter(|&i| opts.gain.allows(fits[i].0.method)).collect();
+    let within: Vec<usize> = allowed.iter().copied().filter(|&i| fits[i].0.estimate.total <= opts.max_error).collect();
+    let pool: Vec<usize> = if within.is_empty() { allowed } else { within };
+    let best_of = |drift: bool| {
+        pool.iter()
+            .copied()
+            .filter(|&i| fits[i].0.drift == drift)
+            .min_by(|&a, &b| fits[a].0.estimate.total.total_cmp(&fits[b].0.estimate.total))
+    };
+    match (best_of(true), best_of(false)) {
+        (Some(d), Some(f)) if fits[f].0.estimate.total < FROZEN_PREFERENCE * fits[d].0.estimate.total => Some(f),
+        (Some(d), _) => Some(d),
+        (None, f) => f,
+    }
+}
