@@ -69,22 +69,82 @@ def check_covers(reg, truth_gain, label):
     return truth, est
 
 
-def test_estimate_covers_the_truth_at_default_options():
-    ratios = []
+#: Seeds of the coverage and tightness tests (issue 25: >= 20 per plant family; the suite once ran 0-2, the
+#: best block of three).
+SEEDS = range(20)
+
+#: True errors below this are rounding (the estimates' own floor is 1e-12); above it every case is in the
+#: tightness ratio, the clean ones included.
+TIGHTNESS_FLOOR = 1e-11
+
+
+@pytest.fixture(scope="module")
+def default_runs():
+    """Every family x seed at the default options (max_error = inf, so every gain is seen)."""
+    out = []
     for name, make in PLANTS.items():
         p = make()
         amp = 1.0 if p.states > 2 else 0.1
-        for seed in (0, 1, 2):
+        truth = (initial_regulator(p).K, terminal_regulator(p).K)
+        for seed in SEEDS:
             res = learn_regulators(p, LearningOptions(seed=seed, amplitude=amp, max_error=np.inf))
-            for label, reg, gain in (("K_a", res.initial, initial_regulator(p).K),
-                                     ("K_b", res.terminal, terminal_regulator(p).K)):
-                truth, est = check_covers(reg, gain, f"{name} seed {seed} {label}")
-                if truth > 1e-8:
-                    ratios.append((est / truth, f"{name} seed {seed} {label}"))
+            out.append((name, seed, (res.initial, res.terminal), truth))
+    return out
+
+
+def test_estimate_covers_the_truth_on_every_family_and_seed(default_runs):
+    # 10 families x 20 seeds x 2 regulators: no true error above its estimate.
+    for name, seed, regs, truth in default_runs:
+        for label, reg, gain in zip(("K_a", "K_b"), regs, truth):
+            check_covers(reg, gain, f"{name} seed {seed} {label}")
+
+
+def test_estimate_is_tight_on_every_family_and_seed(default_runs):
+    # A true error is a draw of size ~sigma, and an estimate that covers reliably (6 sigma) exceeds 30x the
+    # draw whenever the draw falls below sigma/5, which a fraction of honest draws does. So: at least 85 %
+    # of the cases within 30x, the median within 10x, none beyond 300x, over every case whose true error is
+    # above rounding (measured over 215 such cases: median 5.5, 8.4 % above 30x, at most 189x).
+    ratios = []
+    for name, seed, regs, truth in default_runs:
+        for label, reg, gain in zip(("K_a", "K_b"), regs, truth):
+            t = rel(reg.K, gain)
+            if t > TIGHTNESS_FLOOR:
+                ratios.append((reg.error_estimate.total / t, f"{name} seed {seed} {label}"))
     r = np.array([x[0] for x in ratios])
     worst = sorted(ratios)[-3:]
-    assert len(r) >= 20
+    assert len(r) >= 150
     assert np.mean(r <= 30) >= 0.85 and np.median(r) <= 10 and r.max() <= 300, (np.median(r), np.mean(r <= 30), worst)
+
+
+def test_time_invariant_plants_learn_the_are_gain_to_1e_9(default_runs):
+    # The README: "on a time-invariant plant the learned gain equals the ARE gain to ~1e-9" (policy
+    # iteration) and closer with certainty equivalence. Asserted at 1e-9 on every seed (measured: at most
+    # 9.7e-10, median 4e-13).
+    for name, seed, regs, truth in default_runs:
+        if name.startswith("LTI"):
+            for label, reg, gain in zip(("K_a", "K_b"), regs, truth):
+                assert rel(reg.K, gain) < 1e-9, (name, seed, label, reg.gain)
+
+
+def test_the_issue_25_seeds_are_right_or_refused():
+    # LTV n = 3, m = 1 at the default options: seed 9 once delivered K_b = [4.01, 4.53, 3.42] against the true
+    # [57.1, -152.7, -13.4] with an estimate of 7.2e-3, and 20 of 40 seeds were refused. The frozen fit on a
+    # window too short for the embedded pair absorbed the drift; the drift model's fits and the certainty-
+    # equivalent gain now contradict it. Every seed either refuses with a typed error or delivers gains
+    # within their estimates and within max_error (measured: 39 of 40 deliver).
+    p = PLANTS["LTV n=3 m=1"]()
+    truth = (initial_regulator(p).K, terminal_regulator(p).K)
+    delivered = 0
+    for seed in range(40):
+        try:
+            res = learn_regulators(p, LearningOptions(seed=seed))
+        except sprl.SprlError:
+            continue
+        delivered += 1
+        for label, reg, gain in zip(("K_a", "K_b"), (res.initial, res.terminal), truth):
+            t, _ = check_covers(reg, gain, f"seed {seed} {label}")
+            assert t <= reg.error_estimate.total <= LearningOptions().max_error
+    assert delivered >= 36
 
 
 @pytest.mark.parametrize("name", ["paper T=10", "spring", "curved drift T=20", "MIMO exp drift", "LTV n=4 m=2"])
@@ -94,8 +154,11 @@ def test_estimate_covers_the_truth_without_the_drift_model(name, window):
     p = PLANTS[name]()
     amp = 1.0 if p.states > 2 else 0.1
     res = learn_regulators(p, LearningOptions(window=window, drift=False, amplitude=amp, max_error=np.inf))
-    check_covers(res.initial, initial_regulator(p).K, f"{name} w={window} K_a")
-    check_covers(res.terminal, terminal_regulator(p).K, f"{name} w={window} K_b")
+    for label, reg, gain in (("K_a", res.initial, initial_regulator(p).K), ("K_b", res.terminal, terminal_regulator(p).K)):
+        truth, est = check_covers(reg, gain, f"{name} w={window} {label}")
+        # and bounded: the frozen model's bias is O(window/T) (measured: at most 1.05 window/T), and the
+        # estimate is usable (measured: at most 5.1 window/T); bounds at twice those
+        assert truth < 2 * window / p.horizon and est < 10 * window / p.horizon, (label, truth, est)
 
 
 def test_estimate_covers_the_truth_at_n_20():
@@ -168,4 +231,5 @@ def test_drift_falls_back_when_the_data_cannot_resolve_it():
             amplitude=1.0, max_frequency=5.0, drift=True, max_error=np.inf))
     reg = sprl.learn_regulator(ep, np.eye(6), np.eye(1), options=opts)
     assert reg.drift is False
-    check_covers(reg, initial_regulator(p).K, "n=6 fallback")
+    truth, _ = check_covers(reg, initial_regulator(p).K, "n=6 fallback")
+    assert truth < 1e-8  # an LTI plant: the frozen model is exact (measured 1.3e-12)

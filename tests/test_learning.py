@@ -114,7 +114,8 @@ def test_without_the_drift_model_the_bias_is_order_window_over_T():
         p = paper_example(horizon=T)
         res = learn_regulators(p, LearningOptions(window=2.0, drift=False))
         err = rel(res.Kb, terminal_regulator(p).K)
-        assert err <= res.terminal.error_estimate.total
+        # covered, and O(window/T) with a constant below 1 (measured 2.0e-3 at T = 100, 1.7e-4 at 1000)
+        assert err <= res.terminal.error_estimate.total and err < 2.0 / T
         errs.append(err)
     assert 5 < errs[0] / errs[1] < 20, errs
 

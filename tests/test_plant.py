@@ -141,5 +141,6 @@ def test_a_time_varying_plant_is_not_run_past_its_horizon():
                                 x0=[0.5], xT=[0.9])
     Kb = sprl.terminal_regulator(sprl.paper_example(epsilon=0.1)).K
     assert abs(res.Kb[0, 0] - Kb[0, 0]) <= res.terminal.error_estimate.total * abs(Kb[0, 0])
+    assert abs(res.Kb[0, 0] - Kb[0, 0]) < 1e-9 * abs(Kb[0, 0])  # the drift model is exact here (measured 1e-14)
     # constant plants have no τ: any horizon
     sprl.explore(sprl.Plant.from_matrices(-1.0, 1.0), t1=50.0, x0=[0.5])

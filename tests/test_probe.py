@@ -68,7 +68,7 @@ def test_excitation_grows_until_the_regulators_can_be_learned():
     assert res.designs[0].sines == 2 ** res.growths and res.designs[0].amplitude == pytest.approx(0.1 * 2**res.growths)
     K = sprl.lqr(A, B, np.eye(3), np.eye(1))[0]
     err = np.abs(res.Ka - K).max() / np.abs(K).max()
-    assert err <= res.initial.error_estimate.total
+    assert err <= res.initial.error_estimate.total <= sprl.LearningOptions().max_error
 
 
 def test_bad_probe_options_are_refused():

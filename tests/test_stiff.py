@@ -64,7 +64,7 @@ def test_fast_time_varying_loops_get_more_substeps():
     A0, B0, Q0, R0 = p.at(0.0)
     K = sprl.lqr(A0, B0, Q0, R0)[0]
     err = np.abs(reg.K - K).max() / np.abs(K).max()
-    assert err <= reg.error_estimate.total
+    assert err <= reg.error_estimate.total and err < 1e-8  # measured 7e-15 (the drift model is exact here)
 
 
 def test_a_stiff_time_varying_loop_beyond_the_budget_is_refused():

@@ -134,6 +134,7 @@ pub fn collect_function(
         sampled: None,
         simulated: None,
         refined: None,
+        refined_factor: super::rows::HALF_STEP_TWIN,
     };
     let mut signal = ProbeGrid::new(exploration, sampling);
     let mut e = vec![0.0; (2 * s + 1) * m];

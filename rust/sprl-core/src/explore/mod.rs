@@ -56,7 +56,7 @@ use nalgebra::DMatrix;
 use rows::fill_dxx;
 pub use rows::{
     DriftBlocks, InstrumentBlocks, Instruments, Integrals, Regressors, RowIntegrals, Rows, SampledBy, Simulated,
-    Transient, MAX_DRIFT_ORDER,
+    Transient, DOUBLE_STEP_TWIN, HALF_STEP_TWIN, MAX_DRIFT_ORDER,
 };
 pub use samples::{noise_level, rows_from_samples, Estimator, AUTO_BIAS};
 
@@ -304,6 +304,7 @@ fn collect_with<D: Dims>(
         sampled: None,
         simulated: None,
         refined: None,
+        refined_factor: rows::HALF_STEP_TWIN,
     };
 
     let mut signal = ProbeGrid::new(exploration, sampling);

@@ -51,9 +51,21 @@ pub struct Rows {
     pub simulated: Option<Simulated>,
     /// Simulated rows: the same episode at twice the substeps. The learned
     /// gain's change from these rows is the step-doubling estimate of what
-    /// the simulator's discretization contributes to its error.
+    /// the simulator's discretization contributes to its error. Rows from
+    /// clean samples: the same rows from every other sample (Simpson's rule
+    /// at twice the step).
     pub refined: Option<Box<Rows>>,
+    /// `|K(refined) − K|` times this estimates the discretization error:
+    /// 16/15 for a twin at half the step, 1/15 for one at twice the step
+    /// (fourth-order integration and quadrature, Richardson).
+    pub refined_factor: f64,
 }
+
+/// [`Rows::refined_factor`] of a twin at half the step.
+pub const HALF_STEP_TWIN: f64 = 16.0 / 15.0;
+
+/// [`Rows::refined_factor`] of a twin at twice the step.
+pub const DOUBLE_STEP_TWIN: f64 = 1.0 / 15.0;
 
 /// The simulator's step for an episode.
 #[derive(Debug, Clone, PartialEq)]
@@ -220,6 +232,7 @@ impl Rows {
             sampled: None,
             simulated: None,
             refined: None,
+            refined_factor: HALF_STEP_TWIN,
         })
     }
 
@@ -262,6 +275,7 @@ impl Rows {
             sampled: self.sampled.clone(),
             simulated: self.simulated.clone(),
             refined: self.refined.as_ref().map(|r| Box::new(r.select(start, stop))),
+            refined_factor: self.refined_factor,
         }
     }
 
@@ -308,6 +322,7 @@ impl Rows {
             sampled: self.sampled.clone(),
             simulated: self.simulated.clone(),
             refined: self.refined.as_ref().map(|r| Box::new(r.reversed(horizon))),
+            refined_factor: self.refined_factor,
         }
     }
 

@@ -238,6 +238,34 @@ pub fn rows_from_samples(
     per: usize,
     estimator: Estimator,
 ) -> Result<Rows> {
+    let mut rows = rows_at(t0, h, (n, m), x, u, per, estimator)?;
+    // Least-squares rows integrate by Simpson's rule: the same rows from every
+    // other sample (twice the step) give the quadrature's Richardson estimate.
+    if rows.instruments.is_none() && per % 4 == 0 {
+        let (xs, us): (Vec<f64>, Vec<f64>) = (
+            x.chunks_exact(n).step_by(2).flatten().copied().collect(),
+            u.chunks_exact(m).step_by(2).flatten().copied().collect(),
+        );
+        if let Ok(coarse) = rows_at(t0, 2.0 * h, (n, m), &xs, &us, per / 2, Estimator::LeastSquares) {
+            if coarse.len() == rows.len() {
+                rows.refined = Some(Box::new(coarse));
+                rows.refined_factor = super::rows::DOUBLE_STEP_TWIN;
+            }
+        }
+    }
+    Ok(rows)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn rows_at(
+    t0: f64,
+    h: f64,
+    (n, m): (usize, usize),
+    x: &[f64],
+    u: &[f64],
+    per: usize,
+    estimator: Estimator,
+) -> Result<Rows> {
     check_positive("sample step h", h)?;
     if !t0.is_finite() {
         return Err(invalid("t0", "must be finite"));
@@ -361,6 +389,7 @@ pub fn rows_from_samples(
         sampled: Some(super::rows::SampledBy { noise: sigma, ls_bias: bias, ramp, sample_step: h }),
         simulated: None,
         refined: None,
+        refined_factor: super::rows::HALF_STEP_TWIN,
     })
 }
 

@@ -214,8 +214,10 @@ pub(crate) struct GainStats {
     pub k: DMatrix<f64>,
     /// The largest standard error of K's entries, i.i.d. or batch means.
     pub std: f64,
-    /// With refined rows (the same episode at half the step), `K(refined) − K`.
+    /// With refined rows (the same episode at another step), `K(refined) − K`,
+    /// and the factor that turns its size into the discretization error.
     pub discretization: Option<DMatrix<f64>>,
+    pub discretization_factor: f64,
     pub condition: f64,
     pub relative_residual: f64,
 }
@@ -226,6 +228,7 @@ impl From<&PiResult> for GainStats {
             k: r.k.clone(),
             std: r.k_std_error.abs().max().max(r.k_std_error_batch.abs().max()),
             discretization: r.k_discretization.clone(),
+            discretization_factor: crate::explore::HALF_STEP_TWIN,
             condition: r.condition,
             relative_residual: r.relative_residual,
         }
@@ -255,7 +258,7 @@ pub(crate) fn estimate(
     // the frozen model's own), so the halving is extrapolated more cautiously.
     let q = if embedded.is_nan() { order.max(1) } else { order + 1 };
     let drift_part = halving / (1.0 - fraction.powi(q as i32)) + if embedded.is_nan() { 0.0 } else { embedded };
-    let discretization = full.discretization.as_ref().map_or(0.0, |d| 16.0 / 15.0 * d.abs().max() / scale);
+    let discretization = full.discretization.as_ref().map_or(0.0, |d| full.discretization_factor * d.abs().max() / scale);
     let limited_by = if discretization > statistical.max(drift_part) {
         Limit::Step
     } else if drift_part > statistical {
@@ -399,7 +402,7 @@ fn finish(
         Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
         Err(_) => None,
     };
-    let stats = |r: &PiResult| GainStats::from(r);
+    let stats = |r: &PiResult| GainStats { discretization_factor: rows.refined_factor, ..GainStats::from(r) };
     let d = order(opts);
     let pair = window.frozen_pair(d);
     let ce = certainty(rows, &full, half, q, r, d);

@@ -47,6 +47,7 @@ pub(crate) fn certainty_equivalent(
     if let Some(refined) = rows.refined.as_deref() {
         let fine = solve(refined, q, r, &ce.stats.k, order, false);
         ce.stats.discretization = fine.map(|f| &f.stats.k - &ce.stats.k);
+        ce.stats.discretization_factor = rows.refined_factor;
     }
     Some(ce)
 }
@@ -68,7 +69,14 @@ fn solve(
     }
     let zeros = DMatrix::<f64>::zeros(m, n);
     if !errors {
-        let stats = GainStats { k, std: 0.0, discretization: None, condition: f64::NAN, relative_residual: f64::NAN };
+        let stats = GainStats {
+            k,
+            std: 0.0,
+            discretization: None,
+            discretization_factor: rows.refined_factor,
+            condition: f64::NAN,
+            relative_residual: f64::NAN,
+        };
         return Some(CertaintyEquivalent { p, stats, se_iid: zeros.clone(), se_batch: zeros });
     }
     let f = a - b * &k;
@@ -97,11 +105,26 @@ fn solve(
     let g = reg.gram_inverse.view((0, 0), (width, width)).clone_owned();
     let mut se_iid = DMatrix::<f64>::zeros(m, n);
     let mut se_batch = DMatrix::<f64>::zeros(m, n);
+    // Rows from samples share a boundary sample (or ramp average) with their
+    // neighbours, with opposite signs in x(t_{k+1}) − x(t_k): the residuals are
+    // MA(1), and their long-run variance is the lag-1 sum over the rows' own
+    // contributions (the i.i.d. formula overstates it tenfold).
+    let sampled = rows.sampled.is_some();
+    let leverage = reg.leverage.columns(0, width);
     for ka in 0..m {
         for kb in 0..n {
             // M[i, c] = ∂K_ab/∂(pair)_ic.
             let mm = DMatrix::from_fn(n, width, |i, c| jac[i * width + c][(ka, kb)]);
-            let iid = (&reg.sigma * &mm * &g).component_mul(&mm).sum();
+            let iid = if sampled {
+                // g_k = e_k' M w_k with w_k row k of Z(Z'Z)⁻¹: row k's move of K_ab.
+                let em = &reg.residuals * &mm;
+                let g: Vec<f64> = (0..em.nrows()).map(|k| em.row(k).dot(&leverage.row(k))).collect();
+                let lag0: f64 = g.iter().map(|v| v * v).sum();
+                let lag1: f64 = g.windows(2).map(|w| w[0] * w[1]).sum();
+                lag0 + 2.0 * lag1
+            } else {
+                (&reg.sigma * &mm * &g).component_mul(&mm).sum()
+            };
             se_iid[(ka, kb)] = iid.max(0.0).sqrt();
             let batch: f64 =
                 reg.batch_errors.iter().map(|e| e.view((0, 0), (n, width)).component_mul(&mm).sum().powi(2)).sum();
@@ -109,7 +132,13 @@ fn solve(
         }
     }
     let std = se_iid.abs().max().max(se_batch.abs().max());
-    let stats =
-        GainStats { k, std, discretization: None, condition: reg.condition, relative_residual: reg.relative_residual };
+    let stats = GainStats {
+        k,
+        std,
+        discretization: None,
+        discretization_factor: rows.refined_factor,
+        condition: reg.condition,
+        relative_residual: reg.relative_residual,
+    };
     Some(CertaintyEquivalent { p, stats, se_iid, se_batch })
 }

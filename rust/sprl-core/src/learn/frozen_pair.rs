@@ -53,6 +53,10 @@ pub(crate) struct Regression {
     /// The coefficients' response `E_b' Z_b (Z'Z)⁻¹` (n × p) to each batch
     /// b's residuals: the batch-means error of the coefficients.
     pub batch_errors: Vec<DMatrix<f64>>,
+    /// The residuals E (N × n) and `Z (Z'Z)⁻¹` (N × p): row k moves the
+    /// coefficients by `e_k (z_k'(Z'Z)⁻¹)`.
+    pub residuals: DMatrix<f64>,
+    pub leverage: DMatrix<f64>,
     /// `‖E‖/‖ΔX‖` and the column-scaled regressor's 2-norm condition number.
     pub relative_residual: f64,
     pub condition: f64,
@@ -97,8 +101,10 @@ pub(crate) fn regress(n: usize, x: &[f64], blocks: &[(&[f64], usize)], batches: 
         return Some(Regression {
             coefficients,
             gram_inverse: empty.clone(),
-            sigma: empty,
+            sigma: empty.clone(),
             batch_errors: Vec::new(),
+            residuals: empty.clone(),
+            leverage: empty,
             relative_residual: f64::NAN,
             condition: f64::NAN,
         });
@@ -126,11 +132,14 @@ pub(crate) fn regress(n: usize, x: &[f64], blocks: &[(&[f64], usize)], batches: 
         })
         .collect();
     let relative_residual = resid.norm() / dxm.norm().max(f64::MIN_POSITIVE);
+    let leverage = &zraw * &gram_inverse;
     Some(Regression {
         coefficients,
         gram_inverse,
         sigma,
         batch_errors,
+        residuals: resid,
+        leverage,
         relative_residual,
         condition: if smin > 0.0 { smax / smin } else { f64::INFINITY },
     })

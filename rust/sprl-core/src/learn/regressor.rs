@@ -259,8 +259,11 @@ impl FactoredData {
         let mut row_buf = vec![0.0; off.end()];
         let (mut residual2, mut scale2) = (0.0, 0.0);
         let width = self.q_z.as_ref().map_or(off.end(), |q| q.ncols());
-        // Instruments: Σ_k (u_k u_k' + ½(u_k u_{k+1}' + u_{k+1} u_k')) of u_k = q_k e_k (Bartlett
-        // weights keep it positive semidefinite).
+        // Instruments: Σ_k (u_k u_k' + u_k u_{k+1}' + u_{k+1} u_k') of u_k = q_k e_k: the long-run
+        // variance of an MA(1) sum (the truncated kernel at lag 1). Neighbouring rows share the ramp
+        // between them with opposite signs, and no row shares a sample with the row after next, so the
+        // noise is MA(1) exactly; Bartlett's weight ½ kept half the negative covariance and made the
+        // standard errors 10x too large (the variances are clamped at 0 where the sum is not PSD).
         let mut lag1 = self.q_z.as_ref().map(|_| Mat::<f64>::zeros(width, width));
         let mut previous: Option<Vec<f64>> = None;
         let mut per_batch = Vec::with_capacity(batches);
@@ -280,7 +283,7 @@ impl FactoredData {
                         for i in 0..width {
                             v[i] += u[i];
                             for j in 0..width {
-                                let cross = previous.as_ref().map_or(0.0, |p| 0.5 * (p[i] * u[j] + u[i] * p[j]));
+                                let cross = previous.as_ref().map_or(0.0, |p| p[i] * u[j] + u[i] * p[j]);
                                 s[(i, j)] += u[i] * u[j] + cross;
                             }
                         }
@@ -357,7 +360,7 @@ pub(super) struct Moments {
     /// `‖W g‖`.
     pub scale: f64,
     /// With instruments, the rows' scores summed with their lag-1 cross
-    /// terms at Bartlett weight ½ (the residuals of neighbouring rows share
+    /// terms at weight 1, the MA(1) long-run variance (the residuals of neighbouring rows share
     /// the ramp between them, with opposite signs), in W's columns: the
     /// Newey–West (lag 1) middle of the IV covariance, for which the i.i.d.
     /// formula is far too large.
