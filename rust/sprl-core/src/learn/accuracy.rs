@@ -258,7 +258,8 @@ pub(crate) fn estimate(
     // the frozen model's own), so the halving is extrapolated more cautiously.
     let q = if embedded.is_nan() { order.max(1) } else { order + 1 };
     let drift_part = halving / (1.0 - fraction.powi(q as i32)) + if embedded.is_nan() { 0.0 } else { embedded };
-    let discretization = full.discretization.as_ref().map_or(0.0, |d| full.discretization_factor * d.abs().max() / scale);
+    let discretization =
+        full.discretization.as_ref().map_or(0.0, |d| full.discretization_factor * d.abs().max() / scale);
     let limited_by = if discretization > statistical.max(drift_part) {
         Limit::Step
     } else if drift_part > statistical {
