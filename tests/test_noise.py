@@ -52,13 +52,13 @@ def truth(plant: str) -> np.ndarray:
 
 
 @functools.cache
-def learned(plant: str, seed: int, sigma: float, estimator: str, gain: str = "pi"):
+def learned(plant: str, seed: int, sigma: float, estimator: str, gain: str = "pi", drift="auto"):
     # Policy iteration's gain by default: these tests are about its rows (least squares against
     # instrumental variables); certainty equivalence is tested on the same data below.
     t, x, u = noisy(plant, seed, sigma)
     n, m = x.shape[1], u.shape[1]
     L = sprl.learn_from_recorded(t, x, u, np.eye(n), np.eye(m), interval=0.02, estimator=estimator,
-                                 options=sprl.LearningOptions(max_error=np.inf, gain=gain))
+                                 options=sprl.LearningOptions(max_error=np.inf, gain=gain, drift=drift))
     K = truth(plant)
     return np.abs(L.K - K).max() / np.abs(K).max(), L
 
@@ -80,8 +80,8 @@ def test_noise_level_is_estimated_from_the_samples(plant):
 
 @pytest.mark.parametrize("plant", PLANTS)
 def test_robust_estimator_meets_the_targets_and_least_squares_is_biased(plant):
-    def worst(est, sigmas):
-        return [max(learned(plant, s, sigma, est)[0] for s in SEEDS) for sigma in sigmas]
+    def worst(est, sigmas, drift="auto"):
+        return [max(learned(plant, s, sigma, est, drift=drift)[0] for s in SEEDS) for sigma in sigmas]
 
     iv, ls = worst("iv", SIGMAS), worst("ls", SIGMAS)
     # The issue's targets (worst over seeds): 1e-3 at σ = 0.1 %, 1e-2 at σ = 1 %.
@@ -89,10 +89,13 @@ def test_robust_estimator_meets_the_targets_and_least_squares_is_biased(plant):
     # The robust estimator's error (variance) grows as σ: fitted slope of log
     # error on log σ. Least squares' errors-in-variables bias grows as σ² until
     # it saturates (the oscillator's reaches 50 % at σ = 1 %): its slope is
-    # fitted below the saturation, on σ = 1e-4..1e-3.
+    # fitted below the saturation, on σ = 1e-4..1e-3, with the frozen model on
+    # these LTI plants (its variance part is smallest there, so the bias shows:
+    # measured slopes 1.79 and 1.86; with the drift model's twice the unknowns
+    # the σ-proportional variance blurs it to 1.5).
     slope_iv = np.polyfit(np.log(SIGMAS), np.log(iv), 1)[0]
     low = (1e-4, 3e-4, 1e-3)
-    slope_ls = np.polyfit(np.log(low), np.log(worst("ls", low)), 1)[0]
+    slope_ls = np.polyfit(np.log(low), np.log(worst("ls", low, drift=False)), 1)[0]
     assert 0.7 <= slope_iv <= 1.3, slope_iv
     assert 1.6 <= slope_ls <= 2.4, slope_ls
     # And the robust estimator is better by at least 10× at every σ here.

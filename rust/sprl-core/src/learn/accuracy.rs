@@ -11,7 +11,9 @@
 //!   (which keeps errors correlated over up to N/16 rows). It covers errors
 //!   that vary along the window: integration error, measurement noise,
 //!   excitation too weak in some direction.
-//! * **drift**: the bias left by the drift across the window, two ways. The
+//! * **drift**: the bias left by the drift across the window, two ways (each
+//!   comparison's difference discounted, in quadrature, by what the shorter or
+//!   richer fit's own noise would give: that is in the statistical part). The
 //!   gain of the next higher drift order on the same window (an embedded
 //!   pair: with a drift model of order d the bias is O(w^(d+1)), and the
 //!   order d+1 fit removes that term), `|K − K_(d+1)|`; and the change of the
@@ -42,9 +44,12 @@ use crate::error::{invalid, Result, SprlError};
 use crate::explore::Rows;
 use nalgebra::DMatrix;
 
-/// Multiplies the largest standard error: about 3σ for one entry, plus the
-/// growth of the maximum over several entries.
-pub const STATISTICAL_FACTOR: f64 = 3.0;
+/// Multiplies the largest standard error; with [`SAFETY`], 4 standard errors.
+/// Measured: over 420 clean and 192 noisy runs the true error reached 3.2
+/// standard errors (a batch-means draw on the low side); 6, the wave-2
+/// value, made noisy estimates 60x their truth (median) and refused every
+/// 1 % noise record.
+pub const STATISTICAL_FACTOR: f64 = 2.0;
 
 /// Multiplies the sum of the parts: the estimate's own uncertainty (batch
 /// means from 16 batches, the halving's assumed order). With it no test
@@ -257,7 +262,11 @@ pub(crate) fn estimate(
     // model's leading term is caught (embedded), else one lower (at least 1,
     // the frozen model's own), so the halving is extrapolated more cautiously.
     let q = if embedded.is_nan() { order.max(1) } else { order + 1 };
-    let drift_part = halving / (1.0 - fraction.powi(q as i32)) + if embedded.is_nan() { 0.0 } else { embedded };
+    // A comparison's difference is bias plus the noise of the shorter (or richer) fit: what noise alone
+    // would give is already in the statistical part, so the bias is what exceeds it (in quadrature).
+    let bias = |d: f64, noise: f64| if noise.is_nan() { d } else { (d * d - noise * noise).max(0.0).sqrt() };
+    let embedded_bias = if embedded.is_nan() { 0.0 } else { bias(embedded, embedded_noise) };
+    let drift_part = bias(halving, halving_noise) / (1.0 - fraction.powi(q as i32)) + embedded_bias;
     let discretization =
         full.discretization.as_ref().map_or(0.0, |d| full.discretization_factor * d.abs().max() / scale);
     let limited_by = if discretization > statistical.max(drift_part) {
