@@ -4,6 +4,8 @@ Two sets, each at ``max_error = inf`` (every gain is seen) and at the defaults (
 
 * ``clean``: simulated episodes of 11 plant families (the test suite's and fresh random LTV/LTI plants per
   seed), both regulators, seeds ``--seeds``;
+* ``simnoise``: the built-in simulator with ``measurement_noise`` of 1e-3 and 1e-2 (state units) on the
+  paper's example at T = 50 and 201 and the spring at T = 40, both regulators, seeds ``--noise-seeds``;
 * ``noise``: records made outside sprl (scipy DOP853, 1 kHz, 20 s) of a scalar plant and an oscillator with
   Gaussian measurement noise of 0.01 %, 0.1 %, 0.3 % and 1 % of the state's RMS, ``learn_from_recorded`` with
   ``interval = 0.02``, noise seeds ``--noise-seeds``.
@@ -88,6 +90,28 @@ def clean_run(name: str, seed: int) -> list[dict]:
     return out
 
 
+SIMULATED_NOISE = {
+    "paper T=50": lambda: sprl.paper_example(horizon=50.0),
+    "paper T=201": lambda: sprl.paper_example(horizon=201.0),
+    "spring T=40": lambda: Problem.create("[[0, 1], [-(1 + 0.5*tau), -0.2]]", [[0.0], [1.0]], np.eye(2), [[1.0]],
+                                          horizon=40.0, x0=[1, 0], xT=[0, 0]),
+}
+
+
+def simnoise_run(name: str, sigma: float, seed: int) -> list:
+    p = SIMULATED_NOISE[name]()
+    truth = (sprl.initial_regulator(p).K, sprl.terminal_regulator(p).K)
+    out = []
+    for max_error in (np.inf, LearningOptions().max_error):
+        try:
+            res = sprl.learn_regulators(p, LearningOptions(seed=seed, measurement_noise=sigma, max_error=max_error))
+            out.append([(rel(r.K, k), float(r.error_estimate.total)) for r, k in zip((res.initial, res.terminal),
+                                                                                      truth)])
+        except sprl.SprlError:
+            out.append(None)
+    return out
+
+
 def noise_run(plant: str, sigma: float, seed: int) -> list:
     from test_noise import noisy, truth
 
@@ -111,7 +135,7 @@ def summary(label: str, results: list) -> None:
     ratios = np.array([e / t for t, e in cases if t > 1e-11])
     learnable = [r for r in results if r[0] is not None and all(t <= 1e-2 for t, _ in r[0])]
     delivered = sum(r[1] is not None for r in learnable)
-    print(f"{label:6s} runs {len(results):4d}  gains {len(cases):4d}  misses {misses}  estimate/true median "
+    print(f"{label:8s} runs {len(results):4d}  gains {len(cases):4d}  misses {misses}  estimate/true median "
           f"{np.median(ratios):5.1f}  p90 {np.percentile(ratios, 90):6.1f}  >30x {np.mean(ratios > 30):6.1%}  "
           f"yield {delivered}/{len(learnable)} ({delivered / max(len(learnable), 1):.0%})")
 
@@ -125,9 +149,12 @@ def main() -> None:
     print(f"sprl {getattr(sprl, '__version__', '?')} from {Path(sprl.__file__).parent}")
     with mp.Pool(args.processes) as pool:
         clean = pool.starmap(clean_run, [(n, s) for n in FAMILIES for s in range(*args.seeds)])
+        simnoise = pool.starmap(simnoise_run, [(n, s, seed) for n in SIMULATED_NOISE for s in (1e-3, 1e-2)
+                                               for seed in range(*args.noise_seeds)])
         noise = pool.starmap(noise_run, [(p, s, seed) for p in ("scalar", "oscillator")
                                          for s in (1e-4, 1e-3, 3e-3, 1e-2) for seed in range(*args.noise_seeds)])
     summary("clean", clean)
+    summary("simnoise", simnoise)
     summary("noise", noise)
 
 

@@ -29,20 +29,25 @@ def test_solve_writes_every_json_key(tmp_path, capsys):
     png = tmp_path / "out.png"
     assert main(["solve", str(f), "--json", str(out), "--plot", str(png), "--points", "51", "--quiet"]) == 0
     d = json.loads(out.read_text())
-    for key in ("epsilon", "horizon", "states", "inputs", "model", "learned", "optimal", "composite"):
+    for key in ("epsilon", "horizon", "states", "inputs", "model", "learned", "optimal", "composite", "warnings"):
         assert key in d
+    assert d["warnings"] == []
     assert set(d["model"]) == {"Ka", "Kb", "Pa", "Pb"}
     for key in ("Ka", "Kb", "Pa", "Pb", "iterations", "rank", "initial_gain_source", "error_estimate", "drift",
-                "pair_error", "window"):
+                "pair_error", "window", "gain"):
         assert key in d["learned"]
     for which in ("initial", "terminal"):
         e = d["learned"]["error_estimate"][which]
-        assert set(e) == {"total", "statistical", "drift", "limited_by"} and 0 < e["total"] < 1e-2
+        assert set(e) == {"total", "statistical", "drift", "discretization", "disagreement", "limited_by"}
+        assert 0 < e["total"] < 1e-2 and d["learned"]["gain"][which] in ("pi", "ce")
+        # the total is its parts' sum (or the disagreement bound, or the 1e-12 floor)
+        parts = e["statistical"] + e["drift"] + e["discretization"]
+        assert e["total"] == pytest.approx(max(parts, e["disagreement"], 1e-12), rel=1e-9) or e["total"] >= parts
     assert set(d["learned"]["iterations"]) == {"initial", "terminal"}
     assert len(d["optimal"]["t"]) == 51 and len(d["optimal"]["x"]) == 51
     for which in ("model", "learned"):
         assert set(d["composite"][which]) == {"cost", "terminal_error", "max_state_error", "max_control_error", "form",
-                                              "t", "x", "u"}
+                                              "t", "x", "u", "warnings"}
     assert d["model"]["Kb"][0][0] == pytest.approx(-2.76205, abs=1e-5)
     assert d["learned"]["Pb"][0][0] < 0
     assert png.stat().st_size > 1000

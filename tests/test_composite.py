@@ -187,3 +187,32 @@ def test_simulation_and_controller_agree_in_an_independent_solver(seed):
                                    method="Radau", jac=A - B @ g.Ka)
     scale = max(1.0, np.abs(ref).max())
     assert np.abs(run.x - ref).max() <= 1e-7 * scale
+
+
+def test_a_composite_beyond_its_theory_is_flagged(monkeypatch, tmp_path):
+    # Issue 25: `sprl solve` printed J = 4.3e29 with exit 0. Gains of another plant (a = -5) on the paper's:
+    # cost 2.6x the optimum and a miss of 0.54 at eps = 0.1, far beyond O(eps); the model's own gains are
+    # within it (no warnings).
+    from sprl import Problem
+    from sprl.cli import RESULT_WARNING, main
+
+    p = paper_example(epsilon=0.1)
+    wrong = Problem.create([[-5.0]], [[1.0]], [[1.0]], [[1.0]], horizon=10.0, x0=[0.5], xT=[0.9])
+    exact = solve_exact(p)
+    m = compare(simulate_composite(p, model_gains(wrong)), exact)
+    assert len(m.warnings) == 2 and "exceeds the optimum" in m.warnings[0] and "misses x(T)" in m.warnings[1]
+    assert compare(simulate_composite(p, model_gains(p)), exact).warnings == ()
+    # The command line reports them and exits 4.
+    import sprl.summary
+
+    real = sprl.summary.solve_problem
+
+    def flagged(*args, **kwargs):
+        out = real(*args, **kwargs)
+        out["warnings"] = ["model: injected"]
+        return out
+    monkeypatch.setattr(sprl.summary, "solve_problem", flagged)
+    path = tmp_path / "p.toml"
+    path.write_text('horizon = 10.0\nx0 = [0.5]\nxT = [0.9]\n[coefficients]\nA = [[-1.0]]\nB = [[1.0]]\n'
+                    'Q = [[1.0]]\nR = [[1.0]]\n', encoding="utf-8")
+    assert main(["solve", str(path), "--no-learning", "--quiet"]) == RESULT_WARNING

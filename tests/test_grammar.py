@@ -11,6 +11,7 @@ booleans, strings, empty, ragged and nested lists, long strings.
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -87,7 +88,8 @@ def test_every_problem_file_solves_finitely_or_names_the_key(data):
         msg = str(exc)
         named = keys_of(data) | {"A", "B", "Q", "R", "x0", "xT", "horizon", "epsilon", "coefficients", "learning",
                                  "tau", "expression", "time"}
-        assert any(k and k in msg for k in named), msg
+        # As whole words: "A" must not be found inside "Assumption" (issue 25).
+        assert any(k and re.search(rf"(?<![A-Za-z0-9_]){re.escape(k)}(?![A-Za-z0-9_])", msg) for k in named), msg
         assert len(msg) <= sprl.errors.MAX_MESSAGE
         return
     try:
@@ -108,4 +110,4 @@ def test_learning_options_are_checked_by_name(kw):
     try:
         LearningOptions(**kw)
     except sprl.InvalidArgumentError as exc:
-        assert any(k in str(exc) for k in kw), (kw, str(exc))
+        assert any(re.search(rf"(?<![A-Za-z0-9_]){re.escape(k)}(?![A-Za-z0-9_])", str(exc)) for k in kw), (kw, str(exc))

@@ -153,3 +153,27 @@ def test_bad_noise_options_are_refused():
     t, x, u = recorded("scalar", 0)
     with pytest.raises(sprl.InvalidArgumentError, match="estimator"):
         sprl.rows_from_samples(t, x, u, interval=0.02, estimator="svd")
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_a_default_user_gets_gains_under_noise(plant):
+    # What a user gets at the default options (max_error = 1e-2, gain = "auto") on these records. At
+    # sigma = 0.1 % every seed delivers within its estimate, and the README's figure holds: worst error 2.7e-4
+    # (measured; asserted at 1e-3, the target). At 1 % a run delivers within its estimate and
+    # max_error (the scalar plant's every seed: worst 8.1e-4, asserted at 2e-3), or it is refused with an
+    # AccuracyError that names noise, not drift (the oscillator's estimates are 1.7e-2 to 2.9e-2 for true
+    # errors below 1e-3: the estimate's comparisons are noise there, see BENCHMARKS.md). Before wave 3 every
+    # 1 % record was refused (estimates 3.5e-2 to 0.38), and 2 of 3 oscillator seeds at 0.1 %.
+    K = truth(plant)
+    for sigma, bound in ((1e-3, 1e-3), (1e-2, 2e-3)):
+        for seed in SEEDS:
+            t, x, u = noisy(plant, seed, sigma)
+            n, m = x.shape[1], u.shape[1]
+            try:
+                reg = sprl.learn_from_recorded(t, x, u, np.eye(n), np.eye(m), interval=0.02)
+            except sprl.AccuracyError as exc:
+                assert sigma == 1e-2 and plant == "oscillator" and exc.estimate.limited_by == "noise", exc
+                continue
+            err = np.abs(reg.K - K).max() / np.abs(K).max()
+            assert err <= reg.error_estimate.total <= sprl.LearningOptions().max_error, (sigma, seed, err)
+            assert err <= bound, (sigma, seed, err)

@@ -31,6 +31,9 @@ def _fmt(m) -> str:
 #: Exit status when the model-based part succeeded and learning failed.
 LEARNING_FAILED = 3
 
+#: Exit status when a result lies beyond its theory (the summary's ``warnings``).
+RESULT_WARNING = 4
+
 
 def _solve(args) -> int:
     # Imported here, not at the top, so that `sprl --help` starts fast.
@@ -70,13 +73,17 @@ def _solve(args) -> int:
     for key, m in summary["composite"].items():
         print(f"  {key:18s} J = {m['cost']:.8g}  |x(T)-xT| = {m['terminal_error']:.2e}  "
               f"max|x-x*| = {m['max_state_error']:.2e}  max|u-u*| = {m['max_control_error']:.2e}")
+    for w in summary["warnings"]:
+        print(f"  warning: {w}")
     if args.json:
         _write_atomic(args.json, json.dumps(_finite(summary), indent=1, allow_nan=False).encode("utf-8"))
         print(f"  wrote {args.json}")
     if args.plot:
         _plot(runs, args.plot)
         print(f"  wrote {args.plot}")
-    return LEARNING_FAILED if failed else 0
+    if failed:
+        return LEARNING_FAILED
+    return RESULT_WARNING if summary["warnings"] else 0
 
 
 def _finite(obj):
@@ -220,8 +227,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Runs the command line; returns the exit status: 0, 1 (an internal error, a bug), 2 (an
-    error in the input), 3 (learning failed, the model-based results were still written), 130
-    (interrupted), 141 (the output pipe closed)."""
+    error in the input), 3 (learning failed, the model-based results were still written), 4 (a
+    result lies beyond its theory: the summary's warnings), 130 (interrupted), 141 (the output
+    pipe closed)."""
     import warnings
 
     args = build_parser().parse_args(argv)

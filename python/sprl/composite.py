@@ -210,15 +210,29 @@ class ClosedLoop:
                                    ylabel="state x(t)" if what == "x" else "control u(t)", style="--")
 
 
+#: A composite's cost may exceed the optimum by this many times ε, relative (measured on the test plants:
+#: at most 0.22 ε; the O(ε) theory fixes no constant, so the check only catches what no O(ε) can explain).
+COST_GAP_PER_EPSILON = 10.0
+
+#: A composite's terminal miss may be this many times ε of the trajectory's scale (measured: at most 0.41 ε).
+TERMINAL_MISS_PER_EPSILON = 2.0
+
+
 @dataclass(frozen=True)
 class Metrics:
-    """A closed loop against the exact optimum on the same grid."""
+    """A closed loop against the exact optimum on the same grid.
+
+    ``warnings`` names what lies beyond the composite's O(ε) theory: a cost above the optimum by more than
+    ``COST_GAP_PER_EPSILON·ε`` (relative), or a terminal miss above ``TERMINAL_MISS_PER_EPSILON·ε`` of the
+    optimal trajectory's scale. Empty for a composite that behaves as the theory says.
+    """
 
     cost: float
     optimal_cost: float
     terminal_error: float
     max_state_error: float
     max_control_error: float
+    warnings: tuple = ()
 
     @property
     def relative_cost_gap(self) -> float:
@@ -226,7 +240,8 @@ class Metrics:
 
     def as_dict(self) -> dict:
         return {"cost": self.cost, "terminal_error": self.terminal_error,
-                "max_state_error": self.max_state_error, "max_control_error": self.max_control_error}
+                "max_state_error": self.max_state_error, "max_control_error": self.max_control_error,
+                "warnings": list(self.warnings)}
 
 
 def boundary_split(gains: CompositeGains, horizon: float, x0, xT) -> tuple[np.ndarray, np.ndarray]:
@@ -324,7 +339,22 @@ def compare(run: ClosedLoop, exact: ExactSolution) -> Metrics:
     """
     xs, _, us = exact.at(run.t)
     return Metrics(run.cost, exact.cost, run.terminal_error, float(np.abs(run.x - xs).max()),
-                   float(np.abs(run.u - us).max()))
+                   float(np.abs(run.u - us).max()), _warnings(run, exact))
+
+
+def _warnings(run: ClosedLoop, exact: ExactSolution) -> tuple[str, ...]:
+    """What of ``run`` lies beyond the O(ε) theory (see :class:`Metrics`)."""
+    eps = 1.0 / float(exact.t[-1])
+    out = []
+    gap = (run.cost - exact.cost) / max(abs(exact.cost), np.finfo(float).tiny)
+    if not np.isfinite(run.cost) or gap > COST_GAP_PER_EPSILON * eps:
+        out.append(f"the {run.form} composite's cost {run.cost:.6g} exceeds the optimum {exact.cost:.6g} by "
+                   f"{gap:.3g} (relative), beyond {COST_GAP_PER_EPSILON:g} eps = {COST_GAP_PER_EPSILON * eps:.3g}")
+    scale = float(np.abs(exact.x).max())
+    if not np.isfinite(run.terminal_error) or run.terminal_error > TERMINAL_MISS_PER_EPSILON * eps * scale:
+        out.append(f"the {run.form} composite misses x(T) by {run.terminal_error:.3g}, beyond "
+                   f"{TERMINAL_MISS_PER_EPSILON:g} eps of the trajectory's scale {scale:.3g}")
+    return tuple(out)
 
 
 class Controller:

@@ -24,11 +24,14 @@ def _m(a) -> list:
 
 
 def _estimate(e) -> dict:
-    return {"total": e.total, "statistical": e.statistical, "drift": e.drift, "limited_by": e.limited_by}
+    """A learned gain's error estimate with all its parts (``total`` is their sum, or the disagreement
+    bound when that is larger, or the floor)."""
+    return {"total": e.total, "statistical": e.statistical, "drift": e.drift, "discretization": e.discretization,
+            "disagreement": e.disagreement, "limited_by": e.limited_by}
 
 
 def _run(run, exact, points: int) -> dict:
-    """A closed loop's metrics and its trajectory, about ``points`` samples."""
+    """A closed loop's metrics (with their ``warnings``) and its trajectory, about ``points`` samples."""
     out = compare(run, exact).as_dict()
     step = max(1, (len(run.t) - 1) // max(points - 1, 1))
     idx = np.unique(np.r_[np.arange(0, len(run.t), step), len(run.t) - 1])
@@ -53,7 +56,8 @@ def solve_problem(problem: Problem, *, options: LearningOptions | None = None, l
     dict
         ``epsilon``, ``horizon``, ``states``, ``inputs``, ``form``, ``model``,
         ``optimal``, ``composite`` (each entry: cost, terminal_error,
-        max_state_error, max_control_error, and its trajectory t, x, u) and
+        max_state_error, max_control_error, warnings, and its trajectory t, x, u),
+        ``warnings`` (every composite's, see :class:`sprl.Metrics`) and
         (with learning) ``learned``. When learning fails, ``learned`` is
         ``{"error": {"type": ..., "message": ...}}`` and the model-based part
         is complete.
@@ -74,11 +78,13 @@ def solve_problem(problem: Problem, *, options: LearningOptions | None = None, l
         "optimal": {"cost": exact.cost, "terminal_error": exact.terminal_error, "t": exact.t.tolist(),
                     "x": exact.x.tolist(), "u": exact.u.tolist()},
         "composite": {},
+        "warnings": [],
     }
     say("model-based composites in closed loop")
     for key, gains, f in (("model", model, form), ("model_replanned", model, Replanned())):
         runs[key] = simulate_composite(problem, gains, form=f)
         out["composite"][key] = _run(runs[key], exact, points)
+        out["warnings"] += [f"{key}: {w}" for w in out["composite"][key]["warnings"]]
     if learning:
         say("learning both regulators from one exploration episode")
         try:
@@ -94,6 +100,7 @@ def solve_problem(problem: Problem, *, options: LearningOptions | None = None, l
             "initial_gain_source": {"initial": res.initial.initial_gain_source,
                                     "terminal": res.terminal.initial_gain_source},
             "window": {"initial": res.initial.window, "terminal": res.terminal.window},
+            "gain": {"initial": res.initial.gain, "terminal": res.terminal.gain},
             "drift": {"initial": res.initial.drift, "terminal": res.terminal.drift},
             "error_estimate": {"initial": _estimate(res.initial.error_estimate),
                                "terminal": _estimate(res.terminal.error_estimate)},
@@ -106,4 +113,5 @@ def solve_problem(problem: Problem, *, options: LearningOptions | None = None, l
         for key, f in (("learned", form), ("learned_replanned", Replanned())):
             runs[key] = simulate_composite(problem, lg, form=f)
             out["composite"][key] = _run(runs[key], exact, points)
+            out["warnings"] += [f"{key}: {w}" for w in out["composite"][key]["warnings"]]
     return out

@@ -11,9 +11,7 @@
 //!   (which keeps errors correlated over up to N/16 rows). It covers errors
 //!   that vary along the window: integration error, measurement noise,
 //!   excitation too weak in some direction.
-//! * **drift**: the bias left by the drift across the window, two ways (each
-//!   comparison's difference discounted, in quadrature, by what the shorter or
-//!   richer fit's own noise would give: that is in the statistical part). The
+//! * **drift**: the bias left by the drift across the window, two ways. The
 //!   gain of the next higher drift order on the same window (an embedded
 //!   pair: with a drift model of order d the bias is O(w^(d+1)), and the
 //!   order d+1 fit removes that term), `|K − K_(d+1)|`; and the change of the
@@ -252,7 +250,10 @@ pub(crate) fn estimate(
 ) -> ErrorEstimate {
     let scale = relative(&full.k);
     let std = |r: &GainStats| r.std / scale;
-    let se = std(full);
+    // The shorter window's standard error is a second estimate of this one's: row-to-row errors shrink as
+    // the square root of the rows (se ≈ √f se_f). The larger of the two, so that one low draw of the batch
+    // means does not make the estimate (seen: a true error of 4.5 se on the full window's, 0.6 of the half's).
+    let se = std(full).max(fraction.sqrt() * std(half));
     let noise = |other: &GainStats| (std(other).powi(2) - se * se).max(0.0).sqrt();
     let statistical = STATISTICAL_FACTOR * se;
     let halving = (&full.k - &half.k).abs().max() / scale;
@@ -262,16 +263,19 @@ pub(crate) fn estimate(
     // model's leading term is caught (embedded), else one lower (at least 1,
     // the frozen model's own), so the halving is extrapolated more cautiously.
     let q = if embedded.is_nan() { order.max(1) } else { order + 1 };
-    // A comparison's difference is bias plus the noise of the shorter (or richer) fit: what noise alone
-    // would give is already in the statistical part, so the bias is what exceeds it (in quadrature).
-    let bias = |d: f64, noise: f64| if noise.is_nan() { d } else { (d * d - noise * noise).max(0.0).sqrt() };
-    let embedded_bias = if embedded.is_nan() { 0.0 } else { bias(embedded, embedded_noise) };
-    let drift_part = bias(halving, halving_noise) / (1.0 - fraction.powi(q as i32)) + embedded_bias;
+    // The comparisons' differences count in full: discounting them by their own noise (in quadrature) hid
+    // a frozen model's O(w/T) bias of 3.9e-2 behind a noisy drift fit (10 % measurement noise, w/T = 1/2).
+    let drift_part = halving / (1.0 - fraction.powi(q as i32)) + if embedded.is_nan() { 0.0 } else { embedded };
     let discretization =
         full.discretization.as_ref().map_or(0.0, |d| full.discretization_factor * d.abs().max() / scale);
+    // The comparisons' differences are what noise alone would give (within twice their noise): then noise,
+    // not drift, is what limits the gain (the advice for drift, a shorter window, would make it worse).
+    // (A difference's noise is at least this fit's own standard error: the estimates of se are themselves noisy.)
+    let within_noise = |d: f64, noise: f64| d.is_nan() || d <= 2.0 * noise.max(se);
+    let noise_like = within_noise(halving, halving_noise) && within_noise(embedded, embedded_noise);
     let limited_by = if discretization > statistical.max(drift_part) {
         Limit::Step
-    } else if drift_part > statistical {
+    } else if drift_part > statistical && !noise_like {
         Limit::Drift
     } else if full.condition > EXCITATION_CONDITION {
         Limit::Excitation

@@ -16,7 +16,10 @@
 //!   than the sum of their estimates, the frozen fit's estimate is wrong or the
 //!   truth lies within `e_j` of the drift fit, so it is raised to
 //!   `|K_i − K_j| + e_j`. Fits whose estimates cover their truth never
-//!   trigger it. This is what catches a frozen fit on a window too short for
+//!   trigger it. Policy iteration and certainty equivalence on the same rows
+//!   check each other the same way, and a PI gain farther from the CE gain than
+//!   its own estimate counts as contradicted (CE's regression is linear in the
+//!   noise, PI's quadratic). This is what catches a frozen fit on a window too short for
 //!   the embedded pair, whose drift the regressor absorbs and whose halving
 //!   partner is biased alike (issue 25: K_b 103 % off with an estimate of
 //!   0.7 %, on a weakly controllable reversed pair);
@@ -199,7 +202,10 @@ pub fn learn_regulator(
         WindowChoice::Fixed(length) => {
             let have = rows_within(rows, length);
             let span = rows.t.last().copied().unwrap_or(rows.origin) - rows.origin;
-            if length > span * (1.0 + 1e-9) || have == 0 {
+            // A window up to one row longer than the data takes them all: rows from noisy samples lose half
+            // a ramp at each end of the record (a 5 s episode has 499 rows of 0.01 s).
+            let row = span / rows.len().max(1) as f64;
+            if length > span + 1.5 * row || have == 0 {
                 return Err(invalid(
                     "window",
                     format!(
@@ -279,7 +285,7 @@ pub fn learn_regulator(
             .unwrap_or_else(|| invalid("window", "no window could be fitted"));
         return Err(e);
     }
-    reconcile(&mut fits);
+    reconcile(&mut fits, data.instruments.is_some());
     // The trials report the estimates the choice saw.
     for (l, _, _) in &fits {
         let same = |t: &&mut Trial| t.rows == l.rows && t.drift == l.drift && t.method == l.method;
@@ -422,8 +428,11 @@ fn a_b_unknowns(learned: &Learned) -> usize {
 /// The consistency pass (module docs): each fit's estimate is raised to
 /// `|K_i − K_j| + e_j` for every arbiter j that it contradicts: a frozen
 /// fit's arbiters are the drift model's fits, and policy iteration and
-/// certainty equivalence on the same window and model are each other's.
-fn reconcile(fits: &mut [Fit]) {
+/// certainty equivalence on the same window and model are each other's
+/// (a policy-iteration gain farther than its own estimate from the CE gain
+/// counts as contradicted, and on rows with instruments, noisy rows, every
+/// one is held to cover the CE gain's region).
+fn reconcile(fits: &mut [Fit], noisy: bool) {
     let scale = |k: &DMatrix<f64>| k.abs().max().max(f64::MIN_POSITIVE);
     let snapshot: Vec<(DMatrix<f64>, f64, bool, usize, Method)> =
         fits.iter().map(|(l, _, _)| (l.pi.k.clone(), l.estimate.total, l.drift, l.rows, l.method)).collect();
@@ -432,14 +441,19 @@ fn reconcile(fits: &mut [Fit]) {
         let si = scale(ki);
         let mut bound = 0.0f64;
         for (kj, ej, drift, rows, method) in &snapshot {
-            let arbiter = (!learned.drift && *drift)
-                || (*drift == learned.drift && *rows == learned.rows && *method != learned.method);
-            if !arbiter {
+            let sibling = *drift == learned.drift && *rows == learned.rows && *method != learned.method;
+            if !(sibling || (!learned.drift && *drift)) {
                 continue;
             }
             let d = (ki - kj).abs().max() / si;
             let ej = ej * scale(kj) / si;
-            if d > ei + ej {
+            // Certainty equivalence arbitrates policy iteration on the same rows: its regression is linear
+            // in the noise, policy iteration's quadratic, and under noise the instrumental-variable fit keeps
+            // a bias that no shorter window or richer model shows (seen: 1.5e-2 on every window from 10 s to
+            // 99 s at 10 % noise, estimate 7e-3 to 1.2e-2). So a policy-iteration gain farther than its own
+            // estimate from the CE gain, or any on noisy rows, gets an estimate that covers the CE gain's region.
+            let pi_checked = sibling && learned.method == Method::PolicyIteration;
+            if d > ei + ej || (pi_checked && (noisy || d > ei)) {
                 bound = bound.max(d + ej);
             }
         }
