@@ -241,7 +241,7 @@ pub fn rows_from_samples(
     let mut rows = rows_at(t0, h, (n, m), x, u, per, estimator)?;
     // Least-squares rows integrate by Simpson's rule: the same rows from every
     // other sample (twice the step) give the quadrature's Richardson estimate.
-    if rows.instruments.is_none() && per % 4 == 0 {
+    if rows.instruments.is_none() && per.is_multiple_of(4) {
         let (xs, us): (Vec<f64>, Vec<f64>) = (
             x.chunks_exact(n).step_by(2).flatten().copied().collect(),
             u.chunks_exact(m).step_by(2).flatten().copied().collect(),
