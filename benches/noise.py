@@ -27,8 +27,9 @@ SIGMAS = (0.0, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2)
 def learn(plant, seed, sigma, estimator):
     t, x, u = noisy(plant, seed, sigma)
     n, m = x.shape[1], u.shape[1]
-    reg = sprl.learn_from_recorded(t, x, u, np.eye(n), np.eye(m), interval=0.02, estimator=estimator,
-                                   options=sprl.LearningOptions(max_error=np.inf))
+    # Policy iteration's gain: the bench compares its least-squares and instrumental-variable rows.
+    reg = sprl.learn_from_recorded(t, x, u, np.eye(n), np.eye(m), interval=0.02,
+                                   options=sprl.LearningOptions(max_error=np.inf, estimator=estimator, gain="pi"))
     K = truth(plant)
     return np.abs(reg.K - K).max() / np.abs(K).max(), reg.error_estimate.total
 

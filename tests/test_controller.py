@@ -81,7 +81,7 @@ def test_learn_regulators_from_recorded_reads_both_ends():
     opts = sprl.LearningOptions(substeps=10)
     t, x, u = p.core.plant.collect_samples(p.x0, 0.0, 20.0, interval=0.01, substeps=10, k0=np.zeros((1, 2)),
                                      **dict(zip(("frequencies", "phases", "amplitude"),
-                                                sprl.learning._signal(2, 1, opts))))
+                                                sprl.learning.probe._signal(2, 1, opts))))
     res = sprl.learn_regulators_from_recorded(t, x, u, Q=np.eye(2), R=[[1.0]], interval=0.02)
     Ka = sprl.lqr(A, B, np.eye(2), np.eye(1))[0]
     Kb = sprl.lqr(-A, -B, np.eye(2), np.eye(1))[0]
@@ -205,7 +205,7 @@ def test_a_controller_keeps_the_time_of_its_start():
     opts = sprl.LearningOptions(substeps=10)
     t, x, u = p.core.plant.collect_samples(p.x0, 0.0, 10.0, interval=0.01, substeps=10, k0=np.zeros((1, 2)),
                                            **dict(zip(("frequencies", "phases", "amplitude"),
-                                                      sprl.learning._signal(2, 1, opts))))
+                                                      sprl.learning.probe._signal(2, 1, opts))))
     res = sprl.learn_regulators_from_recorded(t + 100.0, x, u, Q=np.eye(2), R=[[1.0]], interval=0.02)
     ctrl = res.controller()
     assert ctrl.t0 == pytest.approx(100.0) and ctrl.horizon == pytest.approx(10.0)

@@ -57,8 +57,9 @@ def learned(plant: str, seed: int, sigma: float, estimator: str, gain: str = "pi
     # instrumental variables); certainty equivalence is tested on the same data below.
     t, x, u = noisy(plant, seed, sigma)
     n, m = x.shape[1], u.shape[1]
-    L = sprl.learn_from_recorded(t, x, u, np.eye(n), np.eye(m), interval=0.02, estimator=estimator,
-                                 options=sprl.LearningOptions(max_error=np.inf, gain=gain, drift=drift))
+    L = sprl.learn_from_recorded(t, x, u, np.eye(n), np.eye(m), interval=0.02,
+                                 options=sprl.LearningOptions(max_error=np.inf, gain=gain, drift=drift,
+                                                              estimator=estimator))
     K = truth(plant)
     return np.abs(L.K - K).max() / np.abs(K).max(), L
 

@@ -55,7 +55,7 @@ def test_excitation_grows_until_the_regulators_can_be_learned():
     A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, -2.0, -2.0]])
     B = np.array([[0.0], [0.0], [1.0]])
     opts = LearningOptions(sines=1, seed=4, drift=False)
-    freqs, phases, amp = sprl.learning._fixed_design(opts).signal(1)
+    freqs, phases, amp = sprl.learning.probe._fixed_design(opts).signal(1)
     w, phi = freqs[0, 0], phases[0, 0]
     X = np.linalg.solve(1j * w * np.eye(3) - A, B[:, 0] * amp[0] * (-1j))
     xss = np.real(X * np.exp(1j * phi))

@@ -87,7 +87,7 @@ def test_the_exact_step_is_fourth_order():
     A, B = np.array([[-1.0, 1.0], [0.0, -50.0]]), np.array([[0.0], [1.0]])
     p = sprl.Problem.create(A, B, np.eye(2), [[1.0]], horizon=10.0, x0=[1.0, 0.0], xT=[0.0, 0.0])
     opts = sprl.LearningOptions(amplitude=1.0)
-    freqs, phases, amp = _learning._signal(2, 1, opts)
+    freqs, phases, amp = _learning.probe._signal(2, 1, opts)
 
     def probe(s):
         return amp * np.sin(freqs * s + phases).sum(axis=1)

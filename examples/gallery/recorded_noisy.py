@@ -33,8 +33,8 @@ errors = {"ls": [], "iv": []}
 for sigma in sigmas:
     noisy = x + sigma * np.sqrt((x**2).mean(axis=0)) * np.random.default_rng(1).standard_normal(x.shape)
     for est in errors:
-        reg = sprl.learn_from_recorded(t, noisy, u(t), np.eye(2), np.eye(1), interval=0.02, estimator=est,
-                                       options=sprl.LearningOptions(max_error=np.inf))
+        reg = sprl.learn_from_recorded(t, noisy, u(t), np.eye(2), np.eye(1), interval=0.02,
+                                       options=sprl.LearningOptions(max_error=np.inf, estimator=est, gain="pi"))
         errors[est].append(np.abs(reg.K - K).max() / np.abs(K).max())
         print(f"sigma = {sigma:g}, {est}: relative gain error {errors[est][-1]:.1e}, "
               f"estimate {reg.error_estimate.total:.1e}")

@@ -60,6 +60,7 @@ from .learning import (
     learn_regulators_from_recorded,
     rows_from_samples,
 )
+from .pipeline import Run, run_problem
 from .plant import Plant
 from .problem import Problem, paper_example
 from .problem_file import ProblemFile, load_problem, parse_problem
@@ -87,7 +88,7 @@ __all__ = [
     "learn_regulator",
     "learn_regulators", "learn_from_recorded", "learn_regulators_from_recorded", "rows_from_samples", "estimate_pair",
     # reports
-    "solve_problem", "reproduce", "sweep", "load_study", "Study", "SweepResult",
+    "solve_problem", "run_problem", "Run", "reproduce", "sweep", "load_study", "Study", "SweepResult",
     # errors
     "SprlError", "InvalidProblemError", "ShapeError", "NonFiniteError", "InvalidArgumentError",
     "NotPositiveDefiniteError", "ExpressionError", "ProblemFileError", "AssumptionError", "ExcitationError",

@@ -38,7 +38,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from . import _core, plotting
-from ._arrays import as_number
+from ._arrays import as_matrix, as_number
 from .errors import InvalidArgumentError
 from .exact import ExactSolution
 from .layers import Regulator
@@ -161,6 +161,9 @@ class CompositeGains:
     core: Any = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
+        # The one conversion rule: arrays of real numbers, whatever was passed (lists included).
+        for name in ("Ka", "Kb", "Ma", "Mb"):
+            object.__setattr__(self, name, as_matrix(getattr(self, name), name))
         object.__setattr__(self, "core", _core.CompositeGains(self.Ka, self.Kb, self.Ma, self.Mb))
 
     @classmethod

@@ -107,7 +107,7 @@ def _frozen(problem: Problem):
 
 
 def solve_exact(problem: Problem, *, points: int = 2001, method: str = "rk4", step: float | None = None,
-                rtol: float = 1e-11, atol: float = 1e-13) -> ExactSolution:
+                rtol: float = 1e-11, atol: float = 1e-13, gains: tuple | None = None) -> ExactSolution:
     """Solves the fixed-endpoint LQ problem exactly by the Riccati dichotomy.
 
     Parameters
@@ -126,6 +126,9 @@ def solve_exact(problem: Problem, *, points: int = 2001, method: str = "rk4", st
         (DOP853, ``rtol``/``atol``), an independent implementation.
     step : float, optional
         A uniform RK4 step instead of the default grid.
+    gains : (K_a, K_b), optional
+        The boundary-layer gains when already solved (:func:`sprl.initial_regulator`,
+        :func:`sprl.terminal_regulator`): the solver then solves two Riccati equations, not four.
 
     Returns
     -------
@@ -141,21 +144,21 @@ def solve_exact(problem: Problem, *, points: int = 2001, method: str = "rk4", st
     if int(points) < 2:
         raise InvalidArgumentError(f"points must be >= 2, got {points}")
     if method == "rk4":
-        return _solve_rk4(problem, points=int(points), step=step)
+        return _solve_rk4(problem, points=int(points), step=step, gains=gains)
     if method != "solve_ivp":
         raise InvalidArgumentError(f"method must be 'rk4' or 'solve_ivp', got {method!r}")
-    return _solve_ivp(problem, points=int(points), rtol=rtol, atol=atol)
+    return _solve_ivp(problem, points=int(points), rtol=rtol, atol=atol, gains=gains)
 
 
-def _endpoint_roots(problem: Problem) -> tuple[np.ndarray, np.ndarray, float]:
+def _endpoint_roots(problem: Problem, gains: tuple | None = None) -> tuple[np.ndarray, np.ndarray, float]:
     """``P_a(T)`` (stabilizing root at τ = 1), ``P_b(0)`` (anti-stabilizing root at τ = 0)
-    and the slowest decay rate μ of the two boundary layers."""
+    and the slowest decay rate μ of the two boundary layers (from ``gains = (K_a, K_b)`` when
+    the regulators are already solved: no Riccati equation is solved twice)."""
     A0, B0, Q0, R0 = problem.at(0.0)
     A1, B1, Q1, R1 = problem.at(1.0)
     Pa_T = lqr(A1, B1, Q1, R1)[1]
     Pb_rev = lqr(-A0, -B0, Q0, R0)[1]
-    Ka = lqr(A0, B0, Q0, R0)[0]
-    Kb = lqr(-A1, -B1, Q1, R1)[0]
+    Ka, Kb = gains if gains is not None else (lqr(A0, B0, Q0, R0)[0], lqr(-A1, -B1, Q1, R1)[0])
     mu = min(-np.linalg.eigvals(A0 - B0 @ Ka).real.max(), np.linalg.eigvals(A1 - B1 @ Kb).real.min())
     return Pa_T, -Pb_rev, float(mu)
 
@@ -248,9 +251,9 @@ class _HermiteDense:
         return x, p, u
 
 
-def _solve_rk4(problem: Problem, *, points: int, step: float | None) -> ExactSolution:
+def _solve_rk4(problem: Problem, *, points: int, step: float | None, gains: tuple | None = None) -> ExactSolution:
     T = problem.horizon
-    Pa_T, Pb_0, mu = _endpoint_roots(problem)
+    Pa_T, Pb_0, mu = _endpoint_roots(problem, gains)
     grid = _grid(problem, step, mu)
     d = problem.core.solve_dichotomy(Pa_T, Pb_0, grid, 1)
     dense = _HermiteDense(problem, d.t, d.x, d.p)
@@ -297,13 +300,14 @@ class _LayerDense:
         return Xa + Xb, p, -np.einsum("kij,kj->ki", RiBt, p)
 
 
-def _solve_ivp(problem: Problem, *, points: int, rtol: float, atol: float, method: str = "DOP853") -> ExactSolution:
+def _solve_ivp(problem: Problem, *, points: int, rtol: float, atol: float, method: str = "DOP853",
+               gains: tuple | None = None) -> ExactSolution:
     from scipy.integrate import solve_ivp  # on first use: scipy.integrate is most of `import sprl`'s time
 
     n = problem.states
     T = problem.horizon
     at = _frozen(problem)
-    Pa_T, Pb_0, _ = _endpoint_roots(problem)
+    Pa_T, Pb_0, _ = _endpoint_roots(problem, gains)
     nn = n * n
 
     def riccati(t, y):

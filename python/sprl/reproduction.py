@@ -18,11 +18,10 @@ from string import Template
 import numpy as np
 
 from . import plotting
-from .composite import CompositeGains, compare, simulate_composite
+from .composite import compare
 from .errors import ConvergenceError
-from .exact import solve_exact
-from .layers import initial_regulator, terminal_regulator
-from .learning import LearningOptions, learn_regulators
+from .learning import LearningOptions
+from .pipeline import run_problem
 from .problem import paper_example
 from .sweep import Study, slope_with_interval
 from .sweep import sweep as run_sweep
@@ -63,12 +62,10 @@ def _slope_text(slope: tuple[float, float]) -> str:
 
 def _run(eps: float, options: LearningOptions):
     prob = paper_example(epsilon=eps)
-    exact = solve_exact(prob, points=801)
-    model = CompositeGains.from_regulators(initial_regulator(prob), terminal_regulator(prob))
-    learned = learn_regulators(prob, options)
-    cm = simulate_composite(prob, model, points=801)
-    cl = simulate_composite(prob, learned.composite_gains(), points=801)
-    return prob, exact, cm, cl, learned
+    run = run_problem(prob, options=options, points=801, loop_points=801)
+    if run.learning_error is not None:
+        raise run.learning_error  # the reproduction needs the learned gains
+    return prob, run.exact, run.loops["model"], run.loops["learned"], run.learned
 
 
 def reproduce(out: str | Path = "reproduction", *, epsilons=(0.9, 0.5, 0.1),

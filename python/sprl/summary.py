@@ -7,11 +7,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .composite import CompositeGains, Form, Replanned, as_form, compare, simulate_composite
-from .errors import AccuracyError, ConvergenceError, DivergenceError, ExcitationError, NonFiniteError
-from .exact import solve_exact
-from .layers import initial_regulator, terminal_regulator
-from .learning import LearningOptions, learn_regulators
+from .composite import Form, Replanned, as_form
+from .learning import LearningOptions
+from .pipeline import as_loop_dict, run_problem
 from .problem import Problem
 
 __all__ = ["solve_problem"]
@@ -28,15 +26,6 @@ def _estimate(e) -> dict:
     bound when that is larger, or the floor)."""
     return {"total": e.total, "statistical": e.statistical, "drift": e.drift, "discretization": e.discretization,
             "disagreement": e.disagreement, "limited_by": e.limited_by}
-
-
-def _run(run, exact, points: int) -> dict:
-    """A closed loop's metrics (with their ``warnings``) and its trajectory, about ``points`` samples."""
-    out = compare(run, exact).as_dict()
-    step = max(1, (len(run.t) - 1) // max(points - 1, 1))
-    idx = np.unique(np.r_[np.arange(0, len(run.t), step), len(run.t) - 1])
-    out.update(form=run.form, t=run.t[idx].tolist(), x=run.x[idx].tolist(), u=run.u[idx].tolist())
-    return out
 
 
 def solve_problem(problem: Problem, *, options: LearningOptions | None = None, learning: bool = True,
@@ -62,56 +51,46 @@ def solve_problem(problem: Problem, *, options: LearningOptions | None = None, l
         ``{"error": {"type": ..., "message": ...}}`` and the model-based part
         is complete.
     """
-    say = progress or (lambda s: None)
     options = options or LearningOptions()
     form = as_form(form)
     runs = {} if runs is None else runs
-    say("exact optimum (Riccati dichotomy)")
-    exact = solve_exact(problem, points=max(int(points), 2))
+    composites = {"model": ("model", form), "model_replanned": ("model", Replanned())}
+    if learning:
+        composites.update(learned=("learned", form), learned_replanned=("learned", Replanned()))
+    run = run_problem(problem, options=options, learning=learning, composites=composites, points=points,
+                      progress=progress)
+    exact, ra, rb = run.exact, run.initial, run.terminal
     runs["exact"] = exact
-    ra, rb = initial_regulator(problem), terminal_regulator(problem)
-    model = CompositeGains.from_regulators(ra, rb)
+    runs.update(run.loops)
     out = {
         "epsilon": problem.epsilon, "horizon": problem.horizon, "states": problem.states, "inputs": problem.inputs,
         "form": form.name,
         "model": {"Ka": _m(ra.K), "Kb": _m(rb.K), "Pa": _m(ra.P), "Pb": _m(rb.P)},
         "optimal": {"cost": exact.cost, "terminal_error": exact.terminal_error, "t": exact.t.tolist(),
                     "x": exact.x.tolist(), "u": exact.u.tolist()},
-        "composite": {},
-        "warnings": [],
+        "composite": {key: as_loop_dict(run.loops[key], m, points) for key, m in run.metrics.items()},
+        "warnings": run.warnings,
     }
-    say("model-based composites in closed loop")
-    for key, gains, f in (("model", model, form), ("model_replanned", model, Replanned())):
-        runs[key] = simulate_composite(problem, gains, form=f)
-        out["composite"][key] = _run(runs[key], exact, points)
-        out["warnings"] += [f"{key}: {w}" for w in out["composite"][key]["warnings"]]
-    if learning:
-        say("learning both regulators from one exploration episode")
-        try:
-            res = learn_regulators(problem, options)
-        except (ExcitationError, AccuracyError, DivergenceError, ConvergenceError, NonFiniteError) as exc:
-            # Learning failed on these data; invalid options still raise.
-            out["learned"] = {"error": {"type": type(exc).__name__, "message": str(exc)}}
-            return out
-        out["learned"] = {
-            "Ka": _m(res.Ka), "Kb": _m(res.Kb), "Pa": _m(res.Pa), "Pb": _m(res.Pb),
-            "iterations": {"initial": res.initial.iterations, "terminal": res.terminal.iterations},
-            "rank": {"initial": res.initial.rank, "terminal": res.terminal.rank},
-            "initial_gain_source": {"initial": res.initial.initial_gain_source,
-                                    "terminal": res.terminal.initial_gain_source},
-            "window": {"initial": res.initial.window, "terminal": res.terminal.window},
-            "gain": {"initial": res.initial.gain, "terminal": res.terminal.gain},
-            "drift": {"initial": res.initial.drift, "terminal": res.terminal.drift},
-            "error_estimate": {"initial": _estimate(res.initial.error_estimate),
-                               "terminal": _estimate(res.terminal.error_estimate)},
-            "condition": {"initial": res.initial.condition, "terminal": res.terminal.condition},
-            "pair_error": res.pair_error,
-            "seed": int(options.seed),
-        }
-        say("learned composites in closed loop")
-        lg = res.composite_gains()
-        for key, f in (("learned", form), ("learned_replanned", Replanned())):
-            runs[key] = simulate_composite(problem, lg, form=f)
-            out["composite"][key] = _run(runs[key], exact, points)
-            out["warnings"] += [f"{key}: {w}" for w in out["composite"][key]["warnings"]]
+    if not learning:
+        return out
+    if run.learning_error is not None:
+        exc = run.learning_error
+        out["learned"] = {"error": {"type": type(exc).__name__, "message": str(exc)}}
+        return out
+    res = run.learned
+    out["learned"] = {
+        "Ka": _m(res.Ka), "Kb": _m(res.Kb), "Pa": _m(res.Pa), "Pb": _m(res.Pb),
+        "iterations": {"initial": res.initial.iterations, "terminal": res.terminal.iterations},
+        "rank": {"initial": res.initial.rank, "terminal": res.terminal.rank},
+        "initial_gain_source": {"initial": res.initial.initial_gain_source,
+                                "terminal": res.terminal.initial_gain_source},
+        "window": {"initial": res.initial.window, "terminal": res.terminal.window},
+        "gain": {"initial": res.initial.gain, "terminal": res.terminal.gain},
+        "drift": {"initial": res.initial.drift, "terminal": res.terminal.drift},
+        "error_estimate": {"initial": _estimate(res.initial.error_estimate),
+                           "terminal": _estimate(res.terminal.error_estimate)},
+        "condition": {"initial": res.initial.condition, "terminal": res.terminal.condition},
+        "pair_error": res.pair_error,
+        "seed": int(options.seed),
+    }
     return out

@@ -52,11 +52,10 @@ from typing import Any
 
 import numpy as np
 
-from .composite import CompositeGains, as_form, compare, simulate_composite
+from .composite import FORMS
 from .errors import InvalidArgumentError, ProblemFileError, SprlError
-from .exact import solve_exact
-from .layers import initial_regulator, terminal_regulator
-from .learning import LearningOptions, learn_regulators
+from .learning import LearningOptions
+from .pipeline import run_problem
 from .plotting import new_figure
 from .problem_file import parse_problem, read_toml
 
@@ -69,7 +68,7 @@ PROBLEM_AXES = ("epsilon", "horizon")
 SINGLE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
                      "RAYON_NUM_THREADS": "1"}
 
-_FORMS = ("additive", "feedback", "switching", "replanned")
+_FORMS = tuple(FORMS)
 
 
 @dataclass(frozen=True)
@@ -271,17 +270,19 @@ def run_point(problem: dict, point: dict, *, index: int, run_seed: int, forms: t
     data["learning"] = {**dict(problem.get("learning", {})), **learn_keys}
     try:
         pf = parse_problem(data, path="study point")
-        p = pf.problem
-        t0 = time.perf_counter()
-        exact = solve_exact(p, points=201)
-        row["seconds_exact"] = time.perf_counter() - t0
-        ra, rb = initial_regulator(p), terminal_regulator(p)
+        sources = ("model", "learned") if learning else ("model",)
+        run = run_problem(pf.problem, options=pf.learning, learning=learning,
+                          composites={f"{src}_{form}": (src, form) for src in sources for form in forms})
+        ra, rb = run.initial, run.terminal
+        row["seconds_exact"] = run.seconds["exact"]
         row["model_Ka"], row["model_Kb"] = json.dumps(ra.K.tolist()), json.dumps(rb.K.tolist())
-        sources = {"model": CompositeGains.from_regulators(ra, rb)}
         if learning:
-            t0 = time.perf_counter()
-            res = learn_regulators(p, pf.learning)
-            row["seconds_learning"] = time.perf_counter() - t0
+            row["seconds_learning"] = run.seconds["learning"]
+        if run.learning_error is not None:
+            exc = run.learning_error
+            row["error_type"], row["error_message"] = type(exc).__name__, str(exc)[:500]
+        elif learning:
+            res = run.learned
             err_a = float(np.abs(res.Ka - ra.K).max() / np.abs(ra.K).max())
             err_b = float(np.abs(res.Kb - rb.K).max() / np.abs(rb.K).max())
             est_a, est_b = res.initial.error_estimate.total, res.terminal.error_estimate.total
@@ -289,13 +290,10 @@ def run_point(problem: dict, point: dict, *, index: int, run_seed: int, forms: t
                        error_Ka=err_a, error_Kb=err_b, estimate_Ka=est_a, estimate_Kb=est_b,
                        covered=bool(err_a <= est_a and err_b <= est_b), window_a=res.initial.window,
                        window_b=res.terminal.window)
-            sources["learned"] = res.composite_gains()
-        for source, gains in sources.items():
-            for form in forms:
-                m = compare(simulate_composite(p, gains, form=as_form(form)), exact)
-                prefix = f"{source}_{form}_"
-                row.update({prefix + "state_error": m.max_state_error, prefix + "control_error": m.max_control_error,
-                            prefix + "terminal_error": m.terminal_error, prefix + "cost_gap": m.relative_cost_gap})
+        for key, m in run.metrics.items():
+            prefix = f"{key}_"
+            row.update({prefix + "state_error": m.max_state_error, prefix + "control_error": m.max_control_error,
+                        prefix + "terminal_error": m.terminal_error, prefix + "cost_gap": m.relative_cost_gap})
     except SprlError as exc:
         row["error_type"], row["error_message"] = type(exc).__name__, str(exc)[:500]
     row["seconds_total"] = time.perf_counter() - start

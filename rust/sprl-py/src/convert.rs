@@ -35,8 +35,8 @@ pub(crate) fn shape_error(py: Python<'_>, name: &str, expected: &str, found: &Bo
     )
 }
 
-/// `numpy.asarray(obj)`, refusing complex, object, string and time dtypes:
-/// numpy's forced cast would silently drop an imaginary part.
+/// `numpy.asarray(obj)`, refusing boolean, complex, object, string and time
+/// dtypes: numpy's forced cast would silently drop an imaginary part.
 pub(crate) fn real_array<'py>(
     py: Python<'py>,
     obj: &Bound<'py, PyAny>,
@@ -49,7 +49,8 @@ pub(crate) fn real_array<'py>(
     }
     let arr = py.import("numpy")?.call_method1("asarray", (obj,)).map_err(|_| shape_error(py, name, expected, obj))?;
     let kind: String = arr.getattr("dtype")?.getattr("kind")?.extract()?;
-    if !matches!(kind.as_str(), "f" | "i" | "u" | "b") {
+    // Booleans are not numbers (the Python side's rule too: `_arrays.as_real_array`).
+    if !matches!(kind.as_str(), "f" | "i" | "u") {
         return Err(shape_error(py, name, expected, obj));
     }
     Ok(arr)

@@ -147,6 +147,18 @@ impl PyRows {
         self.0.len()
     }
 
+    /// n.
+    #[getter]
+    fn states(&self) -> usize {
+        self.0.n
+    }
+
+    /// m.
+    #[getter]
+    fn inputs(&self) -> usize {
+        self.0.m
+    }
+
     /// Rows ``start:stop``.
     fn select(&self, start: usize, stop: usize) -> PyRows {
         PyRows(self.0.select(start, stop))

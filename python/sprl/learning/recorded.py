@@ -1,0 +1,154 @@
+"""Learning from measurements recorded on a real plant: one regulator, or
+both from the two ends of one record."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..errors import InvalidArgumentError
+from .episode import rows_from_samples
+from .options import LearningOptions
+from .regulator import LearnedRegulator, _learn, learn_regulator
+from .result import LearningResult
+
+
+def learn_from_recorded(t, x, u, Q, R, *, interval: float | None = None, reverse: bool = False,
+                        horizon: float | None = None, initial_gain=None, estimator: str | None = None,
+                        options: LearningOptions = LearningOptions()) -> LearnedRegulator:
+    """Learns a regulator from measurements recorded on a real plant.
+
+    Parameters
+    ----------
+    t, x, u : arrays (k,), (k, n), (k, m)
+        Uniformly sampled data (see :func:`rows_from_samples` for the accuracy).
+    Q, R : array_like, shapes (n, n), (m, m)
+        Weights of the regulator.
+    reverse : bool
+        Read the data backwards in time (terminal regulator); needs ``horizon``.
+    estimator : {"auto", "ls", "iv"}, optional
+        Deprecated: pass ``options=LearningOptions(estimator=...)`` (one way to say it).
+
+    interval : float, optional
+        Row length δt (default two sample steps).
+    horizon : float, optional
+        T, for ``reverse``.
+    initial_gain : (m, n), optional
+        K0 (default: LQR on the data's least-squares frozen pair).
+    options : LearningOptions
+        ``window``, ``max_error`` and the policy-iteration settings.
+
+    Returns
+    -------
+    LearnedRegulator
+
+    Raises
+    ------
+    ShapeError, NonFiniteError, InvalidArgumentError
+        Inconsistent or non-finite samples, a non-uniform ``t``.
+    ExcitationError, DivergenceError, NoConvergenceError, AccuracyError
+        As :func:`learn_regulator`.
+
+    Examples
+    --------
+    A record of ``dx/dt = -x + u`` under a three-sine probe (here simulated):
+
+    >>> import numpy as np, sprl
+    >>> from scipy.integrate import solve_ivp
+    >>> t = np.linspace(0.0, 10.0, 5001)
+    >>> probe = lambda s: 0.1 * (np.sin(3 * s) + np.sin(7.3 * s) + np.cos(1.1 * s))
+    >>> run = solve_ivp(lambda s, x: -x + probe(s), (0.0, 10.0), [0.5], t_eval=t, rtol=1e-12, atol=1e-12)
+    >>> x, u = run.y.T, probe(t)[:, None]
+    >>> reg = sprl.learn_from_recorded(t, x, u, 1.0, 1.0)
+    >>> round(float(reg.K[0, 0]), 6), bool(reg.error_estimate.total < 1e-6)
+    (0.414214, True)
+    """
+    options = _estimator_keyword(options, estimator)
+    ep = rows_from_samples(t, x, u, interval=interval, estimator=options.estimator)
+    if reverse:
+        if horizon is None:
+            raise InvalidArgumentError("reverse=True needs the horizon T")
+        ep = ep.reversed(horizon)
+    return learn_regulator(ep, Q, R, initial_gain=initial_gain, options=options)
+
+
+def learn_regulators_from_recorded(t, x, u, *, Q=None, R=None, Q0=None, R0=None, Q1=None, R1=None,
+                                   window: float | str | None = None, interval: float | None = None,
+                                   estimator: str | None = None, xT=None,
+                                   options: LearningOptions = LearningOptions()) -> LearningResult:
+    """Learns both regulators from one recorded run over ``[t[0], t[-1]]``.
+
+    The initial regulator is learned from the start of the record, the
+    terminal one from its end read backwards in time (the horizon is the
+    record's span from ``t[0]``).
+
+    Parameters
+    ----------
+    t, x, u : arrays (k,), (k, n), (k, m)
+        Uniform samples of the run (see :func:`rows_from_samples`).
+    Q, R : array_like, shapes (n, n), (m, m), optional
+        Weights for both regulators.
+    Q0, R0, Q1, R1 : array_like, optional
+        Or the initial (``Q0, R0``) and terminal (``Q1, R1``) regulators' own.
+    window : float or "auto", optional
+        Length of each regulator's data (default ``options.window``; "auto"
+        chooses it, up to half the record).
+    interval : optional
+        As in :func:`learn_from_recorded`.
+    estimator : optional
+        Deprecated: pass ``options=LearningOptions(estimator=...)``.
+    xT : (n,), optional
+        The target, for :meth:`LearningResult.controller` (default the last sample).
+
+    Returns
+    -------
+    LearningResult
+        With ``pair_error`` empty (there is no model to compare with).
+
+    Examples
+    --------
+    >>> import numpy as np, sprl
+    >>> from scipy.integrate import solve_ivp
+    >>> t = np.linspace(0.0, 10.0, 5001)
+    >>> probe = lambda s: 0.1 * (np.sin(3 * s) + np.sin(7.3 * s) + np.cos(1.1 * s))
+    >>> run = solve_ivp(lambda s, x: -x + probe(s), (0.0, 10.0), [0.5], t_eval=t, rtol=1e-12, atol=1e-12)
+    >>> x, u = run.y.T, probe(t)[:, None]
+    >>> res = sprl.learn_regulators_from_recorded(t, x, u, Q=1.0, R=1.0)
+    >>> round(float(res.Ka[0, 0]), 6), round(float(res.Kb[0, 0]), 6)
+    (0.414214, -2.414214)
+    """
+    def pick(both, one, name):
+        if one is None and both is None:
+            raise InvalidArgumentError(f"pass {name[0]} (for both regulators) or {name}")
+        return both if one is None else one
+    Q0, R0 = pick(Q, Q0, "Q0"), pick(R, R0, "R0")
+    Q1, R1 = pick(Q, Q1, "Q1"), pick(R, R1, "R1")
+    options = _estimator_keyword(options, estimator)
+    ep = rows_from_samples(t, x, u, interval=interval, estimator=options.estimator)
+    t = np.asarray(t, float)
+    T = float(t[-1] - t[0])
+    if window is not None:
+        options = replace(options, window=window)
+    # Each regulator's data: at most half the record from its end (the core counts the rows).
+    span = float(ep.t[-1] - ep.t[0])
+    if options.window != "auto" and float(options.window) > span * (1 + 1e-9):
+        raise InvalidArgumentError(f"window = {options.window} is longer than the record ({span:g})")
+    half = span / 2 if options.max_window is None else min(span / 2, float(options.max_window))
+    core = options.learn_options(max_window=half)
+    initial = _learn(ep, Q0, R0, options.initial_gain, options, core)
+    # Read backwards from the last boundary (β = t_end - t: only time differences matter to the rows).
+    terminal = _learn(ep.reversed(float(ep.t[-1])), Q1, R1, options.terminal_gain, options, core)
+    x = np.atleast_2d(np.asarray(x, float))
+    goal = x[-1] if xT is None else xT
+    return LearningResult(initial, terminal, {}, (), 0, T, x[0], np.asarray(goal, float), t0=float(t[0]))
+
+
+def _estimator_keyword(options: LearningOptions, estimator: str | None) -> LearningOptions:
+    """The options with a (deprecated) ``estimator=`` keyword folded in: one way to say it."""
+    if estimator is None:
+        return options
+    import warnings
+
+    warnings.warn("estimator= is deprecated; pass options=LearningOptions(estimator=...)", FutureWarning, stacklevel=3)
+    return replace(options, estimator=estimator)

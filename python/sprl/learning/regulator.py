@@ -1,0 +1,172 @@
+"""One learned regulator: policy iteration and certainty equivalence on a
+window's rows by the core's learning policy, with the error estimate."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .. import _core
+from .._arrays import as_matrix
+from .episode import Episode
+from .explore import _gain
+from .options import LearningOptions
+
+ErrorEstimate = _core.ErrorEstimate
+
+
+@dataclass(frozen=True)
+class WindowTrial:
+    """One window and drift model tried: rows, length, whether the drift was
+    modelled, and its estimate or why it could not be learned."""
+
+    rows: int
+    window: float
+    drift: bool
+    gain: str
+    estimate: ErrorEstimate | None
+    error: str | None
+
+
+@dataclass(frozen=True)
+class LearnedRegulator:
+    """A regulator learned by policy iteration, with its error estimate.
+
+    Attributes
+    ----------
+    K, P : ndarray, shapes (m, n), (n, n)
+        Learned gain and value matrix of the regulator's own (forward or reversed) time.
+    error_estimate : ErrorEstimate
+        Estimate of ``max|K − K*|/max|K*|`` against the gain that exact data of
+        the frozen pair at the window's start (the endpoint) would give:
+        ``total = statistical + drift + discretization`` (each part already
+        carries a safety factor 2), and at least the fit's first-order bound
+        (capped at 1e-8); with ``limited_by`` and ``advice``. The statistical
+        part is 6× the largest least-squares standard error of K (row-to-row
+        errors: integration error, noise, weak excitation); the drift part
+        comes from the change of K when the window is shortened and from the
+        next drift order; the discretization part from re-simulating at half
+        the step (simulated data). See the how-to on reading the estimates.
+        Not included: errors common to every row (a biased sensor) and the bias
+        of noisy regressors.
+    iterations, history, rank, condition, k_std_error, relative_residual
+        PI diagnostics: solves, relative ‖ΔP‖ per solve, rank of the
+        excitation matrix, regressor condition number, standard errors of
+        K, the fit's relative residual.
+    initial_gain : ndarray, shape (m, n)
+        K0 of the first policy.
+    initial_gain_source : {"given", "data"}
+        Whether K0 was given or designed from the data's frozen pair.
+    window : float
+        Physical length of the window used; ``rows`` its data rows.
+    drift : bool
+        Whether the linear drift across the window was modelled.
+    trials : tuple of WindowTrial
+        The windows the automatic window tried (empty for a fixed window).
+    A_estimate, B_estimate : (n, n), (n, m)
+        The least-squares frozen pair at the window's start (in the
+        regulator's time), drift-corrected with ``drift``; NaN if the data
+        do not identify it.
+    gain : {"pi", "ce"}
+        Which estimator gave ``K``: policy iteration or certainty
+        equivalence (for ``"ce"``, ``condition``, ``k_std_error`` and
+        ``relative_residual`` are the pair regression's).
+    alternatives : dict
+        Both estimators' :class:`ErrorEstimate` on the returned window and
+        drift model, ``{"pi": ..., "ce": ...}``.
+    """
+
+    K: np.ndarray
+    P: np.ndarray
+    error_estimate: ErrorEstimate
+    iterations: int
+    history: np.ndarray
+    rank: int
+    condition: float
+    k_std_error: np.ndarray
+    relative_residual: float
+    initial_gain: np.ndarray
+    initial_gain_source: str
+    window: float
+    rows: int
+    drift: bool
+    trials: tuple
+    A_estimate: np.ndarray
+    B_estimate: np.ndarray
+    gain: str = "pi"
+    alternatives: dict = field(default_factory=dict)
+
+
+def learn_regulator(ep: Episode, Q, R, *, initial_gain=None, options: LearningOptions = LearningOptions()
+                    ) -> LearnedRegulator:
+    """Off-policy policy iteration on the rows of ``ep``, with an error estimate.
+
+    The learning policy is the Rust core's: each drift model (``options.drift``) on each window
+    (``options.window``, or the automatic windows up to ``options.max_window``), from K0 (given, or the
+    stabilizing Riccati root of the data's estimated frozen pair); every learned gain must make its
+    window's estimated loop ``Â − B̂K`` Hurwitz; fits that disagree beyond their estimates have their
+    estimates raised (the ``disagreement`` part); the fit with the smallest estimate is returned (the drift
+    model unless the frozen one's is below a quarter of it) and accepted by ``max_error``.
+
+    Parameters
+    ----------
+    ep : Episode
+        Rows in the regulator's own time, starting at its endpoint (use
+        :meth:`Episode.reversed` for the terminal regulator).
+    Q, R : array_like, shapes (n, n), (m, m)
+        The regulator's weights.
+    initial_gain : (m, n), optional
+        K0; it must stabilize the data's estimated frozen pair. If absent, the
+        stabilizing Riccati root of that pair.
+
+    Raises
+    ------
+    ExcitationError
+        Too few rows, or ``[Ixx, Ixu]`` rank deficient to the data's accuracy.
+    DivergenceError
+        K0 does not stabilize the estimated pair, no stabilizing K0 can be
+        derived, or the learned gain does not stabilize it (naming the mode).
+    NoConvergenceError
+        ``max_iter`` reached.
+    AccuracyError
+        The estimated gain error exceeds ``options.max_error``.
+
+    Returns
+    -------
+    LearnedRegulator
+        ``K`` (m, n), ``P`` (n, n), the :class:`ErrorEstimate` and the diagnostics.
+
+    Examples
+    --------
+    On a time-invariant plant the learned gain equals the ARE gain:
+
+    >>> import numpy as np, sprl
+    >>> A, B = [[0, 1], [-1, -0.5]], [[0], [1]]
+    >>> ep = sprl.explore(sprl.Plant.from_matrices(A, B), t1=10.0, x0=[1.0, 0.0])
+    >>> reg = sprl.learn_regulator(ep, np.eye(2), 1.0)
+    >>> K, S, E = sprl.lqr(A, B, np.eye(2), 1.0)
+    >>> bool(np.max(np.abs(reg.K - K)) <= reg.error_estimate.total * np.max(np.abs(K)))
+    True
+    """
+    return _learn(ep, Q, R, initial_gain, options, options.learn_options())
+
+
+def _learn(ep: Episode, Q, R, initial_gain, options: LearningOptions, core_options: Any) -> LearnedRegulator:
+    n, m = ep.states, ep.inputs
+    Q = as_matrix(Q, "Q", shape=(n, n))
+    R = as_matrix(R, "R", shape=(m, m))
+    k0 = None if initial_gain is None else _gain(initial_gain, m, n, "initial gain K0")
+    res = _core.learn_regulator(ep.core, Q, R, k0, core_options)
+    pi = res.pi
+    if res.pair is None:
+        A_est, B_est = np.full((n, n), np.nan), np.full((n, m), np.nan)
+    else:
+        A_est, B_est = res.pair
+    return LearnedRegulator(
+        K=pi.K, P=pi.P, error_estimate=res.estimate, iterations=pi.iterations, history=pi.history, rank=pi.rank,
+        condition=pi.condition, k_std_error=pi.k_std_error, relative_residual=pi.relative_residual,
+        initial_gain=res.initial_gain, initial_gain_source=res.initial_gain_source, window=res.window,
+        rows=res.rows, drift=res.drift, trials=tuple(WindowTrial(*t) for t in res.trials), A_estimate=A_est,
+        B_estimate=B_est, gain=res.method, alternatives=dict(res.alternatives))

@@ -1,0 +1,127 @@
+"""Learning both regulators from exploration of a plant: an episode at each
+end, the terminal one read backwards in time, grown when the data fall short."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from .._arrays import as_matrix, as_vector
+from ..errors import AccuracyError, ExcitationError, InvalidArgumentError
+from ..plant import Plant
+from ..problem import Problem
+from .explore import _as_plant, explore
+from .options import DEFAULT_MAX_WINDOW, LearningOptions
+from .regulator import _learn
+from .result import LearningResult
+
+
+def learn_regulators(source: Problem | Plant, options: LearningOptions = LearningOptions(), *, Q=None, R=None,
+                     horizon: float | None = None, x0=None, xT=None) -> LearningResult:
+    """Learns K_a and K_b from exploration data, without the model.
+
+    The initial regulator uses rows from ``[0, w]`` with ``Q(0), R(0)``; the
+    terminal one rows from ``[T - w, T]`` read backwards with ``Q(1), R(1)``,
+    where ``w ≤ max_window`` (default ``min(T/2, 100)``). When the horizon is
+    longer than both windows, the middle is not simulated: the terminal data
+    come from a second run of the plant from ``x0`` starting at ``T - w``.
+    When a regulator cannot be learned to ``max_error`` (an
+    :class:`ExcitationError` or :class:`AccuracyError`), both episodes are
+    explored again with twice the sines and amplitude, up to
+    ``options.max_growth`` times; then the last error is raised.
+
+    Parameters
+    ----------
+    source : Problem or Plant
+        A problem (its plant, weights, horizon and endpoints), or a
+        :class:`sprl.Plant` (python-control or scipy state space, or a
+        function ``f(t, x, u)``) with the keywords below.
+    options : LearningOptions
+        Windows, probe, accuracy target ``max_error`` and policy-iteration settings.
+    Q : (n, n), optional
+        With a Plant: the state weight of both regulators.
+    R : (m, m), optional
+        With a Plant: the control weight.
+    horizon : float, optional
+        With a Plant: T.
+    x0, xT : (n,), optional
+        With a Plant: the endpoints (x0 starts the episodes; xT is kept for the controller).
+
+    Returns
+    -------
+    LearningResult
+        Both regulators, how far the estimated frozen pairs are from the
+        truth (when the plant has a model), and the probes used.
+
+    Examples
+    --------
+    >>> import sprl
+    >>> res = sprl.learn_regulators(sprl.paper_example(epsilon=0.1))
+    >>> round(float(res.Ka[0, 0]), 5), round(float(res.Kb[0, 0]), 5)
+    (0.41421, -2.76205)
+    >>> bool(res.initial.error_estimate.total < 1e-6)
+    True
+    """
+    plant = _as_plant(source)
+    if isinstance(source, Problem):
+        if any(v is not None for v in (Q, R, horizon, x0, xT)):
+            raise InvalidArgumentError("Q, R, horizon, x0 and xT come from the problem; pass them with a Plant only")
+        T, x0, xT = source.horizon, source.x0, source.xT
+        _, _, Q0, R0 = source.at(0.0)
+        _, _, Q1, R1 = source.at(1.0)
+    else:
+        missing = [k for k, v in (("Q", Q), ("R", R), ("horizon", horizon), ("x0", x0), ("xT", xT)) if v is None]
+        if missing:
+            raise InvalidArgumentError(f"learning on a Plant needs {', '.join(missing)}")
+        T = float(horizon)
+        if not (math.isfinite(T) and T > 0):
+            raise InvalidArgumentError(f"horizon must be finite and > 0, got {horizon!r}")
+        n, m = plant.states, plant.inputs
+        Q0 = Q1 = as_matrix(Q, "Q", shape=(n, n))
+        R0 = R1 = as_matrix(R, "R", shape=(m, m))
+        x0, xT = as_vector(x0, "x0", length=n), as_vector(xT, "xT", length=n)
+    if options.window == "auto":
+        w = min(T / 2, DEFAULT_MAX_WINDOW if options.max_window is None else float(options.max_window))
+    else:
+        w = float(options.window)
+        if w > T * (1 + 1e-12):
+            raise InvalidArgumentError(f"[learning] window = {options.window} is longer than the horizon "
+                                       f"T = {T:g}; use a window <= T (or 'auto')")
+    grown = options
+    for growth in range(int(options.max_growth) + 1):
+        try:
+            initial, terminal, designs = _learn_both(plant, grown, w, T, x0, (Q0, R0, Q1, R1))
+            break
+        except (ExcitationError, AccuracyError):
+            if growth == options.max_growth:
+                raise
+            # More excitation: twice the sines and the amplitude (the same seed).
+            grown = replace(grown, sines=2 * int(grown.sines), amplitude=2 * float(grown.amplitude))
+    errors = {}
+    if isinstance(source, Problem):
+        (A0, B0), (A1, B1) = source.at(0.0)[:2], source.at(1.0)[:2]
+    elif plant.core is not None:
+        # A plant's coefficients are functions of τ = t/T_plant; the endpoints of this horizon.
+        (A0, B0), (A1, B1) = plant.model_at(0.0), plant.model_at(min(T / plant.core.horizon, 1.0))
+    if isinstance(source, Problem) or plant.core is not None:
+        errors = {"A0": float(np.abs(initial.A_estimate - A0).max()), "B0": float(np.abs(initial.B_estimate - B0).max()),
+                  "A1": float(np.abs(-terminal.A_estimate - A1).max()),
+                  "B1": float(np.abs(-terminal.B_estimate - B1).max())}
+    return LearningResult(initial, terminal, errors, designs, growth, T, np.asarray(x0, float), np.asarray(xT, float))
+
+
+def _learn_both(plant: Plant, options: LearningOptions, w: float, T: float, x0, weights) -> tuple:
+    """Explores and learns both regulators from windows of at most ``w`` time units at each end."""
+    Q0, R0, Q1, R1 = weights
+    if 2 * w < T * (1 - 1e-9):
+        first = explore(plant, options, t1=w, x0=x0)
+        last = explore(plant, options, t0=T - w, t1=T, x0=x0)
+    else:
+        first = last = explore(plant, options, t1=T, x0=x0)
+    core = options.learn_options(max_window=w)
+    initial = _learn(first, Q0, R0, options.initial_gain, options, core)
+    # Read backwards from T: the core counts the window's rows from the reversed start.
+    terminal = _learn(last.reversed(T), Q1, R1, options.terminal_gain, options, core)
+    return initial, terminal, (first.design, last.design)
