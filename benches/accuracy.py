@@ -9,6 +9,7 @@ with an older installation:
     python benches/accuracy.py                       # this tree
     /path/to/old/venv/bin/python benches/accuracy.py # a previous version
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -21,8 +22,9 @@ def rel(a, b):
 
 
 def spring():
-    return sprl.Problem.create("[[0, 1], [-(1 + 0.5*tau), -0.2]]", [[0.0], [1.0]], np.eye(2), [[1.0]], horizon=20.0,
-                               x0=[1, 0], xT=[0, 0])
+    return sprl.Problem.create(
+        "[[0, 1], [-(1 + 0.5*tau), -0.2]]", [[0.0], [1.0]], np.eye(2), [[1.0]], horizon=20.0, x0=[1, 0], xT=[0, 0]
+    )
 
 
 def row(label, p, opts):
@@ -46,12 +48,15 @@ def main():
         row(f"paper example, T = {T:g}, defaults", sprl.paper_example(horizon=T), sprl.LearningOptions())
     row("spring, defaults", spring(), sprl.LearningOptions())
     row("spring, window = 'auto'", spring(), sprl.LearningOptions(window="auto"))
-    row("curved drift -(1 + 0.5 sin 3τ), T = 20, defaults",
+    row(
+        "curved drift -(1 + 0.5 sin 3τ), T = 20, defaults",
         sprl.Problem.create("[[-(1 + 0.5*sin(3*tau))]]", [[1.0]], [[1.0]], [[1.0]], horizon=20.0, x0=[0.5], xT=[0.9]),
-        sprl.LearningOptions())
+        sprl.LearningOptions(),
+    )
     for T in (20.0, 40.0, 80.0, 160.0):
-        curved = sprl.Problem.create("[[-(1 + 0.5*sin(3*tau))]]", [[1.0]], [[1.0]], [[1.0]], horizon=T, x0=[0.5],
-                                     xT=[0.9])
+        curved = sprl.Problem.create(
+            "[[-(1 + 0.5*sin(3*tau))]]", [[1.0]], [[1.0]], [[1.0]], horizon=T, x0=[0.5], xT=[0.9]
+        )
         row(f"curved drift -(1 + 0.5 sin 3τ), T = {T:g}, window 2", curved, sprl.LearningOptions(window=2.0))
 
 

@@ -11,6 +11,7 @@ noise hits both alike. For issue 10 (the typed seam):
 
 Run:  python benches/before_after.py --before /path/to/old/venv/bin/python
 """
+
 from __future__ import annotations
 
 import argparse
@@ -48,8 +49,9 @@ print(json.dumps(out))
 
 def composite(python: str, repeat: int) -> dict:
     code = COMPOSITE.replace("REPEAT", str(repeat))
-    return json.loads(subprocess.run([python, "-c", code], capture_output=True, text=True, check=True,
-                                     cwd="/tmp").stdout)
+    return json.loads(
+        subprocess.run([python, "-c", code], capture_output=True, text=True, check=True, cwd="/tmp").stdout
+    )
 
 
 def solve(python: str, threads: str | None) -> float:
@@ -58,8 +60,13 @@ def solve(python: str, threads: str | None) -> float:
     if threads:
         env["OPENBLAS_NUM_THREADS"] = threads
     t0 = time.perf_counter()
-    subprocess.run([python, "-m", "sprl", "solve", str(ROOT / "examples" / "spring.toml"), "--quiet"],
-                   capture_output=True, check=True, env=env, cwd="/tmp")
+    subprocess.run(
+        [python, "-m", "sprl", "solve", str(ROOT / "examples" / "spring.toml"), "--quiet"],
+        capture_output=True,
+        check=True,
+        env=env,
+        cwd="/tmp",
+    )
     return time.perf_counter() - t0
 
 
@@ -89,7 +96,9 @@ def main(argv=None):
     for name in envs:
         fb = best[(name, "composite feedback")][0]
         rp = best[(name, "composite replanned")][0]
-        print(f"{name}: replanned / feedback = {rp / fb:.2f}  (terminal miss {best[(name, 'composite replanned')][1]:.2e})")
+        print(
+            f"{name}: replanned / feedback = {rp / fb:.2f}  (terminal miss {best[(name, 'composite replanned')][1]:.2e})"
+        )
 
 
 if __name__ == "__main__":

@@ -45,8 +45,9 @@ def random_ltv(n, m, seed, T, curvature=0.5):
     A0 = rng.normal(size=(n, n)) / np.sqrt(n) - np.eye(n)
     A1 = 0.5 * rng.normal(size=(n, n)) / np.sqrt(n)
     B = rng.normal(size=(n, m))
-    return Problem.create({"polynomial": [A0, A1, curvature * A1]}, B, np.eye(n), np.eye(m), horizon=T,
-                          x0=np.ones(n), xT=np.zeros(n))
+    return Problem.create(
+        {"polynomial": [A0, A1, curvature * A1]}, B, np.eye(n), np.eye(m), horizon=T, x0=np.ones(n), xT=np.zeros(n)
+    )
 
 
 def random_lti(n, m, seed, T=100.0):
@@ -59,13 +60,21 @@ def random_lti(n, m, seed, T=100.0):
 FAMILIES = {
     "paper T=10": lambda s: sprl.paper_example(horizon=10.0),
     "paper T=100": lambda s: sprl.paper_example(horizon=100.0),
-    "spring": lambda s: Problem.create("[[0, 1], [-(1 + 0.5*tau), -0.2]]", [[0.0], [1.0]], np.eye(2), [[1.0]],
-                                       horizon=20.0, x0=[1, 0], xT=[0, 0]),
-    "curved T=20": lambda s: Problem.create("[[-(1 + 0.5*sin(3*tau))]]", [[1.0]], [[1.0]], [[1.0]], horizon=20.0,
-                                            x0=[0.5], xT=[0.9]),
-    "MIMO exp": lambda s: Problem.create("[[-1 + 0.3*exp(-2*tau), 0.5], [0.2*tau, -0.5 - tau**2]]",
-                                         "[[1, 0], [0.5*tau, 1]]", np.eye(2), np.eye(2), horizon=30.0, x0=[1, -1],
-                                         xT=[0.5, 0.5]),
+    "spring": lambda s: Problem.create(
+        "[[0, 1], [-(1 + 0.5*tau), -0.2]]", [[0.0], [1.0]], np.eye(2), [[1.0]], horizon=20.0, x0=[1, 0], xT=[0, 0]
+    ),
+    "curved T=20": lambda s: Problem.create(
+        "[[-(1 + 0.5*sin(3*tau))]]", [[1.0]], [[1.0]], [[1.0]], horizon=20.0, x0=[0.5], xT=[0.9]
+    ),
+    "MIMO exp": lambda s: Problem.create(
+        "[[-1 + 0.3*exp(-2*tau), 0.5], [0.2*tau, -0.5 - tau**2]]",
+        "[[1, 0], [0.5*tau, 1]]",
+        np.eye(2),
+        np.eye(2),
+        horizon=30.0,
+        x0=[1, -1],
+        xT=[0.5, 0.5],
+    ),
     "LTV n=4 m=2": lambda s: random_ltv(4, 2, 5, 50.0),
     "LTV n=3 m=1": lambda s: random_ltv(3, 1, 8, 60.0),
     "LTI n=3 m=1": lambda s: random_lti(3, 1, 1),
@@ -83,8 +92,9 @@ def clean_run(name: str, seed: int) -> list[dict]:
     for max_error in (np.inf, LearningOptions().max_error):
         try:
             res = sprl.learn_regulators(p, LearningOptions(seed=seed, amplitude=amp, max_error=max_error))
-            out.append([(rel(r.K, k), float(r.error_estimate.total)) for r, k in zip((res.initial, res.terminal),
-                                                                                      truth)])
+            out.append(
+                [(rel(r.K, k), float(r.error_estimate.total)) for r, k in zip((res.initial, res.terminal), truth)]
+            )
         except sprl.SprlError:
             out.append(None)
     return out
@@ -93,8 +103,9 @@ def clean_run(name: str, seed: int) -> list[dict]:
 SIMULATED_NOISE = {
     "paper T=50": lambda: sprl.paper_example(horizon=50.0),
     "paper T=201": lambda: sprl.paper_example(horizon=201.0),
-    "spring T=40": lambda: Problem.create("[[0, 1], [-(1 + 0.5*tau), -0.2]]", [[0.0], [1.0]], np.eye(2), [[1.0]],
-                                          horizon=40.0, x0=[1, 0], xT=[0, 0]),
+    "spring T=40": lambda: Problem.create(
+        "[[0, 1], [-(1 + 0.5*tau), -0.2]]", [[0.0], [1.0]], np.eye(2), [[1.0]], horizon=40.0, x0=[1, 0], xT=[0, 0]
+    ),
 }
 
 
@@ -105,8 +116,9 @@ def simnoise_run(name: str, sigma: float, seed: int) -> list:
     for max_error in (np.inf, LearningOptions().max_error):
         try:
             res = sprl.learn_regulators(p, LearningOptions(seed=seed, measurement_noise=sigma, max_error=max_error))
-            out.append([(rel(r.K, k), float(r.error_estimate.total)) for r, k in zip((res.initial, res.terminal),
-                                                                                      truth)])
+            out.append(
+                [(rel(r.K, k), float(r.error_estimate.total)) for r, k in zip((res.initial, res.terminal), truth)]
+            )
         except sprl.SprlError:
             out.append(None)
     return out
@@ -121,8 +133,9 @@ def noise_run(plant: str, sigma: float, seed: int) -> list:
     out = []
     for max_error in (np.inf, LearningOptions().max_error):
         try:
-            L = sprl.learn_from_recorded(t, x, u, np.eye(n), np.eye(m), interval=0.02,
-                                         options=LearningOptions(max_error=max_error))
+            L = sprl.learn_from_recorded(
+                t, x, u, np.eye(n), np.eye(m), interval=0.02, options=LearningOptions(max_error=max_error)
+            )
             out.append([(rel(L.K, K), float(L.error_estimate.total))])
         except sprl.SprlError:
             out.append(None)
@@ -135,9 +148,11 @@ def summary(label: str, results: list) -> None:
     ratios = np.array([e / t for t, e in cases if t > 1e-11])
     learnable = [r for r in results if r[0] is not None and all(t <= 1e-2 for t, _ in r[0])]
     delivered = sum(r[1] is not None for r in learnable)
-    print(f"{label:8s} runs {len(results):4d}  gains {len(cases):4d}  misses {misses}  estimate/true median "
-          f"{np.median(ratios):5.1f}  p90 {np.percentile(ratios, 90):6.1f}  >30x {np.mean(ratios > 30):6.1%}  "
-          f"yield {delivered}/{len(learnable)} ({delivered / max(len(learnable), 1):.0%})")
+    print(
+        f"{label:8s} runs {len(results):4d}  gains {len(cases):4d}  misses {misses}  estimate/true median "
+        f"{np.median(ratios):5.1f}  p90 {np.percentile(ratios, 90):6.1f}  >30x {np.mean(ratios > 30):6.1%}  "
+        f"yield {delivered}/{len(learnable)} ({delivered / max(len(learnable), 1):.0%})"
+    )
 
 
 def main() -> None:
@@ -149,10 +164,19 @@ def main() -> None:
     print(f"sprl {getattr(sprl, '__version__', '?')} from {Path(sprl.__file__).parent}")
     with mp.Pool(args.processes) as pool:
         clean = pool.starmap(clean_run, [(n, s) for n in FAMILIES for s in range(*args.seeds)])
-        simnoise = pool.starmap(simnoise_run, [(n, s, seed) for n in SIMULATED_NOISE for s in (1e-3, 1e-2)
-                                               for seed in range(*args.noise_seeds)])
-        noise = pool.starmap(noise_run, [(p, s, seed) for p in ("scalar", "oscillator")
-                                         for s in (1e-4, 1e-3, 3e-3, 1e-2) for seed in range(*args.noise_seeds)])
+        simnoise = pool.starmap(
+            simnoise_run,
+            [(n, s, seed) for n in SIMULATED_NOISE for s in (1e-3, 1e-2) for seed in range(*args.noise_seeds)],
+        )
+        noise = pool.starmap(
+            noise_run,
+            [
+                (p, s, seed)
+                for p in ("scalar", "oscillator")
+                for s in (1e-4, 1e-3, 3e-3, 1e-2)
+                for seed in range(*args.noise_seeds)
+            ],
+        )
     summary("clean", clean)
     summary("simnoise", simnoise)
     summary("noise", noise)

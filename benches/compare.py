@@ -16,6 +16,7 @@ Ratios are measured side by side in one run. Section 1: sprl the best of 200
 runs, each baseline the best of 3; section 2: the dichotomy the best of 3,
 solve_bvp one run (quick mode: fewer of each).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -66,8 +67,8 @@ def baseline_learn(A, B, Q, R, K0, freqs, phases, amp, x0, window, dt, rtol=1e-1
         Z = sol.y.T
         X = Z[:, :n]
         dxx = np.array([(np.outer(X[k + 1], X[k + 1]) - np.outer(X[k], X[k]))[iu] for k in range(rows)])
-        ixx = np.diff(Z[:, n:n + nv], axis=0)
-        ixu = np.diff(Z[:, n + nv:], axis=0)
+        ixx = np.diff(Z[:, n : n + nv], axis=0)
+        ixu = np.diff(Z[:, n + nv :], axis=0)
     else:
         x = np.array(x0, float)
         dxx, ixx, ixu = [], [], []
@@ -77,8 +78,8 @@ def baseline_learn(A, B, Q, R, K0, freqs, phases, amp, x0, window, dt, rtol=1e-1
             z = sol.y[:, -1]
             x1 = z[:n]
             dxx.append((np.outer(x1, x1) - np.outer(x, x))[iu])
-            ixx.append(z[n:n + nv])
-            ixu.append(z[n + nv:])
+            ixx.append(z[n : n + nv])
+            ixu.append(z[n + nv :])
             x = x1
         dxx, ixx, ixu = map(np.array, (dxx, ixx, ixu))
     w = np.where(iu[0] == iu[1], 1.0, 2.0)
@@ -126,18 +127,30 @@ def learning_comparison(name, prob, opts, window, repeat, rtols, quick):
     print(f"  sprl                          {t_ours * 1e3:9.3f} ms   |K - K*|/|K*| = {err(K_ours):.1e}")
     for one_call in (False, True):
         for rtol in rtols:
-            t_base, K_base = best(lambda: baseline_learn(A, B, Q, R, K0, freqs, phases, opts.amplitude, prob.x0,
-                                                         window, opts.interval, rtol, one_call), 1 if quick else 3)
+            t_base, K_base = best(
+                lambda: baseline_learn(
+                    A, B, Q, R, K0, freqs, phases, opts.amplitude, prob.x0, window, opts.interval, rtol, one_call
+                ),
+                1 if quick else 3,
+            )
             label = ("one call" if one_call else "per interval") + f", rtol {rtol:.0e}"
-            print(f"  solve_ivp {label:20s} {t_base * 1e3:9.2f} ms   |K - K*|/|K*| = {err(K_base):.1e}   "
-                  f"ratio {t_base / t_ours:7.1f}x")
+            print(
+                f"  solve_ivp {label:20s} {t_base * 1e3:9.2f} ms   |K - K*|/|K*| = {err(K_base):.1e}   "
+                f"ratio {t_base / t_ours:7.1f}x"
+            )
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--only", nargs="+", choices=SECTIONS, default=SECTIONS, metavar="SECTION",
-                    help=f"run only these sections ({', '.join(SECTIONS)})")
+    ap.add_argument(
+        "--only",
+        nargs="+",
+        choices=SECTIONS,
+        default=SECTIONS,
+        metavar="SECTION",
+        help=f"run only these sections ({', '.join(SECTIONS)})",
+    )
     args = ap.parse_args(argv)
     repeat = 1 if args.quick else 3
     window = 0.2 if args.quick else 2.0
@@ -151,10 +164,24 @@ SECTIONS = ["learning", "exact", "scaling", "efficiency"]
 def section_learning(args, repeat, window):
     print("## 1. collection + policy iteration on frozen plants (K0 = 0)")
     rtols = (1e-6,) if args.quick else (1e-10, 1e-9, 3e-9, 1e-8, 1e-6)
-    learning_comparison("paper example at tau = 0 (a = -1, b = 1)", sprl.paper_example(epsilon=0.1),
-                        sprl.LearningOptions(window=window), window, repeat, rtols, args.quick)
-    learning_comparison("n = 6, m = 2 random stable plant", lti_problem(6, 2),
-                        sprl.LearningOptions(amplitude=1.0), 2.0 if args.quick else 4.0, repeat, rtols, args.quick)
+    learning_comparison(
+        "paper example at tau = 0 (a = -1, b = 1)",
+        sprl.paper_example(epsilon=0.1),
+        sprl.LearningOptions(window=window),
+        window,
+        repeat,
+        rtols,
+        args.quick,
+    )
+    learning_comparison(
+        "n = 6, m = 2 random stable plant",
+        lti_problem(6, 2),
+        sprl.LearningOptions(amplitude=1.0),
+        2.0 if args.quick else 4.0,
+        repeat,
+        rtols,
+        args.quick,
+    )
 
 
 def section_exact(args, repeat, window):
@@ -169,8 +196,10 @@ def section_exact(args, repeat, window):
             status = f"ok, max|dx| = {np.abs(ex.x - xr).max():.1e}"
         else:
             status = f"FAILED (status {ref.status}: {ref.message})"
-        print(f"n = {n:2d}, T = {T:6g}: dichotomy {t_ex * 1e3:9.1f} ms, solve_bvp {t_bvp * 1e3:9.1f} ms "
-              f"[{status}], ratio {t_bvp / t_ex:7.1f}x")
+        print(
+            f"n = {n:2d}, T = {T:6g}: dichotomy {t_ex * 1e3:9.1f} ms, solve_bvp {t_bvp * 1e3:9.1f} ms "
+            f"[{status}], ratio {t_bvp / t_ex:7.1f}x"
+        )
 
 
 def section_scaling(args, repeat, window):
@@ -183,7 +212,9 @@ def section_scaling(args, repeat, window):
         t, _ = best(lambda: learn_once(p, o, rows * o.interval), repeat)
         ts.append(t)
         print(f"n = 2, m = 1, rows = {rows:5d}: {t * 1e3:8.2f} ms")
-    print(f"fitted slope d log(time) / d log(rows) = {np.polyfit(np.log(rows_list), np.log(ts), 1)[0]:.2f} (linear = 1)")
+    print(
+        f"fitted slope d log(time) / d log(rows) = {np.polyfit(np.log(rows_list), np.log(ts), 1)[0]:.2f} (linear = 1)"
+    )
     ns = [2, 4] if args.quick else [2, 4, 8, 12, 16, 20, 24, 30]
     tn = []
     for n in ns:
@@ -196,8 +227,10 @@ def section_scaling(args, repeat, window):
         t, res = best(lambda: learn_once(p, o, window), 1 if n > 16 else repeat)
         tn.append(t)
         K = sprl.lqr(*[np.atleast_2d(v) for v in p.at(0.0)])[0]
-        print(f"n = {n:2d}, m = {m:2d}, {unknowns:4d} unknowns, {7 * unknowns:5d} rows: {t * 1e3:9.1f} ms, "
-              f"|K - K*|/|K*| = {np.abs(res.K - K).max() / np.abs(K).max():.1e}, iterations {res.iterations}")
+        print(
+            f"n = {n:2d}, m = {m:2d}, {unknowns:4d} unknowns, {7 * unknowns:5d} rows: {t * 1e3:9.1f} ms, "
+            f"|K - K*|/|K*| = {np.abs(res.K - K).max() / np.abs(K).max():.1e}, iterations {res.iterations}"
+        )
     print(f"fitted slope d log(time) / d log(n) = {np.polyfit(np.log(ns), np.log(tn), 1)[0]:.2f}")
     p = lti_problem(20, 5)
     o = sprl.LearningOptions(amplitude=1.0, rank_rtol=1e-9)
@@ -205,8 +238,10 @@ def section_scaling(args, repeat, window):
     # and 1500 rows of this plant leave one direction below the rank tolerance.
     t20, res = best(lambda: learn_once(p, o, 40.0), repeat)
     K = sprl.lqr(*[np.atleast_2d(v) for v in p.at(0.0)])[0]
-    print(f"n = 20, m = 5 (310 unknowns, 4000 rows = 40 s of data): {t20 * 1e3:.1f} ms (target < 1000 ms), "
-          f"|K - K*|/|K*| = {np.abs(res.K - K).max() / np.abs(K).max():.1e}")
+    print(
+        f"n = 20, m = 5 (310 unknowns, 4000 rows = 40 s of data): {t20 * 1e3:.1f} ms (target < 1000 ms), "
+        f"|K - K*|/|K*| = {np.abs(res.K - K).max() / np.abs(K).max():.1e}"
+    )
 
 
 def section_efficiency(args, repeat, window):
@@ -217,8 +252,10 @@ def section_efficiency(args, repeat, window):
         seconds = 2.0 if args.quick else 20.0
         t, ep = best(lambda: sprl.explore(p, o, t1=seconds), repeat)
         flops = ep.rows * collection_flops(n, m, o.sines, o.substeps)
-        print(f"n = {n:2d}, m = {m}: {ep.rows * o.substeps} RK4 steps in {t * 1e3:.2f} ms, {flops / t / 1e9:.2f} GFLOP/s "
-              f"= {flops / t / peak_flops():.1%} of the measured single-core peak")
+        print(
+            f"n = {n:2d}, m = {m}: {ep.rows * o.substeps} RK4 steps in {t * 1e3:.2f} ms, {flops / t / 1e9:.2f} GFLOP/s "
+            f"= {flops / t / peak_flops():.1%} of the measured single-core peak"
+        )
 
 
 def collection_flops(n, m, sines, substeps):
@@ -257,8 +294,10 @@ def peak_flops():
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
         env.pop("OPENBLAS_CORETYPE", None)
         env.pop("OPENBLAS_L2_SIZE", None)
-        code = ("import numpy as np, time; a = np.random.rand(1500, 1500); a @ a; t = time.perf_counter(); "
-                "[a @ a for _ in range(3)]; print(3 * 2 * 1500**3 / (time.perf_counter() - t))")
+        code = (
+            "import numpy as np, time; a = np.random.rand(1500, 1500); a @ a; t = time.perf_counter(); "
+            "[a @ a for _ in range(3)]; print(3 * 2 * 1500**3 / (time.perf_counter() - t))"
+        )
         _PEAK = float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env).stdout)
     return _PEAK
 
@@ -270,8 +309,9 @@ def exact_problem(n, T):
     A0 = rng.normal(size=(n, n)) / np.sqrt(n) - np.eye(n)
     A1 = 0.3 * rng.normal(size=(n, n)) / np.sqrt(n)
     B = rng.normal(size=(n, max(1, n // 2)))
-    return sprl.Problem.create({"polynomial": [A0, A1]}, B, np.eye(n), np.eye(B.shape[1]), horizon=T,
-                               x0=np.ones(n), xT=np.linspace(-1, 1, n))
+    return sprl.Problem.create(
+        {"polynomial": [A0, A1]}, B, np.eye(n), np.eye(B.shape[1]), horizon=T, x0=np.ones(n), xT=np.linspace(-1, 1, n)
+    )
 
 
 def lti_problem(n, m):

@@ -45,12 +45,21 @@ def run(model, options):
         ep = sprl.explore(p, opts, t1=100.0, x0=np.ones(n))
         reg = sprl.learn_regulator(ep, Q, R, options=opts)
     except sprl.SprlError as exc:
-        return dict(outcome="refused", error=f"{type(exc).__name__}: {str(exc)[:160]}", seconds=time.perf_counter() - t0)
+        return dict(
+            outcome="refused", error=f"{type(exc).__name__}: {str(exc)[:160]}", seconds=time.perf_counter() - t0
+        )
     err = float(np.abs(reg.K - K).max() / np.abs(K).max())
     est = float(reg.error_estimate.total)
     outcome = "WRONG" if err > est else ("ok" if err <= 1e-5 else "loose")
-    return dict(outcome=outcome, error=err, estimate=est, window=reg.window, drift=reg.drift,
-                integrator=ep.integrator, seconds=time.perf_counter() - t0)
+    return dict(
+        outcome=outcome,
+        error=err,
+        estimate=est,
+        window=reg.window,
+        drift=reg.drift,
+        integrator=ep.integrator,
+        seconds=time.perf_counter() - t0,
+    )
 
 
 def main():
@@ -60,20 +69,34 @@ def main():
     ap.add_argument("--probe", default="uniform")
     args = ap.parse_args()
     models = json.loads(pathlib.Path(__file__).with_name("data").joinpath("compleib.json").read_text())
-    models = [d for d in models if d.get("time") == "continuous"
-              and stabilizable(np.array(d["A"], float), np.array(d["B"], float))]
+    models = [
+        d
+        for d in models
+        if d.get("time") == "continuous" and stabilizable(np.array(d["A"], float), np.array(d["B"], float))
+    ]
     if args.only:
         models = [d for d in models if d["name"] in args.only]
     results = {}
     for d in models:
         r = run(d, {"probe": args.probe})
         results[d["name"]] = r
-        detail = r["error"] if r["outcome"] in ("refused", "skipped") else f"error {r['error']:.1e} estimate {r['estimate']:.1e}"
-        print(f"{d['name']:<6} n={d['n']:>2} m={d['m']}  {r['outcome']:<8} {detail}  ({r['seconds']:.1f} s)", flush=True)
-    counts = {k: sum(r["outcome"] == k for r in results.values()) for k in ("ok", "loose", "refused", "WRONG", "skipped")}
+        detail = (
+            r["error"]
+            if r["outcome"] in ("refused", "skipped")
+            else f"error {r['error']:.1e} estimate {r['estimate']:.1e}"
+        )
+        print(
+            f"{d['name']:<6} n={d['n']:>2} m={d['m']}  {r['outcome']:<8} {detail}  ({r['seconds']:.1f} s)", flush=True
+        )
+    counts = {
+        k: sum(r["outcome"] == k for r in results.values()) for k in ("ok", "loose", "refused", "WRONG", "skipped")
+    }
     run_ = len(results) - counts["skipped"]
-    print(f"\n{run_} models run ({counts['skipped']} skipped): " + ", ".join(f"{k} {v}" for k, v in counts.items())
-          + f"; learned to 1e-5: {counts['ok'] / max(run_, 1):.0%}")
+    print(
+        f"\n{run_} models run ({counts['skipped']} skipped): "
+        + ", ".join(f"{k} {v}" for k, v in counts.items())
+        + f"; learned to 1e-5: {counts['ok'] / max(run_, 1):.0%}"
+    )
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(results, indent=1))
 

@@ -28,8 +28,15 @@ def learn(plant, seed, sigma, estimator):
     t, x, u = noisy(plant, seed, sigma)
     n, m = x.shape[1], u.shape[1]
     # Policy iteration's gain: the bench compares its least-squares and instrumental-variable rows.
-    reg = sprl.learn_from_recorded(t, x, u, np.eye(n), np.eye(m), interval=0.02,
-                                   options=sprl.LearningOptions(max_error=np.inf, estimator=estimator, gain="pi"))
+    reg = sprl.learn_from_recorded(
+        t,
+        x,
+        u,
+        np.eye(n),
+        np.eye(m),
+        interval=0.02,
+        options=sprl.LearningOptions(max_error=np.inf, estimator=estimator, gain="pi"),
+    )
     K = truth(plant)
     return np.abs(reg.K - K).max() / np.abs(K).max(), reg.error_estimate.total
 
@@ -49,7 +56,9 @@ def main():
                 worst.append(max(e for e, _ in runs))
                 covered &= all(e <= b for e, b in runs)
             curves[(plant, est)] = worst
-            print(f"| {plant} | {est} | " + " | ".join(f"{w:.1e}" for w in worst) + f" | {'yes' if covered else 'NO'} |")
+            print(
+                f"| {plant} | {est} | " + " | ".join(f"{w:.1e}" for w in worst) + f" | {'yes' if covered else 'NO'} |"
+            )
     if args.plot:
         from matplotlib.figure import Figure
 
@@ -58,8 +67,13 @@ def main():
         for (plant, est), worst in curves.items():
             if est == "auto":
                 continue
-            ax.loglog(SIGMAS[1:], worst[1:], marker="o", ls="-" if est == "iv" else "--",
-                      label=f"{plant}, {'instrumental variables' if est == 'iv' else 'least squares'}")
+            ax.loglog(
+                SIGMAS[1:],
+                worst[1:],
+                marker="o",
+                ls="-" if est == "iv" else "--",
+                label=f"{plant}, {'instrumental variables' if est == 'iv' else 'least squares'}",
+            )
         ax.loglog([1e-3, 1e-2], [1e-3, 1e-2], ":", color="gray", label="targets (1e-3, 1e-2)")
         ax.set_xlabel("measurement noise σ / RMS(x)")
         ax.set_ylabel("worst relative gain error (3 seeds)")

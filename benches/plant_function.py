@@ -35,8 +35,10 @@ def main():
     steps = span / opts.interval * opts.substeps
     calls = steps * 4 * 3  # four stages; the episode and its half-step twin (twice the steps)
     bare = best(lambda: [f(0.0, np.zeros(2), np.zeros(1)) for _ in range(10000)]) / 10000
-    print(f"{span:g} s of exploration, {steps:.0f} RK4 steps: function plant {times['function'] * 1e3:.1f} ms, "
-          f"linear plant {times['linear'] * 1e3:.2f} ms ({times['function'] / times['linear']:.0f}x)")
+    print(
+        f"{span:g} s of exploration, {steps:.0f} RK4 steps: function plant {times['function'] * 1e3:.1f} ms, "
+        f"linear plant {times['linear'] * 1e3:.2f} ms ({times['function'] / times['linear']:.0f}x)"
+    )
     print(f"per call of f: {times['function'] / calls * 1e6:.2f} us, of which f itself {bare * 1e6:.2f} us")
 
 

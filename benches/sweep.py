@@ -41,8 +41,14 @@ def main():
     clients = {}
     for n in (1, 2):
         t0 = time.perf_counter()
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               env=SINGLE_THREAD_ENV, silence_logs=40)
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            env=SINGLE_THREAD_ENV,
+            silence_logs=40,
+        )
         clients[n] = Client(cluster)
         print(f"LocalCluster of {n} worker(s) started in {time.perf_counter() - t0:.2f} s")
     for kind, runs in (("small", args.runs), ("large", max(40, args.runs // 5))):
@@ -55,9 +61,11 @@ def main():
                 sprl.sweep(st, client=client, chunk=chunk)  # the workers import sprl once
                 t = timed(lambda: sprl.sweep(st, client=client, chunk=chunk))
                 over = (t * n - base) / runs * 1e3
-                print(f"  {n} worker(s), {'1 run per task' if chunk else 'auto chunks   '}: {t:.2f} s, "
-                      f"throughput {base / t:.2f}x the loop, overhead {over:+.2f} ms per run "
-                      f"({(t * n - base) / base:+.0%} of the work)")
+                print(
+                    f"  {n} worker(s), {'1 run per task' if chunk else 'auto chunks   '}: {t:.2f} s, "
+                    f"throughput {base / t:.2f}x the loop, overhead {over:+.2f} ms per run "
+                    f"({(t * n - base) / base:+.0%} of the work)"
+                )
     for client in clients.values():
         cluster = client.cluster
         client.close()

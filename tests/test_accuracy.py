@@ -16,6 +16,7 @@ while calibrating, over 177 default-option cases: median 6.2×, 3.4 % above
 windows) are checked for coverage only: there the comparison fits are
 noisier than the learned one and the estimate is honestly loose.
 """
+
 import numpy as np
 import pytest
 
@@ -32,8 +33,9 @@ def random_ltv(n, m, seed, T, curvature=0.5):
     A0 = rng.normal(size=(n, n)) / np.sqrt(n) - np.eye(n)
     A1 = 0.5 * rng.normal(size=(n, n)) / np.sqrt(n)
     B = rng.normal(size=(n, m))
-    return Problem.create({"polynomial": [A0, A1, curvature * A1]}, B, np.eye(n), np.eye(m), horizon=T,
-                          x0=np.ones(n), xT=np.zeros(n))
+    return Problem.create(
+        {"polynomial": [A0, A1, curvature * A1]}, B, np.eye(n), np.eye(m), horizon=T, x0=np.ones(n), xT=np.zeros(n)
+    )
 
 
 def random_lti(n, m, seed, T=100.0):
@@ -46,15 +48,24 @@ def random_lti(n, m, seed, T=100.0):
 PLANTS = {
     "paper T=10": lambda: sprl.paper_example(horizon=10.0),
     "paper T=100": lambda: sprl.paper_example(horizon=100.0),
-    "spring": lambda: Problem.create("[[0, 1], [-(1 + 0.5*tau), -0.2]]", [[0.0], [1.0]], np.eye(2), [[1.0]],
-                                     horizon=20.0, x0=[1, 0], xT=[0, 0]),
-    "curved drift T=20": lambda: Problem.create("[[-(1 + 0.5*sin(3*tau))]]", [[1.0]], [[1.0]], [[1.0]], horizon=20.0,
-                                                x0=[0.5], xT=[0.9]),
-    "curved drift T=40": lambda: Problem.create("[[-(1 + 0.5*sin(3*tau))]]", [[1.0]], [[1.0]], [[1.0]], horizon=40.0,
-                                                x0=[0.0], xT=[0.9]),
-    "MIMO exp drift": lambda: Problem.create("[[-1 + 0.3*exp(-2*tau), 0.5], [0.2*tau, -0.5 - tau**2]]",
-                                             "[[1, 0], [0.5*tau, 1]]", np.eye(2), np.eye(2), horizon=30.0,
-                                             x0=[1, -1], xT=[0.5, 0.5]),
+    "spring": lambda: Problem.create(
+        "[[0, 1], [-(1 + 0.5*tau), -0.2]]", [[0.0], [1.0]], np.eye(2), [[1.0]], horizon=20.0, x0=[1, 0], xT=[0, 0]
+    ),
+    "curved drift T=20": lambda: Problem.create(
+        "[[-(1 + 0.5*sin(3*tau))]]", [[1.0]], [[1.0]], [[1.0]], horizon=20.0, x0=[0.5], xT=[0.9]
+    ),
+    "curved drift T=40": lambda: Problem.create(
+        "[[-(1 + 0.5*sin(3*tau))]]", [[1.0]], [[1.0]], [[1.0]], horizon=40.0, x0=[0.0], xT=[0.9]
+    ),
+    "MIMO exp drift": lambda: Problem.create(
+        "[[-1 + 0.3*exp(-2*tau), 0.5], [0.2*tau, -0.5 - tau**2]]",
+        "[[1, 0], [0.5*tau, 1]]",
+        np.eye(2),
+        np.eye(2),
+        horizon=30.0,
+        x0=[1, -1],
+        xT=[0.5, 0.5],
+    ),
     "LTV n=4 m=2": lambda: random_ltv(4, 2, 5, 50.0),
     "LTV n=3 m=1": lambda: random_ltv(3, 1, 8, 60.0),
     "LTI n=3 m=1": lambda: random_lti(3, 1, 1),
@@ -153,7 +164,10 @@ def test_estimate_covers_the_truth_without_the_drift_model(name, window):
     p = PLANTS[name]()
     amp = 1.0 if p.states > 2 else 0.1
     res = learn_regulators(p, LearningOptions(window=window, drift=False, amplitude=amp, max_error=np.inf))
-    for label, reg, gain in (("K_a", res.initial, initial_regulator(p).K), ("K_b", res.terminal, terminal_regulator(p).K)):
+    for label, reg, gain in (
+        ("K_a", res.initial, initial_regulator(p).K),
+        ("K_b", res.terminal, terminal_regulator(p).K),
+    ):
         truth, est = check_covers(reg, gain, f"{name} w={window} {label}")
         # and bounded: the frozen model's bias is O(window/T) (measured: at most 1.05 window/T), and the
         # estimate is usable (measured: at most 5.1 window/T); bounds at twice those
@@ -226,8 +240,12 @@ def test_drift_falls_back_when_the_data_cannot_resolve_it():
     opts = LearningOptions(amplitude=1.0, max_frequency=5.0, max_error=np.inf)
     ep = sprl.explore(p, opts, t1=10.0)
     with pytest.raises(sprl.ExcitationError):
-        sprl.learn_regulator(ep, np.eye(6), np.eye(1), options=LearningOptions(
-            amplitude=1.0, max_frequency=5.0, drift=True, max_error=np.inf))
+        sprl.learn_regulator(
+            ep,
+            np.eye(6),
+            np.eye(1),
+            options=LearningOptions(amplitude=1.0, max_frequency=5.0, drift=True, max_error=np.inf),
+        )
     reg = sprl.learn_regulator(ep, np.eye(6), np.eye(1), options=opts)
     assert reg.drift is False
     truth, _ = check_covers(reg, initial_regulator(p).K, "n=6 fallback")

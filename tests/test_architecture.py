@@ -1,6 +1,7 @@
 """The package's structure: the import graph of python/sprl is a DAG with no
 function-level imports of sprl modules (cli.py excepted, for start-up time),
 no pyplot state, and one version."""
+
 import ast
 import subprocess
 import sys
@@ -84,13 +85,17 @@ def test_no_pyplot_state_and_no_backend_switch():
             if isinstance(node, ast.Import):
                 assert not any("pyplot" in a.name for a in node.names), path.name
             elif isinstance(node, ast.ImportFrom):
-                assert "pyplot" not in (node.module or "") and not any(a.name == "pyplot" for a in node.names), path.name
+                assert "pyplot" not in (node.module or "") and not any(a.name == "pyplot" for a in node.names), (
+                    path.name
+                )
             elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "use":
                 assert not (isinstance(node.func.value, ast.Name) and node.func.value.id == "matplotlib"), path.name
     # A reproduction leaves the user's backend alone and never imports pyplot.
-    code = ("import matplotlib, sys, tempfile, sprl; matplotlib.use('svg'); "
-            "sprl.reproduce(tempfile.mkdtemp(), epsilons=(0.5,), sweep=(0.5, 0.25)); "
-            "print(matplotlib.get_backend(), 'matplotlib.pyplot' in sys.modules)")
+    code = (
+        "import matplotlib, sys, tempfile, sprl; matplotlib.use('svg'); "
+        "sprl.reproduce(tempfile.mkdtemp(), epsilons=(0.5,), sweep=(0.5, 0.25)); "
+        "print(matplotlib.get_backend(), 'matplotlib.pyplot' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["svg", "False"]
 
@@ -112,12 +117,19 @@ def test_no_python_copy_of_a_core_constant():
     core_names = {n for n in dir(_core) if n.isupper()} - {"FORMS"}
     for mod, path in modules():
         for node in ast.parse(path.read_text(encoding="utf-8")).body:
-            targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(
-                node, ast.AnnAssign) else []
+            targets = (
+                node.targets
+                if isinstance(node, ast.Assign)
+                else [node.target]
+                if isinstance(node, ast.AnnAssign)
+                else []
+            )
             for t in targets:
                 if isinstance(t, ast.Name) and t.id in core_names:
-                    assert isinstance(node.value, ast.Attribute) and getattr(node.value.value, "id", "") == "_core", \
-                        (mod, t.id)
+                    assert isinstance(node.value, ast.Attribute) and getattr(node.value.value, "id", "") == "_core", (
+                        mod,
+                        t.id,
+                    )
 
 
 def test_one_set_of_learning_defaults():
@@ -135,33 +147,10 @@ def test_every_public_name_is_defined():
 
 
 def test_core_stub_matches_the_compiled_module():
-    """Every public name of ``sprl._core`` and of its classes is in ``_core.pyi``, and nothing more."""
-    import ast
-    import inspect
-
-    from sprl import _core
-
-    tree = ast.parse((PKG / "_core.pyi").read_text(encoding="utf-8"))
-    stub: dict[str, set[str]] = {}
-    for node in tree.body:
-        if isinstance(node, ast.ClassDef):
-            members = set()
-            for item in node.body:
-                if isinstance(item, (ast.FunctionDef, ast.AnnAssign)):
-                    name = item.name if isinstance(item, ast.FunctionDef) else item.target.id
-                    if not name.startswith("_"):
-                        members.add(name)
-            stub[node.name] = members
-        elif isinstance(node, ast.FunctionDef):
-            stub[node.name] = set()
-        elif isinstance(node, ast.AnnAssign) and node.target.id.isupper() and node.target.id not in ("F64",):
-            stub[node.target.id] = set()
-    runtime = {}
-    for name in dir(_core):
-        if name.startswith("_"):
-            continue
-        obj = getattr(_core, name)
-        runtime[name] = {m for m in dir(obj) if not m.startswith("_")} if inspect.isclass(obj) else set()
-    assert sorted(runtime) == sorted(stub)
-    for name, members in runtime.items():
-        assert members == stub[name], (name, members ^ stub[name])
+    """``_core.pyi`` against the compiled module by mypy's stubtest: every name, signature (keyword-only
+    options included) and constructor (pyo3's ``__new__``); the allowlist names what pyo3 adds itself."""
+    allow = Path(__file__).resolve().parents[1] / ".ci" / "stubtest-allowlist.txt"
+    out = subprocess.run(
+        [sys.executable, "-m", "mypy.stubtest", "sprl._core", "--allowlist", str(allow)], capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-2000:]

@@ -1,4 +1,5 @@
 """The Python/Rust boundary: dtypes, layouts, error mapping, no panics."""
+
 import numpy as np
 import pytest
 
@@ -13,22 +14,35 @@ ROWS = ("t", "x", "u", "dxx", "ixx", "ixu", "ix", "iu")
 
 
 def call_collect(**kw):
-    args = dict(a=SPEC, b=("constant", np.array([[1.0]])), horizon=10.0, x0=np.array([0.5]), t0=0.0, t1=1.0,
-                interval=0.01, substeps=4, k0=np.zeros((1, 1)), frequencies=np.array([[3.0, 7.0]]),
-                phases=np.zeros((1, 2)), amplitude=np.array([0.1]))
+    args = dict(
+        a=SPEC,
+        b=("constant", np.array([[1.0]])),
+        horizon=10.0,
+        x0=np.array([0.5]),
+        t0=0.0,
+        t1=1.0,
+        interval=0.01,
+        substeps=4,
+        k0=np.zeros((1, 1)),
+        frequencies=np.array([[3.0, 7.0]]),
+        phases=np.zeros((1, 2)),
+        amplitude=np.array([0.1]),
+    )
     args.update(kw)
     a, b = (_core.Coefficient.from_spec(args.pop(k)) for k in ("a", "b"))
     n = a.shape[0]
     weight = _core.Coefficient.constant(np.eye(max(n, 1)))
-    lq = _core.LqProblem(a, b, weight, _core.Coefficient.constant(np.eye(b.shape[1])), args.pop("horizon"),
-                         np.zeros(n), np.zeros(n))
+    lq = _core.LqProblem(
+        a, b, weight, _core.Coefficient.constant(np.eye(b.shape[1])), args.pop("horizon"), np.zeros(n), np.zeros(n)
+    )
     return lq.plant.collect(args.pop("x0"), args.pop("t0"), args.pop("t1"), **args)
 
 
 def test_integer_and_float32_inputs_convert():
     ref = call_collect()
-    out = call_collect(x0=np.array([0.5], dtype=np.float32), k0=np.zeros((1, 1), dtype=np.int64),
-                       frequencies=np.array([[3, 7]]))
+    out = call_collect(
+        x0=np.array([0.5], dtype=np.float32), k0=np.zeros((1, 1), dtype=np.int64), frequencies=np.array([[3, 7]])
+    )
     np.testing.assert_array_equal(ref.ixx, out.ixx)
 
 
@@ -38,30 +52,35 @@ def test_non_contiguous_arrays_are_read_correctly():
     ref = call_collect()
     out = call_collect(frequencies=big[:, ::2], phases=np.zeros((2, 1)).T)
     np.testing.assert_array_equal(ref.dxx, out.dxx)
-    res = _core.policy_iteration(ref.dxx, ref.ixx, ref.ixu, np.eye(1), np.eye(1), np.zeros((1, 1)),
-                                 tol=1e-10, max_iter=50, rank_rtol=1e-6)
+    res = _core.policy_iteration(
+        ref.dxx, ref.ixx, ref.ixu, np.eye(1), np.eye(1), np.zeros((1, 1)), tol=1e-10, max_iter=50, rank_rtol=1e-6
+    )
     F = np.asfortranarray(ref.ixx)
-    res2 = _core.policy_iteration(ref.dxx[::-1][::-1], F, ref.ixu, np.eye(1), np.eye(1), np.zeros((1, 1)),
-                                  tol=1e-10, max_iter=50, rank_rtol=1e-6)
+    res2 = _core.policy_iteration(
+        ref.dxx[::-1][::-1], F, ref.ixu, np.eye(1), np.eye(1), np.zeros((1, 1)), tol=1e-10, max_iter=50, rank_rtol=1e-6
+    )
     np.testing.assert_array_equal(res.K, res2.K)
 
 
-@pytest.mark.parametrize("kw, exc", [
-    (dict(substeps=0), sprl.InvalidArgumentError),
-    (dict(substeps=-3), sprl.InvalidArgumentError),
-    (dict(interval=0.0), sprl.InvalidArgumentError),
-    (dict(interval=-1.0), sprl.InvalidArgumentError),
-    (dict(horizon=0.0), sprl.InvalidArgumentError),
-    (dict(x0=np.array([np.nan])), sprl.NonFiniteError),
-    (dict(x0=np.array([1.0, 2.0])), sprl.ShapeError),
-    (dict(x0=np.array([])), sprl.ShapeError),
-    (dict(k0=np.zeros((2, 1))), sprl.ShapeError),
-    (dict(a=("constant", np.zeros((2, 3)))), sprl.ShapeError),
-    (dict(a=("spline", A)), sprl.InvalidArgumentError),
-    (dict(a=("piecewise_cubic", np.array([0.0, 0.0]), np.zeros((4, 1, 1, 1)))), sprl.InvalidArgumentError),
-    (dict(amplitude=np.array([np.inf])), sprl.NonFiniteError),
-    (dict(t1=1e12, interval=1e-6), sprl.InvalidArgumentError),
-])
+@pytest.mark.parametrize(
+    "kw, exc",
+    [
+        (dict(substeps=0), sprl.InvalidArgumentError),
+        (dict(substeps=-3), sprl.InvalidArgumentError),
+        (dict(interval=0.0), sprl.InvalidArgumentError),
+        (dict(interval=-1.0), sprl.InvalidArgumentError),
+        (dict(horizon=0.0), sprl.InvalidArgumentError),
+        (dict(x0=np.array([np.nan])), sprl.NonFiniteError),
+        (dict(x0=np.array([1.0, 2.0])), sprl.ShapeError),
+        (dict(x0=np.array([])), sprl.ShapeError),
+        (dict(k0=np.zeros((2, 1))), sprl.ShapeError),
+        (dict(a=("constant", np.zeros((2, 3)))), sprl.ShapeError),
+        (dict(a=("spline", A)), sprl.InvalidArgumentError),
+        (dict(a=("piecewise_cubic", np.array([0.0, 0.0]), np.zeros((4, 1, 1, 1)))), sprl.InvalidArgumentError),
+        (dict(amplitude=np.array([np.inf])), sprl.NonFiniteError),
+        (dict(t1=1e12, interval=1e-6), sprl.InvalidArgumentError),
+    ],
+)
 def test_core_errors_are_typed(kw, exc):
     with pytest.raises(exc) as info:
         call_collect(**kw)
@@ -81,11 +100,13 @@ def test_policy_iteration_errors_are_typed():
         _core.policy_iteration(d.dxx[:1], d.ixx[:1], d.ixu[:1], np.eye(1), np.eye(1), np.zeros((1, 1)), **base)
     assert info.value.needed == 2
     with pytest.raises(sprl.InvalidArgumentError):
-        _core.policy_iteration(d.dxx, d.ixx, d.ixu, np.eye(1), np.eye(1), np.zeros((1, 1)),
-                               tol=1e-10, max_iter=1, rank_rtol=1e-6)
+        _core.policy_iteration(
+            d.dxx, d.ixx, d.ixu, np.eye(1), np.eye(1), np.zeros((1, 1)), tol=1e-10, max_iter=1, rank_rtol=1e-6
+        )
     with pytest.raises(sprl.NoConvergenceError):
-        _core.policy_iteration(d.dxx, d.ixx, d.ixu, np.eye(1), np.eye(1), np.zeros((1, 1)),
-                               tol=1e-300, max_iter=2, rank_rtol=1e-6)
+        _core.policy_iteration(
+            d.dxx, d.ixx, d.ixu, np.eye(1), np.eye(1), np.zeros((1, 1)), tol=1e-300, max_iter=2, rank_rtol=1e-6
+        )
 
 
 def test_gil_released_results_are_deterministic():

@@ -33,8 +33,20 @@ def test_solve_writes_every_json_key(tmp_path, capsys):
         assert key in d
     assert d["warnings"] == []
     assert set(d["model"]) == {"Ka", "Kb", "Pa", "Pb"}
-    for key in ("Ka", "Kb", "Pa", "Pb", "iterations", "rank", "initial_gain_source", "error_estimate", "drift",
-                "pair_error", "window", "gain"):
+    for key in (
+        "Ka",
+        "Kb",
+        "Pa",
+        "Pb",
+        "iterations",
+        "rank",
+        "initial_gain_source",
+        "error_estimate",
+        "drift",
+        "pair_error",
+        "window",
+        "gain",
+    ):
         assert key in d["learned"]
     for which in ("initial", "terminal"):
         e = d["learned"]["error_estimate"][which]
@@ -46,8 +58,17 @@ def test_solve_writes_every_json_key(tmp_path, capsys):
     assert set(d["learned"]["iterations"]) == {"initial", "terminal"}
     assert len(d["optimal"]["t"]) == 51 and len(d["optimal"]["x"]) == 51
     for which in ("model", "learned"):
-        assert set(d["composite"][which]) == {"cost", "terminal_error", "max_state_error", "max_control_error", "form",
-                                              "t", "x", "u", "warnings"}
+        assert set(d["composite"][which]) == {
+            "cost",
+            "terminal_error",
+            "max_state_error",
+            "max_control_error",
+            "form",
+            "t",
+            "x",
+            "u",
+            "warnings",
+        }
     assert d["model"]["Kb"][0][0] == pytest.approx(-2.76205, abs=1e-5)
     assert d["learned"]["Pb"][0][0] < 0
     assert png.stat().st_size > 1000
@@ -62,13 +83,16 @@ def test_no_learning_omits_learned(tmp_path):
     assert "learned" not in d and "learned" not in d["composite"]
 
 
-@pytest.mark.parametrize("text", [
-    PAPER.replace('A = "[[-(1 + 0.2*tau)]]"', 'A = "[[().__class__]]"'),
-    PAPER.replace("epsilon = 0.1", "epsilon = 0.0"),
-    PAPER.replace("window = 2.0", "window = 20.0"),
-    PAPER.replace("[learning]", "[learning]\nsubsteps = 0"),
-    "not toml at all [",
-])
+@pytest.mark.parametrize(
+    "text",
+    [
+        PAPER.replace('A = "[[-(1 + 0.2*tau)]]"', 'A = "[[().__class__]]"'),
+        PAPER.replace("epsilon = 0.1", "epsilon = 0.0"),
+        PAPER.replace("window = 2.0", "window = 20.0"),
+        PAPER.replace("[learning]", "[learning]\nsubsteps = 0"),
+        "not toml at all [",
+    ],
+)
 def test_bad_inputs_exit_nonzero_with_one_message(tmp_path, text):
     f = tmp_path / "bad.toml"
     f.write_text(text)
@@ -79,8 +103,9 @@ def test_bad_inputs_exit_nonzero_with_one_message(tmp_path, text):
 
 
 def test_missing_file_exits_nonzero(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "sprl", "solve", str(tmp_path / "nope.toml")],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sprl", "solve", str(tmp_path / "nope.toml")], capture_output=True, text=True
+    )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
 
 
@@ -103,8 +128,9 @@ def test_points_below_two_exits_2_with_one_line(tmp_path):
     # Was status 1 (a bare SystemExit with a message).
     f = tmp_path / "paper.toml"
     f.write_text(PAPER)
-    proc = subprocess.run([sys.executable, "-m", "sprl", "solve", str(f), "--points", "1", "--quiet"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sprl", "solve", str(f), "--points", "1", "--quiet"], capture_output=True, text=True
+    )
     assert proc.returncode == 2
     assert proc.stderr.startswith("sprl: error:") and "--points" in proc.stderr and "Traceback" not in proc.stderr
 
@@ -151,11 +177,15 @@ def test_failed_learning_still_writes_the_model_based_results(tmp_path, capsys):
 def test_a_closed_pipe_ends_quietly(tmp_path):
     f = tmp_path / "paper.toml"
     f.write_text(PAPER)
-    proc = subprocess.run(f"{sys.executable} -m sprl solve {f} --quiet | head -1", shell=True, capture_output=True,
-                          text=True, timeout=120)
+    proc = subprocess.run(
+        f"{sys.executable} -m sprl solve {f} --quiet | head -1", shell=True, capture_output=True, text=True, timeout=120
+    )
     assert proc.stdout.startswith("problem ") and proc.stderr == ""
-    status = subprocess.run(["bash", "-c", f"set -o pipefail; {sys.executable} -m sprl solve {f} --quiet | head -c 10"],
-                            capture_output=True, timeout=120)
+    status = subprocess.run(
+        ["bash", "-c", f"set -o pipefail; {sys.executable} -m sprl solve {f} --quiet | head -c 10"],
+        capture_output=True,
+        timeout=120,
+    )
     assert status.returncode in (0, 141) and b"Traceback" not in status.stderr
 
 
@@ -165,8 +195,9 @@ def test_ctrl_c_ends_quietly(tmp_path):
 
     f = tmp_path / "long.toml"
     f.write_text(PAPER.replace("epsilon = 0.1", "epsilon = 0.0005").replace("window = 2.0", "window = 'auto'"))
-    proc = subprocess.Popen([sys.executable, "-m", "sprl", "solve", str(f)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sprl", "solve", str(f)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     line = proc.stderr.readline()  # the first progress message: the work has started
     assert "exact optimum" in line
     time.sleep(0.2)
@@ -181,14 +212,16 @@ def test_ctrl_c_stops_a_long_rust_phase_within_a_second(tmp_path):
     import time
 
     script = tmp_path / "long.py"
-    script.write_text("import sys, sprl\n"
-                      "p = sprl.paper_example(epsilon=0.01)\n"
-                      "g = sprl.CompositeGains.from_regulators(sprl.initial_regulator(p), sprl.terminal_regulator(p))\n"
-                      "print('start', flush=True)\n"
-                      "try:\n"
-                      "    sprl.simulate_composite(p, g, step=1e-6)\n"
-                      "except KeyboardInterrupt:\n"
-                      "    print('interrupted', flush=True); sys.exit(130)\n")
+    script.write_text(
+        "import sys, sprl\n"
+        "p = sprl.paper_example(epsilon=0.01)\n"
+        "g = sprl.CompositeGains.from_regulators(sprl.initial_regulator(p), sprl.terminal_regulator(p))\n"
+        "print('start', flush=True)\n"
+        "try:\n"
+        "    sprl.simulate_composite(p, g, step=1e-6)\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted', flush=True); sys.exit(130)\n"
+    )
     proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "start"
     time.sleep(1.0)
@@ -199,22 +232,26 @@ def test_ctrl_c_stops_a_long_rust_phase_within_a_second(tmp_path):
     assert time.perf_counter() - sent < 1.5
 
 
-@pytest.mark.parametrize("flags, words", [
-    (["--plot", "{tmp}/out.unknownext"], "extension"),
-    (["--plot", "{tmp}/out"], "extension"),
-    (["--json", "{problem}"], "problem file itself"),
-    (["--json", "{tmp}"], "not a regular file"),
-    (["--plot", "/dev/full"], "not a regular file"),
-    (["--json", ""], "needs a file name"),
-    (["--json", "{tmp}/no/such/dir/out.json"], "not writable"),
-    (["--points", "100000000"], "--points"),
-])
+@pytest.mark.parametrize(
+    "flags, words",
+    [
+        (["--plot", "{tmp}/out.unknownext"], "extension"),
+        (["--plot", "{tmp}/out"], "extension"),
+        (["--json", "{problem}"], "problem file itself"),
+        (["--json", "{tmp}"], "not a regular file"),
+        (["--plot", "/dev/full"], "not a regular file"),
+        (["--json", ""], "needs a file name"),
+        (["--json", "{tmp}/no/such/dir/out.json"], "not writable"),
+        (["--points", "100000000"], "--points"),
+    ],
+)
 def test_bad_outputs_are_refused_before_any_work(tmp_path, flags, words):
     f = tmp_path / "paper.toml"
     f.write_text(PAPER)
     flags = [v.format(tmp=tmp_path, problem=f) for v in flags]
-    proc = subprocess.run([sys.executable, "-m", "sprl", "solve", str(f), *flags], capture_output=True, text=True,
-                          timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sprl", "solve", str(f), *flags], capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 2 and words in proc.stderr and "Traceback" not in proc.stderr
     assert "exact optimum" not in proc.stderr  # refused before the first phase
     assert f.read_text() == PAPER
@@ -246,17 +283,21 @@ def test_json_is_written_atomically_and_strictly(tmp_path, monkeypatch):
         json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))
 
 
-@pytest.mark.parametrize("text, words", [
-    (PAPER.replace("epsilon = 0.1", "epsilon = " + "9" * 400), "too large"),
-    (PAPER.replace("epsilon = 0.1", "epsilon = 1e-320"), "epsilon"),
-    (PAPER.replace("epsilon = 0.1", "horizon = true"), "horizon must be a number"),
-    (PAPER.replace("epsilon = 0.1", 'horizon = "10"'), "horizon must be a number"),
-    (PAPER + "\n".join(f"k{i} = 1" for i in range(3000)), "and 2990 more"),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        (PAPER.replace("epsilon = 0.1", "epsilon = " + "9" * 400), "too large"),
+        (PAPER.replace("epsilon = 0.1", "epsilon = 1e-320"), "epsilon"),
+        (PAPER.replace("epsilon = 0.1", "horizon = true"), "horizon must be a number"),
+        (PAPER.replace("epsilon = 0.1", 'horizon = "10"'), "horizon must be a number"),
+        (PAPER + "\n".join(f"k{i} = 1" for i in range(3000)), "and 2990 more"),
+    ],
+)
 def test_numbers_and_keys_are_checked_once(tmp_path, text, words):
     f = tmp_path / "bad.toml"
     f.write_text(text)
-    proc = subprocess.run([sys.executable, "-m", "sprl", "solve", str(f), "--quiet"], capture_output=True, text=True,
-                          timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sprl", "solve", str(f), "--quiet"], capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 2 and words in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
     assert len(proc.stderr) < 2000 and proc.stderr.count(str(f)) <= 1

@@ -90,17 +90,28 @@ def test_a_fast_smooth_callable_is_tabulated_finer_until_it_agrees():
 
 
 def test_physical_time_expressions_use_t():
-    p = sprl.Problem.create("[[-1 - 0.01*t]]", [[1.0]], [[1.0]], [[1.0]], horizon=100.0, x0=[1.0], xT=[0.0],
-                            time="physical")
+    p = sprl.Problem.create(
+        "[[-1 - 0.01*t]]", [[1.0]], [[1.0]], [[1.0]], horizon=100.0, x0=[1.0], xT=[0.0], time="physical"
+    )
     np.testing.assert_allclose(p.at(1.0)[0], [[-2.0]], rtol=1e-12)
     with pytest.raises(sprl.ExpressionError, match="only t and pi"):
-        sprl.Problem.create("[[-1 - 0.01*tau]]", [[1.0]], [[1.0]], [[1.0]], horizon=100.0, x0=[1.0], xT=[0.0],
-                            time="physical")
+        sprl.Problem.create(
+            "[[-1 - 0.01*tau]]", [[1.0]], [[1.0]], [[1.0]], horizon=100.0, x0=[1.0], xT=[0.0], time="physical"
+        )
 
 
-@pytest.mark.parametrize("value", [math.nan, [[math.inf]], {"polynomial": [[[1.0]], [[math.nan]]]},
-                                   {"tau": [0, 1], "values": [[[1.0]], [[math.nan]]]}, "tau +", "nan",
-                                   lambda tau: [[math.nan]]])
+@pytest.mark.parametrize(
+    "value",
+    [
+        math.nan,
+        [[math.inf]],
+        {"polynomial": [[[1.0]], [[math.nan]]]},
+        {"tau": [0, 1], "values": [[[1.0]], [[math.nan]]]},
+        "tau +",
+        "nan",
+        lambda tau: [[math.nan]],
+    ],
+)
 def test_every_bad_form_names_the_coefficient(value):
     # A scalar NaN used to say only "constant coefficient contains NaN" (found by the grammar fuzzer).
     with pytest.raises(sprl.SprlError) as info:

@@ -48,8 +48,7 @@ def test_replanning_cuts_terminal_miss_100x():
 def test_switching_needs_scalar():
     from sprl import Problem
 
-    p = Problem.create([[0.0, 1.0], [-1.0, -1.0]], [[0.0], [1.0]], np.eye(2), [[1.0]], horizon=10,
-                       x0=[1, 0], xT=[0, 1])
+    p = Problem.create([[0.0, 1.0], [-1.0, -1.0]], [[0.0], [1.0]], np.eye(2), [[1.0]], horizon=10, x0=[1, 0], xT=[0, 1])
     with pytest.raises(ShapeError, match="scalar"):
         simulate_composite(p, model_gains(p), form="switching")
     # The general forms work for n > 1.
@@ -84,9 +83,16 @@ CHAIN_A = np.array([[-0.6, 0.3, 0.0], [0.3, -0.6, 0.3], [0.0, 0.3, -0.5]])
 CHAIN_B = np.array([[1.0], [0.0], [0.0]])
 
 # Jiang & Jiang (2012)'s turbocharged diesel engine (6 states, 2 inputs; modes -85 ... -0.023 1/s).
-ENGINE_A = np.array([[-0.4125, -0.0248, 0.0741, 0.0089, 0, 0], [101.5873, -7.2651, 2.7608, 2.8068, 0, 0],
-                     [0.0704, 0.0085, -0.0741, -0.0089, 0, 0.0200], [0.0878, 0.2672, 0, -0.3674, 0.0044, 0.3962],
-                     [-1.8414, 0.0990, 0, 0, -0.0343, -0.0330], [0, 0, 0, -359.0, 187.5364, -87.0316]])
+ENGINE_A = np.array(
+    [
+        [-0.4125, -0.0248, 0.0741, 0.0089, 0, 0],
+        [101.5873, -7.2651, 2.7608, 2.8068, 0, 0],
+        [0.0704, 0.0085, -0.0741, -0.0089, 0, 0.0200],
+        [0.0878, 0.2672, 0, -0.3674, 0.0044, 0.3962],
+        [-1.8414, 0.0990, 0, 0, -0.0343, -0.0330],
+        [0, 0, 0, -359.0, 187.5364, -87.0316],
+    ]
+)
 ENGINE_B = np.array([[-0.0042, 0.0064], [-1.0360, 1.5849], [0.0042, 0], [0.1261, 0], [0, -0.0168], [0, 0]])
 
 
@@ -96,6 +102,7 @@ def run_controller_in_dop853(p, ctrl, t, rtol=1e-12, method="DOP853", **kw):
     def f(s, x):
         A, B, _, _ = p.at(s / p.horizon)
         return A @ x + B @ ctrl(s, x)
+
     sol = solve_ivp(f, (0.0, p.horizon), p.x0, method=method, rtol=rtol, atol=1e-2 * rtol, dense_output=True, **kw)
     assert sol.success
     return sol.sol(t).T
@@ -169,8 +176,9 @@ def random_plant(seed):
     S = rng.normal(size=(n, n)) + 2 * np.eye(n)
     A = S @ A @ np.linalg.inv(S)
     B = rng.normal(size=(n, m))
-    return Problem.create(A, B, np.eye(n), np.eye(m), horizon=float(rng.choice([5.0, 20.0])), x0=rng.normal(size=n),
-                          xT=rng.normal(size=n))
+    return Problem.create(
+        A, B, np.eye(n), np.eye(m), horizon=float(rng.choice([5.0, 20.0])), x0=rng.normal(size=n), xT=rng.normal(size=n)
+    )
 
 
 @pytest.mark.parametrize("seed", range(10))
@@ -183,8 +191,9 @@ def test_simulation_and_controller_agree_in_an_independent_solver(seed):
     g = model_gains(p)
     run = simulate_composite(p, g, form="feedback")
     A, B, _, _ = p.at(0.0)
-    ref = run_controller_in_dop853(p, g.controller(horizon=p.horizon, x0=p.x0, xT=p.xT), run.t, rtol=1e-10,
-                                   method="Radau", jac=A - B @ g.Ka)
+    ref = run_controller_in_dop853(
+        p, g.controller(horizon=p.horizon, x0=p.x0, xT=p.xT), run.t, rtol=1e-10, method="Radau", jac=A - B @ g.Ka
+    )
     scale = max(1.0, np.abs(ref).max())
     assert np.abs(run.x - ref).max() <= 1e-7 * scale
 
@@ -211,8 +220,11 @@ def test_a_composite_beyond_its_theory_is_flagged(monkeypatch, tmp_path):
         out = real(*args, **kwargs)
         out["warnings"] = ["model: injected"]
         return out
+
     monkeypatch.setattr(sprl.summary, "solve_problem", flagged)
     path = tmp_path / "p.toml"
-    path.write_text('horizon = 10.0\nx0 = [0.5]\nxT = [0.9]\n[coefficients]\nA = [[-1.0]]\nB = [[1.0]]\n'
-                    'Q = [[1.0]]\nR = [[1.0]]\n', encoding="utf-8")
+    path.write_text(
+        "horizon = 10.0\nx0 = [0.5]\nxT = [0.9]\n[coefficients]\nA = [[-1.0]]\nB = [[1.0]]\nQ = [[1.0]]\nR = [[1.0]]\n",
+        encoding="utf-8",
+    )
     assert main(["solve", str(path), "--no-learning", "--quiet"]) == RESULT_WARNING

@@ -11,6 +11,7 @@ def true_plant(p):
     def f(t, x, ctrl):
         A, B, _, _ = p.at(t / p.horizon)
         return A @ x + B @ ctrl(t, x)
+
     return f
 
 
@@ -24,8 +25,16 @@ def test_learned_controller_in_solve_ivp_matches_sprls_own_run(form):
     ctrl = res.controller(form)
     f = true_plant(p)
     run = sprl.simulate_composite(p, res.composite_gains(), form=form, step=1e-3)
-    sol = solve_ivp(lambda t, x: f(t, x, ctrl), (0, p.horizon), p.x0, method="DOP853", rtol=1e-12, atol=1e-14,
-                    t_eval=run.t, dense_output=False)
+    sol = solve_ivp(
+        lambda t, x: f(t, x, ctrl),
+        (0, p.horizon),
+        p.x0,
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-14,
+        t_eval=run.t,
+        dense_output=False,
+    )
     assert sol.success
     np.testing.assert_allclose(sol.y.T, run.x, atol=1e-6)
     u = np.array([ctrl(t, x) for t, x in zip(run.t, run.x)])
@@ -61,8 +70,13 @@ def test_replanned_controller_in_a_sampled_loop():
         for k in range(int(round(p.horizon / dt))):
             t = k * dt
             u = ctrl(t, x)
-            sol = solve_ivp(lambda s, z, u=u: p.at(s / p.horizon)[0] @ z + p.at(s / p.horizon)[1] @ u, (t, t + dt), x,
-                            rtol=1e-10, atol=1e-12)
+            sol = solve_ivp(
+                lambda s, z, u=u: p.at(s / p.horizon)[0] @ z + p.at(s / p.horizon)[1] @ u,
+                (t, t + dt),
+                x,
+                rtol=1e-10,
+                atol=1e-12,
+            )
             x = sol.y[:, -1]
         misses[form] = float(np.abs(x - p.xT).max())
     assert misses["replanned"] < 0.1 * misses["feedback"], misses
@@ -79,9 +93,15 @@ def test_learn_regulators_from_recorded_reads_both_ends():
     A, B = np.array([[0.0, 1.0], [-1.0, -0.4]]), np.array([[0.0], [1.0]])
     p = sprl.Problem.create(A, B, np.eye(2), [[1.0]], horizon=20.0, x0=[1.0, 0.0], xT=[0.0, 0.0])
     opts = sprl.LearningOptions(substeps=10)
-    t, x, u = p.core.plant.collect_samples(p.x0, 0.0, 20.0, interval=0.01, substeps=10, k0=np.zeros((1, 2)),
-                                     **dict(zip(("frequencies", "phases", "amplitude"),
-                                                sprl.learning.probe._signal(2, 1, opts))))
+    t, x, u = p.core.plant.collect_samples(
+        p.x0,
+        0.0,
+        20.0,
+        interval=0.01,
+        substeps=10,
+        k0=np.zeros((1, 2)),
+        **dict(zip(("frequencies", "phases", "amplitude"), sprl.learning.probe._signal(2, 1, opts))),
+    )
     res = sprl.learn_regulators_from_recorded(t, x, u, Q=np.eye(2), R=[[1.0]], interval=0.02)
     Ka = sprl.lqr(A, B, np.eye(2), np.eye(1))[0]
     Kb = sprl.lqr(-A, -B, np.eye(2), np.eye(1))[0]
@@ -129,9 +149,11 @@ def test_lqr_accepts_scipys_root_on_random_well_posed_plants(seed):
 
 def rk4_with_controller(p, ctrl, grid):
     """A user's fixed-step RK4 loop on sprl's own grid: each step's first stage is the measurement."""
+
     def f(t, x, u):
         A, B, _, _ = p.at(t / p.horizon)
         return A @ x + B @ u
+
     x = np.array(p.x0, float)
     xs, us = [x.copy()], [ctrl(0.0, x, sample=False)]
     for t0, h, steps, _ in grid:
@@ -150,8 +172,9 @@ def rk4_with_controller(p, ctrl, grid):
     return np.array(xs), np.array(us)
 
 
-@pytest.mark.parametrize("form", [sprl.Additive(), sprl.Feedback(), sprl.Switching(), sprl.Replanned(),
-                                  sprl.Replanned(replan_every=7)])
+@pytest.mark.parametrize(
+    "form", [sprl.Additive(), sprl.Feedback(), sprl.Switching(), sprl.Replanned(), sprl.Replanned(replan_every=7)]
+)
 def test_the_controller_in_an_rk4_loop_is_the_simulation(form):
     # Issue 23: one control law. The Controller in a fixed-step RK4 loop at sprl's own step (the core's grid)
     # reproduces simulate_composite to 1e-9 in x and u, for every form: the same split, stop rule and
@@ -203,9 +226,15 @@ def test_a_controller_keeps_the_time_of_its_start():
     A, B = np.array([[0.0, 1.0], [-1.0, -0.4]]), np.array([[0.0], [1.0]])
     p = sprl.Problem.create(A, B, np.eye(2), [[1.0]], horizon=10.0, x0=[1.0, 0.0], xT=[0.0, 0.0])
     opts = sprl.LearningOptions(substeps=10)
-    t, x, u = p.core.plant.collect_samples(p.x0, 0.0, 10.0, interval=0.01, substeps=10, k0=np.zeros((1, 2)),
-                                           **dict(zip(("frequencies", "phases", "amplitude"),
-                                                      sprl.learning.probe._signal(2, 1, opts))))
+    t, x, u = p.core.plant.collect_samples(
+        p.x0,
+        0.0,
+        10.0,
+        interval=0.01,
+        substeps=10,
+        k0=np.zeros((1, 2)),
+        **dict(zip(("frequencies", "phases", "amplitude"), sprl.learning.probe._signal(2, 1, opts))),
+    )
     res = sprl.learn_regulators_from_recorded(t + 100.0, x, u, Q=np.eye(2), R=[[1.0]], interval=0.02)
     ctrl = res.controller()
     assert ctrl.t0 == pytest.approx(100.0) and ctrl.horizon == pytest.approx(10.0)

@@ -13,15 +13,50 @@ import pytest
 
 import sprl
 
-MODULES = ["problem", "plant", "coefficients", "layers", "riccati", "exact", "composite", "learning",
-           "problem_file", "sweep", "summary", "expr", "plotting"]
+MODULES = [
+    "problem",
+    "plant",
+    "coefficients",
+    "layers",
+    "riccati",
+    "exact",
+    "composite",
+    "learning",
+    "problem_file",
+    "sweep",
+    "summary",
+    "expr",
+    "plotting",
+]
 
 # the public entry points the API reference documents: each shows an example
-DOCUMENTED = ["Problem", "Problem.create", "paper_example", "Plant.from_matrices", "Plant.from_function", "Plant.from_statespace",
-              "solve_exact", "solve_bvp_reference", "lqr", "initial_regulator", "terminal_regulator",
-              "CompositeGains", "simulate_composite", "Controller", "compare", "learn_regulators",
-              "learn_regulator", "learn_from_recorded", "learn_regulators_from_recorded", "rows_from_samples",
-              "explore", "parse_problem", "load_problem", "sweep", "Study"]
+DOCUMENTED = [
+    "Problem",
+    "Problem.create",
+    "paper_example",
+    "Plant.from_matrices",
+    "Plant.from_function",
+    "Plant.from_statespace",
+    "solve_exact",
+    "solve_bvp_reference",
+    "lqr",
+    "initial_regulator",
+    "terminal_regulator",
+    "CompositeGains",
+    "simulate_composite",
+    "Controller",
+    "compare",
+    "learn_regulators",
+    "learn_regulator",
+    "learn_from_recorded",
+    "learn_regulators_from_recorded",
+    "rows_from_samples",
+    "explore",
+    "parse_problem",
+    "load_problem",
+    "sweep",
+    "Study",
+]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -6,12 +6,16 @@ from sprl import Problem, paper_example, solve_bvp_reference, solve_exact
 
 def two_state(T):
     A = lambda t: [[0.0, 1.0], [-1.0 - 0.5 * t, -0.4 + 0.2 * np.sin(2 * t)]]  # noqa: E731
-    return Problem.create(A, lambda t: [[0.0], [1.0 + 0.3 * t]], np.eye(2), [[1.0]], horizon=T,
-                          x0=[1.0, -0.5], xT=[0.3, 0.2])
+    return Problem.create(
+        A, lambda t: [[0.0], [1.0 + 0.3 * t]], np.eye(2), [[1.0]], horizon=T, x0=[1.0, -0.5], xT=[0.3, 0.2]
+    )
 
 
-@pytest.mark.parametrize("make, T", [(lambda T: paper_example(horizon=T), T) for T in (1.0, 5.0, 20.0, 100.0)]
-                         + [(two_state, T) for T in (2.0, 10.0, 40.0)])
+@pytest.mark.parametrize(
+    "make, T",
+    [(lambda T: paper_example(horizon=T), T) for T in (1.0, 5.0, 20.0, 100.0)]
+    + [(two_state, T) for T in (2.0, 10.0, 40.0)],
+)
 def test_dichotomy_agrees_with_solve_bvp(make, T):
     prob = make(T)
     ex = solve_exact(prob)

@@ -18,19 +18,22 @@ def test_scalar_expression_is_1x1():
     assert compile_expression("1 + 0.5*tau")(np.array([1.0])).shape == (1, 1, 1)
 
 
-@pytest.mark.parametrize("source, token", [
-    ("__import__('os').system('true')", "__import__"),
-    ("tau.__class__", "__class__"),
-    ("[[open('x')]]", "open"),
-    ("(lambda: 1)()", "Lambda"),
-    ("2 ** 1000", "exponent"),
-    ("x + 1", "'x'"),
-    ("[[1 if tau else 2]]", "IfExp"),
-    ("'abc'", "not a real number"),
-    ("tau[0]", "subscript"),
-    ("sin(tau, tau)", "one positional"),
-    ("1 +", "syntax"),
-])
+@pytest.mark.parametrize(
+    "source, token",
+    [
+        ("__import__('os').system('true')", "__import__"),
+        ("tau.__class__", "__class__"),
+        ("[[open('x')]]", "open"),
+        ("(lambda: 1)()", "Lambda"),
+        ("2 ** 1000", "exponent"),
+        ("x + 1", "'x'"),
+        ("[[1 if tau else 2]]", "IfExp"),
+        ("'abc'", "not a real number"),
+        ("tau[0]", "subscript"),
+        ("sin(tau, tau)", "one positional"),
+        ("1 +", "syntax"),
+    ],
+)
 def test_forbidden_constructs_name_the_token(source, token):
     with pytest.raises(ExpressionError, match=None) as info:
         compile_expression(source)

@@ -20,7 +20,8 @@ def layouts(a):
     big[tuple(slice(None, None, 2) for _ in a.shape)] = a
     strided = big[tuple(slice(None, None, 2) for _ in a.shape)]
     flipped = np.ascontiguousarray(a[tuple(slice(None, None, -1) for _ in a.shape)])[
-        tuple(slice(None, None, -1) for _ in a.shape)]
+        tuple(slice(None, None, -1) for _ in a.shape)
+    ]
     out = {"C": a, "F": np.asfortranarray(a), "strided": strided, "negative": flipped}
     for name, v in out.items():
         np.testing.assert_array_equal(v, a, err_msg=name)
@@ -54,8 +55,10 @@ def record():
 def test_learn_from_recorded_is_layout_independent(record):
     t, x, u, A, B = record
     opts = sprl.LearningOptions(max_error=np.inf)
-    res = {k: sprl.learn_from_recorded(t, xv, uv, np.eye(2), 1.0, options=opts).K
-           for (k, xv), uv in zip(layouts(x).items(), layouts(u).values())}
+    res = {
+        k: sprl.learn_from_recorded(t, xv, uv, np.eye(2), 1.0, options=opts).K
+        for (k, xv), uv in zip(layouts(x).items(), layouts(u).values())
+    }
     same(res)
     K = sprl.lqr(A, B, np.eye(2), 1.0)[0]
     assert np.abs(res["F"] - K).max() < 1e-3 * np.abs(K).max()
@@ -66,20 +69,33 @@ def test_rows_from_samples_and_both_regulators_are_layout_independent(record):
     xs, us, ts = layouts(x), layouts(u), layouts(t)
     same({k: sprl.rows_from_samples(ts[k], xs[k], us[k]).ixx for k in xs})
     opts = sprl.LearningOptions(max_error=np.inf)
-    same({k: (lambda r: (r.Ka, r.Kb))(sprl.learn_regulators_from_recorded(ts[k], xs[k], us[k], Q=np.eye(2), R=1.0,
-                                                                          options=opts)) for k in xs})
+    same(
+        {
+            k: (lambda r: (r.Ka, r.Kb))(
+                sprl.learn_regulators_from_recorded(ts[k], xs[k], us[k], Q=np.eye(2), R=1.0, options=opts)
+            )
+            for k in xs
+        }
+    )
 
 
 def test_policy_iteration_and_pairs_are_layout_independent():
-    p = sprl.Problem.create([[0.0, 1.0], [-1.0, -0.5]], [[0.0], [1.0]], np.eye(2), [[1.0]], horizon=10.0,
-                            x0=[1.0, 0.0], xT=[0.0, 0.0])
+    p = sprl.Problem.create(
+        [[0.0, 1.0], [-1.0, -0.5]], [[0.0], [1.0]], np.eye(2), [[1.0]], horizon=10.0, x0=[1.0, 0.0], xT=[0.0, 0.0]
+    )
     ep = sprl.explore(p)
     blocks = {name: layouts(getattr(ep, name)) for name in ("dxx", "ixx", "ixu", "x", "ix", "iu")}
     k0 = layouts(np.zeros((1, 2)))
     q = layouts(np.eye(2))
     kw = dict(tol=1e-10, max_iter=50, rank_rtol=1e-12)
-    same({k: sprl._core.policy_iteration(blocks["dxx"][k], blocks["ixx"][k], blocks["ixu"][k], q[k], [[1.0]], k0[k],
-                                         **kw).K for k in k0})
+    same(
+        {
+            k: sprl._core.policy_iteration(
+                blocks["dxx"][k], blocks["ixx"][k], blocks["ixu"][k], q[k], [[1.0]], k0[k], **kw
+            ).K
+            for k in k0
+        }
+    )
     same({k: sprl._core.frozen_pair(blocks["x"][k], blocks["ix"][k], blocks["iu"][k]) for k in k0})
     same({k: sprl.learn_regulator(ep, q[k], [[1.0]], initial_gain=k0[k]).K for k in k0})
 
@@ -90,14 +106,15 @@ def test_model_entry_points_are_layout_independent():
     As, Bs, Qs, Rs = layouts(A), layouts(B), layouts(np.diag([1.0, 2.0, 3.0])), layouts(np.diag([1.0, 0.5]))
     same({k: sprl.lqr(As[k], Bs[k], Qs[k], Rs[k])[0] for k in As})
     x0s = layouts(np.array([1.0, 0.0, -1.0]))
-    probs = {k: sprl.Problem.create(As[k], Bs[k], Qs[k], Rs[k], horizon=12.0, x0=x0s[k], xT=x0s["C"][::-1].copy())
-             for k in As}
+    probs = {
+        k: sprl.Problem.create(As[k], Bs[k], Qs[k], Rs[k], horizon=12.0, x0=x0s[k], xT=x0s["C"][::-1].copy())
+        for k in As
+    }
     same({k: sprl.solve_exact(probs[k]).x for k in As})
     table = layouts(np.stack([A, 1.1 * A, 1.2 * A]))
     same({k: sprl.as_coefficient({"tau": [0.0, 0.5, 1.0], "values": table[k]})(0.3) for k in table})
     ra, rb = sprl.initial_regulator(probs["C"]), sprl.terminal_regulator(probs["C"])
-    gains = {k: sprl.CompositeGains(*(layouts(v)[k] for v in (ra.K, rb.K, ra.closed_loop, rb.closed_loop)))
-             for k in As}
+    gains = {k: sprl.CompositeGains(*(layouts(v)[k] for v in (ra.K, rb.K, ra.closed_loop, rb.closed_loop))) for k in As}
     same({k: sprl.simulate_composite(probs["C"], gains[k]).x for k in As})
     ctrl = gains["C"].controller(horizon=12.0, x0=x0s["C"], xT=x0s["C"][::-1].copy())
     same({k: ctrl(1.0, v) for k, v in x0s.items()})

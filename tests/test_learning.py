@@ -30,8 +30,15 @@ def rel(a, b):
 
 def lti(A, B, T=20.0, x0=None, xT=None):
     n = A.shape[0]
-    return Problem.create(A, B, np.eye(n), np.eye(B.shape[1]), horizon=T,
-                          x0=np.ones(n) if x0 is None else x0, xT=np.zeros(n) if xT is None else xT)
+    return Problem.create(
+        A,
+        B,
+        np.eye(n),
+        np.eye(B.shape[1]),
+        horizon=T,
+        x0=np.ones(n) if x0 is None else x0,
+        xT=np.zeros(n) if xT is None else xT,
+    )
 
 
 def test_core_third_order_gain_matches_are(third_order):
@@ -134,8 +141,7 @@ def test_auto_window_reports_its_length_and_trials(third_order):
     own = [t.estimate.total for t in trials if t.estimate is not None and t.drift == reg.drift]
     other = [t.estimate.total for t in trials if t.estimate is not None and t.drift != reg.drift]
     assert reg.error_estimate.total == min(own)
-    assert not other or reg.drift or \
-        reg.error_estimate.total < 0.25 * min(other)
+    assert not other or reg.drift or reg.error_estimate.total < 0.25 * min(other)
     assert {"pi", "ce"} == set(reg.alternatives) and reg.gain in ("pi", "ce")
     assert 0 < res.initial.window <= p.horizon / 2
     assert rel(res.Ka, initial_regulator(p).K) < 1e-7
@@ -153,8 +159,7 @@ def test_recorded_data_accuracy_against_sampling_rate(third_order, h, bound):
     p = lti(A, B, x0=[0, 0, 0])
     opts = LearningOptions(interval=h, substeps=4, max_frequency=20.0)
     ep = explore(p, opts, t1=5.0)
-    res = learn_from_recorded(ep.t, ep.x, ep.u, np.eye(3), np.eye(1), interval=10 * h,
-                              initial_gain=np.zeros((1, 3)))
+    res = learn_from_recorded(ep.t, ep.x, ep.u, np.eye(3), np.eye(1), interval=10 * h, initial_gain=np.zeros((1, 3)))
     assert rel(res.K, are_gain(A, B, np.eye(3), np.eye(1))) < bound
 
 

@@ -35,8 +35,9 @@ def recorded(plant: str, seed: int):
         return 0.5 * np.sin(np.multiply.outer(t, w) + ph).sum(axis=-1)
 
     t = np.arange(20001) / 1000.0
-    sol = solve_ivp(lambda s, x: A @ x + B @ u(np.array(s)), (0, 20), x0, method="DOP853", rtol=1e-11, atol=1e-13,
-                    t_eval=t)
+    sol = solve_ivp(
+        lambda s, x: A @ x + B @ u(np.array(s)), (0, 20), x0, method="DOP853", rtol=1e-11, atol=1e-13, t_eval=t
+    )
     return t, sol.y.T, u(t)
 
 
@@ -57,9 +58,15 @@ def learned(plant: str, seed: int, sigma: float, estimator: str, gain: str = "pi
     # instrumental variables); certainty equivalence is tested on the same data below.
     t, x, u = noisy(plant, seed, sigma)
     n, m = x.shape[1], u.shape[1]
-    L = sprl.learn_from_recorded(t, x, u, np.eye(n), np.eye(m), interval=0.02,
-                                 options=sprl.LearningOptions(max_error=np.inf, gain=gain, drift=drift,
-                                                              estimator=estimator))
+    L = sprl.learn_from_recorded(
+        t,
+        x,
+        u,
+        np.eye(n),
+        np.eye(m),
+        interval=0.02,
+        options=sprl.LearningOptions(max_error=np.inf, gain=gain, drift=drift, estimator=estimator),
+    )
     K = truth(plant)
     return np.abs(L.K - K).max() / np.abs(K).max(), L
 

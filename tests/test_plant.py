@@ -12,13 +12,16 @@ B = np.array([[0.0], [1.0]])
 
 
 def learn(plant, **kw):
-    return sprl.learn_regulators(plant, sprl.LearningOptions(**kw), Q=np.eye(2), R=np.eye(1), horizon=40.0,
-                                 x0=[1.0, 0.0], xT=[0.0, 0.0])
+    return sprl.learn_regulators(
+        plant, sprl.LearningOptions(**kw), Q=np.eye(2), R=np.eye(1), horizon=40.0, x0=[1.0, 0.0], xT=[0.0, 0.0]
+    )
 
 
 def check_are(res, A, B):
-    for reg, K in ((res.initial, sprl.lqr(A, B, np.eye(2), np.eye(1))[0]),
-                   (res.terminal, sprl.lqr(-A, -B, np.eye(2), np.eye(1))[0])):
+    for reg, K in (
+        (res.initial, sprl.lqr(A, B, np.eye(2), np.eye(1))[0]),
+        (res.terminal, sprl.lqr(-A, -B, np.eye(2), np.eye(1))[0]),
+    ):
         err = np.abs(reg.K - K).max() / np.abs(K).max()
         assert err <= reg.error_estimate.total and err < 1e-7, (err, reg.error_estimate)
 
@@ -32,8 +35,10 @@ def test_a_python_control_statespace_plant_learns_the_are_gain():
 
 
 def test_scipy_systems_are_plants():
-    for sys in (scipy.signal.StateSpace(A, B, np.eye(2), np.zeros((2, 1))),
-                scipy.signal.lti([1.0], [1.0, 0.4, 1.0])):  # the same oscillator as a transfer function
+    for sys in (
+        scipy.signal.StateSpace(A, B, np.eye(2), np.zeros((2, 1))),
+        scipy.signal.lti([1.0], [1.0, 0.4, 1.0]),
+    ):  # the same oscillator as a transfer function
         plant = sprl.Plant.from_statespace(sys)
         assert (plant.states, plant.inputs) == (2, 1)
     check_are(learn(sprl.Plant.from_statespace(scipy.signal.StateSpace(A, B, np.eye(2), np.zeros((2, 1))))), A, B)
@@ -77,11 +82,19 @@ def test_a_function_plants_errors_reach_the_caller():
     with pytest.raises(Boom, match="sensor failure"):
         sprl.explore(sprl.Plant.from_function(raising, states=1, inputs=1), sprl.LearningOptions(), t1=1.0, x0=[1.0])
     with pytest.raises(sprl.ShapeError):
-        sprl.explore(sprl.Plant.from_function(lambda t, x, u: np.zeros(3), states=1, inputs=1),
-                     sprl.LearningOptions(), t1=1.0, x0=[1.0])
+        sprl.explore(
+            sprl.Plant.from_function(lambda t, x, u: np.zeros(3), states=1, inputs=1),
+            sprl.LearningOptions(),
+            t1=1.0,
+            x0=[1.0],
+        )
     with pytest.raises(sprl.NonFiniteError):
-        sprl.explore(sprl.Plant.from_function(lambda t, x, u: np.array([np.nan]), states=1, inputs=1),
-                     sprl.LearningOptions(), t1=1.0, x0=[1.0])
+        sprl.explore(
+            sprl.Plant.from_function(lambda t, x, u: np.array([np.nan]), states=1, inputs=1),
+            sprl.LearningOptions(),
+            t1=1.0,
+            x0=[1.0],
+        )
     with pytest.raises(sprl.InvalidArgumentError, match="states"):
         sprl.Plant.from_function(lambda t, x, u: x, states=0, inputs=1)
     with pytest.raises(sprl.InvalidArgumentError, match="needs Q"):
@@ -90,8 +103,10 @@ def test_a_function_plants_errors_reach_the_caller():
 
 def pendulum(g_over_l=1.0, damping=0.5):
     """θ'' = -(g/l) sin θ - b θ' + u about the hanging equilibrium θ = 0."""
+
     def f(t, x, u):
         return np.array([x[1], -g_over_l * np.sin(x[0]) - damping * x[1] + u[0]])
+
     A_lin = np.array([[0.0, 1.0], [-g_over_l, -damping]])
     return f, A_lin, np.array([[0.0], [1.0]])
 
@@ -116,8 +131,9 @@ def test_the_pendulum_gallery_example_runs():
     import runpy
     from pathlib import Path
 
-    runpy.run_path(str(Path(__file__).resolve().parents[1] / "examples" / "gallery" / "pendulum.py"),
-                   run_name="__main__")
+    runpy.run_path(
+        str(Path(__file__).resolve().parents[1] / "examples" / "gallery" / "pendulum.py"), run_name="__main__"
+    )
 
 
 def test_problem_from_statespace_and_a_system_passed_as_a_matrix():
@@ -137,8 +153,9 @@ def test_a_time_varying_plant_is_not_run_past_its_horizon():
         sprl.learn_regulators(sprl.Plant.from_matrices(A, 1.0), Q=1.0, R=1.0, horizon=10.0, x0=[0.5], xT=[0.9])
     with pytest.raises(sprl.InvalidArgumentError, match="horizon"):
         sprl.explore(sprl.Plant.from_matrices(A, 1.0), t1=2.0, x0=[0.5])
-    res = sprl.learn_regulators(sprl.Plant.from_matrices(A, 1.0, horizon=10.0), Q=1.0, R=1.0, horizon=10.0,
-                                x0=[0.5], xT=[0.9])
+    res = sprl.learn_regulators(
+        sprl.Plant.from_matrices(A, 1.0, horizon=10.0), Q=1.0, R=1.0, horizon=10.0, x0=[0.5], xT=[0.9]
+    )
     Kb = sprl.terminal_regulator(sprl.paper_example(epsilon=0.1)).K
     assert abs(res.Kb[0, 0] - Kb[0, 0]) <= res.terminal.error_estimate.total * abs(Kb[0, 0])
     assert abs(res.Kb[0, 0] - Kb[0, 0]) < 1e-9 * abs(Kb[0, 0])  # the drift model is exact here (measured 1e-14)

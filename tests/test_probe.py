@@ -20,8 +20,7 @@ def chain(n, rate=0.1):
 
 
 def test_log_probe_is_log_spaced_interleaved_and_seeded():
-    p = sprl.Problem.create(np.diag([-1.0, -2.0]), np.eye(2), np.eye(2), np.eye(2), horizon=20.0, x0=[1, 1],
-                            xT=[0, 0])
+    p = sprl.Problem.create(np.diag([-1.0, -2.0]), np.eye(2), np.eye(2), np.eye(2), horizon=20.0, x0=[1, 1], xT=[0, 0])
     opts = LearningOptions(probe="log", min_frequency=0.5, max_frequency=20.0, sines=10)
     ep = sprl.explore(p, opts, t1=5.0)
     freqs, _, _ = ep.design.signal(2)
@@ -65,7 +64,7 @@ def test_excitation_grows_until_the_regulators_can_be_learned():
         sprl.learn_regulators(p, replace(opts, max_growth=0))
     res = sprl.learn_regulators(p, replace(opts, max_growth=3))
     assert res.growths >= 1
-    assert res.designs[0].sines == 2 ** res.growths and res.designs[0].amplitude == pytest.approx(0.1 * 2**res.growths)
+    assert res.designs[0].sines == 2**res.growths and res.designs[0].amplitude == pytest.approx(0.1 * 2**res.growths)
     K = sprl.lqr(A, B, np.eye(3), np.eye(1))[0]
     err = np.abs(res.Ka - K).max() / np.abs(K).max()
     assert err <= res.initial.error_estimate.total <= sprl.LearningOptions().max_error

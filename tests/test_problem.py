@@ -46,15 +46,18 @@ def test_toml_roundtrip(tmp_path):
     assert pf.learning.seed == 3 and pf.learning.window == 2.0
 
 
-@pytest.mark.parametrize("patch, exc", [
-    (("horizon = 10.0", "horizon = 0.0"), InvalidArgumentError),
-    (("x0 = [0.5]", "x0 = [0.5, 1.0]"), ShapeError),
-    (('R = "[[1 + 0.5*tau]]"', 'R = "[[0.5 - tau]]"'), NotPositiveDefiniteError),
-    (('A = "[[-(1 + 0.2*tau)]]"', 'A = "[[__import__(1)]]"'), InvalidProblemError),
-    (("[learning]", "[learnin]"), ProblemFileError),
-    (("seed = 3", "sed = 3"), ProblemFileError),
-    (("horizon = 10.0", "horizon = [1"), ProblemFileError),
-])
+@pytest.mark.parametrize(
+    "patch, exc",
+    [
+        (("horizon = 10.0", "horizon = 0.0"), InvalidArgumentError),
+        (("x0 = [0.5]", "x0 = [0.5, 1.0]"), ShapeError),
+        (('R = "[[1 + 0.5*tau]]"', 'R = "[[0.5 - tau]]"'), NotPositiveDefiniteError),
+        (('A = "[[-(1 + 0.2*tau)]]"', 'A = "[[__import__(1)]]"'), InvalidProblemError),
+        (("[learning]", "[learnin]"), ProblemFileError),
+        (("seed = 3", "sed = 3"), ProblemFileError),
+        (("horizon = 10.0", "horizon = [1"), ProblemFileError),
+    ],
+)
 def test_bad_files_raise_typed_errors(tmp_path, patch, exc):
     f = tmp_path / "bad.toml"
     f.write_text(PAPER_TOML.replace(*patch))
@@ -68,7 +71,9 @@ def test_validation_errors():
     with pytest.raises(NonFiniteError):
         Problem.create([[np.nan]], [[1.0]], [[1.0]], [[1.0]], horizon=1, x0=[0], xT=[0])
     with pytest.raises(InvalidArgumentError, match="symmetric"):
-        Problem.create(np.zeros((2, 2)), np.eye(2), [[1.0, 1.0], [0.0, 1.0]], np.eye(2), horizon=1, x0=[0, 0], xT=[0, 0])
+        Problem.create(
+            np.zeros((2, 2)), np.eye(2), [[1.0, 1.0], [0.0, 1.0]], np.eye(2), horizon=1, x0=[0, 0], xT=[0, 0]
+        )
     # Hamiltonian eigenvalues on the imaginary axis: A = 0, Q = 0.
     with pytest.raises(AssumptionError, match="imaginary"):
         Problem.create([[0.0]], [[1.0]], [[0.0]], [[1.0]], horizon=5, x0=[1], xT=[0])

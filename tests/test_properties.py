@@ -1,4 +1,5 @@
 """Property tests over random stabilizable time-invariant systems (n <= 6, m <= 3)."""
+
 import numpy as np
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
@@ -38,7 +39,12 @@ def learn(n, m, seed, window=20.0):
     return A, B, K0, K_star, res, (p, opts, Q, R)
 
 
-@settings(max_examples=60, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@settings(
+    max_examples=60,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
 @given(systems)
 @example((6, 1, 6))
 def test_learned_gain_equals_are_gain(sys_):

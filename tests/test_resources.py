@@ -19,20 +19,35 @@ CAPS = {
     "substeps <= 1e6": (lambda: sprl.LearningOptions(substeps=2_000_000), "substeps"),
     "sines <= 1e5": (lambda: sprl.LearningOptions(sines=200_000), "sines"),
     "episode steps <= 1e8": (
-        lambda: sprl.explore(sprl.paper_example(horizon=1000.0), sprl.LearningOptions(interval=1e-3, substeps=200_000),
-                             t1=1000.0), "1e8"),
+        lambda: sprl.explore(
+            sprl.paper_example(horizon=1000.0), sprl.LearningOptions(interval=1e-3, substeps=200_000), t1=1000.0
+        ),
+        "1e8",
+    ),
     "episode data <= 4 GiB": (
-        lambda: sprl.explore(sprl.paper_example(horizon=1000.0), sprl.LearningOptions(interval=1e-5, substeps=1),
-                             t1=1000.0), "GiB"),
+        lambda: sprl.explore(
+            sprl.paper_example(horizon=1000.0), sprl.LearningOptions(interval=1e-5, substeps=1), t1=1000.0
+        ),
+        "GiB",
+    ),
     "closed-loop steps <= 1e8": (
-        lambda: sprl.simulate_composite(sprl.paper_example(epsilon=0.1), paper_gains(sprl.paper_example(epsilon=0.1)),
-                                        step=1e-8), "1e8"),
+        lambda: sprl.simulate_composite(
+            sprl.paper_example(epsilon=0.1), paper_gains(sprl.paper_example(epsilon=0.1)), step=1e-8
+        ),
+        "1e8",
+    ),
     "exact-solver steps <= 4e6": (
-        lambda: sprl.solve_exact(sprl.Problem.create([[-1e6]], [[1.0]], [[1.0]], [[1.0]], horizon=1e4, x0=[1.0],
-                                                     xT=[0.0])), "budget"),
+        lambda: sprl.solve_exact(
+            sprl.Problem.create([[-1e6]], [[1.0]], [[1.0]], [[1.0]], horizon=1e4, x0=[1.0], xT=[0.0])
+        ),
+        "budget",
+    ),
     "closed-loop points <= 1e6": (
-        lambda: sprl.simulate_composite(sprl.paper_example(epsilon=0.1), paper_gains(sprl.paper_example(epsilon=0.1)),
-                                        points=10**7), "points"),
+        lambda: sprl.simulate_composite(
+            sprl.paper_example(epsilon=0.1), paper_gains(sprl.paper_example(epsilon=0.1)), points=10**7
+        ),
+        "points",
+    ),
 }
 
 
@@ -56,7 +71,8 @@ def test_a_problem_file_over_16_mib_is_refused(tmp_path):
 def test_the_replanned_tables_have_a_budget():
     # A terminal layer that stays above rounding for a long time on a fine step: its tables would exceed
     # 256 MiB, so the replanned form refuses and names the feedback form.
-    p = sprl.Problem.create(np.diag([-1e-3, -2.0]), np.eye(2), np.eye(2), np.eye(2) * 1e6, horizon=1e5,
-                            x0=[1.0, 1.0], xT=[0.0, 0.0])
+    p = sprl.Problem.create(
+        np.diag([-1e-3, -2.0]), np.eye(2), np.eye(2), np.eye(2) * 1e6, horizon=1e5, x0=[1.0, 1.0], xT=[0.0, 0.0]
+    )
     with pytest.raises(sprl.InvalidArgumentError, match="MiB"):
         sprl.simulate_composite(p, paper_gains(p), form="replanned", step=1e-3)

@@ -54,8 +54,15 @@ def test_the_underwater_vehicle_servo_learns():
 
 
 def test_fast_time_varying_loops_get_more_substeps():
-    p = sprl.Problem.create("[[-1, 1], [0, -(50 + 10*tau)]]", [[0.0], [50.0]], np.eye(2), [[1.0]], horizon=200.0,
-                            x0=[1.0, 1.0], xT=[0.0, 0.0])
+    p = sprl.Problem.create(
+        "[[-1, 1], [0, -(50 + 10*tau)]]",
+        [[0.0], [50.0]],
+        np.eye(2),
+        [[1.0]],
+        horizon=200.0,
+        x0=[1.0, 1.0],
+        xT=[0.0, 0.0],
+    )
     opts = sprl.LearningOptions()
     ep = sprl.explore(p, opts, t1=20.0)
     # h ρ <= 0.01 over the episode: ρ reaches 51 at τ = 0.1, so at least 51 substeps, rounded up to even.
@@ -68,8 +75,9 @@ def test_fast_time_varying_loops_get_more_substeps():
 
 
 def test_a_stiff_time_varying_loop_beyond_the_budget_is_refused():
-    p = sprl.Problem.create("[[-1, 1], [0, -(1e7 + tau)]]", [[1.0], [1.0]], np.eye(2), [[1.0]], horizon=400.0,
-                            x0=[1.0, 1.0], xT=[0.0, 0.0])
+    p = sprl.Problem.create(
+        "[[-1, 1], [0, -(1e7 + tau)]]", [[1.0], [1.0]], np.eye(2), [[1.0]], horizon=400.0, x0=[1.0, 1.0], xT=[0.0, 0.0]
+    )
     with pytest.raises(sprl.InvalidArgumentError, match="stiff"):
         sprl.explore(p, sprl.LearningOptions(), t1=200.0)
 
@@ -94,10 +102,20 @@ def test_the_exact_step_is_fourth_order():
 
     errs, hs = [], []
     for substeps in (6, 12, 24):
-        t, x, _ = p.core.plant.collect_samples(np.array([1.0, 0.0]), 0.0, 1.0, interval=0.01, substeps=substeps,
-                                         k0=np.zeros((1, 2)), frequencies=freqs, phases=phases, amplitude=amp)
-        ref = solve_ivp(lambda s, z: A @ z + B @ probe(s), (0, 1), [1.0, 0.0], method="DOP853", rtol=1e-13,
-                        atol=1e-15, t_eval=t)
+        t, x, _ = p.core.plant.collect_samples(
+            np.array([1.0, 0.0]),
+            0.0,
+            1.0,
+            interval=0.01,
+            substeps=substeps,
+            k0=np.zeros((1, 2)),
+            frequencies=freqs,
+            phases=phases,
+            amplitude=amp,
+        )
+        ref = solve_ivp(
+            lambda s, z: A @ z + B @ probe(s), (0, 1), [1.0, 0.0], method="DOP853", rtol=1e-13, atol=1e-15, t_eval=t
+        )
         errs.append(np.abs(ref.y.T - x).max())
         hs.append(0.01 / substeps)
     order = np.polyfit(np.log(hs), np.log(errs), 1)[0]

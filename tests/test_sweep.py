@@ -53,8 +53,11 @@ def test_results_do_not_depend_on_the_workers(tmp_path):
 def test_an_external_scheduler_and_worker(tmp_path):
     f = study_file(tmp_path, "epsilon = [0.5, 0.2]\nseed = [0, 1]", 'forms = ["feedback"]\nlearning = false')
     sched_file = tmp_path / "scheduler.json"
-    sched = subprocess.Popen(["dask", "scheduler", "--scheduler-file", str(sched_file), "--port", "0",
-                              "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    sched = subprocess.Popen(
+        ["dask", "scheduler", "--scheduler-file", str(sched_file), "--port", "0", "--no-dashboard"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     worker = None
     try:
         for _ in range(200):
@@ -62,11 +65,18 @@ def test_an_external_scheduler_and_worker(tmp_path):
                 break
             time.sleep(0.1)
         address = json.loads(sched_file.read_text())["address"]
-        worker = subprocess.Popen(["dask", "worker", address, "--nthreads", "1", "--no-dashboard"],
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        worker = subprocess.Popen(
+            ["dask", "worker", address, "--nthreads", "1", "--no-dashboard"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         out = tmp_path / "out"
-        proc = subprocess.run([sys.executable, "-m", "sprl", "sweep", str(f), "--out", str(out), "--scheduler",
-                               address], capture_output=True, text=True, timeout=120)
+        proc = subprocess.run(
+            [sys.executable, "-m", "sprl", "sweep", str(f), "--out", str(out), "--scheduler", address],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert proc.returncode == 0, proc.stderr
         rows = read(out / "runs.csv")
         assert len(rows) == 4 and all(float(r["model_feedback_state_error"]) > 0 for r in rows)
@@ -78,11 +88,15 @@ def test_an_external_scheduler_and_worker(tmp_path):
 
 
 def test_a_killed_study_resumes_without_repeating_runs(tmp_path):
-    f = study_file(tmp_path, "epsilon = {start = 0.5, stop = 0.05, num = 12, scale = 'log'}\nseed = [0, 1]",
-                   'forms = ["feedback"]')
+    f = study_file(
+        tmp_path, "epsilon = {start = 0.5, stop = 0.05, num = 12, scale = 'log'}\nseed = [0, 1]", 'forms = ["feedback"]'
+    )
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "sprl", "sweep", str(f), "--out", str(out), "--inline",
-                             "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sprl", "sweep", str(f), "--out", str(out), "--inline", "--quiet"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     runs = out / "runs.csv"
     deadline = time.time() + 120
     while time.time() < deadline and not (runs.exists() and len(runs.read_text().splitlines()) >= 4):
@@ -113,8 +127,12 @@ def test_a_failing_grid_point_is_a_row_not_a_lost_task(tmp_path):
 def test_the_cli_writes_the_table_summary_and_plot(tmp_path):
     f = study_file(tmp_path, "epsilon = [0.5, 0.2, 0.1]\nseed = [0, 1]", 'forms = ["feedback"]')
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "sprl", "sweep", str(f), "--out", str(out), "--workers", "2"],
-                          capture_output=True, text=True, timeout=180)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sprl", "sweep", str(f), "--out", str(out), "--workers", "2"],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "dashboard" in proc.stderr and "6/6 runs done" in proc.stderr
     rows = read(out / "runs.csv")
@@ -124,15 +142,18 @@ def test_the_cli_writes_the_table_summary_and_plot(tmp_path):
     assert (out / "error_vs_epsilon.png").stat().st_size > 10_000
 
 
-@pytest.mark.parametrize("text, words", [
-    ('problem = "paper.toml"\n', "[axes]"),
-    ('problem = "paper.toml"\n[axes]\nbogus = [1]\n', "'bogus' is not an axis"),
-    ('problem = "paper.toml"\n[axes]\nepsilon = []\n', "empty"),
-    ('problem = "paper.toml"\n[axes]\nepsilon = [0.1]\nhorizon = [10.0]\n', "not both"),
-    ('problem = "missing.toml"\n[axes]\nepsilon = [0.1]\n', "cannot read"),
-    ('problem = "paper.toml"\n[axes]\nepsilon = [0.1]\n[outputs]\nforms = ["sideways"]\n', "forms"),
-    ('problem = "paper.toml"\n[axes]\nseed = {start = 0, stop = 1e9}\n', "integer range"),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ('problem = "paper.toml"\n', "[axes]"),
+        ('problem = "paper.toml"\n[axes]\nbogus = [1]\n', "'bogus' is not an axis"),
+        ('problem = "paper.toml"\n[axes]\nepsilon = []\n', "empty"),
+        ('problem = "paper.toml"\n[axes]\nepsilon = [0.1]\nhorizon = [10.0]\n', "not both"),
+        ('problem = "missing.toml"\n[axes]\nepsilon = [0.1]\n', "cannot read"),
+        ('problem = "paper.toml"\n[axes]\nepsilon = [0.1]\n[outputs]\nforms = ["sideways"]\n', "forms"),
+        ('problem = "paper.toml"\n[axes]\nseed = {start = 0, stop = 1e9}\n', "integer range"),
+    ],
+)
 def test_bad_studies_are_refused_by_key(tmp_path, text, words):
     (tmp_path / "paper.toml").write_text(PROBLEM)
     f = tmp_path / "study.toml"

@@ -45,8 +45,10 @@ def main():
     models = json.loads(path.read_text())
     names = [d["name"] for d in models]
     assert len(names) == len(set(names)), "duplicate model names"
-    print(f"{'name':<6} {'n':>2} {'m':>2} {'max Re eig(A)':>14} {'stabilizable':>12} {'max |eig(A)|':>13}"
-          f" {'margin':>9} {'time':>10} {'dt-stab':>7}")
+    print(
+        f"{'name':<6} {'n':>2} {'m':>2} {'max Re eig(A)':>14} {'stabilizable':>12} {'max |eig(A)|':>13}"
+        f" {'margin':>9} {'time':>10} {'dt-stab':>7}"
+    )
     n_bad = 0
     for d in models:
         A = np.array(d["A"], dtype=float)
@@ -65,8 +67,10 @@ def main():
         dt = ""
         if d.get("time") == "discrete":
             dt = "yes" if pbh(A, B, lambda lam: abs(lam) >= 1 - re_tol)[0] else "NO"
-        print(f"{d['name']:<6} {n:>2} {m:>2} {eig.real.max():>14.6g} {'yes' if stab else 'NO':>12} {rho:>13.6g}"
-              f" {'-' if margin is None else f'{margin:.2e}':>9} {d.get('time', ''):>10} {dt:>7}")
+        print(
+            f"{d['name']:<6} {n:>2} {m:>2} {eig.real.max():>14.6g} {'yes' if stab else 'NO':>12} {rho:>13.6g}"
+            f" {'-' if margin is None else f'{margin:.2e}':>9} {d.get('time', ''):>10} {dt:>7}"
+        )
     print(f"{len(models)} models, {n_bad} not stabilizable by the continuous-time PBH test")
     return 0
 

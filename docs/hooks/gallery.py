@@ -38,8 +38,9 @@ def _gallery(docs: Path) -> None:
         out.mkdir(parents=True)
         start = time.perf_counter()
         env = {**os.environ, "SPRL_GALLERY_OUT": str(out), "MPLBACKEND": "Agg"}
-        proc = subprocess.run([sys.executable, str(script)], cwd=ROOT, env=env, capture_output=True, text=True,
-                              timeout=900)
+        proc = subprocess.run(
+            [sys.executable, str(script)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=900
+        )
         if proc.returncode != 0:
             raise RuntimeError(f"gallery example {script.name} failed:\n{proc.stderr[-3000:]}")
         log.info("gallery: %s ran in %.1f s", script.name, time.perf_counter() - start)
@@ -53,9 +54,13 @@ def _gallery(docs: Path) -> None:
         body += ["## Source", "", f"`examples/gallery/{script.name}`:", "", "```python", code.rstrip(), "```", ""]
         (out_root / f"{script.stem}.md").write_text("\n".join(body), encoding="utf-8")
         pages.append((script.stem, title, text.split("\n\n")[0].replace("\n", " "), figures))
-    index = ["# Gallery", "",
-             "Executed example scripts: the documentation build runs each one (`examples/gallery/`), so a broken "
-             "example fails the build, and shows what it printed and drew.", ""]
+    index = [
+        "# Gallery",
+        "",
+        "Executed example scripts: the documentation build runs each one (`examples/gallery/`), so a broken "
+        "example fails the build, and shows what it printed and drew.",
+        "",
+    ]
     index += ['<div class="grid cards" markdown>', ""]
     for stem, title, summary, figures in pages:
         thumb = f"[![{title}]({stem}/{figures[0].name}){{ loading=lazy }}]({stem}.md)" if figures else ""
@@ -68,9 +73,16 @@ def _cli_reference(docs: Path) -> None:
     from sprl.cli import build_parser  # the installed package, as the gallery scripts use it
 
     parser = build_parser()
-    parts = ["# Command line and JSON", "",
-             "Generated from the parser at build time (`docs/hooks/gallery.py`), so it cannot drift from the code.",
-             "", "```text", parser.format_help().rstrip(), "```", ""]
+    parts = [
+        "# Command line and JSON",
+        "",
+        "Generated from the parser at build time (`docs/hooks/gallery.py`), so it cannot drift from the code.",
+        "",
+        "```text",
+        parser.format_help().rstrip(),
+        "```",
+        "",
+    ]
     sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
     for name, p in sub.choices.items():
         parts += [f"## `sprl {name}`", "", "```text", p.format_help().rstrip(), "```", ""]

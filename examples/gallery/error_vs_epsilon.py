@@ -27,8 +27,10 @@ res = sprl.sweep(study, inline=True, out=OUT / "study")
 os.replace(res.files["error_vs_epsilon"], OUT / "error_vs_epsilon.png")
 print(f"{len(res.rows)} runs in {res.seconds:.1f} s, {sum(bool(r['error_type']) for r in res.rows)} failed")
 for row in res.summary:
-    print(f"epsilon = {float(row['epsilon']):.3g}: learned feedback composite error "
-          f"{row['learned_feedback_state_error_mean']:.2e} ± {row['learned_feedback_state_error_std']:.1e}")
+    print(
+        f"epsilon = {float(row['epsilon']):.3g}: learned feedback composite error "
+        f"{row['learned_feedback_state_error_mean']:.2e} ± {row['learned_feedback_state_error_std']:.1e}"
+    )
 
 runs = [r for r in res.rows if not r["error_type"]]
 fig = Figure(figsize=(11, 4.2), layout="constrained")
@@ -46,10 +48,17 @@ for gain, color in (("Ka", "tab:blue"), ("Kb", "tab:red")):
     t = np.array([r[f"error_{gain}"] for r in runs])
     s = np.array([r[f"estimate_{gain}"] for r in runs])
     right.loglog(t, s, "o", color=color, alpha=0.7, label=gain)
-    print(f"{gain}: {len(t)} runs, true error {t.min():.1e} to {t.max():.1e}, "
-          f"estimate / true error {np.min(s / t):.1f} to {np.max(s / t):.0f}, covered {int(np.sum(s >= t))}/{len(t)}")
-left.set(xscale="log", yscale="log", xlabel="ε = 1/T", ylabel="max|K̂ − K| / max|K|",
-         title=f"learned gains over {len(seeds)} seeds")
+    print(
+        f"{gain}: {len(t)} runs, true error {t.min():.1e} to {t.max():.1e}, "
+        f"estimate / true error {np.min(s / t):.1f} to {np.max(s / t):.0f}, covered {int(np.sum(s >= t))}/{len(t)}"
+    )
+left.set(
+    xscale="log",
+    yscale="log",
+    xlabel="ε = 1/T",
+    ylabel="max|K̂ − K| / max|K|",
+    title=f"learned gains over {len(seeds)} seeds",
+)
 left.legend(fontsize=8)
 lo, hi = right.get_xlim()[0], right.get_ylim()[1]
 right.plot([lo, hi], [lo, hi], "k:", label="estimate = true error")

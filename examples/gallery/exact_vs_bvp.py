@@ -13,8 +13,9 @@ import sprl
 from sprl import plotting
 
 OUT = Path(os.environ.get("SPRL_GALLERY_OUT", "."))
-p = sprl.Problem.create("[[0, 1], [-(1 + 0.5*tau), -0.2]]", [[0.0], [1.0]], np.eye(2), [[1.0]], horizon=20.0,
-                        x0=[1.0, 0.0], xT=[0.0, 0.0])
+p = sprl.Problem.create(
+    "[[0, 1], [-(1 + 0.5*tau), -0.2]]", [[0.0], [1.0]], np.eye(2), [[1.0]], horizon=20.0, x0=[1.0, 0.0], xT=[0.0, 0.0]
+)
 exact = sprl.solve_exact(p, points=401)
 ref = sprl.solve_bvp_reference(p)
 xs = exact.at(ref.t)[0]

@@ -19,10 +19,14 @@ for eps in (0.9, 0.5, 0.1):
     exact = sprl.solve_exact(p, points=801)
     model = sprl.CompositeGains.from_regulators(sprl.initial_regulator(p), sprl.terminal_regulator(p))
     learned = sprl.learn_regulators(p)
-    runs = {"model-based composite": sprl.simulate_composite(p, model),
-            "learned composite": sprl.simulate_composite(p, learned.composite_gains())}
+    runs = {
+        "model-based composite": sprl.simulate_composite(p, model),
+        "learned composite": sprl.simulate_composite(p, learned.composite_gains()),
+    }
     cases.append({"epsilon": eps, "horizon": p.horizon, "exact": exact, "runs": runs})
-    print(f"epsilon = {eps}: learned K_a = {learned.Ka[0, 0]:.5f}, K_b = {learned.Kb[0, 0]:.5f} "
-          f"(model 0.41421, -2.76205); learned composite max state error "
-          f"{sprl.compare(runs['learned composite'], exact).max_state_error:.2e}")
+    print(
+        f"epsilon = {eps}: learned K_a = {learned.Ka[0, 0]:.5f}, K_b = {learned.Kb[0, 0]:.5f} "
+        f"(model 0.41421, -2.76205); learned composite max state error "
+        f"{sprl.compare(runs['learned composite'], exact).max_state_error:.2e}"
+    )
 plotting.figure1(cases).savefig(OUT / "figure1.png", dpi=100)

@@ -49,9 +49,11 @@ def main():
         learned = sprl.learn_regulator(episode, np.eye(2), np.eye(1), options=opts)
         theta_rms = float(np.sqrt(np.mean(episode.x[:, 0] ** 2)))
         gap = float(np.abs(learned.K - K_lin).max() / np.abs(K_lin).max())
-        print(f"amplitude {amplitude:4.2f}: K = {np.round(learned.K, 6).tolist()}, theta_rms {theta_rms:.3f}, "
-              f"gap {gap:.1e} (predicted theta_rms^2/6 = {theta_rms ** 2 / 6:.1e}, "
-              f"estimate {learned.error_estimate.total:.1e})")
+        print(
+            f"amplitude {amplitude:4.2f}: K = {np.round(learned.K, 6).tolist()}, theta_rms {theta_rms:.3f}, "
+            f"gap {gap:.1e} (predicted theta_rms^2/6 = {theta_rms**2 / 6:.1e}, "
+            f"estimate {learned.error_estimate.total:.1e})"
+        )
         spread.append(theta_rms)
         gaps.append(gap)
     if "SPRL_GALLERY_OUT" in os.environ:

@@ -26,18 +26,34 @@ def u(t):
 
 
 t = np.arange(20001) / 1000.0
-x = solve_ivp(lambda s, z: A @ z + B @ u(np.array(s)).ravel(), (0, 20), [1.0, 0.0], method="DOP853", rtol=1e-11,
-              atol=1e-13, t_eval=t).y.T
+x = solve_ivp(
+    lambda s, z: A @ z + B @ u(np.array(s)).ravel(),
+    (0, 20),
+    [1.0, 0.0],
+    method="DOP853",
+    rtol=1e-11,
+    atol=1e-13,
+    t_eval=t,
+).y.T
 sigmas = (1e-4, 1e-3, 1e-2)
 errors = {"ls": [], "iv": []}
 for sigma in sigmas:
     noisy = x + sigma * np.sqrt((x**2).mean(axis=0)) * np.random.default_rng(1).standard_normal(x.shape)
     for est in errors:
-        reg = sprl.learn_from_recorded(t, noisy, u(t), np.eye(2), np.eye(1), interval=0.02,
-                                       options=sprl.LearningOptions(max_error=np.inf, estimator=est, gain="pi"))
+        reg = sprl.learn_from_recorded(
+            t,
+            noisy,
+            u(t),
+            np.eye(2),
+            np.eye(1),
+            interval=0.02,
+            options=sprl.LearningOptions(max_error=np.inf, estimator=est, gain="pi"),
+        )
         errors[est].append(np.abs(reg.K - K).max() / np.abs(K).max())
-        print(f"sigma = {sigma:g}, {est}: relative gain error {errors[est][-1]:.1e}, "
-              f"estimate {reg.error_estimate.total:.1e}")
+        print(
+            f"sigma = {sigma:g}, {est}: relative gain error {errors[est][-1]:.1e}, "
+            f"estimate {reg.error_estimate.total:.1e}"
+        )
 fig = Figure(figsize=(5.6, 4.0), layout="constrained")
 ax = fig.add_subplot()
 ax.loglog(sigmas, errors["ls"], "o--", label="least squares")

@@ -25,16 +25,20 @@ def as_real_array(value: Any, name: str) -> np.ndarray:
     if isinstance(value, (bool, np.bool_, str, bytes)):
         raise ShapeError(f"{name}: expected real numbers, got {type(value).__name__} {value!r}")
     if not isinstance(value, np.ndarray) and (hasattr(value, "to_ss") or (hasattr(value, "A") and hasattr(value, "B"))):
-        raise ShapeError(f"{name}: got a {type(value).__name__} system, not a matrix; use "
-                         "sprl.Problem.from_statespace(sys, Q, R, ...) or sprl.Plant.from_statespace(sys)")
+        raise ShapeError(
+            f"{name}: got a {type(value).__name__} system, not a matrix; use "
+            "sprl.Problem.from_statespace(sys, Q, R, ...) or sprl.Plant.from_statespace(sys)"
+        )
     try:
         arr = np.asarray(value)
     except (TypeError, ValueError) as exc:
         raise ShapeError(f"{name}: cannot read {value!r} as an array of numbers ({exc})") from None
     if arr.dtype.kind not in "iuf":
         what = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes", "O": "mixed or ragged values"}
-        raise ShapeError(f"{name}: expected real numbers, got {what.get(arr.dtype.kind, arr.dtype.name)}; "
-                         "pass a (nested) list or array of floats")
+        raise ShapeError(
+            f"{name}: expected real numbers, got {what.get(arr.dtype.kind, arr.dtype.name)}; "
+            "pass a (nested) list or array of floats"
+        )
     try:
         return arr.astype(float, copy=False)
     except OverflowError:
@@ -78,8 +82,15 @@ def as_vector(value: Any, name: str, *, length: int | None = None) -> np.ndarray
     return arr
 
 
-def as_number(value: Any, name: str, *, low: float = -math.inf, high: float = math.inf, integer: bool = False,
-              low_open: bool = False) -> float | int:
+def as_number(
+    value: Any,
+    name: str,
+    *,
+    low: float = -math.inf,
+    high: float = math.inf,
+    integer: bool = False,
+    low_open: bool = False,
+) -> float | int:
     """The one checked conversion of a scalar option: a real number (never a boolean or a string),
     finite, in ``[low, high]`` (``(low, high]`` with ``low_open``), and a whole number when
     ``integer``. Integers too large for a float are refused, not overflowed.
@@ -97,7 +108,9 @@ def as_number(value: Any, name: str, *, low: float = -math.inf, high: float = ma
     try:
         as_float = float(value)
     except OverflowError:
-        raise InvalidArgumentError(f"{name} = {_short(value)} is too large (beyond {np.finfo(float).max:.3g})") from None
+        raise InvalidArgumentError(
+            f"{name} = {_short(value)} is too large (beyond {np.finfo(float).max:.3g})"
+        ) from None
     if not math.isfinite(as_float):
         raise InvalidArgumentError(f"{name} must be finite, got {value!r}")
     below = as_float <= low if low_open else as_float < low

@@ -1,12 +1,12 @@
 """Type stub of the compiled Rust module ``sprl._core`` (private; use ``sprl``)."""
 
-from typing import Any, Literal, final
+from typing import Any, Literal, TypeAlias, final
 
 import numpy as np
 import numpy.typing as npt
 
-ArrayLike = npt.ArrayLike
-F64 = npt.NDArray[np.float64]
+_ArrayLike: TypeAlias = npt.ArrayLike
+_F64: TypeAlias = npt.NDArray[np.float64]
 
 FORMS: list[str]
 LAYER_CUTOFF: float
@@ -21,11 +21,11 @@ class Coefficient:
     """A matrix function of normalized time τ ∈ [0, 1], evaluated in Rust."""
 
     @staticmethod
-    def constant(m: ArrayLike) -> Coefficient: ...
+    def constant(m: _ArrayLike) -> Coefficient: ...
     @staticmethod
-    def polynomial(terms: ArrayLike) -> Coefficient: ...
+    def polynomial(terms: _ArrayLike) -> Coefficient: ...
     @staticmethod
-    def piecewise_cubic(breaks: ArrayLike, coeffs: ArrayLike) -> Coefficient: ...
+    def piecewise_cubic(breaks: _ArrayLike, coeffs: _ArrayLike) -> Coefficient: ...
     @staticmethod
     def from_spec(spec: tuple[Any, ...]) -> Coefficient: ...
     @property
@@ -35,28 +35,28 @@ class Coefficient:
     @property
     def is_constant(self) -> bool: ...
     def spec(self) -> tuple[Any, ...]: ...
-    def __call__(self, tau: ArrayLike) -> F64: ...
+    def __call__(self, tau: _ArrayLike) -> _F64: ...
 
 @final
 class Rows:
-    t: F64
-    x: F64
-    u: F64
-    dxx: F64
-    ixx: F64
-    ixu: F64
-    ix: F64
-    iu: F64
-    jxx: F64
-    jxu: F64
-    jx: F64
-    ju: F64
-    j2xx: F64
-    j2xu: F64
-    j2x: F64
-    j2u: F64
+    t: _F64
+    x: _F64
+    u: _F64
+    dxx: _F64
+    ixx: _F64
+    ixu: _F64
+    ix: _F64
+    iu: _F64
+    jxx: _F64
+    jxu: _F64
+    jx: _F64
+    ju: _F64
+    j2xx: _F64
+    j2xu: _F64
+    j2x: _F64
+    j2u: _F64
     estimator: str
-    noise: F64 | None
+    noise: _F64 | None
     ls_bias: float | None
     ramp: int | None
     integrator: str | None
@@ -64,22 +64,22 @@ class Rows:
     spectral_radius: float | None
     states: int
     inputs: int
-    def blocks(self) -> dict[str, F64]: ...
+    def blocks(self) -> dict[str, _F64]: ...
     def select(self, start: int, stop: int) -> Rows: ...
     def reversed(self, horizon: float) -> Rows: ...
     def __len__(self) -> int: ...
 
 @final
 class PiResult:
-    K: F64
-    P: F64
+    K: _F64
+    P: _F64
     iterations: int
-    history: F64
+    history: _F64
     rank: int
     condition: float
     effective_tol: float
-    k_std_error: F64
-    k_std_error_batch: F64
+    k_std_error: _F64
+    k_std_error_batch: _F64
     relative_residual: float
 
 @final
@@ -104,9 +104,9 @@ class Learned:
     rows: int
     window: float
     drift: bool
-    pair: tuple[F64, F64] | None
+    pair: tuple[_F64, _F64] | None
     trials: list[tuple[int, float, bool, Literal["pi", "ce"], ErrorEstimate | None, str | None]]
-    initial_gain: F64
+    initial_gain: _F64
     initial_gain_source: Literal["given", "data"]
     method: Literal["pi", "ce"]
     alternatives: list[tuple[Literal["pi", "ce"], ErrorEstimate]]
@@ -115,10 +115,19 @@ class Learned:
 class LearnOptions:
     """The learning policy's options, validated by the core (a keyword left out takes its default)."""
 
-    def __init__(self, *, tol: float | None = None, max_iter: int | None = None, rank_rtol: float | None = None,
-                 drift: bool | Literal["auto"] | None = None, max_error: float | None = None,
-                 window: float | None = None, max_window: float | None = None, row_margin: float | None = None,
-                 gain: Literal["pi", "ce", "auto"] | None = None) -> None: ...
+    def __new__(
+        cls,
+        *,
+        tol: float | None = None,
+        max_iter: int | None = None,
+        rank_rtol: float | None = None,
+        drift: bool | Literal["auto"] | None = None,
+        max_error: float | None = None,
+        window: float | None = None,
+        max_window: float | None = None,
+        row_margin: float | None = None,
+        gain: Literal["pi", "ce", "auto"] | None = None,
+    ) -> LearnOptions: ...
     @property
     def tol(self) -> float: ...
     @property
@@ -140,44 +149,54 @@ class LearnOptions:
 
 @final
 class ExactTrajectory:
-    t: F64
-    x: F64
-    p: F64
-    u: F64
-    a: F64
-    b: F64
+    t: _F64
+    x: _F64
+    p: _F64
+    u: _F64
+    a: _F64
+    b: _F64
     cost: float
 
 @final
 class Trajectory:
-    t: F64
-    x: F64
-    u: F64
+    t: _F64
+    x: _F64
+    u: _F64
     cost: float
 
 @final
 class CompositeGains:
-    def __init__(self, ka: ArrayLike, kb: ArrayLike, ma: ArrayLike, mb: ArrayLike) -> None: ...
-    def layer_split(self, horizon: float, x0: ArrayLike, xt: ArrayLike) -> tuple[F64, F64]: ...
-    def switching_time(self, horizon: float, x0: ArrayLike, xt: ArrayLike) -> float: ...
+    def __new__(cls, ka: _ArrayLike, kb: _ArrayLike, ma: _ArrayLike, mb: _ArrayLike) -> CompositeGains: ...
+    def layer_split(self, horizon: float, x0: _ArrayLike, xt: _ArrayLike) -> tuple[_F64, _F64]: ...
+    def switching_time(self, horizon: float, x0: _ArrayLike, xt: _ArrayLike) -> float: ...
 
-FormName = Literal["additive", "feedback", "switching", "replanned"]
+_FormName: TypeAlias = Literal["additive", "feedback", "switching", "replanned"]
 
 @final
 class Controller:
     """The composite control law on ``[t0, t0 + T]`` (the one the simulator runs)."""
 
-    def __init__(self, gains: CompositeGains, form: FormName, horizon: float, x0: ArrayLike, xt: ArrayLike, *,
-                 replan_every: int = 1, stop_before: float | None = None, sample_time: float | None = None,
-                 t0: float = 0.0) -> None: ...
-    def __call__(self, t: float, x: ArrayLike, sample: bool = True) -> F64: ...
+    def __new__(
+        cls,
+        gains: CompositeGains,
+        form: _FormName,
+        horizon: float,
+        x0: _ArrayLike,
+        xt: _ArrayLike,
+        *,
+        replan_every: int = 1,
+        stop_before: float | None = None,
+        sample_time: float | None = None,
+        t0: float = 0.0,
+    ) -> Controller: ...
+    def __call__(self, t: float, x: _ArrayLike, sample: bool = True) -> _F64: ...
     def reset(self) -> None: ...
-    def x_a(self, t: float) -> F64: ...
-    def x_b(self, t: float) -> F64: ...
+    def x_a(self, t: float) -> _F64: ...
+    def x_b(self, t: float) -> _F64: ...
     @property
-    def a(self) -> F64: ...
+    def a(self) -> _F64: ...
     @property
-    def b(self) -> F64: ...
+    def b(self) -> _F64: ...
     @property
     def switching_time(self) -> float | None: ...
     @property
@@ -189,15 +208,15 @@ class Controller:
     @property
     def horizon(self) -> float: ...
     @property
-    def x0(self) -> F64: ...
+    def x0(self) -> _F64: ...
     @property
-    def xT(self) -> F64: ...
+    def xT(self) -> _F64: ...
     @property
-    def form(self) -> FormName: ...
+    def form(self) -> _FormName: ...
 
 @final
 class Plant:
-    def __init__(self, a: Coefficient, b: Coefficient, horizon: float) -> None: ...
+    def __new__(cls, a: Coefficient, b: Coefficient, horizon: float) -> Plant: ...
     @property
     def states(self) -> int: ...
     @property
@@ -208,17 +227,46 @@ class Plant:
     def coefficients(self) -> tuple[Coefficient, Coefficient]: ...
     @property
     def is_time_invariant(self) -> bool: ...
-    def loop_spectral_radius(self, k: ArrayLike, t0: float, t1: float) -> float: ...
-    def collect(self, x0: ArrayLike, t0: float, t1: float, *, interval: float, substeps: int, k0: ArrayLike,
-                frequencies: ArrayLike, phases: ArrayLike, amplitude: ArrayLike) -> Rows: ...
-    def collect_samples(self, x0: ArrayLike, t0: float, t1: float, *, interval: float, substeps: int,
-                        k0: ArrayLike, frequencies: ArrayLike, phases: ArrayLike,
-                        amplitude: ArrayLike) -> tuple[F64, F64, F64]: ...
+    def loop_spectral_radius(self, k: _ArrayLike, t0: float, t1: float) -> float: ...
+    def collect(
+        self,
+        x0: _ArrayLike,
+        t0: float,
+        t1: float,
+        *,
+        interval: float,
+        substeps: int,
+        k0: _ArrayLike,
+        frequencies: _ArrayLike,
+        phases: _ArrayLike,
+        amplitude: _ArrayLike,
+    ) -> Rows: ...
+    def collect_samples(
+        self,
+        x0: _ArrayLike,
+        t0: float,
+        t1: float,
+        *,
+        interval: float,
+        substeps: int,
+        k0: _ArrayLike,
+        frequencies: _ArrayLike,
+        phases: _ArrayLike,
+        amplitude: _ArrayLike,
+    ) -> tuple[_F64, _F64, _F64]: ...
 
 @final
 class LqProblem:
-    def __init__(self, a: Coefficient, b: Coefficient, q: Coefficient, r: Coefficient, horizon: float,
-                 x0: ArrayLike, xt: ArrayLike) -> None: ...
+    def __new__(
+        cls,
+        a: Coefficient,
+        b: Coefficient,
+        q: Coefficient,
+        r: Coefficient,
+        horizon: float,
+        x0: _ArrayLike,
+        xt: _ArrayLike,
+    ) -> LqProblem: ...
     @property
     def states(self) -> int: ...
     @property
@@ -226,30 +274,64 @@ class LqProblem:
     @property
     def horizon(self) -> float: ...
     @property
-    def x0(self) -> F64: ...
+    def x0(self) -> _F64: ...
     @property
-    def xT(self) -> F64: ...
+    def xT(self) -> _F64: ...
     @property
     def coefficients(self) -> tuple[Coefficient, Coefficient, Coefficient, Coefficient]: ...
     @property
     def plant(self) -> Plant: ...
-    def solve_dichotomy(self, pa_end: ArrayLike, pb_start: ArrayLike, grid: ArrayLike,
-                        record_every: int) -> ExactTrajectory: ...
-    def closed_loop_grid(self, gains: CompositeGains, *, step: float | None = None,
-                         points: int = 2001) -> list[tuple[float, float, int, int]]: ...
-    def simulate_composite(self, gains: CompositeGains, form: FormName, *, step: float | None = None,
-                           points: int = 2001, replan_every: int = 1, stop_before: float | None = None) -> Trajectory: ...
+    def solve_dichotomy(
+        self, pa_end: _ArrayLike, pb_start: _ArrayLike, grid: _ArrayLike, record_every: int
+    ) -> ExactTrajectory: ...
+    def closed_loop_grid(
+        self, gains: CompositeGains, form: _FormName = "feedback", *, step: float | None = None, points: int = 2001
+    ) -> list[tuple[float, float, int, int]]: ...
+    def simulate_composite(
+        self,
+        gains: CompositeGains,
+        form: _FormName,
+        *,
+        step: float | None = None,
+        points: int = 2001,
+        replan_every: int = 1,
+        stop_before: float | None = None,
+    ) -> Trajectory: ...
 
-def collect_function(f: Any, n: int, m: int, x0: ArrayLike, t0: float, t1: float, *, interval: float,
-                     substeps: int, k0: ArrayLike, frequencies: ArrayLike, phases: ArrayLike,
-                     amplitude: ArrayLike) -> Rows: ...
-def rows_from_samples(x: ArrayLike, u: ArrayLike, *, t0: float, h: float, per: int, estimator: str) -> Rows: ...
-def learn_regulator(rows: Rows, q: ArrayLike, r: ArrayLike, k0: ArrayLike | None, options: LearnOptions) -> Learned: ...
-def window_pair(rows: Rows, drift: bool) -> tuple[F64, F64] | None: ...
-def policy_iteration(dxx: ArrayLike, ixx: ArrayLike, ixu: ArrayLike, q: ArrayLike, r: ArrayLike, k0: ArrayLike, *,
-                     tol: float, max_iter: int, rank_rtol: float) -> PiResult: ...
-def require_excitation(ixx: ArrayLike, ixu: ArrayLike, n: int, m: int, *, rtol: float) -> int: ...
-def frozen_pair(x: ArrayLike, ix: ArrayLike, iu: ArrayLike) -> tuple[F64, F64] | None: ...
-def solve_split(phi: ArrayLike, psi: ArrayLike, x0: ArrayLike, xt: ArrayLike) -> tuple[F64, F64]: ...
+def collect_function(
+    f: Any,
+    n: int,
+    m: int,
+    x0: _ArrayLike,
+    t0: float,
+    t1: float,
+    *,
+    interval: float,
+    substeps: int,
+    k0: _ArrayLike,
+    frequencies: _ArrayLike,
+    phases: _ArrayLike,
+    amplitude: _ArrayLike,
+) -> Rows: ...
+def rows_from_samples(x: _ArrayLike, u: _ArrayLike, *, t0: float, h: float, per: int, estimator: str) -> Rows: ...
+def learn_regulator(
+    rows: Rows, q: _ArrayLike, r: _ArrayLike, k0: _ArrayLike | None, options: LearnOptions
+) -> Learned: ...
+def window_pair(rows: Rows, drift: bool) -> tuple[_F64, _F64] | None: ...
+def policy_iteration(
+    dxx: _ArrayLike,
+    ixx: _ArrayLike,
+    ixu: _ArrayLike,
+    q: _ArrayLike,
+    r: _ArrayLike,
+    k0: _ArrayLike,
+    *,
+    tol: float,
+    max_iter: int,
+    rank_rtol: float,
+) -> PiResult: ...
+def require_excitation(ixx: _ArrayLike, ixu: _ArrayLike, n: int, m: int, *, rtol: float) -> int: ...
+def frozen_pair(x: _ArrayLike, ix: _ArrayLike, iu: _ArrayLike) -> tuple[_F64, _F64] | None: ...
+def solve_split(phi: _ArrayLike, psi: _ArrayLike, x0: _ArrayLike, xt: _ArrayLike) -> tuple[_F64, _F64]: ...
 def check_sampling(*, interval: float, substeps: int) -> None: ...
 def unknowns(n: int, m: int) -> int: ...

@@ -50,10 +50,19 @@ def _solve(args) -> int:
     pf = load_problem(args.problem)
     options = pf.learning if args.seed is None else replace(pf.learning, seed=args.seed)
     runs: dict = {}
-    summary = solve_problem(pf.problem, options=options, learning=not args.no_learning, points=args.points,
-                            form=form, progress=_progress(args.quiet), runs=runs)
-    print(f"problem {args.problem}: n = {summary['states']}, m = {summary['inputs']}, "
-          f"T = {summary['horizon']:g} (epsilon = {summary['epsilon']:.4g}), form {summary['form']}")
+    summary = solve_problem(
+        pf.problem,
+        options=options,
+        learning=not args.no_learning,
+        points=args.points,
+        form=form,
+        progress=_progress(args.quiet),
+        runs=runs,
+    )
+    print(
+        f"problem {args.problem}: n = {summary['states']}, m = {summary['inputs']}, "
+        f"T = {summary['horizon']:g} (epsilon = {summary['epsilon']:.4g}), form {summary['form']}"
+    )
     print(f"  model   K_a = {_fmt(summary['model']['Ka'])}  K_b = {_fmt(summary['model']['Kb'])}")
     failed = False
     if "learned" in summary and "error" in summary["learned"]:
@@ -63,16 +72,22 @@ def _solve(args) -> int:
     elif "learned" in summary:
         lr = summary["learned"]
         est, win = lr["error_estimate"], lr["window"]
-        print(f"  learned K_a = {_fmt(lr['Ka'])}  K_b = {_fmt(lr['Kb'])}  (iterations {lr['iterations']['initial']}/"
-              f"{lr['iterations']['terminal']}, K0 from {lr['initial_gain_source']['initial']}/"
-              f"{lr['initial_gain_source']['terminal']}, seed {lr['seed']})")
-        print(f"          estimated relative error K_a {est['initial']['total']:.1e} ({est['initial']['limited_by']}), "
-              f"K_b {est['terminal']['total']:.1e} ({est['terminal']['limited_by']}); windows {win['initial']:g}/"
-              f"{win['terminal']:g}")
+        print(
+            f"  learned K_a = {_fmt(lr['Ka'])}  K_b = {_fmt(lr['Kb'])}  (iterations {lr['iterations']['initial']}/"
+            f"{lr['iterations']['terminal']}, K0 from {lr['initial_gain_source']['initial']}/"
+            f"{lr['initial_gain_source']['terminal']}, seed {lr['seed']})"
+        )
+        print(
+            f"          estimated relative error K_a {est['initial']['total']:.1e} ({est['initial']['limited_by']}), "
+            f"K_b {est['terminal']['total']:.1e} ({est['terminal']['limited_by']}); windows {win['initial']:g}/"
+            f"{win['terminal']:g}"
+        )
     print(f"  optimal cost J* = {summary['optimal']['cost']:.8g}")
     for key, m in summary["composite"].items():
-        print(f"  {key:18s} J = {m['cost']:.8g}  |x(T)-xT| = {m['terminal_error']:.2e}  "
-              f"max|x-x*| = {m['max_state_error']:.2e}  max|u-u*| = {m['max_control_error']:.2e}")
+        print(
+            f"  {key:18s} J = {m['cost']:.8g}  |x(T)-xT| = {m['terminal_error']:.2e}  "
+            f"max|x-x*| = {m['max_state_error']:.2e}  max|u-u*| = {m['max_control_error']:.2e}"
+        )
     for w in summary["warnings"]:
         print(f"  warning: {w}")
     if args.json:
@@ -119,8 +134,10 @@ def _check_outputs(args) -> None:
             formats = FigureCanvasBase.get_supported_filetypes()
             suffix = path.suffix.lstrip(".").lower()
             if suffix not in formats:
-                raise InvalidArgumentError(f"--plot {value}: name the format by the file's extension, one of "
-                                           f"{', '.join(sorted(formats))} (e.g. out.png)")
+                raise InvalidArgumentError(
+                    f"--plot {value}: name the format by the file's extension, one of "
+                    f"{', '.join(sorted(formats))} (e.g. out.png)"
+                )
 
 
 def _write_atomic(path: str, data: bytes) -> None:
@@ -147,8 +164,12 @@ def _write_atomic(path: str, data: bytes) -> None:
 def _plot(runs: dict, path: str) -> None:
     from .plotting import compare
 
-    labels = {"model": "model-based composite", "model_replanned": "model-based, re-planned",
-              "learned": "learned composite", "learned_replanned": "learned, re-planned"}
+    labels = {
+        "model": "model-based composite",
+        "model_replanned": "model-based, re-planned",
+        "learned": "learned composite",
+        "learned_replanned": "learned, re-planned",
+    }
     import io
 
     keys = [k for k in labels if k in runs]
@@ -166,8 +187,15 @@ def _sweep(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InvalidArgumentError(f"--out {args.out} is not a folder")
-    res = sweep(args.study, client=args.scheduler, out=out, inline=args.inline, workers=args.workers,
-                chunk=args.chunk, progress=_progress(args.quiet))
+    res = sweep(
+        args.study,
+        client=args.scheduler,
+        out=out,
+        inline=args.inline,
+        workers=args.workers,
+        chunk=args.chunk,
+        progress=_progress(args.quiet),
+    )
     failed = sum(1 for r in res.rows if r.get("error_type"))
     print(f"study {args.study}: {len(res.rows)} runs ({res.skipped} resumed, {failed} failed) in {res.seconds:.1f} s")
     for path in res.files.values():
@@ -203,8 +231,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", metavar="OUT.json", help="write the summary as JSON")
     s.add_argument("--plot", metavar="OUT.png", help="plot the exact optimum and every composite, with a legend")
     s.add_argument("--seed", type=int, help="exploration seed (overrides the file's [learning] seed)")
-    s.add_argument("--form", default="feedback", choices=list(_core_forms()),
-                   help="composite form of the model and learned entries (default feedback)")
+    s.add_argument(
+        "--form",
+        default="feedback",
+        choices=list(_core_forms()),
+        help="composite form of the model and learned entries (default feedback)",
+    )
     s.add_argument("--points", type=int, default=201, help="samples of the optimal trajectory in the JSON")
     s.add_argument("--no-learning", action="store_true", help="model-based results only")
     s.add_argument("--quiet", action="store_true", help="no progress messages")
@@ -212,7 +244,9 @@ def build_parser() -> argparse.ArgumentParser:
     w = sub.add_parser("sweep", help="run a study: a grid of runs over epsilon, seeds and learning options, on Dask")
     w.add_argument("study", help="TOML study file")
     w.add_argument("--out", required=True, help="output folder (runs.csv, summary.csv, plots); reruns resume")
-    w.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask scheduler (default: a local cluster)")
+    w.add_argument(
+        "--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask scheduler (default: a local cluster)"
+    )
     w.add_argument("--workers", type=int, help="local cluster size (default: the machine's cores)")
     w.add_argument("--chunk", type=int, help="runs per Dask task (default: automatic)")
     w.add_argument("--inline", action="store_true", help="run in this process, without Dask")
@@ -258,14 +292,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sprl: error: {exc}", file=sys.stderr)
         return 2
     except (RecursionError, MemoryError, OverflowError) as exc:
-        print(f"sprl: error: the input is too large or too deeply nested ({type(exc).__name__}); simplify it",
-              file=sys.stderr)
+        print(
+            f"sprl: error: the input is too large or too deeply nested ({type(exc).__name__}); simplify it",
+            file=sys.stderr,
+        )
         return 2
     except Exception as exc:  # a bug: one line, not a traceback (SPRL_DEBUG=1 shows it)
         if os.environ.get("SPRL_DEBUG"):
             raise
-        print(f"sprl: error: internal error ({type(exc).__name__}: {str(exc)[:300]}); please report it with the "
-              "input that caused it", file=sys.stderr)
+        print(
+            f"sprl: error: internal error ({type(exc).__name__}: {str(exc)[:300]}); please report it with the "
+            "input that caused it",
+            file=sys.stderr,
+        )
         return 1
 
 

@@ -92,13 +92,20 @@ def _tabulated(f, grid: np.ndarray, name: str) -> Coefficient:
                 f"{name} is not smooth enough to tabulate: on {grid.size} points its spline still differs "
                 f"from it by {diff[worst]:.2e} near tau = {mid[worst]:.4g} (tolerance {TABULATION_RTOL:g} of its "
                 "scale). For a step or a kink pass a table {'tau': [...], 'values': [...], 'kind': 'previous' or "
-                "'linear'}")
+                "'linear'}"
+            )
         grid = np.sort(np.concatenate([grid, mid]))
         values = f(grid)
 
 
-def as_coefficient(value: Any, *, name: str = "coefficient", horizon: float | None = None,
-                   time: str = "normalized", grid: np.ndarray | None = None) -> Coefficient:
+def as_coefficient(
+    value: Any,
+    *,
+    name: str = "coefficient",
+    horizon: float | None = None,
+    time: str = "normalized",
+    grid: np.ndarray | None = None,
+) -> Coefficient:
     """Normalizes any supported form into a :class:`Coefficient` of τ.
 
     Parameters
@@ -173,11 +180,15 @@ def _as_coefficient(value: Any, name: str, horizon: float | None, time: str, gri
             if tau.ndim == 1 and tau.size >= 2 and not (abs(tau[0]) <= 1e-12 and abs(tau[-1] - 1) <= 1e-12):
                 span = "t" if time == "physical" else "tau"
                 lo, hi = (tau[0] * scale, tau[-1] * scale)
-                raise ShapeError(f"{name}: the table covers {span} in [{lo:g}, {hi:g}], but it must cover "
-                                 f"[0, {scale:g}]: it would be extrapolated. Add the end points")
+                raise ShapeError(
+                    f"{name}: the table covers {span} in [{lo:g}, {hi:g}], but it must cover "
+                    f"[0, {scale:g}]: it would be extrapolated. Add the end points"
+                )
             return _spline(tau, np.array(mats), name, kind)
-        raise ShapeError(f"{name}: a dict coefficient has keys {{'polynomial'}} or {{'tau', 'values'[, 'kind']}}, "
-                         f"got {sorted(value)}")
+        raise ShapeError(
+            f"{name}: a dict coefficient has keys {{'polynomial'}} or {{'tau', 'values'[, 'kind']}}, "
+            f"got {sorted(value)}"
+        )
     if callable(value):
         try:
             mats = [as_matrix(value(t * scale), name) for t in grid]
@@ -202,10 +213,13 @@ def _as_coefficient(value: Any, name: str, horizon: float | None, time: str, gri
                     except Exception as exc:  # user code failed: say where
                         raise ShapeError(f"{name}: calling the coefficient function failed: {exc!r}") from None
                     if m.shape not in shapes:
-                        raise ShapeError(f"{name}: the function returns shape {m.shape} at tau = {t:g}, "
-                                         f"{next(iter(shapes))} elsewhere")
+                        raise ShapeError(
+                            f"{name}: the function returns shape {m.shape} at tau = {t:g}, "
+                            f"{next(iter(shapes))} elsewhere"
+                        )
                     cache[float(t)] = m
                 out.append(m)
             return np.array(out)
+
         return _tabulated(f, grid, name)
     return Coefficient.constant(as_matrix(value, name))

@@ -44,8 +44,23 @@ from .exact import ExactSolution
 from .layers import Regulator
 from .problem import Problem
 
-__all__ = ["CompositeGains", "Controller", "ClosedLoop", "Metrics", "Form", "Additive", "Feedback", "Switching", "Replanned",
-           "FORMS", "as_form", "boundary_split", "simulate_composite", "compare", "switching_time"]
+__all__ = [
+    "CompositeGains",
+    "Controller",
+    "ClosedLoop",
+    "Metrics",
+    "Form",
+    "Additive",
+    "Feedback",
+    "Switching",
+    "Replanned",
+    "FORMS",
+    "as_form",
+    "boundary_split",
+    "simulate_composite",
+    "compare",
+    "switching_time",
+]
 
 
 @dataclass(frozen=True)
@@ -176,8 +191,16 @@ class CompositeGains:
         Ka, Kb, A0, B0, A1, B1 = (np.asarray(v, dtype=float) for v in (Ka, Kb, A0, B0, A1, B1))
         return cls(Ka, Kb, A0 - B0 @ Ka, A1 - B1 @ Kb, source)
 
-    def controller(self, *, horizon: float, x0, xT, form: str | Form = "feedback",
-                   sample_time: float | None = None, t0: float = 0.0) -> Controller:
+    def controller(
+        self,
+        *,
+        horizon: float,
+        x0,
+        xT,
+        form: str | Form = "feedback",
+        sample_time: float | None = None,
+        t0: float = 0.0,
+    ) -> Controller:
         """A deployable :class:`Controller` ``u = c(t, x)`` for ``horizon`` and the endpoints."""
         return Controller(self, horizon=horizon, x0=x0, xT=xT, form=form, sample_time=sample_time, t0=t0)
 
@@ -209,8 +232,14 @@ class ClosedLoop:
         """Draws ``x(t)`` (``what="x"``) or ``u(t)`` (``"u"``) on a matplotlib Axes (a new one if None)."""
         if what not in ("x", "u"):
             raise InvalidArgumentError(f"what must be 'x' or 'u', got {what!r}")
-        return plotting.trajectory(self.t, getattr(self, what), ax=ax, label=label or self.form,
-                                   ylabel="state x(t)" if what == "x" else "control u(t)", style="--")
+        return plotting.trajectory(
+            self.t,
+            getattr(self, what),
+            ax=ax,
+            label=label or self.form,
+            ylabel="state x(t)" if what == "x" else "control u(t)",
+            style="--",
+        )
 
 
 #: A composite's cost may exceed the optimum by this many times ε, relative (measured on the test plants:
@@ -242,9 +271,13 @@ class Metrics:
         return (self.cost - self.optimal_cost) / abs(self.optimal_cost)
 
     def as_dict(self) -> dict:
-        return {"cost": self.cost, "terminal_error": self.terminal_error,
-                "max_state_error": self.max_state_error, "max_control_error": self.max_control_error,
-                "warnings": list(self.warnings)}
+        return {
+            "cost": self.cost,
+            "terminal_error": self.terminal_error,
+            "max_state_error": self.max_state_error,
+            "max_control_error": self.max_control_error,
+            "warnings": list(self.warnings),
+        }
 
 
 def boundary_split(gains: CompositeGains, horizon: float, x0, xT) -> tuple[np.ndarray, np.ndarray]:
@@ -261,8 +294,14 @@ def switching_time(gains: CompositeGains, horizon: float, x0, xT) -> float:
 MAX_POINTS = 1_000_000
 
 
-def simulate_composite(problem: Problem, gains: CompositeGains, *, form: str | Form = "feedback",
-                       step: float | None = None, points: int = 2001) -> ClosedLoop:
+def simulate_composite(
+    problem: Problem,
+    gains: CompositeGains,
+    *,
+    form: str | Form = "feedback",
+    step: float | None = None,
+    points: int = 2001,
+) -> ClosedLoop:
     """Runs a composite controller in closed loop on the true plant with RK4.
 
     Parameters
@@ -341,8 +380,14 @@ def compare(run: ClosedLoop, exact: ExactSolution) -> Metrics:
     '3.8e-03'
     """
     xs, _, us = exact.at(run.t)
-    return Metrics(run.cost, exact.cost, run.terminal_error, float(np.abs(run.x - xs).max()),
-                   float(np.abs(run.u - us).max()), _warnings(run, exact))
+    return Metrics(
+        run.cost,
+        exact.cost,
+        run.terminal_error,
+        float(np.abs(run.x - xs).max()),
+        float(np.abs(run.u - us).max()),
+        _warnings(run, exact),
+    )
 
 
 def _warnings(run: ClosedLoop, exact: ExactSolution) -> tuple[str, ...]:
@@ -351,12 +396,16 @@ def _warnings(run: ClosedLoop, exact: ExactSolution) -> tuple[str, ...]:
     out = []
     gap = (run.cost - exact.cost) / max(abs(exact.cost), np.finfo(float).tiny)
     if not np.isfinite(run.cost) or gap > COST_GAP_PER_EPSILON * eps:
-        out.append(f"the {run.form} composite's cost {run.cost:.6g} exceeds the optimum {exact.cost:.6g} by "
-                   f"{gap:.3g} (relative), beyond {COST_GAP_PER_EPSILON:g} eps = {COST_GAP_PER_EPSILON * eps:.3g}")
+        out.append(
+            f"the {run.form} composite's cost {run.cost:.6g} exceeds the optimum {exact.cost:.6g} by "
+            f"{gap:.3g} (relative), beyond {COST_GAP_PER_EPSILON:g} eps = {COST_GAP_PER_EPSILON * eps:.3g}"
+        )
     scale = float(np.abs(exact.x).max())
     if not np.isfinite(run.terminal_error) or run.terminal_error > TERMINAL_MISS_PER_EPSILON * eps * scale:
-        out.append(f"the {run.form} composite misses x(T) by {run.terminal_error:.3g}, beyond "
-                   f"{TERMINAL_MISS_PER_EPSILON:g} eps of the trajectory's scale {scale:.3g}")
+        out.append(
+            f"the {run.form} composite misses x(T) by {run.terminal_error:.3g}, beyond "
+            f"{TERMINAL_MISS_PER_EPSILON:g} eps of the trajectory's scale {scale:.3g}"
+        )
     return tuple(out)
 
 
@@ -418,24 +467,45 @@ class Controller:
     the law (``sample=False``), as sprl's own simulator does.
     """
 
-    def __init__(self, gains: CompositeGains, *, horizon: float, x0, xT, form: str | Form = "feedback",
-                 sample_time: float | None = None, t0: float = 0.0):
+    def __init__(
+        self,
+        gains: CompositeGains,
+        *,
+        horizon: float,
+        x0,
+        xT,
+        form: str | Form = "feedback",
+        sample_time: float | None = None,
+        t0: float = 0.0,
+    ):
         form = as_form(form)
         horizon = as_number(horizon, "horizon", low=0.0, low_open=True)
         sample = None if sample_time is None else as_number(sample_time, "sample_time", low=0.0, low_open=True)
         self.gains, self.form = gains, form
-        self._law = _core.Controller(gains.core, form.name, horizon, x0, xT, sample_time=sample,
-                                     t0=as_number(t0, "t0"), **form._options())
+        self._law = _core.Controller(
+            gains.core, form.name, horizon, x0, xT, sample_time=sample, t0=as_number(t0, "t0"), **form._options()
+        )
 
     @classmethod
-    def build(cls, gains: CompositeGains, *, horizon: float, x0, xT, form: str | Form = "feedback",
-              sample_time: float | None = None, t0: float = 0.0) -> Controller:
+    def build(
+        cls,
+        gains: CompositeGains,
+        *,
+        horizon: float,
+        x0,
+        xT,
+        form: str | Form = "feedback",
+        sample_time: float | None = None,
+        t0: float = 0.0,
+    ) -> Controller:
         """The controller of ``gains`` in ``form`` for ``horizon`` and the endpoints (as the constructor)."""
         return cls(gains, horizon=horizon, x0=x0, xT=xT, form=form, sample_time=sample_time, t0=t0)
 
     def __repr__(self) -> str:
-        return (f"Controller(form={self.form.name!r}, horizon={self.horizon:g}, t0={self.t0:g}, "
-                f"states={self.gains.Ka.shape[1]}, inputs={self.gains.Ka.shape[0]})")
+        return (
+            f"Controller(form={self.form.name!r}, horizon={self.horizon:g}, t0={self.t0:g}, "
+            f"states={self.gains.Ka.shape[1]}, inputs={self.gains.Ka.shape[0]})"
+        )
 
     horizon = property(lambda self: self._law.horizon, doc="T.")
     t0 = property(lambda self: self._law.t0, doc="The time of x(0).")

@@ -49,7 +49,7 @@ class SprlError(Exception):
         if len(args) == 1 and isinstance(args[0], str) and len(args[0]) > MAX_MESSAGE:
             text = args[0]
             cut = len(text) - MAX_MESSAGE + 60
-            args = (f"{text[:MAX_MESSAGE - 260]} ... ({cut} characters cut) ... {text[-200:]}",)
+            args = (f"{text[: MAX_MESSAGE - 260]} ... ({cut} characters cut) ... {text[-200:]}",)
         super().__init__(*args)
 
 

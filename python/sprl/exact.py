@@ -65,8 +65,15 @@ class ExactSolution:
         """Draws ``x*(t)`` (``what="x"``) or ``u*(t)`` (``"u"``) on a matplotlib Axes (a new one if None)."""
         if what not in ("x", "u"):
             raise InvalidArgumentError(f"what must be 'x' or 'u', got {what!r}")
-        return plotting.trajectory(self.t, getattr(self, what), ax=ax, label=f"{what}* (exact)",
-                                   ylabel="state x*(t)" if what == "x" else "control u*(t)", style="k-", lw=2)
+        return plotting.trajectory(
+            self.t,
+            getattr(self, what),
+            ax=ax,
+            label=f"{what}* (exact)",
+            ylabel="state x*(t)" if what == "x" else "control u*(t)",
+            style="k-",
+            lw=2,
+        )
 
 
 @dataclass(frozen=True)
@@ -106,8 +113,16 @@ def _frozen(problem: Problem):
     return at
 
 
-def solve_exact(problem: Problem, *, points: int = 2001, method: str = "rk4", step: float | None = None,
-                rtol: float = 1e-11, atol: float = 1e-13, gains: tuple | None = None) -> ExactSolution:
+def solve_exact(
+    problem: Problem,
+    *,
+    points: int = 2001,
+    method: str = "rk4",
+    step: float | None = None,
+    rtol: float = 1e-11,
+    atol: float = 1e-13,
+    gains: tuple | None = None,
+) -> ExactSolution:
     """Solves the fixed-endpoint LQ problem exactly by the Riccati dichotomy.
 
     Parameters
@@ -183,13 +198,17 @@ def _grid(problem: Problem, step: float | None, mu: float) -> np.ndarray:
     rho = max(rho, 1e-12)
     h = min(0.02 / rho, T / 1000) if step is None else float(step)
     if step is None and not h > 0:
-        raise InvalidArgumentError(f"the horizon T = {T:g} is too short for the exact solver: its step T/1000 "
-                                   "underflows to 0; use a horizon above 1e-300, or rescale time")
+        raise InvalidArgumentError(
+            f"the horizon T = {T:g} is too short for the exact solver: its step T/1000 "
+            "underflows to 0; use a horizon above 1e-300, or rescale time"
+        )
     if not (np.isfinite(h) and h > 0):
         raise InvalidArgumentError(f"step must be finite and > 0, got {step!r}")
     if step is not None and (h > T or h * rho > 2.0):
-        raise InvalidArgumentError(f"step = {step!r} is too large: it must be below T = {T:g} and 2/ρ = "
-                                   f"{2 / rho:.3g} (RK4's stability on the Hamiltonian's spectral radius ρ)")
+        raise InvalidArgumentError(
+            f"step = {step!r} is too large: it must be below T = {T:g} and 2/ρ = "
+            f"{2 / rho:.3g} (RK4's stability on the Hamiltonian's spectral radius ρ)"
+        )
     layer = _core.LAYER_CUTOFF / mu if mu > 0 else np.inf
     fine = min(T, 2 * layer) / h + (max(T - 2 * layer, 0.0) * 2 * rho if step is None else (T - min(T, 2 * layer)) / h)
     if fine > MAX_EXACT_STEPS:
@@ -197,7 +216,8 @@ def _grid(problem: Problem, step: float | None, mu: float) -> np.ndarray:
             f"the exact solver needs about {fine:.2e} RK4 steps (step {h:.2e} for the Hamiltonian's spectral radius "
             f"{rho:.3e} over T = {T:g}), beyond its budget of {MAX_EXACT_STEPS:.0e} (about 30 s): the horizon is "
             "too long or the problem too stiff for it; shorten the horizon, rescale the problem, or use "
-            "method='solve_ivp'")
+            "method='solve_ivp'"
+        )
     if step is None:
         layer = _core.LAYER_CUTOFF / mu if mu > 0 else np.inf
         coarse = 0.5 / rho
@@ -279,7 +299,8 @@ def _check_result(problem: Problem, cost: float, miss: float, x: np.ndarray, u: 
         raise ConvergenceError(
             f"the exact solution is inaccurate (cost {cost:.6g}, terminal miss {miss:.2e}): the step is too coarse "
             "for the problem or the problem is ill-conditioned at this horizon; use the default step or "
-            "method='solve_ivp'")
+            "method='solve_ivp'"
+        )
 
 
 class _LayerDense:
@@ -300,8 +321,9 @@ class _LayerDense:
         return Xa + Xb, p, -np.einsum("kij,kj->ki", RiBt, p)
 
 
-def _solve_ivp(problem: Problem, *, points: int, rtol: float, atol: float, method: str = "DOP853",
-               gains: tuple | None = None) -> ExactSolution:
+def _solve_ivp(
+    problem: Problem, *, points: int, rtol: float, atol: float, method: str = "DOP853", gains: tuple | None = None
+) -> ExactSolution:
     from scipy.integrate import solve_ivp  # on first use: scipy.integrate is most of `import sprl`'s time
 
     n = problem.states
@@ -327,16 +349,17 @@ def _solve_ivp(problem: Problem, *, points: int, rtol: float, atol: float, metho
         if not sol.success:
             raise ConvergenceError(f"integrating {name} failed: {sol.message}")
     Phi = back.y[nn:, -1].reshape(n, n)  # Φ(T, 0): x_a(T) = Φ x_a(0)
-    Psi = fwd.y[nn:, -1].reshape(n, n)   # Ψ(0, T): x_b(0) = Ψ x_b(T)
+    Psi = fwd.y[nn:, -1].reshape(n, n)  # Ψ(0, T): x_b(0) = Ψ x_b(T)
     a, b = _core.solve_split(Phi, Psi, problem.x0, problem.xT)
 
     Pa = lambda t: back.sol(t)[:nn].reshape(n, n)  # noqa: E731
-    Pb = lambda t: fwd.sol(t)[:nn].reshape(n, n)   # noqa: E731
+    Pb = lambda t: fwd.sol(t)[:nn].reshape(n, n)  # noqa: E731
 
     def layer(P):
         def f(t, x):
             A, B, Q, RiBt = at(t)
             return (A - B @ RiBt @ P(t)) @ x
+
         return f
 
     xa = solve_ivp(layer(Pa), (0.0, T), a, method=method, rtol=rtol, atol=atol * 1e-3, dense_output=True)
@@ -352,12 +375,12 @@ def _solve_ivp(problem: Problem, *, points: int, rtol: float, atol: float, metho
     x[0] = a + xb.y[:, -1]
     x[-1] = xa.y[:, -1] + b
     cost = 0.5 * (p[0] @ x[0] - p[-1] @ x[-1])
-    return ExactSolution(t, x, p, u, float(cost), float(np.linalg.norm(x[-1] - problem.xT)),
-                         np.vstack([a, b]), dense)
+    return ExactSolution(t, x, p, u, float(cost), float(np.linalg.norm(x[-1] - problem.xT)), np.vstack([a, b]), dense)
 
 
-def solve_bvp_reference(problem: Problem, *, tol: float = 1e-10, nodes: int | None = None,
-                        max_nodes: int = 200_000, points: int = 2001) -> BVPReference:
+def solve_bvp_reference(
+    problem: Problem, *, tol: float = 1e-10, nodes: int | None = None, max_nodes: int = 200_000, points: int = 2001
+) -> BVPReference:
     """Solves the Hamiltonian two-point BVP with :func:`scipy.integrate.solve_bvp`.
 
     Parameters

@@ -40,8 +40,10 @@ _BINOPS = {
 
 
 def _allowed(variable: str = "tau") -> str:
-    return (f"Allowed: numbers, {variable}, pi, + - * / **, parentheses, sin cos tan exp log sqrt tanh, "
-            "nested lists; change the expression to use only these")
+    return (
+        f"Allowed: numbers, {variable}, pi, + - * / **, parentheses, sin cos tan exp log sqrt tanh, "
+        "nested lists; change the expression to use only these"
+    )
 
 
 _ALLOWED = _allowed()
@@ -161,7 +163,9 @@ def compile_expression(source: str, *, variable: str = "tau") -> Callable[[np.nd
     try:
         tree = ast.parse(source.strip(), mode="eval")
     except SyntaxError as exc:
-        raise ExpressionError(f"expression {source[:80]!r} is not valid syntax: {exc.msg}. {_allowed(variable)}") from None
+        raise ExpressionError(
+            f"expression {source[:80]!r} is not valid syntax: {exc.msg}. {_allowed(variable)}"
+        ) from None
     except (ValueError, RecursionError, MemoryError) as exc:
         raise ExpressionError(f"expression {source[:80]!r} cannot be parsed: {exc}. {_allowed(variable)}") from None
     if variable not in ("tau", "t"):

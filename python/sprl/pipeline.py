@@ -70,9 +70,16 @@ class Run:
         return [f"{key}: {w}" for key, m in self.metrics.items() for w in m.warnings]
 
 
-def run_problem(problem: Problem, *, options: LearningOptions | None = None, learning: bool = True,
-                composites: Mapping[str, tuple[str, str | Form]] | None = None, points: int = 201,
-                loop_points: int = 2001, progress: Progress | None = None) -> Run:
+def run_problem(
+    problem: Problem,
+    *,
+    options: LearningOptions | None = None,
+    learning: bool = True,
+    composites: Mapping[str, tuple[str, str | Form]] | None = None,
+    points: int = 201,
+    loop_points: int = 2001,
+    progress: Progress | None = None,
+) -> Run:
     """Solves ``problem`` end to end.
 
     Parameters
@@ -98,8 +105,9 @@ def run_problem(problem: Problem, *, options: LearningOptions | None = None, lea
     """
     say = progress or (lambda s: None)
     start = time.perf_counter()
-    composites = composites if composites is not None else {"model": ("model", "feedback"),
-                                                           "learned": ("learned", "feedback")}
+    composites = (
+        composites if composites is not None else {"model": ("model", "feedback"), "learned": ("learned", "feedback")}
+    )
     ra, rb = initial_regulator(problem), terminal_regulator(problem)
     say("exact optimum (Riccati dichotomy)")
     t0 = time.perf_counter()

@@ -163,7 +163,8 @@ class Plant:
             raise InvalidArgumentError(
                 f"the plant's coefficients are functions of tau = t/{T:g} on [0, 1], but this run covers t in "
                 f"[{t0:g}, {t1:g}]: build the plant with the horizon T you learn over, "
-                "Plant.from_matrices(A, B, horizon=T)")
+                "Plant.from_matrices(A, B, horizon=T)"
+            )
 
     def _collect(self, x0, t0: float, t1: float, **kw):
         """One episode's rows in the core (see :func:`sprl.explore`)."""

@@ -50,8 +50,13 @@ def figure1(cases: Sequence[Mapping[str, Any]]):
     return fig
 
 
-def error_vs_epsilon(eps: np.ndarray, errors: Mapping[str, np.ndarray], slopes: Mapping[str, Any], *,
-                     bands: Mapping[str, np.ndarray] | None = None):
+def error_vs_epsilon(
+    eps: np.ndarray,
+    errors: Mapping[str, np.ndarray],
+    slopes: Mapping[str, Any],
+    *,
+    bands: Mapping[str, np.ndarray] | None = None,
+):
     """Max state error against ε on log-log axes, one line per composite, with fitted slopes.
 
     ``slopes`` maps each name to a slope or to ``(slope, half-width of its 95 % interval)``;
@@ -63,7 +68,7 @@ def error_vs_epsilon(eps: np.ndarray, errors: Mapping[str, np.ndarray], slopes: 
         s = slopes[name]
         s, ci = (s, None) if np.isscalar(s) else s
         label = f"{name} (slope {s:.2f}" + (f" ± {ci:.2f})" if ci is not None and np.isfinite(ci) else ")")
-        line, = ax.loglog(eps, err, marker, label=label)
+        (line,) = ax.loglog(eps, err, marker, label=label)
         if bands is not None and name in bands:
             lo = np.maximum(err - bands[name], err * 1e-3)
             ax.fill_between(eps, lo, err + bands[name], color=line.get_color(), alpha=0.2)
@@ -96,8 +101,17 @@ def _axes(ax):
     return axes[0][0]
 
 
-def trajectory(t: np.ndarray, values: np.ndarray, *, ax=None, label: str = "", ylabel: str = "", style: str = "-",
-               components: Sequence[int] | None = None, **kw):
+def trajectory(
+    t: np.ndarray,
+    values: np.ndarray,
+    *,
+    ax=None,
+    label: str = "",
+    ylabel: str = "",
+    style: str = "-",
+    components: Sequence[int] | None = None,
+    **kw,
+):
     """Draws the columns of ``values`` (k, d) against t on ``ax`` (a new figure's if None) and returns ax.
 
     All components share the style; the legend names the series once.

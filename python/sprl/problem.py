@@ -56,8 +56,19 @@ class Problem:
     core: Any = field(repr=False)
 
     @classmethod
-    def create(cls, A: Any, B: Any, Q: Any, R: Any, *, horizon: float, x0: Any, xT: Any,
-               time: str = "normalized", check_assumptions: bool = True) -> Problem:
+    def create(
+        cls,
+        A: Any,
+        B: Any,
+        Q: Any,
+        R: Any,
+        *,
+        horizon: float,
+        x0: Any,
+        xT: Any,
+        time: str = "normalized",
+        check_assumptions: bool = True,
+    ) -> Problem:
         """Builds and validates a problem.
 
         Parameters
@@ -108,8 +119,9 @@ class Problem:
         return prob
 
     @classmethod
-    def from_statespace(cls, sys: Any, Q: Any, R: Any, *, horizon: float, x0: Any, xT: Any,
-                        check_assumptions: bool = True) -> Problem:
+    def from_statespace(
+        cls, sys: Any, Q: Any, R: Any, *, horizon: float, x0: Any, xT: Any, check_assumptions: bool = True
+    ) -> Problem:
         """A problem on a continuous-time state-space model's ``(A, B)``: a
         python-control ``StateSpace``, or scipy's ``StateSpace`` or ``lti``.
         Q and R are constant (or any coefficient form of τ)."""
@@ -194,8 +206,9 @@ def paper_example(*, epsilon: float | None = None, horizon: float | None = None)
         if not eps > 0:
             raise InvalidArgumentError(f"epsilon must be > 0, got {epsilon!r}")
         horizon = 1.0 / eps
-    return Problem.create({"polynomial": [[[-1.0]], [[-0.2]]]}, [[1.0]], [[1.0]], [[1.0]],
-                          horizon=horizon, x0=[0.5], xT=[0.9])
+    return Problem.create(
+        {"polynomial": [[[-1.0]], [[-0.2]]]}, [[1.0]], [[1.0]], [[1.0]], horizon=horizon, x0=[0.5], xT=[0.9]
+    )
 
 
 def statespace_matrices(sys: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -216,8 +229,10 @@ def statespace_matrices(sys: Any) -> tuple[np.ndarray, np.ndarray]:
         raise InvalidArgumentError(f"expected a state-space system with A and B, got {type(sys).__name__}")
     # python-control: dt = 0 continuous, True or > 0 discrete, None unspecified; scipy: None continuous.
     if dt is not None and dt is not False and dt != 0:
-        raise InvalidArgumentError(f"the system is discrete-time (dt = {dt!r}); sprl learns continuous-time "
-                                   "plants: pass a continuous-time model")
+        raise InvalidArgumentError(
+            f"the system is discrete-time (dt = {dt!r}); sprl learns continuous-time "
+            "plants: pass a continuous-time model"
+        )
     A, B = np.asarray(sys.A), np.asarray(sys.B)
     if np.iscomplexobj(A) or np.iscomplexobj(B):
         raise ShapeError("the state-space matrices are complex; sprl needs real A and B")

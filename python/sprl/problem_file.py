@@ -124,8 +124,9 @@ def _parse(data: Mapping[str, Any], path: str | None) -> ProblemFile:
     missing = {"A", "B", "Q", "R"} - set(coeffs)
     extra = set(coeffs) - {"A", "B", "Q", "R"}
     if missing or extra:
-        raise ProblemFileError(f"[coefficients] needs exactly A, B, Q, R (missing {sorted(missing)}, unknown "
-                               f"{list_keys(extra)})")
+        raise ProblemFileError(
+            f"[coefficients] needs exactly A, B, Q, R (missing {sorted(missing)}, unknown {list_keys(extra)})"
+        )
     if ("horizon" in data) == ("epsilon" in data):
         raise ProblemFileError("give exactly one of 'horizon' (T) or 'epsilon' (1/T)")
     for key in ("x0", "xT"):
@@ -138,8 +139,9 @@ def _parse(data: Mapping[str, Any], path: str | None) -> ProblemFile:
         if not math.isfinite(horizon):
             raise InvalidArgumentError(f"epsilon = {data['epsilon']!r} is too small: T = 1/epsilon overflows")
     time = data.get("time", "normalized")
-    problem = Problem.create(coeffs["A"], coeffs["B"], coeffs["Q"], coeffs["R"], horizon=horizon,
-                             x0=data["x0"], xT=data["xT"], time=time)
+    problem = Problem.create(
+        coeffs["A"], coeffs["B"], coeffs["Q"], coeffs["R"], horizon=horizon, x0=data["x0"], xT=data["xT"], time=time
+    )
     return ProblemFile(problem, learning_options(data.get("learning", {})), path)
 
 

@@ -51,8 +51,12 @@ class Reproduction:
 
 
 #: The paper's example as problem-file data (what a study's runs parse on the workers).
-PAPER_DATA = {"horizon": 10.0, "x0": [0.5], "xT": [0.9],
-              "coefficients": {"A": {"polynomial": [[[-1.0]], [[-0.2]]]}, "B": [[1.0]], "Q": [[1.0]], "R": [[1.0]]}}
+PAPER_DATA = {
+    "horizon": 10.0,
+    "x0": [0.5],
+    "xT": [0.9],
+    "coefficients": {"A": {"polynomial": [[[-1.0]], [[-0.2]]]}, "B": [[1.0]], "Q": [[1.0]], "R": [[1.0]]},
+}
 
 
 def _slope_text(slope: tuple[float, float]) -> str:
@@ -68,9 +72,15 @@ def _run(eps: float, options: LearningOptions):
     return prob, run.exact, run.loops["model"], run.loops["learned"], run.learned
 
 
-def reproduce(out: str | Path = "reproduction", *, epsilons=(0.9, 0.5, 0.1),
-              sweep=tuple(np.geomspace(0.9, 0.01, 10)), seeds=(0, 1, 2, 3), options: LearningOptions | None = None,
-              progress: Progress | None = None) -> Reproduction:
+def reproduce(
+    out: str | Path = "reproduction",
+    *,
+    epsilons=(0.9, 0.5, 0.1),
+    sweep=tuple(np.geomspace(0.9, 0.01, 10)),
+    seeds=(0, 1, 2, 3),
+    options: LearningOptions | None = None,
+    progress: Progress | None = None,
+) -> Reproduction:
     """Reproduces the paper's simulation example into ``out``.
 
     Writes ``figure1.png``, ``error_vs_epsilon.png`` (mean and ±1 sd over ``seeds`` for each ε of
@@ -86,26 +96,47 @@ def reproduce(out: str | Path = "reproduction", *, epsilons=(0.9, 0.5, 0.1),
     for eps in epsilons:
         say(f"Figure 1: epsilon = {eps:g}")
         prob, exact, cm, cl, learned = _run(eps, options)
-        cases.append({"epsilon": eps, "horizon": prob.horizon, "exact": exact,
-                      "runs": {"model-based composite": cm, "learned composite": cl}})
-        gains.append({"epsilon": eps, "Ka": float(learned.Ka[0, 0]), "Kb": float(learned.Kb[0, 0]),
-                      "window": learned.initial.window, "window_b": learned.terminal.window,
-                      "est_a": learned.initial.error_estimate.total, "est_b": learned.terminal.error_estimate.total,
-                      "model_error": compare(cm, exact).max_state_error,
-                      "learned_error": compare(cl, exact).max_state_error})
+        cases.append(
+            {
+                "epsilon": eps,
+                "horizon": prob.horizon,
+                "exact": exact,
+                "runs": {"model-based composite": cm, "learned composite": cl},
+            }
+        )
+        gains.append(
+            {
+                "epsilon": eps,
+                "Ka": float(learned.Ka[0, 0]),
+                "Kb": float(learned.Kb[0, 0]),
+                "window": learned.initial.window,
+                "window_b": learned.terminal.window,
+                "est_a": learned.initial.error_estimate.total,
+                "est_b": learned.terminal.error_estimate.total,
+                "model_error": compare(cm, exact).max_state_error,
+                "learned_error": compare(cl, exact).max_state_error,
+            }
+        )
     figure = outdir / "figure1.png"
     plotting.figure1(cases).savefig(figure, dpi=110)
 
     say(f"error against epsilon: {len(sweep)} values x {len(seeds)} seeds (sprl.sweep, in this process)")
-    study = Study(PAPER_DATA, {"epsilon": tuple(float(e) for e in sorted(sweep, reverse=True)), "seed": tuple(seeds)},
-                  forms=("feedback", "replanned"), learning=True)
+    study = Study(
+        PAPER_DATA,
+        {"epsilon": tuple(float(e) for e in sorted(sweep, reverse=True)), "seed": tuple(seeds)},
+        forms=("feedback", "replanned"),
+        learning=True,
+    )
     res = run_sweep(study, inline=True)
     failed = [r for r in res.rows if r["error_type"]]
     if failed:
         raise ConvergenceError(f"{len(failed)} runs of the error sweep failed, e.g. {failed[0]['error_message']}")
     eps_arr = np.array(study.axes["epsilon"])
-    kinds = {"model-based composite": "model_feedback_state_error", "learned composite": "learned_feedback_state_error",
-             "learned, re-planned": "learned_replanned_state_error"}
+    kinds = {
+        "model-based composite": "model_feedback_state_error",
+        "learned composite": "learned_feedback_state_error",
+        "learned, re-planned": "learned_replanned_state_error",
+    }
     errors, bands, slopes = {}, {}, {}
     for label, col in kinds.items():
         per = np.array([[float(r[col]) for r in res.rows if r["epsilon"] == e] for e in eps_arr])
@@ -114,10 +145,15 @@ def reproduce(out: str | Path = "reproduction", *, epsilons=(0.9, 0.5, 0.1),
     rows = []
     for i, e in enumerate(eps_arr):
         sel = [r for r in res.rows if r["epsilon"] == e]
-        rows.append((errors["model-based composite"][i], errors["learned composite"][i],
-                     float(np.mean([float(r["learned_feedback_cost_gap"]) for r in sel])),
-                     float(np.mean([float(r["learned_feedback_terminal_error"]) for r in sel])),
-                     errors["learned, re-planned"][i]))
+        rows.append(
+            (
+                errors["model-based composite"][i],
+                errors["learned composite"][i],
+                float(np.mean([float(r["learned_feedback_cost_gap"]) for r in sel])),
+                float(np.mean([float(r["learned_feedback_terminal_error"]) for r in sel])),
+                errors["learned, re-planned"][i],
+            )
+        )
     error_plot = outdir / "error_vs_epsilon.png"
     plotting.error_vs_epsilon(eps_arr, errors, slopes, bands=bands).savefig(error_plot, dpi=110)
     slope_model, slope_learned = slopes["model-based composite"][0], slopes["learned composite"][0]
@@ -126,19 +162,39 @@ def reproduce(out: str | Path = "reproduction", *, epsilons=(0.9, 0.5, 0.1),
     ka, kb = math.sqrt(2) - 1, -1.2 - math.sqrt(2.44)
     text = Template(files("sprl").joinpath("templates/report.md").read_text(encoding="utf-8")).substitute(
         epsilons=", ".join(f"{g['epsilon']:g}" for g in gains),
-        paper_ka=f"{PAPER_GAINS['Ka']:.3f}", paper_kb=f"{PAPER_GAINS['Kb']:.2f}",
-        model_ka=f"{ka:.5f}", model_kb=f"{kb:.5f}",
-        learned_ka=", ".join(f"{g['Ka']:.5f}" for g in gains), learned_kb=", ".join(f"{g['Kb']:.5f}" for g in gains),
+        paper_ka=f"{PAPER_GAINS['Ka']:.3f}",
+        paper_kb=f"{PAPER_GAINS['Kb']:.2f}",
+        model_ka=f"{ka:.5f}",
+        model_kb=f"{kb:.5f}",
+        learned_ka=", ".join(f"{g['Ka']:.5f}" for g in gains),
+        learned_kb=", ".join(f"{g['Kb']:.5f}" for g in gains),
         windows=", ".join(f"ε = {g['epsilon']:g}: {g['window']:.3g} / {g['window_b']:.3g}" for g in gains),
-        est_ka=", ".join(f"{g['est_a']:.1e}" for g in gains), est_kb=", ".join(f"{g['est_b']:.1e}" for g in gains),
+        est_ka=", ".join(f"{g['est_a']:.1e}" for g in gains),
+        est_kb=", ".join(f"{g['est_b']:.1e}" for g in gains),
         err_ka=", ".join(f"{abs(g['Ka'] - ka) / ka:.1e}" for g in gains),
         err_kb=", ".join(f"{abs(g['Kb'] - kb) / abs(kb):.1e}" for g in gains),
-        error_rows="\n".join(f"| {e:.4g} | {a:.3e} | {b:.3e} | {f:.3e} | {c:.3e} | {d:.2e} |"
-                              for e, (a, b, c, d, f) in zip(eps_arr, rows)),
-        eps_min=f"{eps_arr.min():.3g}", eps_max=f"{eps_arr.max():.3g}", seeds=len(seeds),
-        slope_model=_slope_text(slopes["model-based composite"]), slope_learned=_slope_text(slopes["learned composite"]),
-        slope_replanned=_slope_text(slopes["learned, re-planned"]), seconds=f"{seconds:.1f}")
+        error_rows="\n".join(
+            f"| {e:.4g} | {a:.3e} | {b:.3e} | {f:.3e} | {c:.3e} | {d:.2e} |"
+            for e, (a, b, c, d, f) in zip(eps_arr, rows)
+        ),
+        eps_min=f"{eps_arr.min():.3g}",
+        eps_max=f"{eps_arr.max():.3g}",
+        seeds=len(seeds),
+        slope_model=_slope_text(slopes["model-based composite"]),
+        slope_learned=_slope_text(slopes["learned composite"]),
+        slope_replanned=_slope_text(slopes["learned, re-planned"]),
+        seconds=f"{seconds:.1f}",
+    )
     report = outdir / "report.md"
     report.write_text(text, encoding="utf-8")
-    return Reproduction(outdir, figure, error_plot, report, gains, slope_model, slope_learned, seconds,
-                        {k: v[1] for k, v in slopes.items()})
+    return Reproduction(
+        outdir,
+        figure,
+        error_plot,
+        report,
+        gains,
+        slope_model,
+        slope_learned,
+        seconds,
+        {k: v[1] for k, v in slopes.items()},
+    )

@@ -88,14 +88,18 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     Q, R = 0.5 * (Q + Q.T), 0.5 * (R + R.T)
     r_min = np.linalg.eigvalsh(R).min()
     if not r_min > 0:
-        raise InvalidArgumentError(f"R must be positive definite (its smallest eigenvalue is {r_min:.3g}); "
-                                   "use a positive definite control weight")
+        raise InvalidArgumentError(
+            f"R must be positive definite (its smallest eigenvalue is {r_min:.3g}); "
+            "use a positive definite control weight"
+        )
     try:
         with np.errstate(under="ignore"):  # scipy's symmetry test takes np.spacing of tiny norms: harmless
             S = solve_continuous_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise AssumptionError(f"the algebraic Riccati equation has no stabilizing solution: {exc}; "
-                              "check that (A, B) is stabilizable and (A, Q) detectable") from None
+        raise AssumptionError(
+            f"the algebraic Riccati equation has no stabilizing solution: {exc}; "
+            "check that (A, B) is stabilizable and (A, Q) detectable"
+        ) from None
     S = 0.5 * (S + S.T)
     with np.errstate(all="ignore"):  # a wild root overflows here; the checks below then refuse it
         K = np.linalg.solve(R, B.T @ S)
@@ -108,7 +112,8 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             f"solve_continuous_are returned a root that is not the stabilizing solution (largest closed-loop Re λ = "
             f"{np.max(E.real):.3g}, relative ARE residual {residual:.2g}): either A has a mode on the imaginary "
             f"axis that Q does not see, or the weights are too badly scaled for the solver (R's smallest eigenvalue "
-            f"{r_min:.3g}, ‖Q‖ = {np.linalg.norm(Q, 1):.3g}); make (A, Q) detectable, or rescale Q and R")
+            f"{r_min:.3g}, ‖Q‖ = {np.linalg.norm(Q, 1):.3g}); make (A, Q) detectable, or rescale Q and R"
+        )
     return K, S, E
 
 
@@ -123,15 +128,18 @@ def check_hamiltonian(H: np.ndarray, tau: float, *, rtol: float = 1e-9) -> None:
     try:
         ev = np.linalg.eigvals(H)
     except np.linalg.LinAlgError:
-        raise AssumptionError(f"the Hamiltonian M_H at tau = {tau:g} cannot be decomposed (its entries overflow "
-                              "double precision); rescale A, B, Q or R") from None
+        raise AssumptionError(
+            f"the Hamiltonian M_H at tau = {tau:g} cannot be decomposed (its entries overflow "
+            "double precision); rescale A, B, Q or R"
+        ) from None
     scale = max(np.abs(ev).max(), 1.0)
     close = ev[np.abs(ev.real) <= rtol * scale]
     if close.size:
         raise AssumptionError(
             f"the Hamiltonian M_H at tau = {tau:g} has eigenvalues on the imaginary axis "
             f"({np.round(close, 6).tolist()}); the boundary layers do not separate. Make (A, B) "
-            "stabilizable and (A, Q) detectable, e.g. with Q positive definite")
+            "stabilizable and (A, Q) detectable, e.g. with Q positive definite"
+        )
 
 
 def check_stabilizable(A: np.ndarray, B: np.ndarray, what: str, *, rtol: float = 1e-9) -> None:
@@ -148,4 +156,5 @@ def check_stabilizable(A: np.ndarray, B: np.ndarray, what: str, *, rtol: float =
             if s[-1] <= rtol * max(s[0], 1.0):
                 raise AssumptionError(
                     f"{what} is not stabilizable: the mode at eigenvalue {complex(lam):.6g} cannot be "
-                    "moved by the input. Change B or the coefficients")
+                    "moved by the input. Change B or the coefficients"
+                )

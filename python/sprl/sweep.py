@@ -65,8 +65,12 @@ __all__ = ["Study", "SweepResult", "load_study", "parse_study", "sweep", "grid_p
 PROBLEM_AXES = ("epsilon", "horizon")
 
 #: Environment of the workers: one BLAS and faer thread each, so workers do not oversubscribe cores.
-SINGLE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-                     "RAYON_NUM_THREADS": "1"}
+SINGLE_THREAD_ENV = {
+    "OPENBLAS_NUM_THREADS": "1",
+    "OMP_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "RAYON_NUM_THREADS": "1",
+}
 
 _FORMS = tuple(FORMS)
 
@@ -150,8 +154,9 @@ def _values(name: str, spec: Any) -> tuple:
             if not out or len(out) > 100_000:
                 raise InvalidArgumentError(f"[axes] {name}: the range has {len(out)} values; give 1 to 100000")
             return out
-    raise InvalidArgumentError(f"[axes] {name} must be a list, {{start, stop, num[, scale]}} or {{start, stop[, step]}}; "
-                               f"got {spec!r}")
+    raise InvalidArgumentError(
+        f"[axes] {name} must be a list, {{start, stop, num[, scale]}} or {{start, stop[, step]}}; got {spec!r}"
+    )
 
 
 def parse_study(data: Mapping[str, Any], *, base: Path | None = None, path: str | None = None) -> Study:
@@ -234,8 +239,11 @@ def _key(point: Mapping[str, Any]) -> str:
 
 def _run_seed(study_seed: int, index: int, size: int) -> int:
     """The exploration seed of run ``index`` of ``size`` (independent of scheduling)."""
-    child = np.random.SeedSequence(study_seed).spawn(size)[index] if size <= 4096 else \
-        np.random.SeedSequence([study_seed, index])
+    child = (
+        np.random.SeedSequence(study_seed).spawn(size)[index]
+        if size <= 4096
+        else np.random.SeedSequence([study_seed, index])
+    )
     return int(child.generate_state(1)[0] & 0x7FFFFFFF)
 
 
@@ -243,8 +251,17 @@ def columns(study: Study) -> list[str]:
     """The fixed column order of ``runs.csv``."""
     cols = ["index", "key", *study.axes, "run_seed", "error_type", "error_message", "model_Ka", "model_Kb"]
     if study.learning:
-        cols += ["learned_Ka", "learned_Kb", "error_Ka", "error_Kb", "estimate_Ka", "estimate_Kb", "covered",
-                 "window_a", "window_b"]
+        cols += [
+            "learned_Ka",
+            "learned_Kb",
+            "error_Ka",
+            "error_Kb",
+            "estimate_Ka",
+            "estimate_Kb",
+            "covered",
+            "window_a",
+            "window_b",
+        ]
     for source in ("model", "learned") if study.learning else ("model",):
         for form in study.forms:
             cols += [f"{source}_{form}_{m}" for m in ("state_error", "control_error", "terminal_error", "cost_gap")]
@@ -256,8 +273,14 @@ def run_point(problem: dict, point: dict, *, index: int, run_seed: int, forms: t
     """One run of the study: the problem at ``point``, its exact optimum, the model-based and (with
     ``learning``) learned gains and composites. Typed sprl errors become the row's ``error_*``."""
     start = time.perf_counter()
-    row: dict = {"index": index, "key": _key(point), **point, "run_seed": run_seed, "error_type": "",
-                 "error_message": ""}
+    row: dict = {
+        "index": index,
+        "key": _key(point),
+        **point,
+        "run_seed": run_seed,
+        "error_type": "",
+        "error_message": "",
+    }
     data = dict(problem)
     for name in PROBLEM_AXES:
         if name in point:
@@ -271,8 +294,12 @@ def run_point(problem: dict, point: dict, *, index: int, run_seed: int, forms: t
     try:
         pf = parse_problem(data, path="study point")
         sources = ("model", "learned") if learning else ("model",)
-        run = run_problem(pf.problem, options=pf.learning, learning=learning,
-                          composites={f"{src}_{form}": (src, form) for src in sources for form in forms})
+        run = run_problem(
+            pf.problem,
+            options=pf.learning,
+            learning=learning,
+            composites={f"{src}_{form}": (src, form) for src in sources for form in forms},
+        )
         ra, rb = run.initial, run.terminal
         row["seconds_exact"] = run.seconds["exact"]
         row["model_Ka"], row["model_Kb"] = json.dumps(ra.K.tolist()), json.dumps(rb.K.tolist())
@@ -286,14 +313,27 @@ def run_point(problem: dict, point: dict, *, index: int, run_seed: int, forms: t
             err_a = float(np.abs(res.Ka - ra.K).max() / np.abs(ra.K).max())
             err_b = float(np.abs(res.Kb - rb.K).max() / np.abs(rb.K).max())
             est_a, est_b = res.initial.error_estimate.total, res.terminal.error_estimate.total
-            row.update(learned_Ka=json.dumps(res.Ka.tolist()), learned_Kb=json.dumps(res.Kb.tolist()),
-                       error_Ka=err_a, error_Kb=err_b, estimate_Ka=est_a, estimate_Kb=est_b,
-                       covered=bool(err_a <= est_a and err_b <= est_b), window_a=res.initial.window,
-                       window_b=res.terminal.window)
+            row.update(
+                learned_Ka=json.dumps(res.Ka.tolist()),
+                learned_Kb=json.dumps(res.Kb.tolist()),
+                error_Ka=err_a,
+                error_Kb=err_b,
+                estimate_Ka=est_a,
+                estimate_Kb=est_b,
+                covered=bool(err_a <= est_a and err_b <= est_b),
+                window_a=res.initial.window,
+                window_b=res.terminal.window,
+            )
         for key, m in run.metrics.items():
             prefix = f"{key}_"
-            row.update({prefix + "state_error": m.max_state_error, prefix + "control_error": m.max_control_error,
-                        prefix + "terminal_error": m.terminal_error, prefix + "cost_gap": m.relative_cost_gap})
+            row.update(
+                {
+                    prefix + "state_error": m.max_state_error,
+                    prefix + "control_error": m.max_control_error,
+                    prefix + "terminal_error": m.terminal_error,
+                    prefix + "cost_gap": m.relative_cost_gap,
+                }
+            )
     except SprlError as exc:
         row["error_type"], row["error_message"] = type(exc).__name__, str(exc)[:500]
     row["seconds_total"] = time.perf_counter() - start
@@ -307,8 +347,9 @@ def _run_chunk(problem: dict, tasks: list, forms: tuple, learning: bool) -> list
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         with np.errstate(all="ignore"):
-            return [run_point(problem, point, index=i, run_seed=s, forms=forms, learning=learning)
-                    for i, point, s in tasks]
+            return [
+                run_point(problem, point, index=i, run_seed=s, forms=forms, learning=learning) for i, point, s in tasks
+            ]
 
 
 def _read_rows(path: Path) -> list[dict]:
@@ -328,8 +369,12 @@ def _as_float(v: Any) -> float:
 def _summary(study: Study, rows: list[dict]) -> list[dict]:
     """Mean, standard deviation and count of the numeric columns per grid point, over seeds."""
     group_axes = [a for a in study.axes if a != "seed"]
-    numeric = [c for c in columns(study) if c.startswith(("error_K", "estimate_", "seconds_")) or
-               c.endswith(("state_error", "control_error", "terminal_error", "cost_gap"))]
+    numeric = [
+        c
+        for c in columns(study)
+        if c.startswith(("error_K", "estimate_", "seconds_"))
+        or c.endswith(("state_error", "control_error", "terminal_error", "cost_gap"))
+    ]
     groups: dict = {}
     for r in rows:
         groups.setdefault(tuple(str(r.get(a)) for a in group_axes), []).append(r)
@@ -394,7 +439,7 @@ def _plots(study: Study, rows: list[dict], out: Path) -> dict:
                 ally = np.concatenate([pts[x] for x in xs])
                 s, ci = slope_with_interval(allx, ally)
                 label += f" (slope {s:.2f} ± {ci:.2f})" if np.isfinite(ci) else f" (slope {s:.2f})"
-            line, = ax.plot(xs, mean, "o-", label=label)
+            (line,) = ax.plot(xs, mean, "o-", label=label)
             ax.fill_between(xs, np.maximum(mean - std, mean * 1e-3), mean + std, color=line.get_color(), alpha=0.2)
         xlabel = "ε = 1/T" if name in PROBLEM_AXES else name
         ax.set_xscale("log" if name in PROBLEM_AXES or name in ("measurement_noise", "amplitude") else "linear")
@@ -413,12 +458,19 @@ def _plots(study: Study, rows: list[dict], out: Path) -> dict:
 
 def _chunks(tasks: list, workers: int, chunk: int | None) -> list[list]:
     size = chunk or max(1, min(64, math.ceil(len(tasks) / max(1, 4 * workers))))
-    return [tasks[i:i + size] for i in range(0, len(tasks), size)]
+    return [tasks[i : i + size] for i in range(0, len(tasks), size)]
 
 
-def sweep(study: Study | str | Path, *, client: Any = None, out: str | Path | None = None, inline: bool = False,
-          workers: int | None = None, chunk: int | None = None,
-          progress: Callable[[str], None] | None = None) -> SweepResult:
+def sweep(
+    study: Study | str | Path,
+    *,
+    client: Any = None,
+    out: str | Path | None = None,
+    inline: bool = False,
+    workers: int | None = None,
+    chunk: int | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> SweepResult:
     """Runs a study's grid and writes its table, summary and plots.
 
     Parameters
@@ -466,10 +518,15 @@ def sweep(study: Study | str | Path, *, client: Any = None, out: str | Path | No
         out_dir.mkdir(parents=True, exist_ok=True)
         done = _read_rows(runs_path)
         if done and list(done[0]) != cols:
-            raise InvalidArgumentError(f"{runs_path} holds another study's runs (its columns differ); use another --out")
+            raise InvalidArgumentError(
+                f"{runs_path} holds another study's runs (its columns differ); use another --out"
+            )
     have = {r["key"] for r in done}
-    tasks = [(i, p, _run_seed(study.seed, i, size) if "seed" not in p else int(p["seed"]))
-             for i, p in enumerate(points) if _key(p) not in have]
+    tasks = [
+        (i, p, _run_seed(study.seed, i, size) if "seed" not in p else int(p["seed"]))
+        for i, p in enumerate(points)
+        if _key(p) not in have
+    ]
     say(f"{size} runs in the grid, {len(done)} already in {runs_path}" if done else f"{size} runs in the grid")
     new_rows: list[dict] = []
     writer_file = None
@@ -512,14 +569,22 @@ def _run_dask(study: Study, tasks: list, client: Any, workers: int | None, chunk
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
-        raise InvalidArgumentError("sprl sweep runs on Dask: pip install 'sprl[distributed]' (or pass inline=True / "
-                                   "--inline to run in this process)") from None
+        raise InvalidArgumentError(
+            "sprl sweep runs on Dask: pip install 'sprl[distributed]' (or pass inline=True / "
+            "--inline to run in this process)"
+        ) from None
     own = None
     if client is None or isinstance(client, str):
         if client is None:
             n = workers or os.cpu_count() or 1
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                   env=SINGLE_THREAD_ENV, silence_logs=40)
+            cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=":0",
+                env=SINGLE_THREAD_ENV,
+                silence_logs=40,
+            )
             own = Client(cluster)
         else:
             own = Client(client)
@@ -530,8 +595,10 @@ def _run_dask(study: Study, tasks: list, client: Any, workers: int | None, chunk
         say(f"Dask: {n_workers} workers" + (f", dashboard {dash}" if dash else ""))
         # The problem is a small dict: sent with each task (a scattered copy would be shared by key
         # between studies on one client, and could be released under another's feet).
-        futures = [client.submit(_run_chunk, study.problem, c, study.forms, study.learning, pure=False, retries=1)
-                   for c in _chunks(tasks, n_workers, chunk)]
+        futures = [
+            client.submit(_run_chunk, study.problem, c, study.forms, study.learning, pure=False, retries=1)
+            for c in _chunks(tasks, n_workers, chunk)
+        ]
         for fut in as_completed(futures):
             record(fut.result())
     finally:

@@ -34,6 +34,21 @@ from .regulator import learn_regulator as learn_regulator
 from .regulators import learn_regulators as learn_regulators
 from .result import LearningResult as LearningResult
 
-__all__ = ["DEFAULT_MAX_WINDOW", "DEFAULT_MAX_ERROR", "LearningOptions", "Episode", "ErrorEstimate", "WindowTrial",
-           "ProbeDesign", "LearnedRegulator", "LearningResult", "explore", "learn_regulator", "learn_regulators",
-           "learn_from_recorded", "learn_regulators_from_recorded", "rows_from_samples", "estimate_pair"]
+__all__ = [
+    "DEFAULT_MAX_WINDOW",
+    "DEFAULT_MAX_ERROR",
+    "LearningOptions",
+    "Episode",
+    "ErrorEstimate",
+    "WindowTrial",
+    "ProbeDesign",
+    "LearnedRegulator",
+    "LearningResult",
+    "explore",
+    "learn_regulator",
+    "learn_regulators",
+    "learn_from_recorded",
+    "learn_regulators_from_recorded",
+    "rows_from_samples",
+    "estimate_pair",
+]

@@ -16,8 +16,10 @@ from .probe import ProbeDesign
 
 def _block(name: str) -> functools.cached_property:
     """An array of the rows, read out of the core on first use (``learn_regulators`` never reads them)."""
+
     def get(self):
         return getattr(self.core, name)
+
     get.__name__ = name
     return functools.cached_property(get)
 

@@ -27,8 +27,14 @@ def _gain(value, m: int, n: int, name: str) -> np.ndarray:
     return g
 
 
-def explore(source: Problem | Plant, options: LearningOptions = LearningOptions(), *, t0: float = 0.0,
-            t1: float | None = None, x0=None) -> Episode:
+def explore(
+    source: Problem | Plant,
+    options: LearningOptions = LearningOptions(),
+    *,
+    t0: float = 0.0,
+    t1: float | None = None,
+    x0=None,
+) -> Episode:
     """Runs one exploration episode on the plant (Rust core) and returns its rows.
 
     Parameters
@@ -63,7 +69,11 @@ def explore(source: Problem | Plant, options: LearningOptions = LearningOptions(
         t1 = source.horizon if t1 is None else t1
         x0 = source.x0 if x0 is None else x0
     t1 = float(t1)
-    ke = np.zeros((m, n)) if options.exploration_gain is None else _gain(options.exploration_gain, m, n, "exploration_gain")
+    ke = (
+        np.zeros((m, n))
+        if options.exploration_gain is None
+        else _gain(options.exploration_gain, m, n, "exploration_gain")
+    )
     design = _design(plant, options, float(t0), t1, x0, ke) if options.probe == "auto" else _fixed_design(options)
     return Episode(_run(plant, options, float(t0), t1, x0, ke, design).core, design)
 
@@ -73,16 +83,25 @@ def _as_plant(source: Problem | Plant) -> Plant:
         return source
     if isinstance(source, Problem):
         return Plant.from_problem(source)
-    raise InvalidArgumentError(f"expected a sprl.Problem or sprl.Plant, got {type(source).__name__}; for a "
-                               "python-control or scipy system use sprl.Plant.from_statespace(sys)")
+    raise InvalidArgumentError(
+        f"expected a sprl.Problem or sprl.Plant, got {type(source).__name__}; for a "
+        "python-control or scipy system use sprl.Plant.from_statespace(sys)"
+    )
 
 
-def _run(plant: Plant, options: LearningOptions, t0: float, t1: float, start, ke: np.ndarray,
-         design: ProbeDesign) -> Episode:
+def _run(
+    plant: Plant, options: LearningOptions, t0: float, t1: float, start, ke: np.ndarray, design: ProbeDesign
+) -> Episode:
     n, m = plant.states, plant.inputs
     freqs, phases, amp = design.signal(m)
-    kw = dict(interval=float(options.interval), substeps=int(options.substeps), k0=ke, frequencies=freqs,
-              phases=phases, amplitude=amp)
+    kw = dict(
+        interval=float(options.interval),
+        substeps=int(options.substeps),
+        k0=ke,
+        frequencies=freqs,
+        phases=phases,
+        amplitude=amp,
+    )
     if options.measurement_noise is None or not np.any(np.asarray(options.measurement_noise) > 0):
         return Episode._from_core(plant._collect(start, t0, t1, **kw))
     noise = np.broadcast_to(np.asarray(options.measurement_noise, float), (n,))
@@ -93,8 +112,7 @@ def _run(plant: Plant, options: LearningOptions, t0: float, t1: float, start, ke
     return rows_from_samples(t, x, u, interval=float(options.interval), estimator=options.estimator)
 
 
-def _design(plant: Plant, options: LearningOptions, t0: float, t1: float, start, ke: np.ndarray
-            ) -> ProbeDesign:
+def _design(plant: Plant, options: LearningOptions, t0: float, t1: float, start, ke: np.ndarray) -> ProbeDesign:
     """``probe = "auto"``: the log-spaced band of the behaviour loop, from a pre-run (model-free)."""
     uniform = replace(options, probe="uniform")
     fallback = _fixed_design(uniform)
@@ -113,5 +131,13 @@ def _design(plant: Plant, options: LearningOptions, t0: float, t1: float, start,
     window = t1 - t0
     high = float(min(10 * mags.max(), options.max_frequency))
     low = float(min(max(0.1 * mags.min(), 4 * np.pi / window), high))
-    return ProbeDesign("log", (low, high), int(options.sines), float(options.amplitude), int(options.seed),
-                       "pre-run", (float(mags.min()), float(mags.max())), 2 * np.pi / window)
+    return ProbeDesign(
+        "log",
+        (low, high),
+        int(options.sines),
+        float(options.amplitude),
+        int(options.seed),
+        "pre-run",
+        (float(mags.min()), float(mags.max())),
+        2 * np.pi / window,
+    )

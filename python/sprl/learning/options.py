@@ -34,13 +34,17 @@ PROBES = ("auto", "uniform", "log")
 #: Which gain is returned (see :class:`LearningOptions`).
 GAINS = ("auto", "pi", "ce")
 
+
 def _is_int(v: Any) -> bool:
     return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
 
 
 def _is_real(v: Any) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)) \
+    return (
+        isinstance(v, (int, float, np.integer, np.floating))
+        and not isinstance(v, (bool, np.bool_))
         and math.isfinite(float(v))
+    )
 
 
 @dataclass(frozen=True)
@@ -170,6 +174,7 @@ class LearningOptions:
             the core consumes (interval, substeps, tol, max_iter, rank_rtol,
             max_error, window, max_window, row_margin) are the core's own.
         """
+
         def bad(msg):
             raise InvalidArgumentError(f"[learning] {msg}")
 
@@ -178,12 +183,18 @@ class LearningOptions:
                 as_number(getattr(self, name), name, **kw)
             except InvalidArgumentError as exc:
                 bad(str(exc))
+
         if self.window != "auto":
             if isinstance(self.window, str):
                 bad(f"window must be a positive number or 'auto', got {self.window!r}")
             number("window", low=0.0, low_open=True)
-        for k, hi in (("substeps", 2**62), ("sines", _core.MAX_SINES), ("max_iter", 2**62), ("seed", 2**63 - 1),
-                      ("max_growth", 64)):
+        for k, hi in (
+            ("substeps", 2**62),
+            ("sines", _core.MAX_SINES),
+            ("max_iter", 2**62),
+            ("seed", 2**63 - 1),
+            ("max_growth", 64),
+        ):
             number(k, low=0, high=hi, integer=True)
         for k in ("interval", "amplitude", "max_frequency", "tol", "rank_rtol", "row_margin", "min_frequency"):
             number(k)
@@ -210,7 +221,9 @@ class LearningOptions:
         if self.measurement_noise is not None:
             noise = np.asarray(self.measurement_noise)
             if noise.dtype.kind not in "iuf" or noise.ndim > 1 or not np.all(np.isfinite(noise)) or np.any(noise < 0):
-                bad(f"measurement_noise must be a number or a 1-D array of numbers >= 0, got {self.measurement_noise!r}")
+                bad(
+                    f"measurement_noise must be a number or a 1-D array of numbers >= 0, got {self.measurement_noise!r}"
+                )
             if self.substeps % 2:
                 bad(f"measurement_noise needs an even substeps (rows are made from the samples), got {self.substeps}")
         try:
@@ -224,8 +237,14 @@ class LearningOptions:
         ``max_error`` and the policy-iteration settings; ``max_window`` overrides the option's."""
         window = None if self.window == "auto" else float(self.window)
         longest = self.max_window if max_window is None else max_window
-        return _core.LearnOptions(tol=float(self.tol), max_iter=int(self.max_iter), rank_rtol=float(self.rank_rtol),
-                                  drift=self.drift if self.drift == "auto" else bool(self.drift),
-                                  max_error=float(self.max_error), window=window,
-                                  max_window=None if longest is None else float(longest),
-                                  row_margin=float(self.row_margin), gain=str(self.gain))
+        return _core.LearnOptions(
+            tol=float(self.tol),
+            max_iter=int(self.max_iter),
+            rank_rtol=float(self.rank_rtol),
+            drift=self.drift if self.drift == "auto" else bool(self.drift),
+            max_error=float(self.max_error),
+            window=window,
+            max_window=None if longest is None else float(longest),
+            row_margin=float(self.row_margin),
+            gain=str(self.gain),
+        )

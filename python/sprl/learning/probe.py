@@ -12,8 +12,9 @@ from .options import LearningOptions
 
 
 @functools.lru_cache(maxsize=64)
-def _sinusoids(seed: int, m: int, sines: int, low: float, high: float, spacing: str, resolution: float = 0.0
-               ) -> tuple[np.ndarray, np.ndarray]:
+def _sinusoids(
+    seed: int, m: int, sines: int, low: float, high: float, spacing: str, resolution: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     # Seeding a Generator costs more than a short episode's whole RK4 run, and
     # sweeps over horizons reuse one seed: cache the (read-only) draws.
     rng = np.random.default_rng(seed)
@@ -51,16 +52,18 @@ class ProbeDesign:
     resolution: float = 0.0
 
     def signal(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        freqs, phases = _sinusoids(self.seed, m, self.sines, float(self.band[0]), float(self.band[1]), self.spacing,
-                                   float(self.resolution))
+        freqs, phases = _sinusoids(
+            self.seed, m, self.sines, float(self.band[0]), float(self.band[1]), self.spacing, float(self.resolution)
+        )
         return freqs, phases, np.full(m, float(self.amplitude))
 
 
 def _fixed_design(opts: LearningOptions) -> ProbeDesign:
     spacing = "log" if opts.probe == "log" else "uniform"
     low = float(opts.min_frequency) if spacing == "log" else 0.0
-    return ProbeDesign(spacing, (low, float(opts.max_frequency)), int(opts.sines), float(opts.amplitude),
-                       int(opts.seed), "options")
+    return ProbeDesign(
+        spacing, (low, float(opts.max_frequency)), int(opts.sines), float(opts.amplitude), int(opts.seed), "options"
+    )
 
 
 def _signal(n: int, m: int, opts: LearningOptions):

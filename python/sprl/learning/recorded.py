@@ -14,9 +14,20 @@ from .regulator import LearnedRegulator, _learn, learn_regulator
 from .result import LearningResult
 
 
-def learn_from_recorded(t, x, u, Q, R, *, interval: float | None = None, reverse: bool = False,
-                        horizon: float | None = None, initial_gain=None, estimator: str | None = None,
-                        options: LearningOptions = LearningOptions()) -> LearnedRegulator:
+def learn_from_recorded(
+    t,
+    x,
+    u,
+    Q,
+    R,
+    *,
+    interval: float | None = None,
+    reverse: bool = False,
+    horizon: float | None = None,
+    initial_gain=None,
+    estimator: str | None = None,
+    options: LearningOptions = LearningOptions(),
+) -> LearnedRegulator:
     """Learns a regulator from measurements recorded on a real plant.
 
     Parameters
@@ -73,10 +84,23 @@ def learn_from_recorded(t, x, u, Q, R, *, interval: float | None = None, reverse
     return learn_regulator(ep, Q, R, initial_gain=initial_gain, options=options)
 
 
-def learn_regulators_from_recorded(t, x, u, *, Q=None, R=None, Q0=None, R0=None, Q1=None, R1=None,
-                                   window: float | str | None = None, interval: float | None = None,
-                                   estimator: str | None = None, xT=None,
-                                   options: LearningOptions = LearningOptions()) -> LearningResult:
+def learn_regulators_from_recorded(
+    t,
+    x,
+    u,
+    *,
+    Q=None,
+    R=None,
+    Q0=None,
+    R0=None,
+    Q1=None,
+    R1=None,
+    window: float | str | None = None,
+    interval: float | None = None,
+    estimator: str | None = None,
+    xT=None,
+    options: LearningOptions = LearningOptions(),
+) -> LearningResult:
     """Learns both regulators from one recorded run over ``[t[0], t[-1]]``.
 
     The initial regulator is learned from the start of the record, the
@@ -118,10 +142,12 @@ def learn_regulators_from_recorded(t, x, u, *, Q=None, R=None, Q0=None, R0=None,
     >>> round(float(res.Ka[0, 0]), 6), round(float(res.Kb[0, 0]), 6)
     (0.414214, -2.414214)
     """
+
     def pick(both, one, name):
         if one is None and both is None:
             raise InvalidArgumentError(f"pass {name[0]} (for both regulators) or {name}")
         return both if one is None else one
+
     Q0, R0 = pick(Q, Q0, "Q0"), pick(R, R0, "R0")
     Q1, R1 = pick(Q, Q1, "Q1"), pick(R, R1, "R1")
     options = _estimator_keyword(options, estimator)

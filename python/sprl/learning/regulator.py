@@ -99,8 +99,9 @@ class LearnedRegulator:
     alternatives: dict = field(default_factory=dict)
 
 
-def learn_regulator(ep: Episode, Q, R, *, initial_gain=None, options: LearningOptions = LearningOptions()
-                    ) -> LearnedRegulator:
+def learn_regulator(
+    ep: Episode, Q, R, *, initial_gain=None, options: LearningOptions = LearningOptions()
+) -> LearnedRegulator:
     """Off-policy policy iteration on the rows of ``ep``, with an error estimate.
 
     The learning policy is the Rust core's: each drift model (``options.drift``) on each window
@@ -165,8 +166,23 @@ def _learn(ep: Episode, Q, R, initial_gain, options: LearningOptions, core_optio
     else:
         A_est, B_est = res.pair
     return LearnedRegulator(
-        K=pi.K, P=pi.P, error_estimate=res.estimate, iterations=pi.iterations, history=pi.history, rank=pi.rank,
-        condition=pi.condition, k_std_error=pi.k_std_error, relative_residual=pi.relative_residual,
-        initial_gain=res.initial_gain, initial_gain_source=res.initial_gain_source, window=res.window,
-        rows=res.rows, drift=res.drift, trials=tuple(WindowTrial(*t) for t in res.trials), A_estimate=A_est,
-        B_estimate=B_est, gain=res.method, alternatives=dict(res.alternatives))
+        K=pi.K,
+        P=pi.P,
+        error_estimate=res.estimate,
+        iterations=pi.iterations,
+        history=pi.history,
+        rank=pi.rank,
+        condition=pi.condition,
+        k_std_error=pi.k_std_error,
+        relative_residual=pi.relative_residual,
+        initial_gain=res.initial_gain,
+        initial_gain_source=res.initial_gain_source,
+        window=res.window,
+        rows=res.rows,
+        drift=res.drift,
+        trials=tuple(WindowTrial(*t) for t in res.trials),
+        A_estimate=A_est,
+        B_estimate=B_est,
+        gain=res.method,
+        alternatives=dict(res.alternatives),
+    )

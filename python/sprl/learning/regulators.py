@@ -18,8 +18,16 @@ from .regulator import _learn
 from .result import LearningResult
 
 
-def learn_regulators(source: Problem | Plant, options: LearningOptions = LearningOptions(), *, Q=None, R=None,
-                     horizon: float | None = None, x0=None, xT=None) -> LearningResult:
+def learn_regulators(
+    source: Problem | Plant,
+    options: LearningOptions = LearningOptions(),
+    *,
+    Q=None,
+    R=None,
+    horizon: float | None = None,
+    x0=None,
+    xT=None,
+) -> LearningResult:
     """Learns K_a and K_b from exploration data, without the model.
 
     The initial regulator uses rows from ``[0, w]`` with ``Q(0), R(0)``; the
@@ -87,8 +95,10 @@ def learn_regulators(source: Problem | Plant, options: LearningOptions = Learnin
     else:
         w = float(options.window)
         if w > T * (1 + 1e-12):
-            raise InvalidArgumentError(f"[learning] window = {options.window} is longer than the horizon "
-                                       f"T = {T:g}; use a window <= T (or 'auto')")
+            raise InvalidArgumentError(
+                f"[learning] window = {options.window} is longer than the horizon "
+                f"T = {T:g}; use a window <= T (or 'auto')"
+            )
     grown = options
     for growth in range(int(options.max_growth) + 1):
         try:
@@ -106,9 +116,12 @@ def learn_regulators(source: Problem | Plant, options: LearningOptions = Learnin
         # A plant's coefficients are functions of τ = t/T_plant; the endpoints of this horizon.
         (A0, B0), (A1, B1) = plant.model_at(0.0), plant.model_at(min(T / plant.core.horizon, 1.0))
     if isinstance(source, Problem) or plant.core is not None:
-        errors = {"A0": float(np.abs(initial.A_estimate - A0).max()), "B0": float(np.abs(initial.B_estimate - B0).max()),
-                  "A1": float(np.abs(-terminal.A_estimate - A1).max()),
-                  "B1": float(np.abs(-terminal.B_estimate - B1).max())}
+        errors = {
+            "A0": float(np.abs(initial.A_estimate - A0).max()),
+            "B0": float(np.abs(initial.B_estimate - B0).max()),
+            "A1": float(np.abs(-terminal.A_estimate - A1).max()),
+            "B1": float(np.abs(-terminal.B_estimate - B1).max()),
+        }
     return LearningResult(initial, terminal, errors, designs, growth, T, np.asarray(x0, float), np.asarray(xT, float))
 
 

@@ -53,11 +53,20 @@ class LearningResult:
     def composite_gains(self) -> CompositeGains:
         """:class:`sprl.CompositeGains` from the learned gains and estimated layers (no model)."""
         A1, B1 = -self.terminal.A_estimate, -self.terminal.B_estimate
-        return CompositeGains.from_estimates(self.Ka, self.Kb, self.initial.A_estimate, self.initial.B_estimate,
-                                             A1, B1, source="learned")
+        return CompositeGains.from_estimates(
+            self.Ka, self.Kb, self.initial.A_estimate, self.initial.B_estimate, A1, B1, source="learned"
+        )
 
-    def controller(self, form: str | Form = "feedback", *, horizon: float | None = None, x0=None, xT=None,
-                   sample_time: float | None = None, t0: float | None = None) -> Controller:
+    def controller(
+        self,
+        form: str | Form = "feedback",
+        *,
+        horizon: float | None = None,
+        x0=None,
+        xT=None,
+        sample_time: float | None = None,
+        t0: float | None = None,
+    ) -> Controller:
         """The learned composite as a deployable :class:`sprl.Controller` ``u = c(t, x)``.
 
         The horizon, endpoints and start time ``t0`` default to those the regulators were learned for (for
@@ -68,5 +77,6 @@ class LearningResult:
         xT = self.xT if xT is None else xT
         if horizon is None or x0 is None or xT is None:
             raise InvalidArgumentError("the controller needs the horizon and both endpoints: pass horizon, x0 and xT")
-        return self.composite_gains().controller(horizon=horizon, x0=x0, xT=xT, form=form, sample_time=sample_time,
-                                                 t0=self.t0 if t0 is None else t0)
+        return self.composite_gains().controller(
+            horizon=horizon, x0=x0, xT=xT, form=form, sample_time=sample_time, t0=self.t0 if t0 is None else t0
+        )
