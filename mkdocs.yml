@@ -1,6 +1,10 @@
 site_name: sprl
 site_description: Optimal control of linear time-varying systems with fixed endpoints, learned from data without a model
 docs_dir: docs
+# the build's own hooks and the snippets pages include are not pages of the site
+exclude_docs: |
+  hooks/
+  snippets/
 strict: true
 theme:
   name: material
@@ -28,6 +32,7 @@ nav:
       - Problem files: reference/problem-files.md
       - Command line and JSON: reference/cli.md
       - Python API: reference/api.md
+      - Errors: reference/errors.md
   - Benchmarks: benchmarks.md
   - Reliability: reliability.md
 plugins:

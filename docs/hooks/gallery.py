@@ -86,7 +86,7 @@ def _cli_reference(docs: Path) -> None:
     sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
     for name, p in sub.choices.items():
         parts += [f"## `sprl {name}`", "", "```text", p.format_help().rstrip(), "```", ""]
-    parts += ["## Exit status and JSON", "", '--8<-- "README.md:json"', ""]
+    parts += ["## Exit status and JSON", "", '--8<-- "docs/snippets/json.md"', ""]
     (docs / "reference" / "cli.md").write_text("\n".join(parts), encoding="utf-8")
 
 
