@@ -17,6 +17,8 @@ windows) are checked for coverage only: there the comparison fits are
 noisier than the learned one and the estimate is honestly loose.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -234,18 +236,17 @@ def test_accuracy_error_says_what_limited_it():
 
 
 def test_drift_falls_back_when_the_data_cannot_resolve_it():
-    # The drift model has twice the unknowns. With n = 6 and 10 s of data at 5 rad/s it
-    # cannot be resolved, the frozen model can, and drift="auto" uses it (and says so).
+    # The drift model has twice the unknowns. With n = 6 and 10 s of data at 5 rad/s policy iteration
+    # cannot resolve it, the frozen model can, and drift="auto" uses it (and says so). Certainty
+    # equivalence's pair regression has far fewer unknowns (14, not 54) and does fit the drift model.
     p = random_lti(6, 1, 3)
     opts = LearningOptions(amplitude=1.0, max_frequency=5.0, max_error=np.inf)
     ep = sprl.explore(p, opts, t1=10.0)
     with pytest.raises(sprl.ExcitationError):
-        sprl.learn_regulator(
-            ep,
-            np.eye(6),
-            np.eye(1),
-            options=LearningOptions(amplitude=1.0, max_frequency=5.0, drift=True, max_error=np.inf),
-        )
+        sprl.learn_regulator(ep, np.eye(6), np.eye(1), options=dataclasses.replace(opts, drift=True, gain="pi"))
+    ce = sprl.learn_regulator(ep, np.eye(6), np.eye(1), options=dataclasses.replace(opts, drift=True))
+    assert ce.drift is True and ce.gain == "ce"
+    assert check_covers(ce, initial_regulator(p).K, "n=6 drift by CE")[0] < 1e-8  # measured 1.6e-10
     reg = sprl.learn_regulator(ep, np.eye(6), np.eye(1), options=opts)
     assert reg.drift is False
     truth, _ = check_covers(reg, initial_regulator(p).K, "n=6 fallback")

@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_are
@@ -76,10 +78,17 @@ def test_one_sinusoid_in_steady_state_is_rank_deficient(third_order):
     xss = np.real(X * np.exp(1j * phi))
     p = lti(A, B, x0=xss)
     ep = explore(p, opts, t1=5.0)
+    pi = dataclasses.replace(opts, gain="pi")
     with pytest.raises(ExcitationError) as info:
-        learn_regulator(ep, np.eye(3), np.eye(1), initial_gain=np.zeros((1, 3)))
+        learn_regulator(ep, np.eye(3), np.eye(1), initial_gain=np.zeros((1, 3)), options=pi)
     assert info.value.needed == 9 and info.value.rank < 9
     assert "longer window" in str(info.value)
+    # The pair's regression needs rank n + m = 4 only, which the decaying
+    # mismatch from the integrator's steady state supplies: the default
+    # delivers the certainty-equivalent gain, and its estimate covers the truth.
+    reg = learn_regulator(ep, np.eye(3), np.eye(1), initial_gain=np.zeros((1, 3)), options=opts)
+    K = B.T @ solve_continuous_are(A, B, np.eye(3), np.eye(1))
+    assert reg.gain == "ce" and rel(reg.K, K) <= reg.error_estimate.total <= 1e-2
 
 
 def test_non_stabilizing_k0_raises_divergence():

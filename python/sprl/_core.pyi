@@ -8,6 +8,7 @@ import numpy.typing as npt
 _ArrayLike: TypeAlias = npt.ArrayLike
 _F64: TypeAlias = npt.NDArray[np.float64]
 
+ARE_RESIDUAL: float
 FORMS: list[str]
 LAYER_CUTOFF: float
 MAX_SPLIT_GAIN: float
@@ -335,3 +336,6 @@ def frozen_pair(x: _ArrayLike, ix: _ArrayLike, iu: _ArrayLike) -> tuple[_F64, _F
 def solve_split(phi: _ArrayLike, psi: _ArrayLike, x0: _ArrayLike, xt: _ArrayLike) -> tuple[_F64, _F64]: ...
 def check_sampling(*, interval: float, substeps: int) -> None: ...
 def unknowns(n: int, m: int) -> int: ...
+def polish_care(
+    a: _ArrayLike, b: _ArrayLike, q: _ArrayLike, r: _ArrayLike, p0: _ArrayLike
+) -> tuple[_F64, _F64, float, float]: ...

@@ -12,13 +12,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
+from . import _core
 from ._arrays import as_matrix
 from .errors import AssumptionError, InvalidArgumentError, NonFiniteError, ShapeError
 
 __all__ = ["lqr", "hamiltonian", "check_hamiltonian", "check_stabilizable", "ARE_RESIDUAL"]
 
 # the largest relative ARE residual lqr accepts from scipy (see lqr's Notes)
-ARE_RESIDUAL = 1e-8
+ARE_RESIDUAL = _core.ARE_RESIDUAL
 
 
 def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -59,10 +60,12 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
     Notes
     -----
-    The root is checked, not trusted: ``A - BK`` must be Hurwitz and the ARE's
-    relative residual ``‖A'S + SA - SBR⁻¹B'S + Q‖ / (2‖A'S‖ + ‖SBR⁻¹B'S‖ + ‖Q‖)``
-    at most ``1e-8`` (scipy's is about 1e-15 on well-scaled weights; with
-    ``R = 1e-308`` it returns ``S = 0``).
+    The root is checked, not trusted: scipy's root is polished by Newton–Kleinman
+    steps in the Rust core, then ``A - BK`` must be Hurwitz, S semidefinite and
+    the ARE's relative residual ``‖A'S + SA - SBR⁻¹B'S + Q‖ / (2‖A'S‖ + ‖SBR⁻¹B'S‖ + ‖Q‖)``
+    at rounding level for the problem's conditioning (``1e3 ε ‖F‖/sep(F)``, and at
+    least ``1e-8``). scipy's own root can miss that (with ``R = 1e-308`` it
+    returns ``S = 0``; on some well-posed n = 8 pairs its residual is 2e-8).
 
     Examples
     --------
@@ -100,20 +103,17 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             f"the algebraic Riccati equation has no stabilizing solution: {exc}; "
             "check that (A, B) is stabilizable and (A, Q) detectable"
         ) from None
-    S = 0.5 * (S + S.T)
-    with np.errstate(all="ignore"):  # a wild root overflows here; the checks below then refuse it
-        K = np.linalg.solve(R, B.T @ S)
-        E = np.linalg.eigvals(A - B @ K) if np.all(np.isfinite(K)) else np.full(n, np.nan)
-        quad = S @ B @ K
-        scale = 2 * np.linalg.norm(A.T @ S, 1) + np.linalg.norm(quad, 1) + np.linalg.norm(Q, 1)
-        residual = np.linalg.norm(A.T @ S + S @ A - quad + Q, 1) / scale if scale > 0 else 0.0
-    if not (np.max(E.real) < 0 and residual <= ARE_RESIDUAL):
+    if not np.all(np.isfinite(S)):
+        raise AssumptionError("solve_continuous_are returned a non-finite root; rescale A, B, Q or R")
+    try:
+        K, S, _, _ = _core.polish_care(A, B, Q, R, S)
+    except AssumptionError as exc:
         raise AssumptionError(
-            f"solve_continuous_are returned a root that is not the stabilizing solution (largest closed-loop Re λ = "
-            f"{np.max(E.real):.3g}, relative ARE residual {residual:.2g}): either A has a mode on the imaginary "
-            f"axis that Q does not see, or the weights are too badly scaled for the solver (R's smallest eigenvalue "
-            f"{r_min:.3g}, ‖Q‖ = {np.linalg.norm(Q, 1):.3g}); make (A, Q) detectable, or rescale Q and R"
-        )
+            f"solve_continuous_are returned a root that is not the stabilizing solution, and Newton steps do not "
+            f"make it one ({exc}); make (A, Q) detectable, or rescale Q and R (R's smallest eigenvalue "
+            f"{r_min:.3g}, ‖Q‖ = {np.linalg.norm(Q, 1):.3g})"
+        ) from None
+    E = np.linalg.eigvals(A - B @ K)
     return K, S, E
 
 

@@ -261,6 +261,22 @@ pub fn care(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f6
     polish(a, b, q, r, &s, &k0, &p0)
 }
 
+/// [`polish`] of a root `p0` from elsewhere (scipy's): its gain `R⁻¹B'P0` is the
+/// first Newton–Kleinman step's.
+pub fn polish_root(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    p0: &DMatrix<f64>,
+) -> Result<Care> {
+    let rinv = inverse(r, "R")?;
+    let s = b * &rinv * b.transpose();
+    let p0 = 0.5 * (p0 + p0.transpose());
+    let k0 = &rinv * b.transpose() * &p0;
+    polish(a, b, q, r, &s, &k0, &p0)
+}
+
 /// Newton–Kleinman steps from a root and gain, and the checks of the result:
 /// `A − BK` Hurwitz, P ⪰ 0 and the residual at rounding level for the
 /// problem's conditioning (or below [`ARE_RESIDUAL`]).
@@ -274,7 +290,20 @@ pub fn polish(
     p0: &DMatrix<f64>,
 ) -> Result<Care> {
     let no_root = |detail: String| SprlError::Assumption { what: "the frozen pair's Riccati equation".into(), detail };
-    let (k, p) = kleinman(a, b, q, r, k0, 8).unwrap_or_else(|| (k0.clone(), p0.clone()));
+    // Newton steps can lose digits on stiff pairs (a Lyapunov solve at ‖F‖/sep = 1e6
+    // moved a 6e-12 root to 2e-10): the start is kept when it is the better root.
+    let start = (k0.clone(), p0.clone());
+    let (k, p) = match kleinman(a, b, q, r, k0, 8) {
+        Some(polished) => {
+            let start_ok = max_real_part(&(a - b * k0)) < 0.0;
+            if start_ok && are_residual(a, s, q, p0) <= are_residual(a, s, q, &polished.1) {
+                start
+            } else {
+                polished
+            }
+        }
+        None => start,
+    };
     let f = a - b * &k;
     let closed_loop_re = max_real_part(&f);
     let residual = are_residual(a, s, q, &p);

@@ -14,6 +14,7 @@ mod explore;
 mod learn;
 mod options;
 mod problem;
+mod riccati;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -40,7 +41,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(learn::frozen_pair, m)?)?;
     m.add_function(wrap_pyfunction!(learn::check_sampling, m)?)?;
     m.add_function(wrap_pyfunction!(learn::unknowns, m)?)?;
+    m.add_function(wrap_pyfunction!(riccati::polish_care, m)?)?;
     m.add("LAYER_CUTOFF", sprl_core::LAYER_CUTOFF)?;
+    m.add("ARE_RESIDUAL", sprl_core::riccati::ARE_RESIDUAL)?;
     m.add("MAX_SPLIT_GAIN", sprl_core::sim::MAX_SPLIT_GAIN)?;
     m.add("RHO_STEP", sprl_core::plant::RHO_STEP)?;
     m.add("FORMS", sprl_core::Form::NAMES)?;

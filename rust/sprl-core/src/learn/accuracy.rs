@@ -63,6 +63,13 @@ pub const FLOOR_CAP: f64 = 1e-8;
 /// (seen: 4e-13 between two exact solves of one clean pair).
 pub const ROUNDING_FLOOR: f64 = 1e-12;
 
+/// The largest estimate a certainty-equivalent fit may carry on a window where
+/// policy iteration could not be fitted. Its estimate propagates the pair's errors
+/// through the Riccati equation's derivative, a first-order bound that holds for
+/// small relative errors; with no sibling fit to contradict it, a larger one is
+/// not evidence (in the clean calibration set one such fit at 0.86 was truly 0.98 off).
+pub const ALONE_LIMIT: f64 = 0.1;
+
 /// Options of one fit ([`learn_window`], [`fit_windows`]).
 #[derive(Debug, Clone, Copy)]
 pub struct FitOptions {
@@ -419,7 +426,7 @@ fn finish(
     let stats = |r: &PiResult| GainStats { discretization_factor: rows.refined_factor, ..GainStats::from(r) };
     let d = order(opts);
     let pair = window.frozen_pair(d);
-    let ce = certainty(rows, &full, half, q, r, d);
+    let ce = certainty(rows, &full.k, q, r, d);
     let pi = Learned {
         estimate: estimate(&stats(&full), &stats(&half.pi), half.fraction, higher.as_ref().map(stats).as_ref(), d),
         rows: rows.len(),
@@ -431,42 +438,90 @@ fn finish(
     };
     let mut out = vec![pi];
     if let Some((ce, estimate)) = ce {
-        let as_pi = PiResult {
-            k: ce.stats.k.clone(),
-            p: ce.p,
-            k_std_error: ce.se_iid,
-            k_std_error_batch: ce.se_batch,
-            condition: ce.stats.condition,
-            relative_residual: ce.stats.relative_residual,
-            k_discretization: ce.stats.discretization,
-            ..full
-        };
-        out.push(Learned {
-            pi: as_pi,
-            method: Method::CertaintyEquivalence,
-            estimate,
-            rows: rows.len(),
-            window: window.length(),
-            drift: d > 0,
-            pair,
-        });
+        out.push(ce_learned(rows, ce, estimate, d, &full));
     }
     Ok(out)
 }
 
+/// A certainty-equivalent fit as a [`Learned`]: its gain, Riccati root, standard
+/// errors and pair-regression diagnostics in `pi`, the rest from `like`.
+fn ce_learned(
+    rows: &Rows,
+    ce: super::certainty::CertaintyEquivalent,
+    estimate: ErrorEstimate,
+    order: usize,
+    like: &PiResult,
+) -> Learned {
+    let window = Window::new(rows);
+    let pi = PiResult {
+        k: ce.stats.k.clone(),
+        p: ce.p,
+        k_std_error: ce.se_iid,
+        k_std_error_batch: ce.se_batch,
+        condition: ce.stats.condition,
+        relative_residual: ce.stats.relative_residual,
+        k_discretization: ce.stats.discretization,
+        ..like.clone()
+    };
+    Learned {
+        pi,
+        method: Method::CertaintyEquivalence,
+        estimate,
+        rows: rows.len(),
+        window: window.length(),
+        drift: order > 0,
+        pair: window.frozen_pair(order),
+    }
+}
+
+/// Certainty equivalence alone on a window where policy iteration could not
+/// be learned (too few rows for its quadratic unknowns, or rows it cannot fit):
+/// the pair regression needs only `(n + m)(d + 1)` of them.
+///
+/// Kept only when its estimate is at most [`ALONE_LIMIT`]: with no policy-iteration
+/// sibling to check it, nothing but its own first-order propagation vouches for it.
+fn certainty_alone(
+    rows: &Rows,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    k0: &DMatrix<f64>,
+    order: usize,
+) -> Option<Learned> {
+    let (ce, estimate) = certainty(rows, k0, q, r, order)?;
+    if estimate.total.is_nan() || estimate.total > ALONE_LIMIT {
+        return None;
+    }
+    let (m, n) = k0.shape();
+    let like = PiResult {
+        k: ce.stats.k.clone(),
+        p: ce.p.clone(),
+        iterations: 0,
+        history: Vec::new(),
+        rank: (n + m) * (order + 1),
+        condition: f64::NAN,
+        effective_tol: 0.0,
+        k_std_error: DMatrix::zeros(m, n),
+        k_std_error_batch: DMatrix::zeros(m, n),
+        relative_residual: f64::NAN,
+        rows: rows.len(),
+        unknowns: (n + m) * (order + 1),
+        excitation_sv: Vec::new(),
+        k_discretization: None,
+    };
+    Some(ce_learned(rows, ce, estimate, order, &like))
+}
+
 /// The certainty-equivalent gain of the window with its estimate, built as
-/// policy iteration's: the same partner window and next drift order.
+/// policy iteration's: a shorter part of the window and the next drift order.
 fn certainty(
     rows: &Rows,
-    full: &PiResult,
-    half: &Partner,
+    k_start: &DMatrix<f64>,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
     order: usize,
 ) -> Option<(super::certainty::CertaintyEquivalent, ErrorEstimate)> {
     use super::certainty::certainty_equivalent;
-    let _ = half;
-    let ce = certainty_equivalent(rows, q, r, &full.k, order)?;
+    let ce = certainty_equivalent(rows, q, r, k_start, order)?;
     // Its own shorter window: the pair regression has fewer unknowns than policy
     // iteration, so it often fits the half that policy iteration cannot.
     let (fraction, ce_half) = PARTNER_FRACTIONS.iter().find_map(|&(num, den)| {
@@ -503,7 +558,9 @@ pub fn auto_sizes(min_rows: usize, max_rows: usize) -> Result<Vec<usize>> {
 /// the plant's drift across them makes the estimate rise again (the paper's
 /// Algorithm 1 grows its data window the same way, but stops at the rank
 /// condition). A window's halving partner is the previous one when the
-/// sizes double. Returns every fit and every trial (with its failure).
+/// sizes double. Windows of fewer than `pi_rows` rows, too few for policy
+/// iteration's estimate, are fitted by certainty equivalence alone. Returns
+/// every fit and every trial (with its failure).
 pub fn fit_windows(
     rows: &Rows,
     q: &DMatrix<f64>,
@@ -511,11 +568,28 @@ pub fn fit_windows(
     k0: &DMatrix<f64>,
     opts: &FitOptions,
     sizes: &[usize],
+    pi_rows: usize,
 ) -> Result<(Vec<Learned>, Vec<Trial>)> {
     let mut previous: Option<(usize, Result<PiResult>)> = None;
     let (mut fits, mut trials) = (Vec::new(), Vec::new());
     for &size in sizes {
         let window = rows.select(0, size.min(rows.len()));
+        if window.len() < pi_rows {
+            if let Some(ce) = certainty_alone(&window, q, r, k0, opts.order) {
+                let length = Window::new(&window).length();
+                let outcome = Ok(ce.estimate);
+                trials.push(Trial {
+                    rows: window.len(),
+                    window: length,
+                    drift: opts.order > 0,
+                    method: Method::CertaintyEquivalence,
+                    outcome,
+                });
+                fits.push(ce);
+            }
+            crate::interrupt::poll()?;
+            continue;
+        }
         let current = solve(&window, q, r, k0, opts);
         if matches!(current, Err(SprlError::Interrupted)) {
             return Err(SprlError::Interrupted);
@@ -536,8 +610,15 @@ pub fn fit_windows(
                 fits.extend(learned);
             }
             Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
-            Err(e) => trials.push(trial(Method::PolicyIteration, Err(e))),
+            Err(e) => {
+                trials.push(trial(Method::PolicyIteration, Err(e)));
+                if let Some(ce) = certainty_alone(&window, q, r, k0, opts.order) {
+                    trials.push(trial(Method::CertaintyEquivalence, Ok(ce.estimate)));
+                    fits.push(ce);
+                }
+            }
         }
+        crate::interrupt::poll()?;
         previous = Some((size, current));
     }
     Ok((fits, trials))

@@ -26,7 +26,7 @@
 //! * **choice**: among the fits within `max_error` (else all), the one with
 //!   the smallest estimate; with `Drift::Auto` the drift model unless the
 //!   frozen one's estimate is below [`FROZEN_PREFERENCE`] of it.
-use super::accuracy::{accept, auto_sizes, fit_window, fit_windows, FitOptions, Learned, Limit, Method, Trial};
+use super::accuracy::{accept, auto_sizes, fit_windows, FitOptions, Learned, Limit, Method, Trial};
 use super::excitation::{rank_of, require_excitation};
 use super::normalize_columns;
 use super::policy_iteration::PiOptions;
@@ -225,9 +225,24 @@ pub fn learn_regulator(
     let mut failures: Vec<(usize, SprlError)> = Vec::new();
     for &order in opts.drift.orders() {
         let fit = FitOptions { pi: opts.pi, order };
+        // Policy iteration's doubling windows from the shortest its unknowns fit in (row_margin rows each,
+        // in each half), and below it the windows certainty equivalence alone can fit ((n + m)(d + 2)
+        // unknowns for its next-order comparison): short windows suit a drifting plant.
+        let (sizes, pi_rows) = match opts.window {
+            WindowChoice::Fixed(_) => (vec![max_rows], 0),
+            WindowChoice::Auto { .. } => {
+                let pi_rows = (2.0 * opts.row_margin * (unknowns(n, m) * (1 + order)) as f64).ceil() as usize;
+                let ce_rows = (2.0 * opts.row_margin * ((n + m) * (2 + order)) as f64).ceil() as usize;
+                let pi_rows = pi_rows.min(max_rows).max(2);
+                let mut sizes: Vec<usize> =
+                    std::iter::successors(Some(ce_rows.max(2)), |s| Some(s * 2)).take_while(|&s| s < pi_rows).collect();
+                sizes.extend(auto_sizes(pi_rows, max_rows.max(2))?);
+                (sizes, pi_rows)
+            }
+        };
         let start = match k0 {
             Some(k) => check_given_gain(&data, k, order).map(|()| (k.clone(), GainSource::Given)),
-            None => derive_gain(&data, q, r, order, opts.pi.rank_rtol).map(|k| (k, GainSource::Data)),
+            None => derive_gain(&data, &sizes, q, r, order, opts.pi.rank_rtol).map(|k| (k, GainSource::Data)),
         };
         let (k_start, source) = match start {
             Ok(s) => s,
@@ -237,17 +252,7 @@ pub fn learn_regulator(
                 continue;
             }
         };
-        let sizes = match opts.window {
-            WindowChoice::Fixed(_) => vec![max_rows],
-            WindowChoice::Auto { .. } => {
-                let min_rows = (2.0 * opts.row_margin * (unknowns(n, m) * (1 + order)) as f64).ceil() as usize;
-                auto_sizes(min_rows.min(max_rows).max(2), max_rows.max(2))?
-            }
-        };
-        let (found, tried) = match opts.window {
-            WindowChoice::Fixed(_) => single_window(&data, q, r, &k_start, &fit)?,
-            WindowChoice::Auto { .. } => fit_windows(&data, q, r, &k_start, &fit, &sizes)?,
-        };
+        let (found, tried) = fit_windows(&data, q, r, &k_start, &fit, &sizes, pi_rows)?;
         let before = trials.len();
         trials.extend(tried);
         let mut kept = 0;
@@ -294,7 +299,10 @@ pub fn learn_regulator(
         }
     }
     let Some(chosen) = choose(&fits, opts) else {
-        return Err(invalid("gain", "no fit of the chosen estimator could be made; use gain = 'auto'"));
+        // Why the chosen estimator could not fit: its last window's failure.
+        let failed = trials.iter().rev().filter(|t| opts.gain.allows(t.method)).find_map(|t| t.outcome.clone().err());
+        return Err(failed
+            .unwrap_or_else(|| invalid("gain", "no fit of the chosen estimator could be made; use gain = 'auto'")));
     };
     let (rows_used, drift_used) = (fits[chosen].0.rows, fits[chosen].0.drift);
     let alternatives = fits
@@ -305,31 +313,6 @@ pub fn learn_regulator(
     let (best, initial_gain, initial_gain_source) = fits.swap_remove(chosen);
     let best = accept(best, opts.max_error, opts.pi.rank_rtol)?;
     Ok(Learning { best, alternatives, trials, initial_gain, initial_gain_source })
-}
-
-/// A fixed window's one fit, as a trial.
-fn single_window(
-    rows: &Rows,
-    q: &DMatrix<f64>,
-    r: &DMatrix<f64>,
-    k0: &DMatrix<f64>,
-    fit: &FitOptions,
-) -> Result<(Vec<Learned>, Vec<Trial>)> {
-    let trial = |method, outcome| Trial {
-        rows: rows.len(),
-        window: Window::new(rows).length(),
-        drift: fit.order > 0,
-        method,
-        outcome,
-    };
-    match fit_window(rows, q, r, k0, fit) {
-        Ok(found) => {
-            let trials = found.iter().map(|l| trial(l.method, Ok(l.estimate))).collect();
-            Ok((found, trials))
-        }
-        Err(SprlError::Interrupted) => Err(SprlError::Interrupted),
-        Err(e) => Ok((Vec::new(), vec![trial(Method::PolicyIteration, Err(e))])),
-    }
 }
 
 /// The estimated pair of `rows` at `order`, or `RankDeficient` with the
@@ -353,8 +336,39 @@ fn estimated_pair(rows: &Rows, order: usize) -> Result<(DMatrix<f64>, DMatrix<f6
 }
 
 /// K0 from the data: the stabilizing root of the estimated pair's Riccati
-/// equation (after the rank test, which names a shortfall of excitation).
-fn derive_gain(rows: &Rows, q: &DMatrix<f64>, r: &DMatrix<f64>, order: usize, rank_rtol: f64) -> Result<DMatrix<f64>> {
+/// equation (after the rank test, which names a shortfall of excitation), from
+/// all of `rows` or else the longest of the window `sizes` that has one.
+fn derive_gain(
+    rows: &Rows,
+    sizes: &[usize],
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    order: usize,
+    rank_rtol: f64,
+) -> Result<DMatrix<f64>> {
+    // All the rows first, then ever shorter windows: on a drifting plant the whole record's frozen
+    // pair is a smear of the plant over its span, which need not be stabilizable.
+    let mut first = None;
+    for &size in std::iter::once(&rows.len()).chain(sizes.iter().rev().filter(|&&s| s < rows.len())) {
+        match derive_gain_from(&rows.select(0, size), q, r, order, rank_rtol) {
+            Ok(k) => return Ok(k),
+            Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
+            Err(e) => {
+                first.get_or_insert(e);
+            }
+        }
+    }
+    Err(first.unwrap_or_else(|| invalid("window", "no window could be fitted")))
+}
+
+/// The stabilizing root of `rows`' estimated pair.
+fn derive_gain_from(
+    rows: &Rows,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    order: usize,
+    rank_rtol: f64,
+) -> Result<DMatrix<f64>> {
     require_excitation(&rows.regressors().integrals, rank_rtol)?;
     let (a, b) = estimated_pair(rows, order)?;
     match care(&a, &b, q, r) {
