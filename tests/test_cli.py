@@ -174,6 +174,23 @@ def test_failed_learning_still_writes_the_model_based_results(tmp_path, capsys):
     assert "learned: failed (AccuracyError)" in capsys.readouterr().out
 
 
+def test_one_failed_regulator_is_reported_beside_the_other(tmp_path, capsys):
+    f = tmp_path / "drift.toml"
+    f.write_text(
+        'epsilon = 0.05\nx0 = [1.0]\nxT = [0.5]\n[coefficients]\nA = "[[-1 + 3*tau**6]]"\nB = [[1.0]]\n'
+        "Q = [[1.0]]\nR = [[1.0]]\n[learning]\nmax_error = 1e-6\nmax_growth = 0\n"
+    )
+    out = tmp_path / "out.json"
+    assert main(["solve", str(f), "--json", str(out), "--quiet"]) == 3
+    d = json.loads(out.read_text())["learned"]
+    assert d["Kb"] is None and d["error_estimate"]["terminal"] is None and d["window"]["terminal"] is None
+    assert d["Ka"][0][0] > 0 and d["error_estimate"]["initial"]["total"] <= 1e-6 and d["errors"]["initial"] is None
+    assert d["errors"]["terminal"]["type"] == d["error"]["type"] == "AccuracyError"
+    assert set(json.loads(out.read_text())["composite"]) == {"model", "model_replanned"}
+    printed = capsys.readouterr().out
+    assert "learned K_a = [" in printed and "learned K_b: failed (AccuracyError): terminal regulator:" in printed
+
+
 def test_a_closed_pipe_ends_quietly(tmp_path):
     f = tmp_path / "paper.toml"
     f.write_text(PAPER)

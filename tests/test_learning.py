@@ -5,6 +5,7 @@ import pytest
 from scipy.linalg import solve_continuous_are
 
 from sprl import (
+    AccuracyError,
     DivergenceError,
     ExcitationError,
     InvalidArgumentError,
@@ -16,6 +17,7 @@ from sprl import (
     learn_from_recorded,
     learn_regulator,
     learn_regulators,
+    learn_regulators_from_recorded,
     paper_example,
     terminal_regulator,
 )
@@ -211,3 +213,60 @@ def test_excitation_error_carries_its_numbers_on_the_no_k0_path(third_order):
         learn_regulator(ep, np.eye(3), np.eye(1))
     e = info.value
     assert (e.needed, e.rows, e.rtol) == (9, ep.rows, LearningOptions().rank_rtol) and e.rank < 9
+
+
+# A plant constant near tau = 0 that drifts fast near tau = 1 (A = -1 + 3 tau^6): the
+# initial regulator learns to rounding, the terminal one not to 1e-6.
+DRIFTING_END = "[[-1 + 3*tau**6]]"
+
+
+def drifting_end(T=20.0):
+    return Problem.create(DRIFTING_END, [[1.0]], [[1.0]], [[1.0]], horizon=T, x0=[1.0], xT=[0.5])
+
+
+def test_one_regulator_is_delivered_when_the_other_cannot_be():
+    p = drifting_end()
+    res = learn_regulators(p, LearningOptions(max_error=1e-6, max_growth=1))
+    assert not res.complete and res.terminal is None and set(res.errors) == {"terminal"}
+    # The delivered side is right (the model's gain to 1e-9, within its estimate)...
+    assert rel(res.Ka, initial_regulator(p).K) <= min(res.initial.error_estimate.total, 1e-9)
+    assert set(res.pair_error) == {"A0", "B0"} and res.growths == 1
+    # ...and the failed one is its typed error, named, wherever its gain is asked for.
+    err = res.terminal_error
+    assert isinstance(err, AccuracyError) and str(err).startswith("terminal regulator: ") and err.max_error == 1e-6
+    for get in (lambda: res.Kb, lambda: res.Pb, res.composite_gains, lambda: res.controller()):
+        with pytest.raises(AccuracyError, match="terminal regulator"):
+            get()
+    # At the defaults the same terminal data deliver (true 4.9e-3 < 1e-2 here).
+    full = learn_regulators(p)
+    assert full.complete and rel(full.Kb, terminal_regulator(p).K) <= full.terminal.error_estimate.total
+
+
+def test_both_regulators_failing_raises_one_error_naming_both():
+    p = drifting_end()
+    with pytest.raises(AccuracyError) as info:
+        learn_regulators(p, LearningOptions(max_error=1e-16, max_growth=0))
+    text = str(info.value)
+    assert text.startswith("initial regulator: ") and "the terminal regulator failed too (AccuracyError" in text
+
+
+def test_a_non_stabilizing_terminal_k0_leaves_the_initial_regulator():
+    p = paper_example(epsilon=0.1)
+    # K_b's reversed pair is (-A(1), -B(1)); a gain of the wrong sign destabilizes it.
+    res = learn_regulators(p, LearningOptions(terminal_gain=[[50.0]]))
+    assert isinstance(res.terminal_error, DivergenceError) and rel(res.Ka, initial_regulator(p).K) < 1e-8
+
+
+def test_a_record_delivers_the_regulator_its_data_support():
+    from scipy.integrate import solve_ivp
+
+    T = 20.0
+    t = np.linspace(0.0, T, 20001)
+    probe = lambda s: 0.1 * (np.sin(3.1 * s) + np.sin(7.3 * s) + np.cos(1.1 * s) + np.sin(13.7 * s))  # noqa: E731
+    a = lambda s: -1 + 3 * (s / T) ** 6 - 2.0  # noqa: E731  (-3 + 3 tau^6: no growth)
+    run = solve_ivp(lambda s, x: a(s) * x + probe(s), (0.0, T), [0.5], t_eval=t, rtol=1e-12, atol=1e-12)
+    x, u = run.y.T, probe(t)[:, None]
+    res = learn_regulators_from_recorded(t, x, u, Q=1.0, R=1.0, options=LearningOptions(max_error=1e-5))
+    assert not res.complete and isinstance(res.terminal_error, AccuracyError)
+    K = are_gain(np.array([[-3.0]]), np.eye(1), np.eye(1), np.eye(1))
+    assert rel(res.Ka, K) <= res.initial.error_estimate.total <= 1e-5

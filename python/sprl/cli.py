@@ -64,24 +64,25 @@ def _solve(args) -> int:
         f"T = {summary['horizon']:g} (epsilon = {summary['epsilon']:.4g}), form {summary['form']}"
     )
     print(f"  model   K_a = {_fmt(summary['model']['Ka'])}  K_b = {_fmt(summary['model']['Kb'])}")
-    failed = False
-    if "learned" in summary and "error" in summary["learned"]:
-        err = summary["learned"]["error"]
+    failed = "learned" in summary and "error" in summary["learned"]
+    lr = summary.get("learned", {})
+    if "errors" not in lr and failed:
+        err = lr["error"]
         print(f"  learned: failed ({err['type']}): {err['message']}")
-        failed = True
-    elif "learned" in summary:
-        lr = summary["learned"]
+    elif lr:
         est, win = lr["error_estimate"], lr["window"]
-        print(
-            f"  learned K_a = {_fmt(lr['Ka'])}  K_b = {_fmt(lr['Kb'])}  (iterations {lr['iterations']['initial']}/"
-            f"{lr['iterations']['terminal']}, K0 from {lr['initial_gain_source']['initial']}/"
-            f"{lr['initial_gain_source']['terminal']}, seed {lr['seed']})"
-        )
-        print(
-            f"          estimated relative error K_a {est['initial']['total']:.1e} ({est['initial']['limited_by']}), "
-            f"K_b {est['terminal']['total']:.1e} ({est['terminal']['limited_by']}); windows {win['initial']:g}/"
-            f"{win['terminal']:g}"
-        )
+        for side, key in (("initial", "K_a"), ("terminal", "K_b")):
+            gain = lr["Ka"] if side == "initial" else lr["Kb"]
+            if gain is None:
+                err = lr["errors"][side]
+                print(f"  learned {key}: failed ({err['type']}): {err['message']}")
+                continue
+            print(
+                f"  learned {key} = {_fmt(gain)}  estimated relative error {est[side]['total']:.1e} "
+                f"({est[side]['limited_by']}), {lr['gain'][side]}, window {win[side]:g}, "
+                f"{lr['iterations'][side]} iterations, K0 from {lr['initial_gain_source'][side]}"
+            )
+        print(f"          seed {lr['seed']}" + ("; the learned composite needs both gains" if failed else ""))
     print(f"  optimal cost J* = {summary['optimal']['cost']:.8g}")
     for key, m in summary["composite"].items():
         print(

@@ -34,6 +34,7 @@ __all__ = [
     "NoConvergenceError",
     "AccuracyError",
     "InternalError",
+    "LEARNING_ERRORS",
 ]
 
 
@@ -137,3 +138,9 @@ class AccuracyError(SprlError):
 
 class InternalError(SprlError):
     """A bug in sprl (a caught Rust panic). Please report it."""
+
+
+#: Learning failures of the data, not of the input: the data could not support a gain to ``max_error``
+#: (or policy iteration a stabilizing one). A regulator that fails with one of these is reported as such
+#: (:attr:`sprl.LearningResult.terminal_error`) while the other is delivered; invalid input still raises.
+LEARNING_ERRORS = (ExcitationError, AccuracyError, ConvergenceError, NonFiniteError)

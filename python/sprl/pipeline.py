@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .composite import ClosedLoop, CompositeGains, Form, Metrics, as_form, compare, simulate_composite
-from .errors import AccuracyError, ConvergenceError, DivergenceError, ExcitationError, NonFiniteError, SprlError
+from .errors import LEARNING_ERRORS, SprlError
 from .exact import ExactSolution, solve_exact
 from .layers import Regulator, initial_regulator, terminal_regulator
 from .learning import LearningOptions, LearningResult, learn_regulators
@@ -25,10 +25,6 @@ from .problem import Problem
 __all__ = ["LEARNING_ERRORS", "Run", "run_problem", "as_loop_dict"]
 
 Progress = Callable[[str], None]
-
-#: Learning failures that leave the model-based results standing: the data could not support a gain (or
-#: policy iteration a stabilizing one). Invalid options and problems still raise.
-LEARNING_ERRORS = (ExcitationError, AccuracyError, DivergenceError, ConvergenceError, NonFiniteError)
 
 
 @dataclass(frozen=True)
@@ -43,8 +39,10 @@ class Run:
         The model's boundary-layer regulators.
     model : CompositeGains
     learned : LearningResult or None
-        None when learning was not asked for or failed (then ``learning_error`` says why).
+        None when learning was not asked for or learned neither regulator; a partial result (one
+        regulator and the other's error) when one side failed.
     learning_error : SprlError or None
+        Why learning did not deliver both regulators (a failed side's error), else None.
     loops : dict of str to ClosedLoop
         The composites run, by the key they were asked under.
     metrics : dict of str to Metrics
@@ -91,7 +89,7 @@ def run_problem(
         Learn both regulators from exploration of the plant.
     composites : mapping of key to (source, form)
         The closed loops to run: source ``"model"`` or ``"learned"`` (skipped when learning did not
-        deliver) in a form. Default: the feedback form of each source.
+        deliver both regulators) in a form. Default: the feedback form of each source.
     points : int
         Samples of the exact optimum.
     loop_points : int
@@ -122,8 +120,12 @@ def run_problem(
             learned = learn_regulators(problem, options or LearningOptions())
         except LEARNING_ERRORS as exc:
             error = exc
+        else:
+            # One regulator learned, the other not: the learned composite needs both.
+            error = next(iter(learned.errors.values()), None)
         seconds["learning"] = time.perf_counter() - t0
-    sources = {"model": model, "learned": None if learned is None else learned.composite_gains()}
+    complete = learned is not None and learned.complete
+    sources = {"model": model, "learned": learned.composite_gains() if complete else None}
     loops, metrics = {}, {}
     say("composites in closed loop")
     for key, (source, form) in composites.items():

@@ -21,6 +21,10 @@ def _m(a) -> list:
     return np.atleast_2d(np.asarray(a, float)).tolist()
 
 
+def _error(exc) -> dict:
+    return {"type": type(exc).__name__, "message": str(exc)}
+
+
 def _estimate(e) -> dict:
     """A learned gain's error estimate with all its parts (``total`` is their sum, or the disagreement
     bound when that is larger, or the floor)."""
@@ -95,31 +99,36 @@ def solve_problem(
     }
     if not learning:
         return out
-    if run.learning_error is not None:
-        exc = run.learning_error
-        out["learned"] = {"error": {"type": type(exc).__name__, "message": str(exc)}}
-        return out
     res = run.learned
+    if res is None:
+        exc = run.learning_error
+        out["learned"] = {"error": _error(exc)}  # neither side learned: its message names both
+        return out
+
+    def each(get) -> dict:
+        # A failed side's values are None; its error is in "errors".
+        return {side: None if (reg := getattr(res, side)) is None else get(reg) for side in ("initial", "terminal")}
+
     out["learned"] = {
-        "Ka": _m(res.Ka),
-        "Kb": _m(res.Kb),
-        "Pa": _m(res.Pa),
-        "Pb": _m(res.Pb),
-        "iterations": {"initial": res.initial.iterations, "terminal": res.terminal.iterations},
-        "rank": {"initial": res.initial.rank, "terminal": res.terminal.rank},
-        "initial_gain_source": {
-            "initial": res.initial.initial_gain_source,
-            "terminal": res.terminal.initial_gain_source,
-        },
-        "window": {"initial": res.initial.window, "terminal": res.terminal.window},
-        "gain": {"initial": res.initial.gain, "terminal": res.terminal.gain},
-        "drift": {"initial": res.initial.drift, "terminal": res.terminal.drift},
-        "error_estimate": {
-            "initial": _estimate(res.initial.error_estimate),
-            "terminal": _estimate(res.terminal.error_estimate),
-        },
-        "condition": {"initial": res.initial.condition, "terminal": res.terminal.condition},
+        "Ka": _m(res.initial.K) if res.initial is not None else None,
+        "Kb": _m(res.terminal.K) if res.terminal is not None else None,
+        "Pa": _m(res.initial.P) if res.initial is not None else None,
+        "Pb": _m(-res.terminal.P) if res.terminal is not None else None,
+        "iterations": each(lambda r: r.iterations),
+        "rank": each(lambda r: r.rank),
+        "initial_gain_source": each(lambda r: r.initial_gain_source),
+        "window": each(lambda r: r.window),
+        "gain": each(lambda r: r.gain),
+        "drift": each(lambda r: r.drift),
+        "error_estimate": each(lambda r: _estimate(r.error_estimate)),
+        "condition": each(lambda r: r.condition),
         "pair_error": res.pair_error,
         "seed": int(options.seed),
+        "errors": {
+            side: _error(e) if (e := getattr(res, f"{side}_error")) is not None else None
+            for side in ("initial", "terminal")
+        },
     }
+    if not res.complete:
+        out["learned"]["error"] = _error(run.learning_error)
     return out

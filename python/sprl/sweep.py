@@ -308,22 +308,28 @@ def run_point(problem: dict, point: dict, *, index: int, run_seed: int, forms: t
         if run.learning_error is not None:
             exc = run.learning_error
             row["error_type"], row["error_message"] = type(exc).__name__, str(exc)[:500]
-        elif learning:
-            res = run.learned
-            err_a = float(np.abs(res.Ka - ra.K).max() / np.abs(ra.K).max())
-            err_b = float(np.abs(res.Kb - rb.K).max() / np.abs(rb.K).max())
-            est_a, est_b = res.initial.error_estimate.total, res.terminal.error_estimate.total
-            row.update(
-                learned_Ka=json.dumps(res.Ka.tolist()),
-                learned_Kb=json.dumps(res.Kb.tolist()),
-                error_Ka=err_a,
-                error_Kb=err_b,
-                estimate_Ka=est_a,
-                estimate_Kb=est_b,
-                covered=bool(err_a <= est_a and err_b <= est_b),
-                window_a=res.initial.window,
-                window_b=res.terminal.window,
-            )
+        res = run.learned
+        if res is not None:
+            # Each side learned is reported, also when the other failed (a partial result).
+            covered = True
+            for side, key, model in (("initial", "Ka", ra.K), ("terminal", "Kb", rb.K)):
+                reg = getattr(res, side)
+                if reg is None:
+                    covered = False
+                    continue
+                err = float(np.abs(reg.K - model).max() / np.abs(model).max())
+                est = reg.error_estimate.total
+                covered = covered and err <= est
+                row.update(
+                    {
+                        f"learned_{key}": json.dumps(reg.K.tolist()),
+                        f"error_{key}": err,
+                        f"estimate_{key}": est,
+                        f"window_{key[-1]}": reg.window,
+                    }
+                )
+            if res.complete:
+                row["covered"] = covered
         for key, m in run.metrics.items():
             prefix = f"{key}_"
             row.update(

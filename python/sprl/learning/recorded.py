@@ -11,7 +11,7 @@ from ..errors import InvalidArgumentError
 from .episode import rows_from_samples
 from .options import LearningOptions
 from .regulator import LearnedRegulator, _learn, learn_regulator
-from .result import LearningResult
+from .result import SIDES, LearningResult, both_failed, learn_sides
 
 
 def learn_from_recorded(
@@ -128,7 +128,10 @@ def learn_regulators_from_recorded(
     Returns
     -------
     LearningResult
-        With ``pair_error`` empty (there is no model to compare with).
+        With ``pair_error`` empty (there is no model to compare with). A
+        regulator the record cannot support is returned as its typed error
+        beside the other (as in :func:`learn_regulators`); when both fail, the
+        initial side's error is raised.
 
     Examples
     --------
@@ -162,12 +165,30 @@ def learn_regulators_from_recorded(
         raise InvalidArgumentError(f"window = {options.window} is longer than the record ({span:g})")
     half = span / 2 if options.max_window is None else min(span / 2, float(options.max_window))
     core = options.learn_options(max_window=half)
-    initial = _learn(ep, Q0, R0, options.initial_gain, options, core)
-    # Read backwards from the last boundary (β = t_end - t: only time differences matter to the rows).
-    terminal = _learn(ep.reversed(float(ep.t[-1])), Q1, R1, options.terminal_gain, options, core)
+    learned, failed = learn_sides(
+        {
+            "initial": lambda: _learn(ep, Q0, R0, options.initial_gain, options, core),
+            # Read backwards from the last boundary (β = t_end - t: only time differences matter to the rows).
+            "terminal": lambda: _learn(ep.reversed(float(ep.t[-1])), Q1, R1, options.terminal_gain, options, core),
+        }
+    )
+    if len(failed) == len(SIDES):
+        raise both_failed(failed)
     x = np.atleast_2d(np.asarray(x, float))
     goal = x[-1] if xT is None else xT
-    return LearningResult(initial, terminal, {}, (), 0, T, x[0], np.asarray(goal, float), t0=float(t[0]))
+    return LearningResult(
+        learned.get("initial"),
+        learned.get("terminal"),
+        {},
+        (),
+        0,
+        T,
+        x[0],
+        np.asarray(goal, float),
+        t0=float(t[0]),
+        initial_error=failed.get("initial"),
+        terminal_error=failed.get("terminal"),
+    )
 
 
 def _estimator_keyword(options: LearningOptions, estimator: str | None) -> LearningOptions:

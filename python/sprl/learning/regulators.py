@@ -15,7 +15,7 @@ from ..problem import Problem
 from .explore import _as_plant, explore
 from .options import DEFAULT_MAX_WINDOW, LearningOptions
 from .regulator import _learn
-from .result import LearningResult
+from .result import SIDES, LearningResult, both_failed, learn_sides
 
 
 def learn_regulators(
@@ -36,9 +36,12 @@ def learn_regulators(
     longer than both windows, the middle is not simulated: the terminal data
     come from a second run of the plant from ``x0`` starting at ``T - w``.
     When a regulator cannot be learned to ``max_error`` (an
-    :class:`ExcitationError` or :class:`AccuracyError`), both episodes are
+    :class:`ExcitationError` or :class:`AccuracyError`), its episode is
     explored again with twice the sines and amplitude, up to
-    ``options.max_growth`` times; then the last error is raised.
+    ``options.max_growth`` times. A side that still fails is returned as its
+    typed error beside the other regulator (:attr:`LearningResult.complete`
+    is then False, and ``Ka`` or ``Kb`` of that side raises it); when both
+    fail, the initial side's error is raised, naming the terminal side's.
 
     Parameters
     ----------
@@ -60,8 +63,9 @@ def learn_regulators(
     Returns
     -------
     LearningResult
-        Both regulators, how far the estimated frozen pairs are from the
-        truth (when the plant has a model), and the probes used.
+        Both regulators (or one and the other's error), how far the estimated
+        frozen pairs are from the truth (when the plant has a model), and the
+        probes used.
 
     Examples
     --------
@@ -99,16 +103,20 @@ def learn_regulators(
                 f"[learning] window = {options.window} is longer than the horizon "
                 f"T = {T:g}; use a window <= T (or 'auto')"
             )
-    grown = options
+    grown, learned, failed, designs = options, {}, {}, {}
     for growth in range(int(options.max_growth) + 1):
-        try:
-            initial, terminal, designs = _learn_both(plant, grown, w, T, x0, (Q0, R0, Q1, R1))
-            break
-        except (ExcitationError, AccuracyError):
-            if growth == options.max_growth:
-                raise
-            # More excitation: twice the sines and the amplitude (the same seed).
+        if growth:
+            # More excitation for the sides still missing: twice the sines and the amplitude (the same seed).
             grown = replace(grown, sines=2 * int(grown.sines), amplitude=2 * float(grown.amplitude))
+        got, failed, tried = _learn_both(
+            plant, grown, w, T, x0, (Q0, R0, Q1, R1), [s for s in SIDES if s not in learned]
+        )
+        learned.update(got)
+        designs.update(tried)
+        if not failed or not all(isinstance(e, (ExcitationError, AccuracyError)) for e in failed.values()):
+            break
+    if len(failed) == len(SIDES):
+        raise both_failed(failed)
     errors = {}
     if isinstance(source, Problem):
         (A0, B0), (A1, B1) = source.at(0.0)[:2], source.at(1.0)[:2]
@@ -116,25 +124,44 @@ def learn_regulators(
         # A plant's coefficients are functions of τ = t/T_plant; the endpoints of this horizon.
         (A0, B0), (A1, B1) = plant.model_at(0.0), plant.model_at(min(T / plant.core.horizon, 1.0))
     if isinstance(source, Problem) or plant.core is not None:
-        errors = {
-            "A0": float(np.abs(initial.A_estimate - A0).max()),
-            "B0": float(np.abs(initial.B_estimate - B0).max()),
-            "A1": float(np.abs(-terminal.A_estimate - A1).max()),
-            "B1": float(np.abs(-terminal.B_estimate - B1).max()),
-        }
-    return LearningResult(initial, terminal, errors, designs, growth, T, np.asarray(x0, float), np.asarray(xT, float))
+        if "initial" in learned:
+            errors["A0"] = float(np.abs(learned["initial"].A_estimate - A0).max())
+            errors["B0"] = float(np.abs(learned["initial"].B_estimate - B0).max())
+        if "terminal" in learned:
+            errors["A1"] = float(np.abs(-learned["terminal"].A_estimate - A1).max())
+            errors["B1"] = float(np.abs(-learned["terminal"].B_estimate - B1).max())
+    return LearningResult(
+        learned.get("initial"),
+        learned.get("terminal"),
+        errors,
+        (designs["initial"], designs["terminal"]),
+        growth,
+        T,
+        np.asarray(x0, float),
+        np.asarray(xT, float),
+        initial_error=failed.get("initial"),
+        terminal_error=failed.get("terminal"),
+    )
 
 
-def _learn_both(plant: Plant, options: LearningOptions, w: float, T: float, x0, weights) -> tuple:
-    """Explores and learns both regulators from windows of at most ``w`` time units at each end."""
+def _learn_both(plant: Plant, options: LearningOptions, w: float, T: float, x0, weights, sides) -> tuple:
+    """Explores and learns the regulators of ``sides`` from windows of at most ``w`` time units at each end:
+    the regulators and the data's errors by side, and each side's probe design."""
     Q0, R0, Q1, R1 = weights
     if 2 * w < T * (1 - 1e-9):
-        first = explore(plant, options, t1=w, x0=x0)
-        last = explore(plant, options, t0=T - w, t1=T, x0=x0)
+        first = explore(plant, options, t1=w, x0=x0) if "initial" in sides else None
+        last = explore(plant, options, t0=T - w, t1=T, x0=x0) if "terminal" in sides else None
     else:
         first = last = explore(plant, options, t1=T, x0=x0)
     core = options.learn_options(max_window=w)
-    initial = _learn(first, Q0, R0, options.initial_gain, options, core)
-    # Read backwards from T: the core counts the window's rows from the reversed start.
-    terminal = _learn(last.reversed(T), Q1, R1, options.terminal_gain, options, core)
-    return initial, terminal, (first.design, last.design)
+    learners = {}
+    if "initial" in sides:
+        learners["initial"] = lambda: _learn(first, Q0, R0, options.initial_gain, options, core)
+    if "terminal" in sides:
+        # Read backwards from T: the core counts the window's rows from the reversed start.
+        learners["terminal"] = lambda: _learn(last.reversed(T), Q1, R1, options.terminal_gain, options, core)
+    learned, failed = learn_sides(learners)
+    designs = {"initial": first.design} if first is not None else {}
+    if last is not None:
+        designs["terminal"] = last.design
+    return learned, failed, {s: designs[s] for s in sides}

@@ -7,24 +7,31 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..composite import CompositeGains, Controller, Form
-from ..errors import InvalidArgumentError
+from ..errors import LEARNING_ERRORS, InvalidArgumentError, SprlError
 from .regulator import LearnedRegulator
+
+SIDES = ("initial", "terminal")
 
 
 @dataclass(frozen=True)
 class LearningResult:
-    """Both learned regulators.
+    """Both learned regulators, or one and the typed error of the other.
 
     ``initial`` is learned in forward time; ``terminal`` on the reversed pair,
     so ``terminal.K`` is K_b and ``Pb = -terminal.P`` is the paper's P_b(1) ⪯ 0.
+    A side the data could not support is ``None`` and its error (an
+    :class:`ExcitationError`, :class:`AccuracyError`, ... whose message names
+    the side) is ``initial_error`` or ``terminal_error``: :attr:`complete` says
+    whether both were learned, and ``Ka``, ``Kb``, the composite and its
+    controller raise the failed side's error (never a silent half).
     ``pair_error`` holds the max-abs errors of the estimated frozen pairs
-    against the truth (simulation only). ``designs`` are the probes of the
-    initial and terminal episodes (:class:`ProbeDesign`), and ``growths``
-    how many times the excitation was doubled to reach ``max_error``.
+    against the truth (simulation only, learned sides only). ``designs`` are the
+    probes of the initial and terminal episodes (:class:`ProbeDesign`), and
+    ``growths`` how many times the excitation was doubled.
     """
 
-    initial: LearnedRegulator
-    terminal: LearnedRegulator
+    initial: LearnedRegulator | None
+    terminal: LearnedRegulator | None
     pair_error: dict
     designs: tuple = ()
     growths: int = 0
@@ -33,28 +40,55 @@ class LearningResult:
     xT: np.ndarray | None = None
     #: The time of ``x0``: a record's first sample time (0 for simulated episodes).
     t0: float = 0.0
+    initial_error: SprlError | None = None
+    terminal_error: SprlError | None = None
+
+    def __post_init__(self):
+        for side in SIDES:
+            if (getattr(self, side) is None) == (getattr(self, f"{side}_error") is None):
+                raise InvalidArgumentError(f"a LearningResult's {side} side is a regulator or an error, exactly one")
+
+    @property
+    def complete(self) -> bool:
+        """Both regulators were learned."""
+        return self.initial is not None and self.terminal is not None
+
+    @property
+    def errors(self) -> dict:
+        """The failed sides' errors by side (empty when :attr:`complete`)."""
+        return {side: e for side in SIDES if (e := getattr(self, f"{side}_error")) is not None}
+
+    def regulator(self, side: str) -> LearnedRegulator:
+        """The ``"initial"`` or ``"terminal"`` regulator; raises that side's error when it was not learned."""
+        if side not in SIDES:
+            raise InvalidArgumentError(f"side must be 'initial' or 'terminal', got {side!r}")
+        reg = getattr(self, side)
+        if reg is None:
+            raise getattr(self, f"{side}_error")
+        return reg
 
     @property
     def Ka(self) -> np.ndarray:
-        return self.initial.K
+        return self.regulator("initial").K
 
     @property
     def Kb(self) -> np.ndarray:
-        return self.terminal.K
+        return self.regulator("terminal").K
 
     @property
     def Pa(self) -> np.ndarray:
-        return self.initial.P
+        return self.regulator("initial").P
 
     @property
     def Pb(self) -> np.ndarray:
-        return -self.terminal.P
+        return -self.regulator("terminal").P
 
     def composite_gains(self) -> CompositeGains:
         """:class:`sprl.CompositeGains` from the learned gains and estimated layers (no model)."""
-        A1, B1 = -self.terminal.A_estimate, -self.terminal.B_estimate
+        initial, terminal = self.regulator("initial"), self.regulator("terminal")
+        A1, B1 = -terminal.A_estimate, -terminal.B_estimate
         return CompositeGains.from_estimates(
-            self.Ka, self.Kb, self.initial.A_estimate, self.initial.B_estimate, A1, B1, source="learned"
+            initial.K, terminal.K, initial.A_estimate, initial.B_estimate, A1, B1, source="learned"
         )
 
     def controller(
@@ -80,3 +114,24 @@ class LearningResult:
         return self.composite_gains().controller(
             horizon=horizon, x0=x0, xT=xT, form=form, sample_time=sample_time, t0=self.t0 if t0 is None else t0
         )
+
+
+def learn_sides(learners: dict) -> tuple[dict, dict]:
+    """Runs each side's learner (a callable of no arguments) and sorts the outcomes: the regulators, and
+    the data's errors (:data:`sprl.errors.LEARNING_ERRORS`), each prefixed with its side's name."""
+    learned, failed = {}, {}
+    for side, learn in learners.items():
+        try:
+            learned[side] = learn()
+        except LEARNING_ERRORS as exc:
+            if exc.args and isinstance(exc.args[0], str):
+                exc.args = (f"{side} regulator: {exc.args[0]}", *exc.args[1:])
+            failed[side] = exc
+    return learned, failed
+
+
+def both_failed(failed: dict) -> SprlError:
+    """The initial side's error, naming the terminal side's too: nothing was learned."""
+    exc, other = failed["initial"], failed["terminal"]
+    exc.args = (f"{exc.args[0]}; the terminal regulator failed too ({type(other).__name__}: {other})", *exc.args[1:])
+    return exc
