@@ -194,8 +194,8 @@ def test_estimate_covers_the_truth_at_n_20():
 
 
 def test_the_spring_case_is_right_or_refused():
-    # Issue 11's case: window="auto" once returned K_a 81 % off in silence. Now the
-    # gain is within 1e-2 of the model gain, or learning raises AccuracyError.
+    # Issue 11's case: window="auto" once returned K_a 81 % off in silence. Now each
+    # gain is within 1e-2 of the model gain, or its side carries an AccuracyError.
     p = PLANTS["spring"]()
     for opts in (LearningOptions(), LearningOptions(drift=False)):
         try:
@@ -203,7 +203,12 @@ def test_the_spring_case_is_right_or_refused():
         except AccuracyError as exc:
             assert exc.estimate.total > opts.max_error
             continue
-        assert rel(res.Ka, initial_regulator(p).K) < 1e-2 and rel(res.Kb, terminal_regulator(p).K) < 1e-2
+        for side, model in (("initial", initial_regulator(p)), ("terminal", terminal_regulator(p))):
+            reg, exc = getattr(res, side), getattr(res, f"{side}_error")
+            if reg is None:
+                assert isinstance(exc, AccuracyError) and exc.estimate.total > opts.max_error
+            else:
+                assert rel(reg.K, model.K) < 1e-2
     res = learn_regulators(p)  # the default models the drift: the plant's k(τ) is linear, so the gain is exact
     assert rel(res.Ka, initial_regulator(p).K) < 1e-8
 

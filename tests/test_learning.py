@@ -206,13 +206,16 @@ def test_estimate_pair_is_nan_when_the_input_never_moves(third_order):
 
 
 def test_excitation_error_carries_its_numbers_on_the_no_k0_path(third_order):
-    # Deriving K0 from the data used to raise an ExcitationError without .rank / .needed.
+    # Deriving K0 from the data used to raise an ExcitationError without .rank / .needed. An input that
+    # never moves leaves the frozen pair's regressor [∫x, ∫u] short (n + m = 4 is needed): that is what is
+    # named, not policy iteration's quadratic regressor.
     A, B = third_order
     ep = explore(lti(A, B), LearningOptions(amplitude=0.0), t1=1.0)
     with pytest.raises(ExcitationError) as info:
         learn_regulator(ep, np.eye(3), np.eye(1))
     e = info.value
-    assert (e.needed, e.rows, e.rtol) == (9, ep.rows, LearningOptions().rank_rtol) and e.rank < 9
+    assert (e.regressor, e.needed, e.rows, e.rtol) == ("pair", 4, ep.rows, LearningOptions().rank_rtol) and e.rank < 4
+    assert "rank[∫x, ∫u]" in str(e) and "input that never moves" in str(e)
 
 
 # A plant constant near tau = 0 that drifts fast near tau = 1 (A = -1 + 3 tau^6): the

@@ -50,10 +50,12 @@ def test_auto_band_follows_the_behaviour_loop_of_a_slow_chain(n):
 
 def test_excitation_grows_until_the_regulators_can_be_learned():
     # One sinusoid from its periodic steady state spans sin/cos only: rank 3 < 9 unknowns
-    # (the rank test refuses). Doubling the sines breaks the steady state and excites all.
+    # (policy iteration's rank test refuses). Doubling the sines breaks the steady state and
+    # excites all. (Certainty equivalence needs rank n + m = 4 only, which the integrator's
+    # small mismatch from the steady state supplies: gain = "pi" keeps this test about growth.)
     A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, -2.0, -2.0]])
     B = np.array([[0.0], [0.0], [1.0]])
-    opts = LearningOptions(sines=1, seed=4, drift=False)
+    opts = LearningOptions(sines=1, seed=4, drift=False, gain="pi")
     freqs, phases, amp = sprl.learning.probe._fixed_design(opts).signal(1)
     w, phi = freqs[0, 0], phases[0, 0]
     X = np.linalg.solve(1j * w * np.eye(3) - A, B[:, 0] * amp[0] * (-1j))

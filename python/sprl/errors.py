@@ -88,11 +88,15 @@ class AssumptionError(SprlError):
 
 
 class ExcitationError(SprlError):
-    """Assumption 3 fails: ``rank[Ixx, Ixu] < n(n+1)/2 + mn``.
+    """Assumption 3 fails: ``rank[Ixx, Ixu] < n(n+1)/2 + mn`` (``regressor ==
+    "policy iteration"``), or the frozen pair's regressor ``[∫x, ∫u]`` is short
+    of ``n + m`` per drift order (``regressor == "pair"``: then neither policy
+    iteration nor certainty equivalence can be fitted).
 
-    Attributes ``rank``, ``needed``, ``rows`` and ``rtol`` give the numbers.
+    Attributes ``regressor``, ``rank``, ``needed``, ``rows`` and ``rtol`` give the numbers.
     """
 
+    regressor: str
     rank: int
     needed: int
     rows: int

@@ -18,8 +18,9 @@ pub enum SprlError {
     Assumption { what: String, detail: String },
     /// A matrix that must be symmetric positive definite (R) is not.
     NotPositiveDefinite { what: String, detail: String },
-    /// The excitation is not rich enough: Assumption 3 fails.
-    RankDeficient { rank: usize, needed: usize, rows: usize, rtol: f64 },
+    /// The excitation is not rich enough: Assumption 3 fails for policy
+    /// iteration's regressor, or the frozen pair's regressor is short.
+    RankDeficient { rank: usize, needed: usize, rows: usize, rtol: f64, regressor: Regressor },
     /// Policy iteration left the set of stabilizing gains.
     Divergence { iteration: usize, reason: String },
     /// Policy iteration did not meet its tolerance within `max_iter`.
@@ -28,6 +29,25 @@ pub enum SprlError {
     Accuracy { estimate: crate::learn::ErrorEstimate, max_error: f64, window: f64 },
     /// The host asked to stop (Ctrl-C), see [`crate::interrupt`].
     Interrupted,
+}
+
+/// Which regression a `RankDeficient` error is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Regressor {
+    /// Policy iteration's `[Ixx, Ixu]` (Assumption 3).
+    PolicyIteration,
+    /// The frozen pair's `[∫x, ∫u]` (certainty equivalence, K0 from the data, the check of a learned gain).
+    Pair,
+}
+
+impl Regressor {
+    /// The name Python's `ExcitationError.regressor` carries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Regressor::PolicyIteration => "policy iteration",
+            Regressor::Pair => "pair",
+        }
+    }
 }
 
 impl fmt::Display for SprlError {
@@ -46,7 +66,7 @@ impl fmt::Display for SprlError {
                 f,
                 "{what} must be symmetric positive definite ({detail}); use a symmetric matrix with positive eigenvalues"
             ),
-            SprlError::RankDeficient { rank, needed, rows, rtol } => write!(
+            SprlError::RankDeficient { rank, needed, rows, rtol, regressor: Regressor::PolicyIteration } => write!(
                 f,
                 "insufficient excitation: rank[Ixx, Ixu] = {rank} from {rows} data rows, \
                  but {needed} is needed (Assumption 3: n(n+1)/2 + mn, twice that when the drift \
@@ -54,6 +74,14 @@ impl fmt::Display for SprlError {
                  longer window, more sinusoids, more distinct frequencies or a larger exploration amplitude \
                  (a mode the input cannot move, an uncontrollable one, is excited only by the initial \
                  state: no probe reaches it)"
+            ),
+            SprlError::RankDeficient { rank, needed, rows, rtol, regressor: Regressor::Pair } => write!(
+                f,
+                "insufficient excitation: rank[∫x, ∫u] = {rank} from {rows} data rows, but {needed} is needed \
+                 to estimate the frozen pair (A, B) (n + m for each drift order; relative singular-value \
+                 tolerance {rtol:.1e}): some state or input direction never moves; use a larger exploration \
+                 amplitude, more sinusoids or a longer window (an input that never moves leaves B \
+                 unidentifiable)"
             ),
             SprlError::Divergence { iteration, reason } => write!(
                 f,

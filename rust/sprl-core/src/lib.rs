@@ -27,7 +27,7 @@ pub mod sim;
 pub mod simd;
 
 pub use coeff::Coefficient;
-pub use error::{Result, SprlError};
+pub use error::{Regressor, Result, SprlError};
 pub use exact::{solve_dichotomy, ExactTrajectory};
 pub use explore::{
     collect, collect_function, collect_function_refined, collect_samples, noise_level, rows_from_samples, DriftBlocks,

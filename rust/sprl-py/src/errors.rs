@@ -72,7 +72,8 @@ pub(crate) fn to_py(py: Python<'_>, err: SprlError) -> PyErr {
         };
         let exc = cls.bind(py).call1((err.to_string(),))?;
         match &err {
-            SprlError::RankDeficient { rank, needed, rows, rtol } => {
+            SprlError::RankDeficient { rank, needed, rows, rtol, regressor } => {
+                exc.setattr("regressor", regressor.name())?;
                 exc.setattr("rank", *rank)?;
                 exc.setattr("needed", *needed)?;
                 exc.setattr("rows", *rows)?;

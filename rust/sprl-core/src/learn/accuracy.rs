@@ -116,7 +116,8 @@ impl Limit {
             }
             Limit::Excitation => {
                 "excite the plant better: more sinusoids, a larger amplitude, probe frequencies within \
-                                  the plant's bandwidth (max_frequency), or a longer window"
+                 the plant's bandwidth (max_frequency), or a longer window; on a drifting plant a shorter \
+                 window (its weakest directions must stand out of the drift's residual)"
             }
             Limit::Drift => {
                 "use a shorter window, a longer horizon, or the drift model (drift = true): the plant drifts \
@@ -630,11 +631,12 @@ pub const RANK_NOISE_FACTOR: f64 = 10.0;
 
 /// `learned` if its estimated error is within `opts.max_error`. Otherwise,
 /// when weak excitation limited it and the excitation matrix is rank
-/// deficient to the data's own accuracy (singular values below
-/// [`RANK_NOISE_FACTOR`] times the fit's relative residual, or below
-/// `rank_rtol`), the
-/// `RankDeficient` error (Assumption 3 fails, to the data's accuracy); else
-/// an `Accuracy` error naming what limited it and what to change.
+/// deficient at `rank_rtol` (Assumption 3 fails in the data themselves), the
+/// `RankDeficient` error; else an `Accuracy` error naming what limited it and
+/// what to change. Directions weaker than the fit's own residual, but not
+/// missing, are an accuracy failure: on a drifting plant that residual is the
+/// drift, and the remedy a shorter window, not more rows (a tolerance raised to
+/// the residual reported rank 0 of 20 from 6000 rows).
 pub fn accept(learned: Learned, max_error: f64, rank_rtol: f64) -> Result<Learned> {
     let e = learned.estimate;
     if e.total <= max_error {
@@ -642,11 +644,16 @@ pub fn accept(learned: Learned, max_error: f64, rank_rtol: f64) -> Result<Learne
     }
     if e.limited_by == Limit::Excitation {
         let sv = &learned.pi.excitation_sv;
-        let tol = rank_rtol.max(RANK_NOISE_FACTOR * learned.pi.relative_residual);
         let top = sv.first().copied().unwrap_or(0.0);
-        let rank = sv.iter().filter(|&&s| s > tol * top).count();
+        let rank = sv.iter().filter(|&&s| s > rank_rtol * top).count();
         if rank < sv.len() {
-            return Err(SprlError::RankDeficient { rank, needed: sv.len(), rows: learned.rows, rtol: tol });
+            return Err(SprlError::RankDeficient {
+                rank,
+                needed: sv.len(),
+                rows: learned.rows,
+                rtol: rank_rtol,
+                regressor: crate::error::Regressor::PolicyIteration,
+            });
         }
     }
     Err(SprlError::Accuracy { estimate: e, max_error, window: learned.window })

@@ -52,7 +52,13 @@ pub fn require_excitation(data: &Integrals<'_>, rtol: f64) -> Result<usize> {
 fn deficient(rank: usize, data: &Integrals<'_>, rtol: f64) -> Result<usize> {
     let needed = unknowns(data.n, data.m);
     if rank < needed {
-        Err(SprlError::RankDeficient { rank, needed, rows: data.rows(), rtol })
+        Err(SprlError::RankDeficient {
+            rank,
+            needed,
+            rows: data.rows(),
+            rtol,
+            regressor: crate::error::Regressor::PolicyIteration,
+        })
     } else {
         Ok(rank)
     }

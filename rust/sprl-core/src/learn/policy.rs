@@ -27,7 +27,7 @@
 //!   the smallest estimate; with `Drift::Auto` the drift model unless the
 //!   frozen one's estimate is below [`FROZEN_PREFERENCE`] of it.
 use super::accuracy::{accept, auto_sizes, fit_windows, FitOptions, Learned, Limit, Method, Trial};
-use super::excitation::{rank_of, require_excitation};
+use super::excitation::rank_of;
 use super::normalize_columns;
 use super::policy_iteration::PiOptions;
 use super::window::Window;
@@ -242,7 +242,7 @@ pub fn learn_regulator(
         };
         let start = match k0 {
             Some(k) => check_given_gain(&data, k, order).map(|()| (k.clone(), GainSource::Given)),
-            None => derive_gain(&data, &sizes, q, r, order, opts.pi.rank_rtol).map(|k| (k, GainSource::Data)),
+            None => derive_gain(&data, &sizes, q, r, order).map(|k| (k, GainSource::Data)),
         };
         let (k_start, source) = match start {
             Ok(s) => s,
@@ -331,26 +331,25 @@ fn estimated_pair(rows: &Rows, order: usize) -> Result<(DMatrix<f64>, DMatrix<f6
         // The rank of [∫x, ∫u]; when it is full, the drift columns are what is missing.
         let rank = rank_of(z.as_ref(), 1e-12).map(|(k, _)| k).unwrap_or(0);
         let needed = if rank < n + m { n + m } else { (n + m) * (order + 1) };
-        SprlError::RankDeficient { rank, needed, rows: rows.len(), rtol: 1e-12 }
+        SprlError::RankDeficient {
+            rank,
+            needed,
+            rows: rows.len(),
+            rtol: 1e-12,
+            regressor: crate::error::Regressor::Pair,
+        }
     })
 }
 
 /// K0 from the data: the stabilizing root of the estimated pair's Riccati
 /// equation (after the rank test, which names a shortfall of excitation), from
 /// all of `rows` or else the longest of the window `sizes` that has one.
-fn derive_gain(
-    rows: &Rows,
-    sizes: &[usize],
-    q: &DMatrix<f64>,
-    r: &DMatrix<f64>,
-    order: usize,
-    rank_rtol: f64,
-) -> Result<DMatrix<f64>> {
+fn derive_gain(rows: &Rows, sizes: &[usize], q: &DMatrix<f64>, r: &DMatrix<f64>, order: usize) -> Result<DMatrix<f64>> {
     // All the rows first, then ever shorter windows: on a drifting plant the whole record's frozen
     // pair is a smear of the plant over its span, which need not be stabilizable.
     let mut first = None;
     for &size in std::iter::once(&rows.len()).chain(sizes.iter().rev().filter(|&&s| s < rows.len())) {
-        match derive_gain_from(&rows.select(0, size), q, r, order, rank_rtol) {
+        match derive_gain_from(&rows.select(0, size), q, r, order) {
             Ok(k) => return Ok(k),
             Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
             Err(e) => {
@@ -362,14 +361,9 @@ fn derive_gain(
 }
 
 /// The stabilizing root of `rows`' estimated pair.
-fn derive_gain_from(
-    rows: &Rows,
-    q: &DMatrix<f64>,
-    r: &DMatrix<f64>,
-    order: usize,
-    rank_rtol: f64,
-) -> Result<DMatrix<f64>> {
-    require_excitation(&rows.regressors().integrals, rank_rtol)?;
+fn derive_gain_from(rows: &Rows, q: &DMatrix<f64>, r: &DMatrix<f64>, order: usize) -> Result<DMatrix<f64>> {
+    // Only the pair's regressor [∫x, ∫u] must have full rank here: policy iteration's quadratic one is
+    // tested by its own fit, and certainty equivalence may deliver where it falls short.
     let (a, b) = estimated_pair(rows, order)?;
     match care(&a, &b, q, r) {
         Ok(root) => Ok(root.k),
@@ -413,6 +407,7 @@ fn check_stable(learned: &Learned) -> Result<()> {
             needed: a_b_unknowns(learned),
             rows: learned.rows,
             rtol: 1e-12,
+            regressor: crate::error::Regressor::Pair,
         });
     };
     let f = a - b * &learned.pi.k;

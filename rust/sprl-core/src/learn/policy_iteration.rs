@@ -144,8 +144,13 @@ pub fn policy_iteration_refined(
     check_weight_pd("R", r)?;
     opts.validate()?;
     let needed = data.unknowns();
-    let rank_deficient =
-        |rank: usize| SprlError::RankDeficient { rank, needed, rows: data.rows(), rtol: opts.rank_rtol };
+    let rank_deficient = |rank: usize| SprlError::RankDeficient {
+        rank,
+        needed,
+        rows: data.rows(),
+        rtol: opts.rank_rtol,
+        regressor: crate::error::Regressor::PolicyIteration,
+    };
     if data.rows() < needed {
         let (rank, _) = super::excitation_rank(&data.integrals, opts.rank_rtol)?;
         return Err(rank_deficient(rank.min(data.rows())));
@@ -371,9 +376,11 @@ fn standard_errors(factored: &FactoredData, data: &Regressors<'_>, step: &Step, 
 
 /// A divergence caused by data that cannot resolve every direction is an
 /// excitation failure, not a sign that K0 does not stabilize: when the
-/// excitation matrix is rank deficient at the data's own accuracy
-/// (`RANK_NOISE_FACTOR` times the step's relative residual over the rows,
-/// or 1e-10 when no step was solved), the divergence becomes `RankDeficient`.
+/// excitation matrix is rank deficient at `rank_rtol`, the divergence becomes
+/// `RankDeficient`. Directions present but below `RANK_NOISE_FACTOR` times the
+/// step's relative residual (1e-10 when no step was solved) are named in the
+/// divergence's reason: on a drifting plant that residual is the drift, and
+/// the remedy a shorter window (a tolerance raised to it reported rank 0).
 fn blame_excitation(
     err: SprlError,
     sv: &[f64],
@@ -381,17 +388,32 @@ fn blame_excitation(
     opts: &PiOptions,
     relative_residual: Option<f64>,
 ) -> SprlError {
-    if !matches!(err, SprlError::Divergence { .. }) {
-        return err;
+    let SprlError::Divergence { iteration, reason } = err else { return err };
+    let top = sv.first().copied().unwrap_or(0.0);
+    let rank = sv.iter().filter(|&&v| v > opts.rank_rtol * top).count();
+    if rank < sv.len() {
+        return SprlError::RankDeficient {
+            rank,
+            needed: data.unknowns(),
+            rows: data.rows(),
+            rtol: opts.rank_rtol,
+            regressor: crate::error::Regressor::PolicyIteration,
+        };
     }
     let residual = relative_residual.unwrap_or(1e-10 / super::RANK_NOISE_FACTOR);
-    let tol = opts.rank_rtol.max(super::RANK_NOISE_FACTOR * residual);
-    let top = sv.first().copied().unwrap_or(0.0);
-    let rank = sv.iter().filter(|&&v| v > tol * top).count();
-    if rank < sv.len() {
-        SprlError::RankDeficient { rank, needed: data.unknowns(), rows: data.rows(), rtol: tol }
-    } else {
-        err
+    let hidden = sv.iter().filter(|&&v| v <= super::RANK_NOISE_FACTOR * residual * top).count();
+    if hidden == 0 {
+        return SprlError::Divergence { iteration, reason };
+    }
+    SprlError::Divergence {
+        iteration,
+        reason: format!(
+            "{reason}; {hidden} of {} directions of the excitation are below {} times the fit's relative \
+             residual {residual:.1e}, which on a drifting plant is the drift across the window (use a shorter \
+             window or a longer horizon) and under noise the noise (excite the plant more)",
+            sv.len(),
+            super::RANK_NOISE_FACTOR
+        ),
     }
 }
 

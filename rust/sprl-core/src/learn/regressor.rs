@@ -178,6 +178,7 @@ impl FactoredData {
                     needed: off.dxx(),
                     rows: data.rows(),
                     rtol,
+                    regressor: crate::error::Regressor::PolicyIteration,
                 });
             }
             let q_z = qr.compute_thin_Q();
