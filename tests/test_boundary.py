@@ -130,3 +130,39 @@ def test_frozen_pair_boundary():
     with pytest.raises(sprl.NonFiniteError):
         _core.frozen_pair(d.x, np.full_like(d.ix, np.nan), d.iu)
     assert _core.frozen_pair(d.x[:2], d.ix[:1], d.iu[:1]) is None  # 1 row < n + m unknowns
+
+
+def _learn_in_a_worker(epsilon):
+    return sprl.learn_regulators(sprl.paper_example(epsilon=epsilon))
+
+
+def test_results_and_their_errors_pickle():
+    import pickle
+    from concurrent.futures import ProcessPoolExecutor
+
+    p = sprl.paper_example(epsilon=0.1)
+    res = sprl.learn_regulators(p)
+    back = pickle.loads(pickle.dumps(res))
+    np.testing.assert_array_equal(back.Ka, res.Ka)
+    np.testing.assert_array_equal(back.Kb, res.Kb)
+    est = res.initial.error_estimate
+    assert back.initial.error_estimate == est and back.initial.error_estimate.advice == est.advice
+    assert back.terminal.alternatives == res.terminal.alternatives
+    # The restored result deploys the same controller, to the bit.
+    c, c_back = res.controller(), back.controller()
+    assert c(0.3, np.array([0.4])).tobytes() == c_back(0.3, np.array([0.4])).tobytes()
+    # A partial result keeps its failed side's typed error, with the error's numbers.
+    half = sprl.learn_regulators(
+        sprl.Problem.create("[[-1 + 3*tau**6]]", [[1.0]], [[1.0]], [[1.0]], horizon=20.0, x0=[1.0], xT=[0.5]),
+        sprl.LearningOptions(max_error=1e-6, max_growth=0),
+    )
+    half_back = pickle.loads(pickle.dumps(half))
+    err = half_back.terminal_error
+    assert isinstance(err, sprl.AccuracyError) and str(err) == str(half.terminal_error)
+    assert err.estimate == half.terminal_error.estimate and err.max_error == 1e-6
+    # What a process pool returns.
+    with ProcessPoolExecutor(max_workers=1) as pool:
+        remote = pool.submit(_learn_in_a_worker, 0.1).result()
+    np.testing.assert_array_equal(remote.Ka, res.Ka)
+    with pytest.raises(sprl.InvalidArgumentError, match="limited_by"):
+        type(est)(*([0.0] * 10), "luck")

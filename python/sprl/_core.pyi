@@ -97,6 +97,22 @@ class ErrorEstimate:
     disagreement: float
     limited_by: Literal["noise", "excitation", "drift", "step", "disagreement"]
     advice: str
+    def __new__(
+        cls,
+        total: float,
+        statistical: float,
+        drift: float,
+        halving: float,
+        halving_noise: float,
+        halving_fraction: float,
+        embedded: float,
+        embedded_noise: float,
+        discretization: float,
+        disagreement: float,
+        limited_by: str,
+    ) -> ErrorEstimate: ...
+    def __reduce__(self) -> tuple[type[ErrorEstimate], tuple[float | str, ...]]: ...
+    def __eq__(self, value: object, /) -> bool: ...
 
 @final
 class Learned:

@@ -2,6 +2,7 @@
 //! rank test and the option checks the core owns.
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
+use sprl_core::learn::Limit;
 use sprl_core::{ErrorEstimate, Integrals, Learning, PiOptions, PiResult, Regressors, Sampling, SprlError};
 
 use crate::convert::{arr2, count, mat, np1, npm, rows_of, MatrixPair};
@@ -114,8 +115,95 @@ impl From<ErrorEstimate> for PyErrorEstimate {
     }
 }
 
+/// The fields of an estimate in the constructor's order (its pickled form).
+type EstimateArgs = (f64, f64, f64, f64, f64, f64, f64, f64, f64, f64, &'static str);
+
 #[pymethods]
 impl PyErrorEstimate {
+    /// An estimate from its parts (as pickling restores it); ``advice`` follows from ``limited_by``.
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        total: f64,
+        statistical: f64,
+        drift: f64,
+        halving: f64,
+        halving_noise: f64,
+        halving_fraction: f64,
+        embedded: f64,
+        embedded_noise: f64,
+        discretization: f64,
+        disagreement: f64,
+        limited_by: &str,
+    ) -> PyResult<Self> {
+        let limit = Limit::from_name(limited_by).ok_or_else(|| {
+            to_py(
+                py,
+                SprlError::InvalidArgument {
+                    what: "limited_by".into(),
+                    reason: format!(
+                        "must be one of {:?}, got {limited_by:?}",
+                        Limit::ALL.iter().map(|l| l.name()).collect::<Vec<_>>()
+                    ),
+                },
+            )
+        })?;
+        Ok(PyErrorEstimate {
+            total,
+            statistical,
+            drift,
+            halving,
+            halving_noise,
+            halving_fraction,
+            embedded,
+            embedded_noise,
+            discretization,
+            disagreement,
+            limited_by: limit.name(),
+            advice: limit.advice(),
+        })
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> (Bound<'py, pyo3::types::PyType>, EstimateArgs) {
+        let e = slf.get();
+        (
+            slf.get_type(),
+            (
+                e.total,
+                e.statistical,
+                e.drift,
+                e.halving,
+                e.halving_noise,
+                e.halving_fraction,
+                e.embedded,
+                e.embedded_noise,
+                e.discretization,
+                e.disagreement,
+                e.limited_by,
+            ),
+        )
+    }
+
+    fn __eq__(&self, other: &Self) -> bool {
+        let key = |e: &Self| {
+            [
+                e.total,
+                e.statistical,
+                e.drift,
+                e.halving,
+                e.halving_noise,
+                e.halving_fraction,
+                e.embedded,
+                e.embedded_noise,
+                e.discretization,
+                e.disagreement,
+            ]
+            .map(f64::to_bits)
+        };
+        key(self) == key(other) && self.limited_by == other.limited_by
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "ErrorEstimate(total={:.3e}, statistical={:.3e}, drift={:.3e}, limited_by={:?})",

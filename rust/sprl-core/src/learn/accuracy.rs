@@ -97,6 +97,14 @@ pub enum Limit {
 }
 
 impl Limit {
+    /// Every limit, in declaration order.
+    pub const ALL: [Limit; 5] = [Limit::Noise, Limit::Excitation, Limit::Drift, Limit::Step, Limit::Disagreement];
+
+    /// The limit whose [`Limit::name`] is `name`.
+    pub fn from_name(name: &str) -> Option<Limit> {
+        Limit::ALL.into_iter().find(|l| l.name() == name)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Limit::Noise => "noise",
