@@ -1,4 +1,4 @@
-"""Learn rate on a collection of published plant models (COMPleib, n <= 10).
+"""Learn rate on a collection of published plant models (COMPleib, n <= 10, or CAREX).
 
 For every continuous-time, stabilizable model of ``benches/data/compleib.json``:
 the behaviour gain ``K_e = lqr(A, B, I, I)`` (stabilizing),
@@ -10,7 +10,13 @@ but within the error estimate (``loose``), refused with a typed error
 The plant is a :class:`sprl.Plant` (no fixed-endpoint problem), so models
 whose reversed pair ``(-A, -B)`` is not stabilizable run too.
 
-Usage: python benches/learn_rate.py [--only NAME ...] [--json out.json]
+``--set carex`` runs the continuous-time CAREX examples of ``benches/data/carex.json``
+(Benner, Laub, Mehrmann 1995, the cases of scipy's ``test_solve_continuous_are``) instead,
+each with its own weights ``Q, R`` (in the behaviour gain, the learning and the truth).
+A case is skipped, with the reason, if ``(A, B)`` is not stabilizable, ``(A, Q)`` not
+detectable (PBH on ``[A - lambda I; Q]``), or ``sprl.lqr`` refuses it.
+
+Usage: python benches/learn_rate.py [--set {compleib,carex}] [--only NAME ...] [--json out.json]
 """
 
 import argparse
@@ -33,10 +39,25 @@ def stabilizable(A, B, rtol=1e-9):
     return True
 
 
+def skip_reason(model):
+    """Why a CAREX case cannot run (None if it can): the ARE's assumptions, or sprl.lqr's refusal."""
+    A, B, Q, R = (np.array(model[k], float) for k in "ABQR")
+    if not stabilizable(A, B):
+        return "(A, B) not stabilizable"
+    if not stabilizable(A.T, Q):  # PBH: rank [A - lambda I; Q] = n, as ker Q = ker Q^(1/2) for Q >= 0
+        return "(A, Q) not detectable"
+    try:
+        sprl.lqr(A, B, Q, R)
+    except sprl.SprlError as exc:
+        return f"lqr: {type(exc).__name__}: {str(exc)[:160]}"
+    return None
+
+
 def run(model, options):
     A, B = np.array(model["A"], float), np.array(model["B"], float)
     n, m = B.shape
-    Q, R = np.eye(n), np.eye(m)
+    Q = np.array(model["Q"], float) if "Q" in model else np.eye(n)
+    R = np.array(model["R"], float) if "R" in model else np.eye(m)
     K = sprl.lqr(A, B, Q, R)[0]
     p = sprl.Plant.from_matrices(A, B)  # the initial regulator only: no fixed-endpoint problem needed
     opts = sprl.LearningOptions(exploration_gain=K, **options)
@@ -64,21 +85,25 @@ def run(model, options):
 
 def main():
     ap = argparse.ArgumentParser()
+    ap.add_argument("--set", choices=("compleib", "carex"), default="compleib")
     ap.add_argument("--only", nargs="*")
     ap.add_argument("--json")
     ap.add_argument("--probe", default="uniform")
     args = ap.parse_args()
-    models = json.loads(pathlib.Path(__file__).with_name("data").joinpath("compleib.json").read_text())
-    models = [
-        d
-        for d in models
-        if d.get("time") == "continuous" and stabilizable(np.array(d["A"], float), np.array(d["B"], float))
-    ]
+    models = json.loads(pathlib.Path(__file__).with_name("data").joinpath(f"{args.set}.json").read_text())
+    if args.set == "compleib":
+        models = [
+            d
+            for d in models
+            if d.get("time") == "continuous" and stabilizable(np.array(d["A"], float), np.array(d["B"], float))
+        ]
     if args.only:
         models = [d for d in models if d["name"] in args.only]
+    width = max([6] + [len(d["name"]) for d in models])
     results = {}
     for d in models:
-        r = run(d, {"probe": args.probe})
+        reason = skip_reason(d) if args.set == "carex" else None
+        r = dict(outcome="skipped", error=reason, seconds=0.0) if reason else run(d, {"probe": args.probe})
         results[d["name"]] = r
         detail = (
             r["error"]
@@ -86,7 +111,8 @@ def main():
             else f"error {r['error']:.1e} estimate {r['estimate']:.1e}"
         )
         print(
-            f"{d['name']:<6} n={d['n']:>2} m={d['m']}  {r['outcome']:<8} {detail}  ({r['seconds']:.1f} s)", flush=True
+            f"{d['name']:<{width}} n={d['n']:>2} m={d['m']}  {r['outcome']:<8} {detail}  ({r['seconds']:.1f} s)",
+            flush=True,
         )
     counts = {
         k: sum(r["outcome"] == k for r in results.values()) for k in ("ok", "loose", "refused", "WRONG", "skipped")
