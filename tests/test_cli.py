@@ -318,3 +318,11 @@ def test_numbers_and_keys_are_checked_once(tmp_path, text, words):
     )
     assert proc.returncode == 2 and words in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
     assert len(proc.stderr) < 2000 and proc.stderr.count(str(f)) <= 1
+
+
+def test_help_is_plain_text_and_names_every_command(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["--help"])
+    text = capsys.readouterr().out
+    assert info.value.code == 0 and "``" not in text
+    assert all(f"sprl {command}" in text.replace("\n", " ") for command in ("solve", "sweep", "reproduce"))

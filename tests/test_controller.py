@@ -127,6 +127,39 @@ def test_lqr_follows_python_control():
         sprl.lqr(A, B, np.eye(2), np.eye(2))
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_lqr_takes_a_system_and_a_cross_weight_as_python_control_does(seed):
+    control = pytest.importorskip("control")
+    from scipy.signal import StateSpace
+
+    rng = np.random.default_rng(seed)
+    n, m = 4, 2
+    A, B = rng.standard_normal((n, n)), rng.standard_normal((n, m))
+    Q, R = np.eye(n), np.eye(m)
+    N = 0.1 * rng.standard_normal((n, m))  # ‖N‖ < 1: [[Q, N], [N', R]] is positive definite
+    sys = control.ss(A, B, np.eye(n), np.zeros((n, m)))
+    for ours, theirs in (
+        (sprl.lqr(sys, Q, R), control.lqr(sys, Q, R)),
+        (sprl.lqr(A, B, Q, R, N), control.lqr(A, B, Q, R, N)),
+        (sprl.lqr(sys, Q, R, N=N), control.lqr(sys, Q, R, N)),
+        (sprl.lqr(StateSpace(A, B, np.eye(n), np.zeros((n, m))), Q, R), control.lqr(A, B, Q, R)),
+    ):
+        # Both solve the same ARE; python-control's root is scipy's unpolished one: 1e-9 relative.
+        np.testing.assert_allclose(ours[0], theirs[0], rtol=1e-9, atol=1e-9 * np.abs(theirs[0]).max())
+        np.testing.assert_allclose(ours[1], theirs[1], rtol=1e-9, atol=1e-9 * np.abs(theirs[1]).max())
+    # The cross weight's closed form on a scalar: K = (b s + n)/r with a s + s a - (b s + n)²/r + q = 0.
+    a, b, q, r, nn = 1.0, 1.0, 2.0, 1.0, 0.5
+    s_ = (a * r - b * nn + np.sqrt((a * r - b * nn) ** 2 + b * b * r * (q - nn * nn / r))) / (b * b)
+    K, S, E = sprl.lqr(a, b, q, r, nn)
+    assert K[0, 0] == pytest.approx((b * s_ + nn) / r, rel=1e-12) and S[0, 0] == pytest.approx(s_, rel=1e-12)
+    with pytest.raises(sprl.InvalidArgumentError, match="positive semidefinite"):
+        sprl.lqr(A, B, Q, R, 10 * np.ones((n, m)))
+    with pytest.raises(sprl.InvalidArgumentError, match="continuous-time"):
+        sprl.lqr(control.ss(A, B, np.eye(n), np.zeros((n, m)), 0.1), Q, R)
+    with pytest.raises(sprl.InvalidArgumentError, match="once"):
+        sprl.lqr(A, B, Q, R, N, N=N)
+
+
 @pytest.mark.parametrize("q, r", [(1.0, 2.2e-308), (0.0, 1.0)])
 def test_lqr_refuses_a_root_that_is_not_stabilizing(q, r):
     # scipy returns S = 0 (closed loop λ = 0, the ARE unsolved) for these scalar problems with a = 0, where

@@ -1,4 +1,4 @@
-"""The ``sprl`` command line: ``sprl solve PROBLEM.toml`` and ``sprl reproduce``."""
+"""The ``sprl`` command line: ``sprl solve``, ``sprl sweep`` and ``sprl reproduce``."""
 
 from __future__ import annotations
 
@@ -224,7 +224,13 @@ def _core_forms() -> tuple[str, ...]:
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    p = argparse.ArgumentParser(prog="sprl", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="sprl",
+        # Plain text: the module docstring's markup reads badly in a terminal.
+        description="Fixed-endpoint optimal control of linear time-varying systems, learned from data: "
+        "sprl solve PROBLEM.toml, sprl sweep STUDY.toml --out DIR, sprl reproduce.",
+        epilog="Run 'sprl COMMAND --help' for a command's options.",
+    )
     p.add_argument("--version", action="version", version=f"sprl {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("solve", help="solve one TOML problem: exact optimum, composites, learning")

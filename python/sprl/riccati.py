@@ -22,8 +22,9 @@ __all__ = ["lqr", "hamiltonian", "check_hamiltonian", "check_stabilizable", "ARE
 ARE_RESIDUAL = _core.ARE_RESIDUAL
 
 
-def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Linear-quadratic regulator, in python-control's convention.
+def lqr(*args, N=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Linear-quadratic regulator, in python-control's convention: ``lqr(A, B, Q, R[, N])`` or
+    ``lqr(sys, Q, R[, N])`` for a continuous-time state-space system (python-control's or scipy's).
 
     Solves ``A'S + SA - SBR⁻¹B'S + Q = 0`` for the stabilizing root with
     :func:`scipy.linalg.solve_continuous_are`, the gain of ``u = -Kx``
@@ -35,11 +36,17 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     A, B, Q, R : array_like, shapes (n, n), (n, m), (n, n), (m, m)
         Scalars are 1 × 1 matrices and a 1-D B is a column. Q and R are used
         through their symmetric parts; R must be positive definite.
+    sys : StateSpace, instead of A and B
+        Anything with ``A`` and ``B`` attributes and a continuous time base
+        (``dt`` 0 or None): ``control.StateSpace``, ``scipy.signal.StateSpace``.
+    N : (n, m), optional
+        The cross weight of ``∫ x'Qx + u'Ru + 2x'Nu dt`` (positionally, the fifth
+        argument); ``[[Q, N], [N', R]]`` must be positive semidefinite.
 
     Returns
     -------
     K : (m, n)
-        ``K = R⁻¹B'S``.
+        ``K = R⁻¹(B'S + N')``.
     S : (n, n)
         The stabilizing root, symmetric.
     E : (n,)
@@ -77,6 +84,7 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     >>> round(float(S[0, 0]), 6), round(float(E[0].real), 6)
     (2.414214, -1.414214)
     """
+    A, B, Q, R, N = _lqr_arguments(args, N)
     A = as_matrix(A, "A")
     n = A.shape[0]
     B = as_matrix(B, "B")
@@ -95,6 +103,22 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             f"R must be positive definite (its smallest eigenvalue is {r_min:.3g}); "
             "use a positive definite control weight"
         )
+    A_given = A
+    if N is not None:
+        N = as_matrix(N, "N", shape=(n, m))
+        if not np.all(np.isfinite(N)):
+            raise NonFiniteError("N contains NaN or infinity; pass finite values only")
+        joint = np.block([[Q, N], [N.T, R]])
+        low = np.linalg.eigvalsh(joint).min()
+        if low < -1e-12 * max(np.abs(joint).max(), 1.0):
+            raise InvalidArgumentError(
+                f"the joint weight [[Q, N], [N', R]] must be positive semidefinite (its smallest eigenvalue is "
+                f"{low:.3g}); make N smaller or Q larger"
+            )
+        # u = v - R⁻¹N'x removes the cross term: (A - BR⁻¹N', B, Q - NR⁻¹N', R).
+        A = A - B @ np.linalg.solve(R, N.T)
+        Q = Q - N @ np.linalg.solve(R, N.T)
+        Q = 0.5 * (Q + Q.T)
     try:
         with np.errstate(under="ignore"):  # scipy's symmetry test takes np.spacing of tiny norms: harmless
             S = solve_continuous_are(A, B, Q, R)
@@ -113,8 +137,29 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             f"make it one ({exc}); make (A, Q) detectable, or rescale Q and R (R's smallest eigenvalue "
             f"{r_min:.3g}, ‖Q‖ = {np.linalg.norm(Q, 1):.3g})"
         ) from None
-    E = np.linalg.eigvals(A - B @ K)
+    if N is not None:
+        K = K + np.linalg.solve(R, N.T)
+    E = np.linalg.eigvals(A_given - B @ K)
     return K, S, E
+
+
+def _lqr_arguments(args: tuple, N) -> tuple:
+    """``(A, B, Q, R, N)`` from python-control's two calling forms."""
+    if len(args) in (3, 4) and hasattr(args[0], "A") and hasattr(args[0], "B"):
+        system, *weights = args
+        dt = getattr(system, "dt", None)
+        if dt not in (None, 0):
+            raise InvalidArgumentError(f"lqr needs a continuous-time system; this one has dt = {dt!r}")
+        args = (np.asarray(system.A, dtype=float), np.asarray(system.B, dtype=float), *weights)
+    if len(args) == 5:
+        if N is not None:
+            raise InvalidArgumentError("pass the cross weight N once: as the fifth argument or as N=")
+        *args, N = args
+    if len(args) != 4:
+        raise InvalidArgumentError(
+            f"lqr takes (A, B, Q, R[, N]) or (sys, Q, R[, N]); got {len(args)} positional arguments"
+        )
+    return (*args, N)
 
 
 def hamiltonian(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
