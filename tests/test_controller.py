@@ -160,6 +160,42 @@ def test_lqr_takes_a_system_and_a_cross_weight_as_python_control_does(seed):
         sprl.lqr(A, B, Q, R, N, N=N)
 
 
+def test_the_controller_runs_in_python_controls_interconnect():
+    control = pytest.importorskip("control")
+    # The issue-25 chain (terminal layer up to 2.34 1/s), model gains, feedback form: python-control's
+    # adaptive DOP853 loop against sprl's simulator, 1e-6 as for any adaptive loop (measured 4.9e-10 at T).
+    A = np.array([[-0.6, 0.3, 0.0], [0.3, -0.6, 0.3], [0.0, 0.3, -0.5]])
+    B = np.array([[1.0], [0.0], [0.0]])
+    p = sprl.Problem.create(A, B, np.eye(3), [[0.2]], horizon=10.0, x0=[0.0, 0.0, 0.0], xT=[1.0, 0.8, 0.6])
+    gains = sprl.CompositeGains.from_regulators(sprl.initial_regulator(p), sprl.terminal_regulator(p))
+    ctrl = gains.controller(horizon=p.horizon, x0=p.x0, xT=p.xT, form="feedback")
+    states = [f"x[{i}]" for i in range(3)]
+    plant = control.ss(A, B, np.eye(3), np.zeros((3, 1)), inputs=["u[0]"], outputs=states, name="plant")
+    loop = control.interconnect([plant, ctrl.to_iosystem()], inplist=[], outlist=states)
+    ours = sprl.simulate_composite(p, gains, form="feedback")
+    resp = control.input_output_response(
+        loop, T=ours.t, X0=p.x0, solve_ivp_method="DOP853", solve_ivp_kwargs=dict(rtol=1e-11, atol=1e-13)
+    )
+    assert np.abs(np.asarray(resp.outputs).T - ours.x).max() < 1e-6
+    assert np.abs(np.asarray(resp.outputs)[:, -1] - p.xT).max() < 1e-6
+    with pytest.raises(sprl.InvalidArgumentError, match="replanned"):
+        gains.controller(horizon=p.horizon, x0=p.x0, xT=p.xT, form="replanned").to_iosystem()
+
+
+def test_the_learned_pair_is_a_statespace():
+    control = pytest.importorskip("control")
+    p = sprl.paper_example(epsilon=0.1)
+    res = sprl.learn_regulators(p)
+    sys = res.initial.pair_statespace(name="pair")
+    A0, B0 = p.at(0.0)[:2]
+    assert isinstance(sys, control.StateSpace) and sys.name == "pair"
+    np.testing.assert_allclose(sys.A, A0, atol=1e-8)
+    np.testing.assert_allclose(sys.B, B0, atol=1e-8)
+    # The learned gain is the LQR gain of the learned pair (certainty equivalence) or close to it.
+    K = sprl.lqr(sys, np.eye(1), np.eye(1))[0]
+    assert np.abs(K - res.Ka).max() <= res.initial.error_estimate.total + 1e-8
+
+
 @pytest.mark.parametrize("q, r", [(1.0, 2.2e-308), (0.0, 1.0)])
 def test_lqr_refuses_a_root_that_is_not_stabilizing(q, r):
     # scipy returns S = 0 (closed loop λ = 0, the ARE unsolved) for these scalar problems with a = 0, where

@@ -43,6 +43,7 @@ from .errors import InvalidArgumentError
 from .exact import ExactSolution
 from .layers import Regulator
 from .problem import Problem
+from .pycontrol import iosystem
 
 __all__ = [
     "CompositeGains",
@@ -530,6 +531,11 @@ class Controller:
     def x_b(self, t: float) -> np.ndarray:
         """The terminal layer ``e^{M_b (t - t0 - T)} b`` (with the latest re-split ``b``)."""
         return self._law.x_b(float(t))
+
+    def to_iosystem(self, *, name: str = "sprl_controller") -> Any:
+        """This controller as a static python-control I/O system (inputs the states, outputs the controls)
+        for ``control.interconnect`` and ``control.input_output_response``; see :func:`sprl.pycontrol.iosystem`."""
+        return iosystem(self, name=name)
 
     def __call__(self, t: float, x: Any, sample: bool = True) -> np.ndarray:
         """The control ``u`` (m,) at time t for the measured state x (n,); ``sample=False`` marks an

@@ -24,9 +24,10 @@ from typing import Any
 import numpy as np
 
 from . import _core
+from ._arrays import statespace_matrices
 from .coefficients import as_coefficient
 from .errors import InvalidArgumentError
-from .problem import Problem, statespace_matrices
+from .problem import Problem
 
 __all__ = ["Plant"]
 

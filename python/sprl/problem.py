@@ -12,9 +12,9 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._arrays import as_matrix, as_number, as_vector
+from ._arrays import as_number, as_vector, statespace_matrices
 from .coefficients import Coefficient, as_coefficient
-from .errors import InvalidArgumentError, ShapeError
+from .errors import InvalidArgumentError
 from .riccati import check_hamiltonian, check_stabilizable, hamiltonian
 
 __all__ = ["Problem", "paper_example"]
@@ -209,31 +209,3 @@ def paper_example(*, epsilon: float | None = None, horizon: float | None = None)
     return Problem.create(
         {"polynomial": [[[-1.0]], [[-0.2]]]}, [[1.0]], [[1.0]], [[1.0]], horizon=horizon, x0=[0.5], xT=[0.9]
     )
-
-
-def statespace_matrices(sys: Any) -> tuple[np.ndarray, np.ndarray]:
-    """``(A, B)`` of a continuous-time python-control ``StateSpace`` or scipy ``StateSpace`` / ``lti``.
-
-    Raises
-    ------
-    InvalidArgumentError
-        A discrete-time system, or an object that is not a state-space model.
-    ShapeError
-        Complex matrices.
-    """
-    dt = getattr(sys, "dt", None)
-    if hasattr(sys, "to_ss") and not hasattr(sys, "A"):
-        sys = sys.to_ss()  # a scipy lti in transfer-function or zpk form
-        dt = getattr(sys, "dt", None)
-    if not (hasattr(sys, "A") and hasattr(sys, "B")):
-        raise InvalidArgumentError(f"expected a state-space system with A and B, got {type(sys).__name__}")
-    # python-control: dt = 0 continuous, True or > 0 discrete, None unspecified; scipy: None continuous.
-    if dt is not None and dt is not False and dt != 0:
-        raise InvalidArgumentError(
-            f"the system is discrete-time (dt = {dt!r}); sprl learns continuous-time "
-            "plants: pass a continuous-time model"
-        )
-    A, B = np.asarray(sys.A), np.asarray(sys.B)
-    if np.iscomplexobj(A) or np.iscomplexobj(B):
-        raise ShapeError("the state-space matrices are complex; sprl needs real A and B")
-    return as_matrix(A, "A"), as_matrix(B, "B")

@@ -13,7 +13,7 @@ import numpy as np
 from scipy.linalg import solve_continuous_are
 
 from . import _core
-from ._arrays import as_matrix
+from ._arrays import as_matrix, statespace_matrices
 from .errors import AssumptionError, InvalidArgumentError, NonFiniteError, ShapeError
 
 __all__ = ["lqr", "hamiltonian", "check_hamiltonian", "check_stabilizable", "ARE_RESIDUAL"]
@@ -147,10 +147,7 @@ def _lqr_arguments(args: tuple, N) -> tuple:
     """``(A, B, Q, R, N)`` from python-control's two calling forms."""
     if len(args) in (3, 4) and hasattr(args[0], "A") and hasattr(args[0], "B"):
         system, *weights = args
-        dt = getattr(system, "dt", None)
-        if dt not in (None, 0):
-            raise InvalidArgumentError(f"lqr needs a continuous-time system; this one has dt = {dt!r}")
-        args = (np.asarray(system.A, dtype=float), np.asarray(system.B, dtype=float), *weights)
+        args = (*statespace_matrices(system), *weights)
     if len(args) == 5:
         if N is not None:
             raise InvalidArgumentError("pass the cross weight N once: as the fifth argument or as N=")

@@ -10,6 +10,7 @@ import numpy as np
 
 from .. import _core
 from .._arrays import as_matrix
+from ..pycontrol import pair_statespace
 from .episode import Episode
 from .explore import _gain
 from .options import LearningOptions
@@ -32,7 +33,7 @@ class WindowTrial:
 
 @dataclass(frozen=True)
 class LearnedRegulator:
-    """A regulator learned by policy iteration, with its error estimate.
+    """A regulator learned by policy iteration or certainty equivalence, with its error estimate.
 
     Attributes
     ----------
@@ -44,7 +45,7 @@ class LearnedRegulator:
         ``total = statistical + drift + discretization`` (each part already
         carries a safety factor 2), and at least the fit's first-order bound
         (capped at 1e-8); with ``limited_by`` and ``advice``. The statistical
-        part is 6× the largest least-squares standard error of K (row-to-row
+        part is 4× the largest standard error of K (row-to-row
         errors: integration error, noise, weak excitation); the drift part
         comes from the change of K when the window is shortened and from the
         next drift order; the discretization part from re-simulating at half
@@ -97,6 +98,11 @@ class LearnedRegulator:
     B_estimate: np.ndarray
     gain: str = "pi"
     alternatives: dict = field(default_factory=dict)
+
+    def pair_statespace(self, *, name: str | None = None):
+        """The estimated frozen pair as a python-control ``StateSpace`` (C = I, D = 0); see
+        :func:`sprl.pycontrol.pair_statespace`."""
+        return pair_statespace(self, name=name)
 
 
 def learn_regulator(
