@@ -326,3 +326,19 @@ def test_help_is_plain_text_and_names_every_command(capsys):
     text = capsys.readouterr().out
     assert info.value.code == 0 and "``" not in text
     assert all(f"sprl {command}" in text.replace("\n", " ") for command in ("solve", "sweep", "reproduce"))
+
+
+def test_solve_saves_the_controllers(tmp_path, capsys):
+    import sprl
+
+    f = tmp_path / "paper.toml"
+    f.write_text(PAPER)
+    out, folder = tmp_path / "out.json", tmp_path / "saved"
+    assert main(["solve", str(f), "--json", str(out), "--save", str(folder), "--form", "additive", "--quiet"]) == 0
+    d = json.loads(out.read_text())
+    for name, key in (("model", "model"), ("learned", "learned")):
+        ctrl = sprl.load(folder / f"{name}.npz")
+        assert ctrl.form.name == "additive" and ctrl.horizon == pytest.approx(d["horizon"])
+        assert ctrl.Ka.tolist() == d[key]["Ka"] and ctrl.Kb.tolist() == d[key]["Kb"]
+    assert f"wrote {folder / 'learned.npz'}" in capsys.readouterr().out
+    assert main(["solve", str(f), "--save", str(f), "--quiet"]) == 2  # a file, not a folder

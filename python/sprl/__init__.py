@@ -66,6 +66,7 @@ from .problem import Problem, paper_example
 from .problem_file import ProblemFile, load_problem, parse_problem
 from .reproduction import reproduce
 from .riccati import lqr
+from .saved import load, save
 from .summary import solve_problem
 from .sweep import Study, SweepResult, load_study, sweep
 
@@ -111,6 +112,8 @@ __all__ = [
     "simulate_composite",
     "compare",
     "switching_time",
+    "save",
+    "load",
     # learning
     "LearningOptions",
     "Episode",

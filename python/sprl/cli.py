@@ -97,9 +97,27 @@ def _solve(args) -> int:
     if args.plot:
         _plot(runs, args.plot)
         print(f"  wrote {args.plot}")
+    if args.save:
+        for path in _save(runs["run"], form, Path(args.save)):
+            print(f"  wrote {path}")
     if failed:
         return LEARNING_FAILED
     return RESULT_WARNING if summary["warnings"] else 0
+
+
+def _save(run, form, folder: Path) -> list:
+    """The model-based and (when both gains were learned) learned controllers, saved in ``folder``."""
+    from .saved import save
+
+    folder.mkdir(parents=True, exist_ok=True)
+    p = run.problem
+    sources = {"model": run.model}
+    if run.learned is not None and run.learned.complete:
+        sources["learned"] = run.learned.composite_gains()
+    return [
+        save(gains.controller(horizon=p.horizon, x0=p.x0, xT=p.xT, form=form), folder / f"{name}.npz")
+        for name, gains in sources.items()
+    ]
 
 
 def _finite(obj):
@@ -116,6 +134,10 @@ def _finite(obj):
 def _check_outputs(args) -> None:
     """Refuses, before any work, output paths that cannot be written or would clobber the input."""
     source = Path(args.problem).resolve()
+    if args.save is not None:
+        folder = Path(args.save)
+        if not args.save or (folder.exists() and not folder.is_dir()):
+            raise InvalidArgumentError(f"--save {args.save!r}: name a folder (it is created if missing)")
     for flag, value in (("--json", args.json), ("--plot", args.plot)):
         if value is None:
             continue
@@ -237,6 +259,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("problem", help="TOML problem file")
     s.add_argument("--json", metavar="OUT.json", help="write the summary as JSON")
     s.add_argument("--plot", metavar="OUT.png", help="plot the exact optimum and every composite, with a legend")
+    s.add_argument(
+        "--save",
+        metavar="DIR",
+        help="save the model-based and learned controllers in --form as DIR/model.npz and DIR/learned.npz "
+        "(sprl.load reads them)",
+    )
     s.add_argument("--seed", type=int, help="exploration seed (overrides the file's [learning] seed)")
     s.add_argument(
         "--form",

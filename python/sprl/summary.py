@@ -55,7 +55,8 @@ def solve_problem(
     form : the composite form of the ``model`` and ``learned`` entries (the
         ``*_replanned`` entries are always the replanned form).
     runs : dict, optional
-        Filled with the :class:`ClosedLoop` runs by key, and the exact solution under ``"exact"`` (for plots).
+        Filled with the :class:`ClosedLoop` runs by key, the exact solution under ``"exact"`` (for plots) and
+        the :class:`sprl.Run` under ``"run"``.
 
     Returns
     -------
@@ -78,7 +79,7 @@ def solve_problem(
         problem, options=options, learning=learning, composites=composites, points=points, progress=progress
     )
     exact, ra, rb = run.exact, run.initial, run.terminal
-    runs["exact"] = exact
+    runs["exact"], runs["run"] = exact, run
     runs.update(run.loops)
     out = {
         "epsilon": problem.epsilon,
