@@ -258,6 +258,8 @@ def test_a_non_stabilizing_terminal_k0_leaves_the_initial_regulator():
     # K_b's reversed pair is (-A(1), -B(1)); a gain of the wrong sign destabilizes it.
     res = learn_regulators(p, LearningOptions(terminal_gain=[[50.0]]))
     assert isinstance(res.terminal_error, DivergenceError) and rel(res.Ka, initial_regulator(p).K) < 1e-8
+    # A given K0 is the caller's to change: no more excitation is tried for it.
+    assert res.growths == 0
 
 
 def test_a_record_delivers_the_regulator_its_data_support():

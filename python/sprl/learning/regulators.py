@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 
 from .._arrays import as_matrix, as_vector
-from ..errors import AccuracyError, ExcitationError, InvalidArgumentError
+from ..errors import AccuracyError, DivergenceError, ExcitationError, InvalidArgumentError
 from ..plant import Plant
 from ..problem import Problem
 from .explore import _as_plant, explore
@@ -36,7 +36,8 @@ def learn_regulators(
     longer than both windows, the middle is not simulated: the terminal data
     come from a second run of the plant from ``x0`` starting at ``T - w``.
     When a regulator cannot be learned to ``max_error`` (an
-    :class:`ExcitationError` or :class:`AccuracyError`), its episode is
+    :class:`ExcitationError`, an :class:`AccuracyError`, or a
+    :class:`DivergenceError` from a K0 the data designed), its episode is
     explored again with twice the sines and amplitude, up to
     ``options.max_growth`` times. A side that still fails is returned as its
     typed error beside the other regulator (:attr:`LearningResult.complete`
@@ -113,7 +114,7 @@ def learn_regulators(
         )
         learned.update(got)
         designs.update(tried)
-        if not failed or not all(isinstance(e, (ExcitationError, AccuracyError)) for e in failed.values()):
+        if not failed or not all(_more_excitation_may_help(side, e, options) for side, e in failed.items()):
             break
     if len(failed) == len(SIDES):
         raise both_failed(failed)
@@ -142,6 +143,16 @@ def learn_regulators(
         initial_error=failed.get("initial"),
         terminal_error=failed.get("terminal"),
     )
+
+
+def _more_excitation_may_help(side: str, exc: Exception, options: LearningOptions) -> bool:
+    """Whether a side's failure is the data's: short excitation, an estimate above ``max_error``, or policy
+    iteration diverging from a K0 the data designed (directions the fit's residual hides); a given K0 that
+    does not stabilize is the caller's to change."""
+    if isinstance(exc, (ExcitationError, AccuracyError)):
+        return True
+    given = options.initial_gain if side == "initial" else options.terminal_gain
+    return isinstance(exc, DivergenceError) and given is None
 
 
 def _learn_both(plant: Plant, options: LearningOptions, w: float, T: float, x0, weights, sides) -> tuple:
