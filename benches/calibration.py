@@ -10,9 +10,10 @@ Two sets, each at ``max_error = inf`` (every gain is seen) and at the defaults (
   Gaussian measurement noise of 0.01 %, 0.1 %, 0.3 % and 1 % of the state's RMS, ``learn_from_recorded`` with
   ``interval = 0.02``, noise seeds ``--noise-seeds``.
 
-For each set it prints: runs, misses (true error above the estimate), the estimate/true ratio (median, p90,
-share above 30x, over true errors above 1e-11) and the yield (share of runs that deliver at the defaults,
-among those whose gains are truly within 1e-2).
+For each set it prints: runs, misses (true error above the estimate, at either max_error), the
+estimate/true ratio (median, p90, share above 30x, over true errors above 1e-11) and the yield (the share of
+gains delivered at the defaults among those truly within 1e-2; a regulator refused beside a delivered one
+counts as refused, its partner as delivered).
 
     python benches/calibration.py                 # seeds 0-19, noise seeds 0-7
     python benches/calibration.py --seeds 20 60   # a fresh set
@@ -84,6 +85,14 @@ FAMILIES = {
 }
 
 
+def sides(res, truth) -> list:
+    """(true error, estimate) of each side, None for a side refused (a partial result)."""
+    return [
+        None if r is None else (rel(r.K, k), float(r.error_estimate.total))
+        for r, k in zip((res.initial, res.terminal), truth)
+    ]
+
+
 def clean_run(name: str, seed: int) -> list[dict]:
     p = FAMILIES[name](seed)
     amp = 1.0 if p.states > 2 else 0.1
@@ -92,9 +101,7 @@ def clean_run(name: str, seed: int) -> list[dict]:
     for max_error in (np.inf, LearningOptions().max_error):
         try:
             res = sprl.learn_regulators(p, LearningOptions(seed=seed, amplitude=amp, max_error=max_error))
-            out.append(
-                [(rel(r.K, k), float(r.error_estimate.total)) for r, k in zip((res.initial, res.terminal), truth)]
-            )
+            out.append(sides(res, truth))
         except sprl.SprlError:
             out.append(None)
     return out
@@ -116,9 +123,7 @@ def simnoise_run(name: str, sigma: float, seed: int) -> list:
     for max_error in (np.inf, LearningOptions().max_error):
         try:
             res = sprl.learn_regulators(p, LearningOptions(seed=seed, measurement_noise=sigma, max_error=max_error))
-            out.append(
-                [(rel(r.K, k), float(r.error_estimate.total)) for r, k in zip((res.initial, res.terminal), truth)]
-            )
+            out.append(sides(res, truth))
         except sprl.SprlError:
             out.append(None)
     return out
@@ -143,15 +148,20 @@ def noise_run(plant: str, sigma: float, seed: int) -> list:
 
 
 def summary(label: str, results: list) -> None:
-    cases = [c for r in results if r[0] is not None for c in r[0]]
-    misses = sum(t > e for t, e in cases)
+    # Each result: [sides at max_error = inf, sides at the default], a side (true, estimate) or None.
+    full = [r for r in results if r[0] is not None]
+    cases = [c for r in full for c in r[0] if c is not None]
+    misses = sum(t > e for t, e in cases) + sum(
+        t > e for r in full if r[1] is not None for c in r[1] if c is not None for t, e in [c]
+    )
     ratios = np.array([e / t for t, e in cases if t > 1e-11])
-    learnable = [r for r in results if r[0] is not None and all(t <= 1e-2 for t, _ in r[0])]
-    delivered = sum(r[1] is not None for r in learnable)
+    # Yield: of the gains truly within 1e-2 (at max_error = inf), the share delivered at the default.
+    learnable = [(r, i) for r in full for i, c in enumerate(r[0]) if c is not None and c[0] <= 1e-2]
+    delivered = sum(r[1] is not None and r[1][i] is not None for r, i in learnable)
     print(
         f"{label:8s} runs {len(results):4d}  gains {len(cases):4d}  misses {misses}  estimate/true median "
         f"{np.median(ratios):5.1f}  p90 {np.percentile(ratios, 90):6.1f}  >30x {np.mean(ratios > 30):6.1%}  "
-        f"yield {delivered}/{len(learnable)} ({delivered / max(len(learnable), 1):.0%})"
+        f"yield {delivered}/{len(learnable)} ({delivered / max(len(learnable), 1):.0%}) of learnable gains"
     )
 
 
@@ -163,7 +173,8 @@ def main() -> None:
     args = ap.parse_args()
     print(f"sprl {getattr(sprl, '__version__', '?')} from {Path(sprl.__file__).parent}")
     with mp.Pool(args.processes) as pool:
-        clean = pool.starmap(clean_run, [(n, s) for n in FAMILIES for s in range(*args.seeds)])
+        clean_tasks = [(n, s) for n in FAMILIES for s in range(*args.seeds)]
+        clean = pool.starmap(clean_run, clean_tasks)
         simnoise = pool.starmap(
             simnoise_run,
             [(n, s, seed) for n in SIMULATED_NOISE for s in (1e-3, 1e-2) for seed in range(*args.noise_seeds)],
@@ -180,6 +191,11 @@ def main() -> None:
     summary("clean", clean)
     summary("simnoise", simnoise)
     summary("noise", noise)
+    for task, r in zip(clean_tasks, clean):
+        for level, got in zip(("inf", "default"), r):
+            for side, c in zip(("initial", "terminal"), got or ()):
+                if c is not None and c[0] > c[1]:
+                    print(f"  MISS clean {task} max_error {level} {side}: true {c[0]:.2e} > estimate {c[1]:.2e}")
 
 
 if __name__ == "__main__":

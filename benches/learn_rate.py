@@ -14,7 +14,8 @@ whose reversed pair ``(-A, -B)`` is not stabilizable run too.
 (Benner, Laub, Mehrmann 1995, the cases of scipy's ``test_solve_continuous_are``) instead,
 each with its own weights ``Q, R`` (in the behaviour gain, the learning and the truth).
 A case is skipped, with the reason, if ``(A, B)`` is not stabilizable, ``(A, Q)`` not
-detectable (PBH on ``[A - lambda I; Q]``), or ``sprl.lqr`` refuses it.
+detectable (PBH on ``[A - lambda I; Q]``), or ``sprl.lqr`` refuses it (or does not return:
+``NO_RETURN``).
 
 Usage: python benches/learn_rate.py [--set {compleib,carex}] [--only NAME ...] [--json out.json]
 """
@@ -39,8 +40,15 @@ def stabilizable(A, B, rtol=1e-9):
     return True
 
 
+#: CAREX cases on which ``sprl.lqr`` does not return, so cannot be run (CAREX 6, n = 30: still in
+#: ``sprl._core.polish_care`` on scipy's root after 300 s; scipy's ``solve_continuous_are`` takes 0.02 s).
+NO_RETURN = {"CAREX 6": "lqr: does not return (over 300 s in sprl._core.polish_care); not run"}
+
+
 def skip_reason(model):
     """Why a CAREX case cannot run (None if it can): the ARE's assumptions, or sprl.lqr's refusal."""
+    if model["name"] in NO_RETURN:
+        return NO_RETURN[model["name"]]
     A, B, Q, R = (np.array(model[k], float) for k in "ABQR")
     if not stabilizable(A, B):
         return "(A, B) not stabilizable"

@@ -256,3 +256,18 @@ def test_drift_falls_back_when_the_data_cannot_resolve_it():
     assert reg.drift is False
     truth, _ = check_covers(reg, initial_regulator(p).K, "n=6 fallback")
     assert truth < 1e-8  # an LTI plant: the frozen model is exact (measured 1.3e-12)
+
+
+def test_a_lone_certainty_equivalent_gain_is_confirmed_by_a_longer_window():
+    # The calibration's random LTV n = 3 plant of seed 11: policy iteration cannot be fitted on any terminal
+    # window (rank 11-13 of 18), and the 0.32 s window's pair, near-singular in the same direction as its
+    # half, gave K_b 101 % off with an estimate of 9.9e-3, delivered at the defaults. Its doubled window's
+    # CE gain contradicts it now: the terminal side is refused, the initial one still delivered.
+    p = random_ltv(3, 1, 1011, 40.0)
+    for max_error in (np.inf, LearningOptions().max_error):
+        res = learn_regulators(p, LearningOptions(seed=11, amplitude=1.0, max_error=max_error))
+        for side, model in (("initial", initial_regulator(p)), ("terminal", terminal_regulator(p))):
+            reg = getattr(res, side)
+            if reg is not None:
+                assert rel(reg.K, model.K) <= reg.error_estimate.total, (side, max_error)
+        assert res.initial is not None and rel(res.Ka, initial_regulator(p).K) < 1e-3

@@ -487,19 +487,39 @@ fn ce_learned(
 /// be learned (too few rows for its quadratic unknowns, or rows it cannot fit):
 /// the pair regression needs only `(n + m)(d + 1)` of them.
 ///
-/// Kept only when its estimate is at most [`ALONE_LIMIT`]: with no policy-iteration
-/// sibling to check it, nothing but its own first-order propagation vouches for it.
+/// With no policy-iteration sibling to check it, it is confirmed by the CE gain of
+/// the window twice as long (when the data have it): a difference beyond both
+/// estimates raises its estimate to `|K_w − K_2w| + e_2w`, and a longer window
+/// with no CE gain at all refuses it (a 0.32 s window's pair, near-singular in the
+/// same direction as its half, gave K 101 % off with an estimate of 9.9e-3; its
+/// doubled window's estimate was above 0.1). Kept only when its estimate is then at
+/// most [`ALONE_LIMIT`], the reach of its first-order propagation.
 fn certainty_alone(
     rows: &Rows,
+    size: usize,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
     k0: &DMatrix<f64>,
     order: usize,
 ) -> Option<Learned> {
-    let (ce, estimate) = certainty(rows, k0, q, r, order)?;
+    let window = rows.select(0, size.min(rows.len()));
+    let (ce, mut estimate) = certainty(&window, k0, q, r, order)?;
+    let longer = (2 * size).min(rows.len());
+    if longer > window.len() {
+        let (other, other_estimate) = certainty(&rows.select(0, longer), k0, q, r, order)?;
+        let scale = |k: &DMatrix<f64>| k.abs().max().max(f64::MIN_POSITIVE);
+        let d = (&ce.stats.k - &other.stats.k).abs().max() / scale(&ce.stats.k);
+        let e_other = other_estimate.total * scale(&other.stats.k) / scale(&ce.stats.k);
+        if d > estimate.total + e_other {
+            estimate.disagreement = d + e_other;
+            estimate.total = d + e_other;
+            estimate.limited_by = Limit::Disagreement;
+        }
+    }
     if estimate.total.is_nan() || estimate.total > ALONE_LIMIT {
         return None;
     }
+    let rows = &window;
     let (m, n) = k0.shape();
     let like = PiResult {
         k: ce.stats.k.clone(),
@@ -584,7 +604,7 @@ pub fn fit_windows(
     for &size in sizes {
         let window = rows.select(0, size.min(rows.len()));
         if window.len() < pi_rows {
-            if let Some(ce) = certainty_alone(&window, q, r, k0, opts.order) {
+            if let Some(ce) = certainty_alone(rows, size, q, r, k0, opts.order) {
                 let length = Window::new(&window).length();
                 let outcome = Ok(ce.estimate);
                 trials.push(Trial {
@@ -621,7 +641,7 @@ pub fn fit_windows(
             Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
             Err(e) => {
                 trials.push(trial(Method::PolicyIteration, Err(e)));
-                if let Some(ce) = certainty_alone(&window, q, r, k0, opts.order) {
+                if let Some(ce) = certainty_alone(rows, size, q, r, k0, opts.order) {
                     trials.push(trial(Method::CertaintyEquivalence, Ok(ce.estimate)));
                     fits.push(ce);
                 }
