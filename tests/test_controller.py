@@ -1,10 +1,16 @@
 """The deployable controller, run outside sprl's simulator."""
 
+import pathlib
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
 import sprl
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def true_plant(p):
@@ -311,3 +317,20 @@ def test_a_controller_keeps_the_time_of_its_start():
     np.testing.assert_allclose(ctrl(105.0, x[2500]), shifted(5.0, x[2500]), rtol=1e-12)
     with pytest.raises(sprl.InvalidArgumentError, match="outside"):
         ctrl(5.0, x[2500])
+
+
+def test_lqr_returns_on_carex_6():
+    # CAREX 6 (n = 30, badly scaled): nalgebra's unbounded eigenvalue iteration in the core's root check
+    # never returned (over 300 s); faer's eigensolver takes milliseconds. In a subprocess, so that a
+    # regression fails here instead of hanging the suite; the root is scipy's (polished) to 1e-12.
+    script = (
+        "import json, sys, numpy as np, sprl\n"
+        "from scipy.linalg import solve_continuous_are\n"
+        "case = next(c for c in json.load(open(sys.argv[1])) if c['name'] == 'CAREX 6')\n"
+        "A, B, Q, R = (np.array(case[k], float) for k in 'ABQR')\n"
+        "K, S, E = sprl.lqr(A, B, Q, R)\n"
+        "ref = solve_continuous_are(A, B, Q, R)\n"
+        "assert np.abs(S - ref).max() <= 1e-12 * np.abs(ref).max() and E.real.max() < 0\n"
+    )
+    data = ROOT / "benches" / "data" / "carex.json"
+    subprocess.run([sys.executable, "-c", script, str(data)], check=True, timeout=120)

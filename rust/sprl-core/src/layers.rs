@@ -58,7 +58,7 @@ impl CompositeGains {
 /// `sign · Re λ < 0` for every eigenvalue λ of `m` (sign 1: Hurwitz, -1:
 /// anti-Hurwitz), else an `Assumption` error naming the mode.
 pub fn require_decay(what: &str, m: &DMatrix<f64>, sign: f64) -> Result<()> {
-    let eig = m.complex_eigenvalues();
+    let eig = crate::riccati::eigenvalues(m).unwrap_or_else(|| vec![nalgebra::Complex::new(f64::NAN, f64::NAN)]);
     let worst = eig.iter().copied().max_by(|a, b| (sign * a.re).total_cmp(&(sign * b.re)));
     match worst {
         Some(z) if (sign * z.re).is_nan() || sign * z.re >= 0.0 => Err(SprlError::Assumption {
@@ -81,7 +81,8 @@ pub fn require_decay(what: &str, m: &DMatrix<f64>, sign: f64) -> Result<()> {
 /// [`layer_tolerance`] in norm: found by squaring from a step resolving m's
 /// fastest mode, so transient growth of a non-normal m is counted; at most `cap`.
 pub fn decay_time(m: &DMatrix<f64>, cap: f64) -> f64 {
-    let rho = m.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max);
+    let Some(eig) = crate::riccati::eigenvalues(m) else { return cap };
+    let rho = eig.iter().map(|z| z.norm()).fold(0.0, f64::max);
     if !(rho > 0.0 && rho.is_finite()) {
         return cap;
     }

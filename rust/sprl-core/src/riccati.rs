@@ -117,12 +117,23 @@ pub fn lyapunov(f: &DMatrix<f64>, m: &DMatrix<f64>) -> Option<DMatrix<f64>> {
     Lyapunov::new(f)?.solve(&(-m))
 }
 
-/// The largest real part of the eigenvalues of `m`.
-pub fn max_real_part(m: &DMatrix<f64>) -> f64 {
+/// The eigenvalues of `m` by faer's eigensolver (LAPACK's algorithm, with exceptional shifts), `None` for a
+/// non-finite `m` or when it fails: nalgebra's `complex_eigenvalues` iterates without bound and did not
+/// return in 300 s on CAREX 6 (n = 30).
+pub fn eigenvalues(m: &DMatrix<f64>) -> Option<Vec<nalgebra::Complex<f64>>> {
     if !m.iter().all(|v| v.is_finite()) {
-        return f64::NAN;
+        return None;
     }
-    m.complex_eigenvalues().iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max)
+    let f = faer::Mat::<f64>::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)]);
+    let ev = f.eigenvalues();
+    crate::simd::clear_upper_state();
+    let ev = ev.ok()?;
+    Some(ev.iter().map(|z| nalgebra::Complex::new(z.re, z.im)).collect())
+}
+
+/// The largest real part of the eigenvalues of `m` ([`eigenvalues`]); NaN when they cannot be computed.
+pub fn max_real_part(m: &DMatrix<f64>) -> f64 {
+    eigenvalues(m).map_or(f64::NAN, |eig| eig.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max))
 }
 
 /// The stabilizing root of a frozen pair's ARE and its gain.

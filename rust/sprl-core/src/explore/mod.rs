@@ -239,7 +239,7 @@ pub fn step_control(plant: &Plant, exploration: &Exploration, sampling: &Samplin
         "rk4"
     } else {
         let m = plant.a.eval(0.0) - plant.b.eval(0.0) * &exploration.k0;
-        let ev = m.complex_eigenvalues();
+        let ev = crate::riccati::eigenvalues(&m).unwrap_or_default();
         let persists = |z: &nalgebra::Complex<f64>| -z.re < DECAY / sampling.interval;
         let resolved = ev.iter().filter(|z| persists(z)).map(|z| z.norm()).fold(0.0, f64::max);
         raise((sampling.interval * resolved / RESOLVE_STEP).ceil(), &mut out)?;

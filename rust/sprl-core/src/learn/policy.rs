@@ -411,7 +411,7 @@ fn check_stable(learned: &Learned) -> Result<()> {
         });
     };
     let f = a - b * &learned.pi.k;
-    let eig = f.complex_eigenvalues();
+    let eig = crate::riccati::eigenvalues(&f).unwrap_or_else(|| vec![nalgebra::Complex::new(f64::NAN, f64::NAN)]);
     let worst = eig.iter().copied().max_by(|x, y| x.re.total_cmp(&y.re));
     match worst {
         Some(z) if z.re < 0.0 => Ok(()),

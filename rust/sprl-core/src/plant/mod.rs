@@ -83,7 +83,7 @@ pub(crate) fn spectral_radius(m: &DMatrix<f64>) -> f64 {
     if !m.iter().all(|v| v.is_finite()) {
         return f64::INFINITY;
     }
-    m.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max)
+    crate::riccati::eigenvalues(m).map_or(f64::INFINITY, |eig| eig.iter().map(|z| z.norm()).fold(0.0, f64::max))
 }
 
 /// The accuracy bound of the simulator's step: `h ρ ≤ RHO_STEP`, ρ the
