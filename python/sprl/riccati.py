@@ -33,12 +33,12 @@ def lqr(*args, N=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
     Parameters
     ----------
-    A, B, Q, R : array_like, shapes (n, n), (n, m), (n, n), (m, m)
-        Scalars are 1 × 1 matrices and a 1-D B is a column. Q and R are used
-        through their symmetric parts; R must be positive definite.
-    sys : StateSpace, instead of A and B
-        Anything with ``A`` and ``B`` attributes and a continuous time base
-        (``dt`` 0 or None): ``control.StateSpace``, ``scipy.signal.StateSpace``.
+    *args : ``(A, B, Q, R[, N])`` or ``(sys, Q, R[, N])``
+        ``A, B, Q, R`` of shapes (n, n), (n, m), (n, n), (m, m): scalars are
+        1 × 1 matrices and a 1-D B is a column; Q and R are used through their
+        symmetric parts; R must be positive definite. ``sys`` instead of A and
+        B: anything with ``A`` and ``B`` attributes and a continuous time base
+        (``dt`` 0 or None), ``control.StateSpace`` or ``scipy.signal.StateSpace``.
     N : (n, m), optional
         The cross weight of ``∫ x'Qx + u'Ru + 2x'Nu dt`` (positionally, the fifth
         argument); ``[[Q, N], [N', R]]`` must be positive semidefinite.
