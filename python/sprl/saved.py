@@ -76,7 +76,7 @@ def save(obj: CompositeGains | Controller, path: str | Path, *, metadata: dict |
         meta.update(
             horizon=obj.horizon,
             t0=obj.t0,
-            form={"name": form.name, **(form._options() if isinstance(form, Replanned) else {})},
+            form={"name": form.name, **form._options()},
             sample_time=obj.sample_time if isinstance(form, Replanned) else None,
         )
         arrays.update(x0=obj.x0, xT=obj.xT)
@@ -122,7 +122,7 @@ def load(path: str | Path) -> CompositeGains | Controller:
             return gains
         options = dict(meta["form"])
         name = options.pop("name")
-        form = Replanned(**options) if name == "replanned" else FORMS[name]
+        form = type(FORMS[name])(**options)
         return gains.controller(
             horizon=meta["horizon"],
             x0=arrays["x0"],

@@ -106,15 +106,18 @@ def solve_problem(
         out["learned"] = {"error": _error(exc)}  # neither side learned: its message names both
         return out
 
-    def each(get) -> dict:
+    def one(side: str, get):
         # A failed side's values are None; its error is in "errors".
-        return {side: None if (reg := getattr(res, side)) is None else get(reg) for side in ("initial", "terminal")}
+        return None if (reg := getattr(res, side)) is None else get(reg)
+
+    def each(get) -> dict:
+        return {side: one(side, get) for side in ("initial", "terminal")}
 
     out["learned"] = {
-        "Ka": _m(res.initial.K) if res.initial is not None else None,
-        "Kb": _m(res.terminal.K) if res.terminal is not None else None,
-        "Pa": _m(res.initial.P) if res.initial is not None else None,
-        "Pb": _m(-res.terminal.P) if res.terminal is not None else None,
+        "Ka": one("initial", lambda r: _m(r.K)),
+        "Kb": one("terminal", lambda r: _m(r.K)),
+        "Pa": one("initial", lambda r: _m(r.P)),
+        "Pb": one("terminal", lambda r: _m(-r.P)),
         "iterations": each(lambda r: r.iterations),
         "rank": each(lambda r: r.rank),
         "initial_gain_source": each(lambda r: r.initial_gain_source),

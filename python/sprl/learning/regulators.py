@@ -165,14 +165,11 @@ def _learn_both(plant: Plant, options: LearningOptions, w: float, T: float, x0, 
     else:
         first = last = explore(plant, options, t1=T, x0=x0)
     core = options.learn_options(max_window=w)
-    learners = {}
-    if "initial" in sides:
-        learners["initial"] = lambda: _learn(first, Q0, R0, options.initial_gain, options, core)
-    if "terminal" in sides:
+    learners = {
+        "initial": lambda: _learn(first, Q0, R0, options.initial_gain, options, core),
         # Read backwards from T: the core counts the window's rows from the reversed start.
-        learners["terminal"] = lambda: _learn(last.reversed(T), Q1, R1, options.terminal_gain, options, core)
-    learned, failed = learn_sides(learners)
-    designs = {"initial": first.design} if first is not None else {}
-    if last is not None:
-        designs["terminal"] = last.design
-    return learned, failed, {s: designs[s] for s in sides}
+        "terminal": lambda: _learn(last.reversed(T), Q1, R1, options.terminal_gain, options, core),
+    }
+    learned, failed = learn_sides({s: learners[s] for s in sides})
+    episodes = {"initial": first, "terminal": last}
+    return learned, failed, {s: episodes[s].design for s in sides}

@@ -59,7 +59,6 @@ def run_point(problem: dict, point: dict, *, index: int, run_seed: int, forms: t
             for side, key, model in (("initial", "Ka", ra.K), ("terminal", "Kb", rb.K)):
                 reg = getattr(res, side)
                 if reg is None:
-                    covered = False
                     continue
                 err = float(np.abs(reg.K - model).max() / np.abs(model).max())
                 est = reg.error_estimate.total
@@ -72,7 +71,7 @@ def run_point(problem: dict, point: dict, *, index: int, run_seed: int, forms: t
                         f"window_{key[-1]}": reg.window,
                     }
                 )
-            if res.complete:
+            if res.complete:  # covered is a property of both gains
                 row["covered"] = covered
         for key, m in run.metrics.items():
             prefix = f"{key}_"

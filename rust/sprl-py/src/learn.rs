@@ -115,6 +115,30 @@ impl From<ErrorEstimate> for PyErrorEstimate {
     }
 }
 
+impl PyErrorEstimate {
+    /// The numeric parts in the constructor's order.
+    fn numbers(&self) -> [f64; 10] {
+        [
+            self.total,
+            self.statistical,
+            self.drift,
+            self.halving,
+            self.halving_noise,
+            self.halving_fraction,
+            self.embedded,
+            self.embedded_noise,
+            self.discretization,
+            self.disagreement,
+        ]
+    }
+
+    /// The constructor's arguments (the pickled form).
+    fn args(&self) -> EstimateArgs {
+        let [a, b, c, d, e, f, g, h, i, j] = self.numbers();
+        (a, b, c, d, e, f, g, h, i, j, self.limited_by)
+    }
+}
+
 /// The fields of an estimate in the constructor's order (its pickled form).
 type EstimateArgs = (f64, f64, f64, f64, f64, f64, f64, f64, f64, f64, &'static str);
 
@@ -166,42 +190,13 @@ impl PyErrorEstimate {
     }
 
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> (Bound<'py, pyo3::types::PyType>, EstimateArgs) {
-        let e = slf.get();
-        (
-            slf.get_type(),
-            (
-                e.total,
-                e.statistical,
-                e.drift,
-                e.halving,
-                e.halving_noise,
-                e.halving_fraction,
-                e.embedded,
-                e.embedded_noise,
-                e.discretization,
-                e.disagreement,
-                e.limited_by,
-            ),
-        )
+        (slf.get_type(), slf.get().args())
     }
 
+    /// Equal parts, bit for bit (NaN parts compare equal to themselves, as a restored estimate must).
     fn __eq__(&self, other: &Self) -> bool {
-        let key = |e: &Self| {
-            [
-                e.total,
-                e.statistical,
-                e.drift,
-                e.halving,
-                e.halving_noise,
-                e.halving_fraction,
-                e.embedded,
-                e.embedded_noise,
-                e.discretization,
-                e.disagreement,
-            ]
-            .map(f64::to_bits)
-        };
-        key(self) == key(other) && self.limited_by == other.limited_by
+        let (a, b) = (self.numbers(), other.numbers());
+        a.map(f64::to_bits) == b.map(f64::to_bits) && self.limited_by == other.limited_by
     }
 
     fn __repr__(&self) -> String {

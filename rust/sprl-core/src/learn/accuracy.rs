@@ -483,6 +483,23 @@ fn ce_learned(
     }
 }
 
+/// `K_i`'s relative distance from `K_j`, and `K_j`'s estimate `e_j` on `K_i`'s scale: when the distance
+/// exceeds `e_i` plus that, one of the two estimates does not cover, and `K_i`'s is raised to
+/// distance + e_j ([`contradicted`]).
+pub(crate) fn distance(ki: &DMatrix<f64>, kj: &DMatrix<f64>, ej: f64) -> (f64, f64) {
+    let scale = |k: &DMatrix<f64>| k.abs().max().max(f64::MIN_POSITIVE);
+    ((ki - kj).abs().max() / scale(ki), ej * scale(kj) / scale(ki))
+}
+
+/// `e` raised to a contradicting fit's bound (its `disagreement` part, and the total when larger).
+pub(crate) fn contradicted(e: &mut ErrorEstimate, bound: f64) {
+    e.disagreement = e.disagreement.max(bound);
+    if bound > e.total {
+        e.total = bound;
+        e.limited_by = Limit::Disagreement;
+    }
+}
+
 /// Certainty equivalence alone on a window where policy iteration could not
 /// be learned (too few rows for its quadratic unknowns, or rows it cannot fit):
 /// the pair regression needs only `(n + m)(d + 1)` of them.
@@ -507,13 +524,9 @@ fn certainty_alone(
     let longer = (2 * size).min(rows.len());
     if longer > window.len() {
         let (other, other_estimate) = certainty(&rows.select(0, longer), k0, q, r, order)?;
-        let scale = |k: &DMatrix<f64>| k.abs().max().max(f64::MIN_POSITIVE);
-        let d = (&ce.stats.k - &other.stats.k).abs().max() / scale(&ce.stats.k);
-        let e_other = other_estimate.total * scale(&other.stats.k) / scale(&ce.stats.k);
+        let (d, e_other) = distance(&ce.stats.k, &other.stats.k, other_estimate.total);
         if d > estimate.total + e_other {
-            estimate.disagreement = d + e_other;
-            estimate.total = d + e_other;
-            estimate.limited_by = Limit::Disagreement;
+            contradicted(&mut estimate, d + e_other);
         }
     }
     if estimate.total.is_nan() || estimate.total > ALONE_LIMIT {

@@ -26,7 +26,7 @@
 //! * **choice**: among the fits within `max_error` (else all), the one with
 //!   the smallest estimate; with `Drift::Auto` the drift model unless the
 //!   frozen one's estimate is below [`FROZEN_PREFERENCE`] of it.
-use super::accuracy::{accept, auto_sizes, fit_windows, FitOptions, Learned, Limit, Method, Trial};
+use super::accuracy::{accept, auto_sizes, contradicted, distance, fit_windows, FitOptions, Learned, Method, Trial};
 use super::excitation::rank_of;
 use super::normalize_columns;
 use super::policy_iteration::PiOptions;
@@ -442,20 +442,17 @@ fn a_b_unknowns(learned: &Learned) -> usize {
 /// counts as contradicted, and on rows with instruments, noisy rows, every
 /// one is held to cover the CE gain's region).
 fn reconcile(fits: &mut [Fit], noisy: bool) {
-    let scale = |k: &DMatrix<f64>| k.abs().max().max(f64::MIN_POSITIVE);
     let snapshot: Vec<(DMatrix<f64>, f64, bool, usize, Method)> =
         fits.iter().map(|(l, _, _)| (l.pi.k.clone(), l.estimate.total, l.drift, l.rows, l.method)).collect();
     for (i, (learned, _, _)) in fits.iter_mut().enumerate() {
         let (ki, ei) = (&snapshot[i].0, snapshot[i].1);
-        let si = scale(ki);
         let mut bound = 0.0f64;
         for (kj, ej, drift, rows, method) in &snapshot {
             let sibling = *drift == learned.drift && *rows == learned.rows && *method != learned.method;
             if !(sibling || (!learned.drift && *drift)) {
                 continue;
             }
-            let d = (ki - kj).abs().max() / si;
-            let ej = ej * scale(kj) / si;
+            let (d, ej) = distance(ki, kj, *ej);
             // Certainty equivalence arbitrates policy iteration on the same rows: its regression is linear
             // in the noise, policy iteration's quadratic, and under noise the instrumental-variable fit keeps
             // a bias that no shorter window or richer model shows (seen: 1.5e-2 on every window from 10 s to
@@ -466,12 +463,7 @@ fn reconcile(fits: &mut [Fit], noisy: bool) {
                 bound = bound.max(d + ej);
             }
         }
-        let e = &mut learned.estimate;
-        e.disagreement = bound;
-        if bound > e.total {
-            e.total = bound;
-            e.limited_by = Limit::Disagreement;
-        }
+        contradicted(&mut learned.estimate, bound);
     }
 }
 

@@ -88,9 +88,10 @@ impl SimGrid {
 
 /// The layers' modes as `(rate |λ|, life LAYER_CUTOFF/μ)`.
 fn modes(m: &DMatrix<f64>, sign: f64) -> Vec<(f64, f64)> {
-    // Eigenvalues that do not converge: one mode as fast as m's norm that never dies (refine everywhere).
-    let eig = crate::riccati::eigenvalues(m)
-        .unwrap_or_else(|| vec![nalgebra::Complex::new(-sign * m.abs().max() * m.nrows() as f64 * 1e-300, m.norm())]);
+    let Some(eig) = crate::riccati::eigenvalues(m) else {
+        // Eigenvalues that cannot be computed: one mode as fast as m's norm that never dies (refine everywhere).
+        return vec![(m.norm(), f64::MAX)];
+    };
     eig.iter().map(|z| (z.norm(), LAYER_CUTOFF / (-sign * z.re).max(f64::MIN_POSITIVE))).collect()
 }
 
