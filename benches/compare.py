@@ -9,6 +9,9 @@ Run:  python benches/compare.py          (full)
    public API against scipy ``solve_ivp`` (DOP853) on the augmented state
    [x, vech(x x'), x ⊗ u] -- per interval, and in one call -- plus ``numpy.linalg.lstsq``.
 2. exact: sprl's Riccati dichotomy against ``scipy.integrate.solve_bvp``.
+   horizon: the exact solver's cost against T -- constant coefficients in closed
+   form (``method="expm"``, the default for them) beside the RK4 dichotomy, and a
+   time-varying plant.
 3. scaling: learning time against the number of rows and against n.
 4. efficiency: the RK4 collection's flop rate against a measured single-core peak.
 
@@ -158,7 +161,7 @@ def main(argv=None):
         globals()[f"section_{name}"](args, repeat, window)
 
 
-SECTIONS = ["learning", "exact", "scaling", "efficiency"]
+SECTIONS = ["learning", "exact", "horizon", "scaling", "efficiency"]
 
 
 def section_learning(args, repeat, window):
@@ -200,6 +203,42 @@ def section_exact(args, repeat, window):
             f"n = {n:2d}, T = {T:6g}: dichotomy {t_ex * 1e3:9.1f} ms, solve_bvp {t_bvp * 1e3:9.1f} ms "
             f"[{status}], ratio {t_bvp / t_ex:7.1f}x"
         )
+
+
+def constant_problem(n, m, T, fast=None):
+    """A random constant plant (n states, m inputs); ``fast`` puts one mode at that rate (an engine-like
+    plant: a -85 s^-1 mode beside slow ones)."""
+    rng = np.random.default_rng(10 * n + m)
+    A = rng.normal(size=(n, n)) / np.sqrt(n) - 0.2 * np.eye(n)
+    if fast is not None:
+        A[0, :] = 0.0
+        A[0, 0] = -fast
+    B = rng.normal(size=(n, m))
+    return sprl.Problem.create(A, B, np.eye(n), np.eye(m), horizon=T, x0=np.ones(n), xT=np.linspace(-1, 1, n))
+
+
+def section_horizon(args, repeat, window):
+    print("\n## 2b. exact optimum against the horizon: closed form (expm) and the RK4 dichotomy")
+    Ts = [10.0, 1e3] if args.quick else [10.0, 100.0, 1e3, 1e4, 1e5]
+    # (name, plant, the longest T at which RK4 runs beside it: the engine's takes 16 s at T = 100)
+    cases = [("constant n = 4, m = 2", lambda T: constant_problem(4, 2, T), 1e4)]
+    if not args.quick:
+        cases.append(("engine-like n = 6, m = 2, -85 s^-1 mode", lambda T: constant_problem(6, 2, T, 85.0), 100.0))
+    for name, make, rk4_upto in cases:
+        for T in Ts:
+            p = make(T)
+            t_ex, ex = best(lambda: sprl.solve_exact(p, points=201), repeat)
+            line = f"{name}, T = {T:6g}: expm {t_ex * 1e3:8.2f} ms"
+            if T <= rk4_upto:
+                t_rk, rk = best(lambda: sprl.solve_exact(p, points=201, method="rk4"), 1)
+                line += (
+                    f", rk4 {t_rk * 1e3:9.1f} ms (ratio {t_rk / t_ex:6.1f}x, max|dx| {np.abs(rk.x - ex.x).max():.1e})"
+                )
+            print(line)
+    for T in Ts[:4]:
+        p = exact_problem(4, T)
+        t_rk, _ = best(lambda: sprl.solve_exact(p, points=201), 1)
+        print(f"time-varying n = 4 (rk4), T = {T:6g}: {t_rk * 1e3:9.1f} ms")
 
 
 def section_scaling(args, repeat, window):

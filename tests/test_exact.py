@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from sprl import Problem, paper_example, solve_bvp_reference, solve_exact
+from sprl import InvalidArgumentError, Problem, paper_example, solve_bvp_reference, solve_exact
 
 
 def two_state(T):
@@ -65,18 +65,74 @@ def test_two_scale_grid_matches_a_uniform_fine_grid():
     assert coarse.cost == pytest.approx(fine.cost, rel=1e-10)
 
 
-@pytest.mark.parametrize("method", ["rk4", "solve_ivp"])
+def constant_plant(T, seed=0, n=4, m=2):
+    rng = np.random.default_rng(seed)
+    A, B = rng.standard_normal((n, n)), rng.standard_normal((n, m))
+    return Problem.create(A, B, np.eye(n), np.eye(m), horizon=T, x0=np.ones(n), xT=-np.linspace(1, 2, n))
+
+
+@pytest.mark.parametrize("T", [0.5, 5.0, 30.0])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_closed_form_agrees_with_solve_bvp_and_rk4(T, seed):
+    prob = constant_plant(T, seed)
+    assert prob.is_constant
+    ex = solve_exact(prob)  # "auto": the closed form
+    ref = solve_bvp_reference(prob, tol=1e-10)
+    assert ref.success, ref.message
+    xr, pr = ref.at(ex.t)
+    # solve_bvp runs at tol 1e-10 (as in the time-varying test above); the closed form is exact to rounding.
+    assert np.abs(ex.x - xr).max() < 1e-8 and np.abs(ex.p - pr).max() < 1e-8
+    assert ex.cost == pytest.approx(ref.cost, rel=1e-8)
+    assert ex.terminal_error < 1e-12 and np.abs(ex.x[0] - prob.x0).max() < 1e-12
+    # RK4 (global error ~ (ρh)^4/120 ~ 1e-9 relative): the same trajectory between the grid points
+    # too, relative to its scale (at T = 0.5 the costate is ~1e4).
+    rk = solve_exact(prob, method="rk4")
+    ts = np.linspace(0.0, T, 313)
+    for a, b in zip(ex.at(ts), rk.at(ts)):
+        assert np.abs(a - b).max() < 1e-8 * max(1.0, np.abs(b).max())
+
+
+@pytest.mark.parametrize("T", [1e3, 1e5])
+def test_closed_form_at_long_horizons_costs_the_two_regulators(T):
+    # As T grows the optimum splits into the two infinite-horizon regulators, so the cost tends to
+    # ½ x0'P_a x0 - ½ xT'P_b xT, P_a the stabilizing root (scipy) and -P_b the reversed pair's; the
+    # layers' overlap is below e^-(μT) ~ 0 here, so the two agree to rounding.
+    from scipy.linalg import solve_continuous_are
+
+    prob = constant_plant(T)
+    A, B, Q, R = prob.at(0.0)
+    Pa, Pb = solve_continuous_are(A, B, Q, R), -solve_continuous_are(-A, -B, Q, R)
+    ex = solve_exact(prob, points=101)
+    limit = 0.5 * prob.x0 @ Pa @ prob.x0 - 0.5 * prob.xT @ Pb @ prob.xT
+    assert ex.cost == pytest.approx(limit, rel=1e-12)
+    assert ex.terminal_error < 1e-12 and np.abs(ex.x[50]).max() < 1e-12
+
+
+def test_expm_refuses_what_it_cannot_do():
+    with pytest.raises(InvalidArgumentError, match="constant"):
+        solve_exact(two_state(5.0), method="expm")
+    with pytest.raises(InvalidArgumentError, match="no step"):
+        solve_exact(constant_plant(5.0), method="expm", step=0.01)
+    with pytest.raises(InvalidArgumentError, match="'auto', 'expm', 'rk4', 'solve_ivp'"):
+        solve_exact(constant_plant(5.0), method="RK4")
+    # A step asks for RK4, also on a constant problem.
+    rk = solve_exact(constant_plant(5.0), step=0.005)
+    ex = solve_exact(constant_plant(5.0))
+    assert np.abs(rk.x - ex.x).max() < 1e-9
+
+
+@pytest.mark.parametrize("method", ["rk4", "solve_ivp", "expm"])
 def test_solutions_and_problems_pickle(method):
     # The dense output used to be a local closure, so pickle.dumps failed.
     import pickle
 
-    prob = two_state(5.0)
+    prob = constant_plant(5.0) if method == "expm" else two_state(5.0)
     ex = solve_exact(prob, method=method, points=11)
     back = pickle.loads(pickle.dumps(ex))
     t = np.linspace(0.0, 5.0, 37)
     for a, b in zip(ex.at(t), back.at(t)):
         np.testing.assert_array_equal(a, b)
     p2 = pickle.loads(pickle.dumps(prob))
-    assert p2.horizon == prob.horizon and p2.states == 2
+    assert p2.horizon == prob.horizon and p2.states == prob.states
     np.testing.assert_array_equal(p2.A(t / 5.0), prob.A(t / 5.0))
     np.testing.assert_array_equal(solve_exact(p2, points=11).x, solve_exact(prob, points=11).x)

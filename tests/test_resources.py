@@ -38,7 +38,10 @@ CAPS = {
     ),
     "exact-solver steps <= 4e6": (
         lambda: sprl.solve_exact(
-            sprl.Problem.create([[-1e6]], [[1.0]], [[1.0]], [[1.0]], horizon=1e4, x0=[1.0], xT=[0.0])
+            # Time-varying: constant coefficients take the closed form, which has no steps to count.
+            sprl.Problem.create(
+                lambda t: [[-1e6 * (1 + 0.1 * t)]], [[1.0]], [[1.0]], [[1.0]], horizon=1e4, x0=[1.0], xT=[0.0]
+            )
         ),
         "budget",
     ),

@@ -11,10 +11,12 @@ _F64: TypeAlias = npt.NDArray[np.float64]
 ARE_RESIDUAL: float
 FORMS: list[str]
 LAYER_CUTOFF: float
+MAX_EXACT_STEPS: float
 MAX_SPLIT_GAIN: float
 MAX_SINES: int
 MAX_STEPS: float
 RHO_STEP: float
+RHO_TAUS: int
 VERSION: str
 
 @final
@@ -301,6 +303,8 @@ class LqProblem:
     def solve_dichotomy(
         self, pa_end: _ArrayLike, pb_start: _ArrayLike, grid: _ArrayLike, record_every: int
     ) -> ExactTrajectory: ...
+    def solve_constant(self, pa_end: _ArrayLike, pb_start: _ArrayLike, ts: _ArrayLike) -> ExactTrajectory: ...
+    def exact_grid(self, ka: _ArrayLike, kb: _ArrayLike, *, step: float | None = None) -> _F64: ...
     def closed_loop_grid(
         self, gains: CompositeGains, form: _FormName = "feedback", *, step: float | None = None, points: int = 2001
     ) -> list[tuple[float, float, int, int]]: ...

@@ -113,11 +113,15 @@ def _frozen(problem: Problem):
     return at
 
 
+#: The exact solver's methods.
+METHODS = ("auto", "expm", "rk4", "solve_ivp")
+
+
 def solve_exact(
     problem: Problem,
     *,
     points: int = 2001,
-    method: str = "rk4",
+    method: str = "auto",
     step: float | None = None,
     rtol: float = 1e-11,
     atol: float = 1e-13,
@@ -130,17 +134,23 @@ def solve_exact(
     problem : Problem
     points : int
         Size of the uniform output grid on [0, T].
-    method : {"rk4", "solve_ivp"}
-        ``"rk4"`` (default): RK4 in the Rust core with step
+    method : {"auto", "expm", "rk4", "solve_ivp"}
+        ``"auto"`` (default): ``"expm"`` when A, B, Q and R are constant and no ``step``
+        is given, ``"rk4"`` otherwise.
+        ``"expm"``: constant coefficients in closed form, ``x = e^{F_a t} x_a(0) +
+        e^{F_b (t - T)} x_b(T)`` with ``F = A - S P`` at the two ARE roots, which the
+        Riccati solutions never leave; its cost does not depend on T, and
+        :meth:`ExactSolution.at` is exact at any time.
+        ``"rk4"``: RK4 in the Rust core with step
         ``min(0.02/ρ, T/1000)`` in the boundary layers, where ρ is the largest
-        ``|eig(M_H)|`` at τ = 0, ½, 1 (global error ≈ (ρh)⁴/120 ≈ 1e-9), and
+        ``|eig(M_H)|`` over 65 points of τ (global error ≈ (ρh)⁴/120 ≈ 1e-9), and
         ``0.5/ρ`` in the middle of long horizons once the layers have decayed
         below e^-36; cubic Hermite interpolation between steps using the exact
         derivatives.
         ``"solve_ivp"``: the same dichotomy with :func:`scipy.integrate.solve_ivp`
         (DOP853, ``rtol``/``atol``), an independent implementation.
     step : float, optional
-        A uniform RK4 step instead of the default grid.
+        A uniform RK4 step instead of the default grid (``"rk4"`` and ``"auto"``).
     gains : (K_a, K_b), optional
         The boundary-layer gains when already solved (:func:`sprl.initial_regulator`,
         :func:`sprl.terminal_regulator`): the solver then solves two Riccati equations, not four.
@@ -158,80 +168,33 @@ def solve_exact(
     """
     if int(points) < 2:
         raise InvalidArgumentError(f"points must be >= 2, got {points}")
+    if method not in METHODS:
+        raise InvalidArgumentError(f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}")
+    if method == "auto":
+        method = "expm" if problem.is_constant and step is None else "rk4"
+    if method == "expm":
+        if step is not None:
+            raise InvalidArgumentError("method='expm' takes no step (it is exact at any time); use method='rk4'")
+        return _solve_expm(problem, points=int(points))
     if method == "rk4":
         return _solve_rk4(problem, points=int(points), step=step, gains=gains)
-    if method != "solve_ivp":
-        raise InvalidArgumentError(f"method must be 'rk4' or 'solve_ivp', got {method!r}")
     return _solve_ivp(problem, points=int(points), rtol=rtol, atol=atol, gains=gains)
 
 
-def _endpoint_roots(problem: Problem, gains: tuple | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+def _endpoint_roots(problem: Problem, gains: tuple | None = None) -> tuple[np.ndarray, np.ndarray, tuple]:
     """``P_a(T)`` (stabilizing root at τ = 1), ``P_b(0)`` (anti-stabilizing root at τ = 0)
-    and the slowest decay rate μ of the two boundary layers (from ``gains = (K_a, K_b)`` when
-    the regulators are already solved: no Riccati equation is solved twice)."""
+    and the layer gains ``(K_a, K_b)``: ``gains`` when the regulators are already solved, so that
+    no Riccati equation is solved twice; for constant coefficients two roots serve all four."""
     A0, B0, Q0, R0 = problem.at(0.0)
+    if problem.is_constant:
+        Ka, Pa = lqr(A0, B0, Q0, R0)[:2]
+        Kb, Pb_reversed = lqr(-A0, -B0, Q0, R0)[:2]
+        return Pa, -Pb_reversed, (Ka, Kb)
     A1, B1, Q1, R1 = problem.at(1.0)
     Pa_T = lqr(A1, B1, Q1, R1)[1]
-    Pb_rev = lqr(-A0, -B0, Q0, R0)[1]
+    Pb_0 = -lqr(-A0, -B0, Q0, R0)[1]
     Ka, Kb = gains if gains is not None else (lqr(A0, B0, Q0, R0)[0], lqr(-A1, -B1, Q1, R1)[0])
-    mu = min(-np.linalg.eigvals(A0 - B0 @ Ka).real.max(), np.linalg.eigvals(A1 - B1 @ Kb).real.min())
-    return Pa_T, -Pb_rev, float(mu)
-
-
-#: The exact solver's step budget (measured: about 7 µs per step for n = 1).
-MAX_EXACT_STEPS = 4e6
-
-#: τ points at which the exact solver takes the Hamiltonian's spectral radius.
-RHO_TAUS = tuple(np.linspace(0.0, 1.0, 65))
-
-
-def _grid(problem: Problem, step: float | None, mu: float) -> np.ndarray:
-    """RK4 grid: step ``h = min(0.02/ρ, T/1000)`` inside the two boundary layers and,
-    when the horizon is long, ``0.5/ρ`` in between, where the layers have decayed
-    below e^-LAYER_CUTOFF ≈ 2e-16 and P only follows the slow drift of the ARE root."""
-    T = problem.horizon
-    # ρ over the whole horizon (a mid-horizon spike must set the step too), constant coefficients once.
-    taus = (0.0,) if all(c.is_constant for c in (problem.A, problem.B, problem.Q, problem.R)) else RHO_TAUS
-    rho = max(np.abs(np.linalg.eigvals(problem.hamiltonian(tau))).max() for tau in taus)
-    if not np.isfinite(rho):
-        raise NonFiniteError("the Hamiltonian M_H has non-finite eigenvalues; check the coefficients' magnitudes")
-    rho = max(rho, 1e-12)
-    h = min(0.02 / rho, T / 1000) if step is None else float(step)
-    if step is None and not h > 0:
-        raise InvalidArgumentError(
-            f"the horizon T = {T:g} is too short for the exact solver: its step T/1000 "
-            "underflows to 0; use a horizon above 1e-300, or rescale time"
-        )
-    if not (np.isfinite(h) and h > 0):
-        raise InvalidArgumentError(f"step must be finite and > 0, got {step!r}")
-    if step is not None and (h > T or h * rho > 2.0):
-        raise InvalidArgumentError(
-            f"step = {step!r} is too large: it must be below T = {T:g} and 2/ρ = "
-            f"{2 / rho:.3g} (RK4's stability on the Hamiltonian's spectral radius ρ)"
-        )
-    layer = _core.LAYER_CUTOFF / mu if mu > 0 else np.inf
-    fine = min(T, 2 * layer) / h + (max(T - 2 * layer, 0.0) * 2 * rho if step is None else (T - min(T, 2 * layer)) / h)
-    if fine > MAX_EXACT_STEPS:
-        raise InvalidArgumentError(
-            f"the exact solver needs about {fine:.2e} RK4 steps (step {h:.2e} for the Hamiltonian's spectral radius "
-            f"{rho:.3e} over T = {T:g}), beyond its budget of {MAX_EXACT_STEPS:.0e} (about 30 s): the horizon is "
-            "too long or the problem too stiff for it; shorten the horizon, rescale the problem, or use "
-            "method='solve_ivp'"
-        )
-    if step is None:
-        layer = _core.LAYER_CUTOFF / mu if mu > 0 else np.inf
-        coarse = 0.5 / rho
-        if T > 2 * layer + 100 * coarse and coarse > 2 * h:
-            n_f = int(np.ceil(layer / h))
-            n_c = int(np.ceil((T - 2 * n_f * h) / coarse))
-            left = np.linspace(0.0, n_f * h, n_f + 1)
-            mid = np.linspace(n_f * h, T - n_f * h, n_c + 1)
-            right = np.linspace(T - n_f * h, T, n_f + 1)
-            return np.concatenate([left, mid[1:], right[1:]])
-    steps = max(2, int(np.ceil(T / h - 1e-9)))
-    grid = np.linspace(0.0, T, steps + 1)
-    grid[-1] = T
-    return grid
+    return Pa_T, Pb_0, (Ka, Kb)
 
 
 class _HermiteDense:
@@ -272,15 +235,42 @@ class _HermiteDense:
 
 
 def _solve_rk4(problem: Problem, *, points: int, step: float | None, gains: tuple | None = None) -> ExactSolution:
-    T = problem.horizon
-    Pa_T, Pb_0, mu = _endpoint_roots(problem, gains)
-    grid = _grid(problem, step, mu)
+    Pa_T, Pb_0, (Ka, Kb) = _endpoint_roots(problem, gains)
+    grid = problem.core.exact_grid(Ka, Kb, step=step)
     d = problem.core.solve_dichotomy(Pa_T, Pb_0, grid, 1)
     dense = _HermiteDense(problem, d.t, d.x, d.p)
-    t = np.linspace(0.0, T, points)
+    t = np.linspace(0.0, problem.horizon, points)
     x, p, u = dense(t)
     x[0], x[-1], p[0], p[-1] = d.x[0], d.x[-1], d.p[0], d.p[-1]
-    cost, miss = float(d.cost), float(np.linalg.norm(d.x[-1] - problem.xT))
+    return _result(problem, t, x, p, u, d, dense)
+
+
+class _ClosedForm:
+    """``(x, p, u)`` of a constant-coefficient optimum at any times, by the core's matrix
+    exponentials. A module-level class, so that a solution pickles."""
+
+    def __init__(self, problem: Problem, Pa: np.ndarray, Pb: np.ndarray):
+        self.problem, self.Pa, self.Pb = problem, Pa, Pb
+
+    def __call__(self, ts: np.ndarray):
+        d = self.problem.core.solve_constant(self.Pa, self.Pb, np.clip(ts, 0.0, self.problem.horizon))
+        return d.x, d.p, d.u
+
+
+def _solve_expm(problem: Problem, *, points: int) -> ExactSolution:
+    if not problem.is_constant:
+        raise InvalidArgumentError(
+            "method='expm' needs constant A, B, Q and R; use method='rk4' (or 'auto') for time-varying coefficients"
+        )
+    Pa, Pb, _ = _endpoint_roots(problem)
+    dense = _ClosedForm(problem, Pa, Pb)
+    t = np.linspace(0.0, problem.horizon, points)
+    d = problem.core.solve_constant(Pa, Pb, t)
+    return _result(problem, t, d.x, d.p, d.u, d, dense)
+
+
+def _result(problem: Problem, t, x, p, u, d, dense) -> ExactSolution:
+    cost, miss = float(d.cost), float(np.linalg.norm(x[-1] - problem.xT))
     _check_result(problem, cost, miss, x, u)
     return ExactSolution(t, x, p, u, cost, miss, np.vstack([d.a, d.b]), dense)
 

@@ -149,6 +149,11 @@ class Problem:
     def inputs(self) -> int:
         return self.core.inputs
 
+    @property
+    def is_constant(self) -> bool:
+        """Whether A, B, Q and R are all constant in τ."""
+        return all(c.is_constant for c in (self.A, self.B, self.Q, self.R))
+
     def at(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The frozen matrices ``(A, B, Q, R)`` at normalized time τ."""
         return self.A(tau), self.B(tau), self.Q(tau), self.R(tau)

@@ -288,6 +288,22 @@ pub fn polish_root(
     polish(a, b, q, r, &s, &k0, &p0)
 }
 
+/// A root's relative ARE residual and whether it is small enough: at rounding level for its loop
+/// `f`'s conditioning, or below [`ARE_RESIDUAL`]. One rule for every root, stabilizing or not.
+pub fn root_residual(
+    a: &DMatrix<f64>,
+    s: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    p: &DMatrix<f64>,
+    f: &DMatrix<f64>,
+) -> (f64, bool) {
+    let residual = are_residual(a, s, q, p);
+    // The Lyapunov operator's condition ‖F‖/sep(F) bounds how far rounding can move P.
+    let sep = eigenvalues(f).map_or(0.0, |eig| eig.iter().map(|z| z.re.abs()).fold(f64::INFINITY, f64::min));
+    let rounding = RESIDUAL_ROUNDING * f64::EPSILON * (one_norm(f) / sep.max(f64::MIN_POSITIVE)).max(1.0);
+    (residual, residual <= ARE_RESIDUAL.max(rounding))
+}
+
 /// Newton–Kleinman steps from a root and gain, and the checks of the result:
 /// `A − BK` Hurwitz, P ⪰ 0 and the residual at rounding level for the
 /// problem's conditioning (or below [`ARE_RESIDUAL`]).
@@ -317,15 +333,11 @@ pub fn polish(
     };
     let f = a - b * &k;
     let closed_loop_re = max_real_part(&f);
-    let residual = are_residual(a, s, q, &p);
-    // The Lyapunov operator's condition ‖P‖/sep(F) bounds how far rounding can move P.
-    let sep = -closed_loop_re;
+    let (residual, small) = root_residual(a, s, q, &p, &f);
     let scale = p.norm().max(f64::MIN_POSITIVE);
-    let rounding = RESIDUAL_ROUNDING * f64::EPSILON * (one_norm(&f) / sep.max(f64::MIN_POSITIVE)).max(1.0);
     let eig = p.clone().symmetric_eigenvalues();
     let psd = eig.min() >= -1e-8 * scale;
     let stable = closed_loop_re < 0.0;
-    let small = residual <= ARE_RESIDUAL.max(rounding);
     if !stable || !psd || !small {
         return Err(no_root(format!(
             "no stabilizing root to rounding (closed loop's largest Re λ = {closed_loop_re:.3e}, relative residual \

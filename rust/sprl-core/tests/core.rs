@@ -195,6 +195,36 @@ fn dichotomy_matches_the_scalar_closed_form() {
 }
 
 #[test]
+fn closed_form_matches_the_scalar_optimum_and_refuses_wrong_roots() {
+    // The same scalar problem as above, at a horizon where RK4 would need 1e5 steps: the closed form
+    // is the formula itself, to rounding.
+    let horizon = 1e3;
+    let c = |v: f64| Coefficient::constant(DMatrix::from_element(1, 1, v)).unwrap();
+    let problem =
+        LqProblem::new(Plant::new(c(-1.0), c(1.0), horizon).unwrap(), c(1.0), c(1.0), vec![0.5], vec![0.9]).unwrap();
+    let s2 = 2f64.sqrt();
+    let (pa, pb) = (DMatrix::from_element(1, 1, s2 - 1.0), DMatrix::from_element(1, 1, -1.0 - s2));
+    let ts = [0.0, 1.0, 500.0, horizon - 2.0, horizon];
+    let res = sprl_core::solve_constant(&problem, &pa, &pb, &ts).unwrap();
+    for (k, &t) in ts.iter().enumerate() {
+        let x = 0.5 * (-s2 * t).exp() + 0.9 * (s2 * (t - horizon)).exp();
+        assert!((res.x[k] - x).abs() < 1e-15, "t = {t}: {} vs {x}", res.x[k]);
+        let p = (s2 - 1.0) * 0.5 * (-s2 * t).exp() - (1.0 + s2) * 0.9 * (s2 * (t - horizon)).exp();
+        assert!((res.u[k] + p).abs() < 1e-15);
+    }
+    let cost = 0.5 * ((s2 - 1.0) * 0.25 + (1.0 + s2) * 0.81);
+    assert!((res.cost - cost).abs() < 1e-14 * cost);
+    // Not the roots (the RK4 dichotomy would integrate from them; the closed form cannot), a time-varying
+    // problem, and a time outside [0, T] are refused.
+    assert!(sprl_core::solve_constant(&problem, &(&pa * 1.01), &pb, &ts).is_err());
+    assert!(sprl_core::solve_constant(&problem, &pa, &pb, &[horizon * 1.5]).is_err());
+    let varying = Coefficient::polynomial(vec![DMatrix::from_element(1, 1, -1.0), DMatrix::from_element(1, 1, 0.1)]);
+    let plant = Plant::new(varying.unwrap(), c(1.0), horizon).unwrap();
+    let problem = LqProblem::new(plant, c(1.0), c(1.0), vec![0.5], vec![0.9]).unwrap();
+    assert!(sprl_core::solve_constant(&problem, &pa, &pb, &ts).is_err());
+}
+
+#[test]
 fn composite_forms_are_exact_on_a_scalar_lti_plant() {
     // a = -1, b = q = r = 1: K_a = √2 - 1, K_b = -1 - √2, M_a = -√2, M_b = √2.
     // With the ARE gains the composite of an LTI plant is the optimum itself:

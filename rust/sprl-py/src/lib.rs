@@ -48,6 +48,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("RHO_STEP", sprl_core::plant::RHO_STEP)?;
     m.add("FORMS", sprl_core::Form::NAMES)?;
     m.add("MAX_STEPS", sprl_core::plant::MAX_STEPS)?;
+    m.add("MAX_EXACT_STEPS", sprl_core::exact::MAX_EXACT_STEPS)?;
+    m.add("RHO_TAUS", sprl_core::exact::RHO_TAUS)?;
     m.add("MAX_SINES", sprl_core::explore::MAX_SINES)?;
     m.add("VERSION", env!("CARGO_PKG_VERSION"))?;
     // Long core loops poll for Ctrl-C (with the GIL released they cannot see it otherwise).

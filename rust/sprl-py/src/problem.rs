@@ -36,6 +36,21 @@ pub(crate) struct PyTrajectory {
 #[pyclass(frozen, module = "sprl._core", name = "LqProblem")]
 pub(crate) struct PyLqProblem(pub(crate) LqProblem);
 
+impl PyLqProblem {
+    fn exact_trajectory(&self, py: Python<'_>, res: sprl_core::ExactTrajectory) -> PyExactTrajectory {
+        let (len, n, m) = (res.t.len(), self.0.states(), self.0.inputs());
+        PyExactTrajectory {
+            t: np1(py, res.t),
+            x: np2(py, res.x, len, n),
+            p: np2(py, res.p, len, n),
+            u: np2(py, res.u, len, m),
+            a: np1(py, res.a),
+            b: np1(py, res.b),
+            cost: res.cost,
+        }
+    }
+}
+
 #[pymethods]
 impl PyLqProblem {
     #[new]
@@ -120,16 +135,40 @@ impl PyLqProblem {
         let (pa, pb) = (mat(py, pa_end, "pa_end")?, mat(py, pb_start, "pb_start")?);
         let grid = vector(py, grid, "grid")?;
         let res = run(py, || sprl_core::solve_dichotomy(&self.0, &pa, &pb, &grid, count(record_every)))?;
-        let (len, n, m) = (res.t.len(), self.0.states(), self.0.inputs());
-        Ok(PyExactTrajectory {
-            t: np1(py, res.t),
-            x: np2(py, res.x, len, n),
-            p: np2(py, res.p, len, n),
-            u: np2(py, res.u, len, m),
-            a: np1(py, res.a),
-            b: np1(py, res.b),
-            cost: res.cost,
-        })
+        Ok(self.exact_trajectory(py, res))
+    }
+
+    /// The exact optimum of a constant-coefficient problem at the times ``ts``
+    /// in closed form, from the ARE roots ``P_a(T)`` and ``P_b(0)``.
+    fn solve_constant(
+        &self,
+        py: Python<'_>,
+        pa_end: &Bound<'_, PyAny>,
+        pb_start: &Bound<'_, PyAny>,
+        ts: &Bound<'_, PyAny>,
+    ) -> PyResult<PyExactTrajectory> {
+        let (pa, pb) = (mat(py, pa_end, "pa_end")?, mat(py, pb_start, "pb_start")?);
+        let ts = vector(py, ts, "ts")?;
+        let res = run(py, || sprl_core::solve_constant(&self.0, &pa, &pb, &ts))?;
+        Ok(self.exact_trajectory(py, res))
+    }
+
+    /// The exact solver's RK4 grid (step control in the core) for the layer
+    /// gains ``K_a`` and ``K_b``, or ``step``'s uniform grid.
+    #[pyo3(signature = (ka, kb, *, step = None))]
+    fn exact_grid(
+        &self,
+        py: Python<'_>,
+        ka: &Bound<'_, PyAny>,
+        kb: &Bound<'_, PyAny>,
+        step: Option<f64>,
+    ) -> PyResult<Py<PyArray1<f64>>> {
+        let (ka, kb) = (mat(py, ka, "ka")?, mat(py, kb, "kb")?);
+        let grid = run(py, || {
+            let mu = sprl_core::layer_decay(&self.0, &ka, &kb)?;
+            sprl_core::exact_grid(&self.0, mu, step)
+        })?;
+        Ok(np1(py, grid))
     }
 
     /// The closed loop's RK4 grid for ``gains`` in ``form`` (step control in the

@@ -12,10 +12,17 @@
 //!
 //! * `model`: the frozen matrices A, S = BR⁻¹B', Q, R⁻¹B' at one time;
 //! * `riccati`: the Riccati RK4 step, chunks and checkpoints;
+//! * `grid`: the step control (fine in the layers, coarse between);
+//! * `constant`: constant coefficients in closed form, by matrix exponentials;
 //! * here: the two transition passes (one function, run in either direction)
 //!   and the assembly of the trajectory from the layer split.
+mod constant;
+mod grid;
 mod model;
 mod riccati;
+
+pub use constant::solve_constant;
+pub use grid::{exact_grid, layer_decay, MAX_EXACT_STEPS, RHO_TAUS};
 
 use crate::error::{check_matrix, invalid, Result, SprlError};
 use crate::layers::solve_split;

@@ -29,6 +29,11 @@ impl<'a> Model<'a> {
         Ok(model)
     }
 
+    /// Every coefficient constant (the model is evaluated once).
+    pub fn is_constant(&self) -> bool {
+        self.constant.is_some()
+    }
+
     pub fn states(&self) -> usize {
         self.problem.states()
     }
