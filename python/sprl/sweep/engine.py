@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import csv
 import math
 import os
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -13,9 +13,10 @@ from typing import Any
 
 from ..errors import InvalidArgumentError
 from .figures import draw_figures
+from .ledger import Ledger, one_line
 from .run import run_chunk
 from .study import Study, columns, grid_points, load_study, point_key, seed_of_run
-from .table import read_rows, summarize, write_csv
+from .table import summarize, write_csv
 
 #: Environment of the workers: one BLAS and faer thread each, so workers do not oversubscribe cores.
 SINGLE_THREAD_ENV = {
@@ -24,6 +25,9 @@ SINGLE_THREAD_ENV = {
     "MKL_NUM_THREADS": "1",
     "RAYON_NUM_THREADS": "1",
 }
+
+#: Seconds to wait for a scheduler given by address before refusing it.
+SCHEDULER_TIMEOUT = 10
 
 
 @dataclass(frozen=True)
@@ -87,44 +91,32 @@ def sweep(
     A cluster instead: ``sprl.sweep(study, client="tcp://scheduler:8786", out="study")``.
     """
     say = progress or (lambda s: None)
+    for name, value in (("workers", workers), ("chunk", chunk)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+            raise InvalidArgumentError(f"{name} must be an integer >= 1, got {value!r}")
     if not isinstance(study, Study):
         study = load_study(study)
     start = time.perf_counter()
     points = grid_points(study)
     size = len(points)
-    out_dir = Path(out) if out is not None else None
-    runs_path = out_dir / "runs.csv" if out_dir else None
     cols = columns(study)
-    done: list[dict] = []
-    if runs_path is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        done = read_rows(runs_path)
-        if done and list(done[0]) != cols:
-            raise InvalidArgumentError(
-                f"{runs_path} holds another study's runs (its columns differ); use another --out"
-            )
+    ledger = Ledger(Path(out), study, cols) if out is not None else None
+    done = ledger.open() if ledger is not None else []
     have = {r["key"] for r in done}
     tasks = [
         (i, p, seed_of_run(study.seed, i, size) if "seed" not in p else int(p["seed"]))
         for i, p in enumerate(points)
         if point_key(p) not in have
     ]
+    runs_path = ledger.path if ledger is not None else None
     say(f"{size} runs in the grid, {len(done)} already in {runs_path}" if done else f"{size} runs in the grid")
     new_rows: list[dict] = []
-    writer_file = None
-    if runs_path is not None and tasks:
-        fresh = not runs_path.exists() or runs_path.stat().st_size == 0
-        writer_file = runs_path.open("a", newline="", encoding="utf-8")
-        writer = csv.DictWriter(writer_file, fieldnames=cols, extrasaction="ignore")
-        if fresh:
-            writer.writeheader()
-            writer_file.flush()
 
     def record(rows: list[dict]) -> None:
+        rows = [one_line(r) for r in rows]
         new_rows.extend(rows)
-        if writer_file is not None:
-            writer.writerows(rows)
-            writer_file.flush()
+        if ledger is not None:
+            ledger.append(rows)
         say(f"{len(new_rows)}/{len(tasks)} runs done")
 
     try:
@@ -136,8 +128,9 @@ def sweep(
         else:
             _run_dask(study, tasks, client, workers, chunk, record, say)
     finally:
-        if writer_file is not None:
-            writer_file.close()
+        if ledger is not None:
+            ledger.close()
+    out_dir = Path(out) if out is not None else None
     rows = sorted(done + [{k: r.get(k, "") for k in cols} for r in new_rows], key=lambda r: int(r["index"]))
     summary = summarize(study, rows)
     files = {}
@@ -145,6 +138,31 @@ def sweep(
         write_csv(out_dir / "summary.csv", summary)
         files = {"runs": str(runs_path), "summary": str(out_dir / "summary.csv"), **draw_figures(study, rows, out_dir)}
     return SweepResult(rows, summary, files, time.perf_counter() - start, len(done))
+
+
+def _connect(Client: Any, address: str) -> Any:
+    """A client of the scheduler at ``address``, or a typed error within SCHEDULER_TIMEOUT: Dask's own
+    timeout does not cover a peer that accepts the connection and never answers, so the client is
+    made on a daemon thread that is abandoned if it does not return in time."""
+    box: dict = {}
+
+    def make() -> None:
+        try:
+            box["client"] = Client(address, timeout=SCHEDULER_TIMEOUT)
+        except BaseException as exc:  # noqa: BLE001 -- reported below, typed
+            box["error"] = exc
+
+    worker = threading.Thread(target=make, name="sprl-dask-connect", daemon=True)
+    worker.start()
+    worker.join(SCHEDULER_TIMEOUT + 2)
+    if "client" in box:
+        return box["client"]
+    exc = box.get("error")
+    why = f"{type(exc).__name__}: {str(exc)[:200]}" if exc is not None else "no answer"
+    raise InvalidArgumentError(
+        f"no Dask scheduler answered at {address!r} within {SCHEDULER_TIMEOUT} s ({why}); check the address "
+        "(tcp://host:port of a running dask scheduler)"
+    )
 
 
 def _run_dask(study: Study, tasks: list, client: Any, workers: int | None, chunk: int | None, record, say) -> None:
@@ -169,7 +187,7 @@ def _run_dask(study: Study, tasks: list, client: Any, workers: int | None, chunk
             )
             own = Client(cluster)
         else:
-            own = Client(client)
+            own = _connect(Client, client)
         client = own
     try:
         n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))

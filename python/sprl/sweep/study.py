@@ -22,6 +22,9 @@ PROBLEM_AXES = ("epsilon", "horizon")
 
 _FORMS = tuple(FORMS)
 
+#: The most runs a study's grid may hold (checked before the grid is expanded).
+MAX_RUNS = 1_000_000
+
 
 @dataclass(frozen=True)
 class Study:
@@ -130,17 +133,26 @@ def parse_study(data: Mapping[str, Any], *, base: Path | None = None, path: str 
         axes[name] = _values(name, spec_values)
     if "epsilon" in axes and "horizon" in axes:
         raise InvalidArgumentError("[axes] give epsilon or horizon, not both")
+    runs = math.prod(len(v) for v in axes.values())
+    if runs > MAX_RUNS:
+        raise InvalidArgumentError(
+            f"[axes] the grid has {runs:.3g} runs, above the {MAX_RUNS:,} a study may hold; use fewer values "
+            "or split it into studies"
+        )
     outputs = data.get("outputs", {})
     if not isinstance(outputs, Mapping):
         raise ProblemFileError("study: [outputs] must be a table")
     unknown = set(outputs) - {"forms", "learning", "plot"}
     if unknown:
         raise ProblemFileError(f"unknown [outputs] keys {sorted(unknown)}; allowed: forms, learning, plot")
-    forms = tuple(outputs.get("forms", ("feedback", "replanned")))
-    bad = [f for f in forms if f not in _FORMS]
-    if bad or not forms:
-        raise InvalidArgumentError(f"[outputs] forms must be a non-empty list of {_FORMS}, got {list(forms)}")
-    plot = tuple(outputs.get("plot", ()))
+    forms = outputs.get("forms", ("feedback", "replanned"))
+    if not isinstance(forms, (list, tuple)) or not forms or any(f not in _FORMS for f in forms):
+        raise InvalidArgumentError(f"[outputs] forms must be a non-empty list of {_FORMS}, got {forms!r}")
+    forms = tuple(forms)
+    plot = outputs.get("plot", ())
+    if not isinstance(plot, (list, tuple)) or not all(isinstance(a, str) for a in plot):
+        raise InvalidArgumentError(f"[outputs] plot must be a list of axis names, got {plot!r}")
+    plot = tuple(plot)
     for a in plot:
         if a not in axes:
             raise InvalidArgumentError(f"[outputs] plot names {a!r}, which is not an axis of the study")

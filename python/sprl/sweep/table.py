@@ -13,13 +13,6 @@ import numpy as np
 from .study import Study, columns
 
 
-def read_rows(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    with path.open(newline="", encoding="utf-8") as f:
-        return list(csv.DictReader(f))
-
-
 def as_float(v: Any) -> float:
     try:
         return float(v)
