@@ -502,6 +502,12 @@ class Controller:
         """The controller of ``gains`` in ``form`` for ``horizon`` and the endpoints (as the constructor)."""
         return cls(gains, horizon=horizon, x0=x0, xT=xT, form=form, sample_time=sample_time, t0=t0)
 
+    def __reduce__(self):
+        # Mid-run too: the replanned form's split and sample clock, the switching form's decision.
+        sample_time = self.sample_time if self.form.name == "replanned" else None
+        build = {"horizon": self.horizon, "x0": self.x0, "xT": self.xT, "form": self.form, "t0": self.t0}
+        return _restore_controller, (self.gains, {**build, "sample_time": sample_time}, self._law.run_state())
+
     def __repr__(self) -> str:
         return (
             f"Controller(form={self.form.name!r}, horizon={self.horizon:g}, t0={self.t0:g}, "
@@ -541,3 +547,10 @@ class Controller:
         """The control ``u`` (m,) at time t for the measured state x (n,); ``sample=False`` marks an
         integrator's intermediate stage (the replanned form does not re-split there)."""
         return self._law(as_number(t, "t"), x, bool(sample))
+
+
+def _restore_controller(gains: CompositeGains, build: dict, state: tuple) -> Controller:
+    """A pickled :class:`Controller`: rebuilt from its parameters, then its run state restored."""
+    ctrl = Controller(gains, **build)
+    ctrl._law.set_run_state(*state)
+    return ctrl

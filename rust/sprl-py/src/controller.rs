@@ -124,6 +124,26 @@ impl PyController {
         Ok(PyController(ctrl))
     }
 
+    /// What calls changed: ``(next sample, last sample, b, samples seen, switched)``.
+    fn run_state(&self, py: Python<'_>) -> (f64, f64, Py<PyArray1<f64>>, usize, Option<bool>) {
+        let s = self.0.run_state();
+        (s.next, s.last, np1(py, s.b), s.samples, s.switched)
+    }
+
+    /// Continues a run from :meth:`run_state`'s tuple.
+    fn set_run_state(
+        &mut self,
+        py: Python<'_>,
+        next: f64,
+        last: f64,
+        b: &Bound<'_, PyAny>,
+        samples: usize,
+        switched: Option<bool>,
+    ) -> PyResult<()> {
+        let state = sprl_core::sim::RunState { next, last, b: vector(py, b, "b")?, samples, switched };
+        self.0.set_run_state(&state).or_raise(py)
+    }
+
     /// The control ``u`` (m,) at time ``t`` for the measured state ``x`` (n,);
     /// ``sample=False`` for an integrator's intermediate stages (no re-split).
     #[pyo3(signature = (t, x, sample = true))]

@@ -2,7 +2,7 @@
 //! samples) and their rows.
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
-use pyo3::types::{PyTuple, PyType};
+use pyo3::types::{PyBytes, PyTuple, PyType};
 use sprl_core::{Exploration, Plant, Rows, Sampling, SprlError};
 
 use crate::coefficient::PyCoefficient;
@@ -37,6 +37,18 @@ impl PyRows {
 
 #[pymethods]
 impl PyRows {
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+        let py = slf.py();
+        let rebuild = py.get_type::<PyRows>().getattr("_from_bytes")?;
+        Ok((rebuild, (PyBytes::new(py, &slf.get().0.to_bytes()),)))
+    }
+
+    /// Rows from their pickled bytes.
+    #[staticmethod]
+    fn _from_bytes(py: Python<'_>, data: &[u8]) -> PyResult<PyRows> {
+        Rows::from_bytes(data).map(PyRows).or_raise(py)
+    }
+
     #[getter]
     fn t(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
         np1(py, self.0.t.clone())

@@ -1,6 +1,7 @@
 //! Exploration episodes: RK4 simulation under `u = -K0 x + e(t)` that records,
 //! for each data interval, the products Jiang & Jiang's off-policy iteration
 //! needs. The integrals are augmented RK4 states, not after-the-fact quadrature.
+mod bytes;
 mod callback;
 mod multisine;
 mod rows;

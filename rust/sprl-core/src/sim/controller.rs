@@ -24,7 +24,39 @@ pub struct Controller {
     last: f64,
 }
 
+/// What calls change in a [`Controller`]: the sample clock, the latest split
+/// `b`, the samples seen and the switching form's decision. With the
+/// construction parameters it restores a controller mid-run (pickling).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunState {
+    pub next: f64,
+    pub last: f64,
+    pub b: Vec<f64>,
+    pub samples: usize,
+    pub switched: Option<bool>,
+}
+
 impl Controller {
+    /// The run's state ([`RunState`]).
+    pub fn run_state(&self) -> RunState {
+        let (samples, switched) = self.law.sample_state();
+        RunState { next: self.next, last: self.last, b: self.law.b().to_vec(), samples, switched }
+    }
+
+    /// Continues the run from `state` (one taken from a controller built alike).
+    pub fn set_run_state(&mut self, state: &RunState) -> Result<()> {
+        crate::error::check_vector("b", &state.b, self.law.b().len())?;
+        crate::error::check_finite("b", &state.b)?;
+        if state.next.is_nan() || state.last.is_nan() {
+            return Err(invalid("run state", "its sample clock is NaN"));
+        }
+        self.next = state.next;
+        self.last = state.last;
+        self.law.set_b(&state.b);
+        self.law.set_sample_state(state.samples, state.switched);
+        Ok(())
+    }
+
     /// `sample_time` applies to the re-planned form only (default `min(0.01, T/200)`).
     pub fn new(law: ControlLaw, sample_time: Option<f64>, t0: f64) -> Result<Self> {
         let replanned = matches!(law.form, super::Form::Replanned { .. });

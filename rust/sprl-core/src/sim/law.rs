@@ -122,6 +122,16 @@ impl ControlLaw {
         self.b.copy_from_slice(b);
     }
 
+    /// The samples seen and the switching form's last decision.
+    pub(crate) fn sample_state(&self) -> (usize, Option<bool>) {
+        (self.samples, self.switched)
+    }
+
+    pub(crate) fn set_sample_state(&mut self, samples: usize, switched: Option<bool>) {
+        self.samples = samples;
+        self.switched = switched;
+    }
+
     /// Counts a sample (a measured state) at `t`; true when the re-planned
     /// form re-splits there: every `every`-th sample, while the terminal
     /// layer is above rounding and at least `stop_before` before T.

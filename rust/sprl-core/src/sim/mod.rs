@@ -17,7 +17,7 @@ mod law;
 mod tables;
 
 pub use composite::{composite_grid, simulate_composite, Form, DEFAULT_STOP_STEPS, MAX_SPLIT_GAIN};
-pub use controller::Controller;
+pub use controller::{Controller, RunState};
 pub use grid::{closed_loop_grid, default_step, Segment, SimGrid};
 pub use law::{check_call, ControlLaw, TIME_RTOL};
 
