@@ -17,7 +17,11 @@ A case is skipped, with the reason, if ``(A, B)`` is not stabilizable, ``(A, Q)`
 detectable (PBH on ``[A - lambda I; Q]``), or ``sprl.lqr`` refuses it. Models with ``n > --max-n`` (default 10, so all of COMPleib's) are skipped: the
 regression has ``n(n+1)/2 + nm`` unknowns (CAREX 15, n = 39 and m = 20, had not finished after 20 min).
 
-Usage: python benches/learn_rate.py [--set {compleib,carex}] [--only NAME ...] [--max-n N] [--json out.json]
+``--set published`` runs the field's standard examples of ``benches/data/published.json`` with their own
+weights: Jiang & Jiang's (2012) 6-state, 2-input engine and Bian & Jiang's (2016) power system (each entry
+names its source and how its numbers were obtained).
+
+Usage: python benches/learn_rate.py [--set {compleib,carex,published}] [--only NAME ...] [--max-n N] [--json out.json]
 """
 
 import argparse
@@ -88,7 +92,7 @@ def run(model, options):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--set", choices=("compleib", "carex"), default="compleib")
+    ap.add_argument("--set", choices=("compleib", "carex", "published"), default="compleib")
     ap.add_argument("--only", nargs="*")
     ap.add_argument("--json")
     ap.add_argument("--probe", default="uniform")
@@ -108,7 +112,7 @@ def main():
     for d in models:
         n = len(d["A"])
         reason = f"n = {n} > --max-n {args.max_n}" if n > args.max_n else None
-        reason = reason or (skip_reason(d) if args.set == "carex" else None)
+        reason = reason or (skip_reason(d) if args.set in ("carex", "published") else None)
         r = dict(outcome="skipped", error=reason, seconds=0.0) if reason else run(d, {"probe": args.probe})
         results[d["name"]] = r
         detail = (
