@@ -166,3 +166,67 @@ def test_results_and_their_errors_pickle():
     np.testing.assert_array_equal(remote.Ka, res.Ka)
     with pytest.raises(sprl.InvalidArgumentError, match="limited_by"):
         type(est)(*([0.0] * 10), "luck")
+
+
+def test_options_as_a_dict_are_checked_like_the_dataclass():
+    p = sprl.paper_example(epsilon=0.1)
+    assert sprl.learn_regulators(p, options={"window": 2.0}).Ka == pytest.approx(
+        sprl.learn_regulators(p, options=sprl.LearningOptions(window=2.0)).Ka, abs=0
+    )
+    with pytest.raises(sprl.InvalidArgumentError, match="unknown keys \\['windw'\\]"):
+        sprl.learn_regulators(p, options={"windw": 2.0})
+    with pytest.raises(sprl.InvalidArgumentError, match="interval must be a number"):
+        sprl.explore(p, {"interval": "0.01"}, t1=1.0)
+    with pytest.raises(sprl.InvalidArgumentError, match="LearningOptions"):
+        sprl.learn_regulators(p, options=3)
+
+
+@pytest.fixture(scope="module")
+def record():
+    p = sprl.paper_example(epsilon=0.1)
+    ep = sprl.explore(p, sprl.LearningOptions(), t1=10.0)
+    return ep.t, ep.x, ep.u
+
+
+@pytest.mark.parametrize("horizon", [float("nan"), float("inf"), -1.0, 5.0, True])
+def test_a_reversed_record_needs_a_horizon_at_or_after_its_end(record, horizon):
+    # NaN hung the window search (ignoring Ctrl-C); -1 and 5 returned a wrong gain (K = -2.380 for -2.762).
+    t, x, u = record
+    with pytest.raises(sprl.InvalidArgumentError, match="horizon"):
+        sprl.learn_from_recorded(t, x, u, [[1.0]], [[1.0]], reverse=True, horizon=horizon)
+
+
+def test_timestamps_in_float32_and_unix_time_are_uniform_to_their_rounding(record):
+    t, x, u = record
+    want = sprl.learn_regulators_from_recorded(t, x, u, Q=[[1.0]], R=[[1.0]])
+    # Unix time: float64 rounding at 1.7e9 is 2e-7 s, 5e-5 of the 4 ms step; the same rows.
+    epoch = sprl.learn_regulators_from_recorded(1.7e9 + t, x, u, Q=[[1.0]], R=[[1.0]])
+    np.testing.assert_allclose(epoch.Ka, want.Ka, rtol=1e-9)
+    single = sprl.learn_regulators_from_recorded(t.astype(np.float32), x, u, Q=[[1.0]], R=[[1.0]])
+    np.testing.assert_allclose(single.Ka, want.Ka, rtol=1e-6)
+    # Precision coarser than the step is refused, saying so; a real gap says how far off and the tolerance.
+    with pytest.raises(sprl.InvalidArgumentError, match="cannot tell the samples apart"):
+        sprl.learn_regulators_from_recorded((1.7e9 + t).astype(np.float32), x, u, Q=[[1.0]], R=[[1.0]])
+    with pytest.raises(sprl.InvalidArgumentError, match="rounding .* above 1 % of the sample step"):
+        sprl.learn_regulators_from_recorded((1e5 + t).astype(np.float32), x, u, Q=[[1.0]], R=[[1.0]])
+    gap = t.copy()
+    gap[5:] += 1e-4
+    with pytest.raises(sprl.InvalidArgumentError, match="differs from h .* above the tolerance"):
+        sprl.rows_from_samples(gap, x, u)
+    with pytest.raises(sprl.InvalidArgumentError, match="interval must be finite"):
+        sprl.rows_from_samples(t, x, u, interval=float("nan"))
+
+
+def test_true_is_not_a_horizon_or_epsilon():
+    with pytest.raises(sprl.InvalidArgumentError, match="epsilon must be a number"):
+        sprl.paper_example(epsilon=True)
+    with pytest.raises(sprl.InvalidArgumentError, match="horizon must be a number"):
+        sprl.Plant.from_matrices([[-1.0]], [[1.0]], horizon=True)
+    plant = sprl.Plant.from_matrices([[-1.0]], [[1.0]], horizon=10.0)
+    with pytest.raises(sprl.InvalidArgumentError, match="horizon must be a number"):
+        sprl.learn_regulators(plant, Q=1.0, R=1.0, horizon=True, x0=[1.0], xT=[0.0])
+
+
+def test_a_table_with_a_nan_tau_is_a_typed_error():
+    with pytest.raises(sprl.NonFiniteError, match="tau values must be finite"):
+        sprl.as_coefficient({"tau": [0.0, float("nan"), 1.0], "values": [[[-1.0]], [[-1.1]], [[-1.2]]]}, name="A")

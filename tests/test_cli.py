@@ -342,3 +342,18 @@ def test_solve_saves_the_controllers(tmp_path, capsys):
         assert ctrl.Ka.tolist() == d[key]["Ka"] and ctrl.Kb.tolist() == d[key]["Kb"]
     assert f"wrote {folder / 'learned.npz'}" in capsys.readouterr().out
     assert main(["solve", str(f), "--save", str(f), "--quiet"]) == 2  # a file, not a folder
+
+
+def test_written_files_follow_the_umask(tmp_path):
+    # The atomic writes went through mkstemp, whose files are 0600 whatever the umask.
+    import os
+
+    f = tmp_path / "paper.toml"
+    f.write_text(PAPER)
+    old = os.umask(0o022)
+    try:
+        out, fig = tmp_path / "out.json", tmp_path / "out.png"
+        assert main(["solve", str(f), "--json", str(out), "--plot", str(fig), "--no-learning", "--quiet"]) == 0
+    finally:
+        os.umask(old)
+    assert oct(out.stat().st_mode & 0o777) == oct(0o644) and oct(fig.stat().st_mode & 0o777) == oct(0o644)

@@ -156,3 +156,29 @@ def test_a_scheduler_that_never_answers_is_refused(tmp_path):
     # SCHEDULER_TIMEOUT (10 s) and the thread's 2 s grace, not forever.
     assert time.perf_counter() - start < 30.0
     server.close()
+
+
+def test_the_band_label_names_what_varies():
+    from sprl.sweep.figures import spread_label
+
+    mass = {"horizon": 10.0, "x0": [0.5], "xT": [0.9], "coefficients": {"A": [[-1.0]], "B": [[1.0]]}}
+    seeds = sprl.Study(mass, {"epsilon": (0.2, 0.1), "seed": (0, 1, 2)})
+    assert spread_label(seeds, "epsilon") == "mean ± 1 sd over seeds"
+    # Against a learning option with epsilon varying too, the band is epsilon's effect as well as the seeds'.
+    both = sprl.Study(mass, {"epsilon": (0.2, 0.1), "window": (1.0, 2.0), "seed": (0, 1)})
+    assert spread_label(both, "window") == "mean ± 1 sd over epsilon, seeds"
+    assert spread_label(sprl.Study(mass, {"epsilon": (0.2, 0.1)}), "epsilon") == "one run per point"
+
+
+@pytest.mark.parametrize(
+    "axes, word",
+    [
+        ("epsilon = [1979-05-27]", "epsilon"),
+        ('seed = ["a"]', "seed"),
+        ("epsilon = [0.0]", "epsilon"),
+        ("window = [1979-05-27]", "window"),
+    ],
+)
+def test_bad_axis_values_are_typed_errors(tmp_path, axes, word):
+    with pytest.raises(sprl.InvalidArgumentError, match=f"\\[axes\\] {word}: each value must be"):
+        sprl.sweep(study_file(tmp_path, axes=axes), inline=True)

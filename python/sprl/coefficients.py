@@ -50,6 +50,8 @@ Coefficient = _core.Coefficient
 def _check_table(tau: np.ndarray, values: np.ndarray, name: str) -> None:
     if tau.ndim != 1 or tau.size < 2 or values.shape[0] != tau.size:
         raise ShapeError(f"{name}: a table needs a 1-D tau grid of >= 2 points and one matrix per point")
+    if not np.all(np.isfinite(tau)):
+        raise NonFiniteError(f"{name}: table tau values must be finite, got {tau[~np.isfinite(tau)][:3].tolist()}")
     if not np.all(np.isfinite(values)):
         bad = tau[~np.all(np.isfinite(values.reshape(tau.size, -1)), axis=1)]
         raise NonFiniteError(f"{name} is NaN or infinite at tau = {bad[:3].tolist()}; it must be finite on [0, 1]")

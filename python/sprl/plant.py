@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._arrays import statespace_matrices
+from ._arrays import as_number, statespace_matrices
 from .coefficients import as_coefficient
 from .errors import InvalidArgumentError
 from .problem import Problem
@@ -78,9 +78,10 @@ class Plant:
         >>> ep.rows
         1000
         """
+        horizon = as_number(horizon, "horizon", low=0.0, low_open=True)
         a = as_coefficient(A, name="A", horizon=horizon, time=time)
         b = as_coefficient(B, name="B", horizon=horizon, time=time)
-        core = _core.Plant(a, b, float(horizon))
+        core = _core.Plant(a, b, horizon)
         return cls(core.states, core.inputs, "linear", core)
 
     @classmethod

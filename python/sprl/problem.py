@@ -207,9 +207,7 @@ def paper_example(*, epsilon: float | None = None, horizon: float | None = None)
     if epsilon is not None and horizon is not None:
         raise InvalidArgumentError("give epsilon or horizon, not both")
     if horizon is None:
-        eps = 0.1 if epsilon is None else float(epsilon)
-        if not eps > 0:
-            raise InvalidArgumentError(f"epsilon must be > 0, got {epsilon!r}")
+        eps = 0.1 if epsilon is None else as_number(epsilon, "epsilon", low=0.0, low_open=True)
         horizon = 1.0 / eps
     return Problem.create(
         {"polynomial": [[[-1.0]], [[-0.2]]]}, [[1.0]], [[1.0]], [[1.0]], horizon=horizon, x0=[0.5], xT=[0.9]

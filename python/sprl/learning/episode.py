@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from .. import _core
+from .._arrays import as_number
 from ..errors import InvalidArgumentError, NonFiniteError, ShapeError
 from .options import ESTIMATORS
 from .probe import ProbeDesign
@@ -119,8 +120,9 @@ class Episode:
         return Episode._from_core(self.core.select(int(start), int(stop)), self.design)
 
     def reversed(self, horizon: float) -> Episode:
-        """The rows read backwards in time, β = T - t (data of the reversed pair)."""
-        return Episode._from_core(self.core.reversed(float(horizon)), self.design)
+        """The rows read backwards in time, β = T - t (data of the reversed pair); T must be a finite
+        number at or after the last row's end (else :class:`InvalidArgumentError`)."""
+        return Episode._from_core(self.core.reversed(as_number(horizon, "horizon")), self.design)
 
 
 def rows_from_samples(t, x, u, *, interval: float | None = None, estimator: str = "auto") -> Episode:
@@ -181,6 +183,12 @@ def rows_from_samples(t, x, u, *, interval: float | None = None, estimator: str 
     >>> ep.rows, ep.estimator, bool(ep.noise[0] < 1e-9)
     (2500, 'ls', True)
     """
+    # Timestamps carry their own type's rounding (float32, or Unix-epoch times): it sets the spacing tolerance.
+    t_eps = (
+        float(np.finfo(t.dtype).eps)
+        if isinstance(t, np.ndarray) and t.dtype.kind == "f"
+        else float(np.finfo(float).eps)
+    )
     t = np.asarray(t, float)
     x = np.atleast_2d(np.asarray(x, float))
     u = np.asarray(u, float)
@@ -196,11 +204,34 @@ def rows_from_samples(t, x, u, *, interval: float | None = None, estimator: str 
     if t.size < 3:
         raise ShapeError("need at least 3 samples")
     h = (t[-1] - t[0]) / (t.size - 1)
-    if not h > 0 or np.abs(np.diff(t) - h).max() > 1e-6 * h:
-        raise InvalidArgumentError("samples must be uniformly spaced in increasing time; resample them first")
-    per = 2 if interval is None else int(round(float(interval) / h))
+    rounding = 4.0 * t_eps * float(np.abs(t).max())
+    if np.all(t == t[0]):
+        raise InvalidArgumentError(
+            f"every timestamp is {t[0]:.17g}: at that magnitude their type ({t_eps:.1e} precision) cannot tell "
+            "the samples apart, or they were not advanced; subtract t[0] in float64 before any conversion"
+        )
+    if not h > 0:
+        raise InvalidArgumentError("samples must be in increasing time (t[-1] > t[0])")
+    if rounding > 1e-2 * h:
+        raise InvalidArgumentError(
+            f"the timestamps' rounding ({rounding:.1e} at |t| up to {np.abs(t).max():.3g} in {t_eps:.1e} precision) "
+            f"is above 1 % of the sample step h = {h:.3g}: the sample times are not known well enough; subtract "
+            "t[0] in float64 before any conversion to a coarser type"
+        )
+    off = float(np.abs(np.diff(t) - h).max())
+    tol = 1e-6 * h + rounding
+    if off > tol:
+        raise InvalidArgumentError(
+            f"samples must be uniformly spaced in increasing time: a step differs from h = {h:.6g} by {off:.2e}, "
+            f"above the tolerance {tol:.2e} (1e-6 h plus the timestamps' rounding); resample them first"
+        )
+    if interval is not None:
+        interval = as_number(interval, "interval", low=0.0, low_open=True)
+    per = 2 if interval is None else int(round(interval / h))
     if per < 2 or per % 2 or abs(per * h - (interval or 2 * h)) > 1e-6 * h:
-        raise InvalidArgumentError(f"interval must be an even whole number of sample steps (h = {h:g})")
+        raise InvalidArgumentError(
+            f"interval must be an even whole number of sample steps (h = {h:g}), got {interval:g}"
+        )
     _check_estimator(estimator)
     return Episode._from_core(_core.rows_from_samples(x, u, t0=float(t[0]), h=float(h), per=per, estimator=estimator))
 

@@ -13,7 +13,7 @@ from ..errors import InvalidArgumentError, NonFiniteError
 from ..plant import Plant
 from ..problem import Problem
 from .episode import Episode, estimate_pair, rows_from_samples
-from .options import LearningOptions
+from .options import LearningOptions, as_options
 from .probe import ProbeDesign, _fixed_design
 
 #: Length of the pre-run that ``probe = "auto"`` designs the band from, in rows.
@@ -61,6 +61,7 @@ def explore(
     >>> ep.rows, ep.design.sines, ep.ixx.shape
     (1000, 100, (1000, 1))
     """
+    options = as_options(options)
     plant = _as_plant(source)
     n, m = plant.states, plant.inputs
     if t1 is None or x0 is None:

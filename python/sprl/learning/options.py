@@ -6,6 +6,7 @@ their defaults and ranges live there, and these take the defaults from it."""
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -248,3 +249,27 @@ class LearningOptions:
             row_margin=float(self.row_margin),
             gain=str(self.gain),
         )
+
+
+def as_options(options: Any) -> LearningOptions:
+    """The one conversion of an ``options`` argument: a :class:`LearningOptions`, or a mapping of its
+    fields (as a study file's ``[learning]`` table), checked as the constructor checks them.
+
+    Raises
+    ------
+    InvalidArgumentError
+        Anything else, or a mapping with a key that is not an option.
+    """
+    if isinstance(options, LearningOptions):
+        return options
+    if isinstance(options, Mapping):
+        unknown = sorted(set(map(str, options)) - set(LearningOptions.__dataclass_fields__))
+        if unknown:
+            raise InvalidArgumentError(
+                f"options: unknown keys {unknown}; the fields of sprl.LearningOptions are "
+                f"{', '.join(LearningOptions.__dataclass_fields__)}"
+            )
+        return LearningOptions(**options)
+    raise InvalidArgumentError(
+        f"options must be a sprl.LearningOptions (or a dict of its fields), got {type(options).__name__}"
+    )

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import InvalidArgumentError
 from .episode import rows_from_samples
-from .options import LearningOptions
+from .options import LearningOptions, as_options
 from .regulator import LearnedRegulator, _learn, learn_regulator
 from .result import SIDES, LearningResult, both_failed, learn_sides
 
@@ -192,7 +192,9 @@ def learn_regulators_from_recorded(
 
 
 def _estimator_keyword(options: LearningOptions, estimator: str | None) -> LearningOptions:
-    """The options with a (deprecated) ``estimator=`` keyword folded in: one way to say it."""
+    """The options (checked by :func:`as_options`) with a (deprecated) ``estimator=`` keyword folded in:
+    one way to say it."""
+    options = as_options(options)
     if estimator is None:
         return options
     import warnings

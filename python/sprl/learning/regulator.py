@@ -13,7 +13,7 @@ from .._arrays import as_matrix
 from ..pycontrol import pair_statespace
 from .episode import Episode
 from .explore import _gain
-from .options import LearningOptions
+from .options import LearningOptions, as_options
 
 ErrorEstimate = _core.ErrorEstimate
 
@@ -157,6 +157,7 @@ def learn_regulator(
     >>> bool(np.max(np.abs(reg.K - K)) <= reg.error_estimate.total * np.max(np.abs(K)))
     True
     """
+    options = as_options(options)
     return _learn(ep, Q, R, initial_gain, options, options.learn_options())
 
 

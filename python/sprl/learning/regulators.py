@@ -3,17 +3,16 @@ end, the terminal one read backwards in time, grown when the data fall short."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import numpy as np
 
-from .._arrays import as_matrix, as_vector
+from .._arrays import as_matrix, as_number, as_vector
 from ..errors import AccuracyError, DivergenceError, ExcitationError, InvalidArgumentError
 from ..plant import Plant
 from ..problem import Problem
 from .explore import _as_plant, explore
-from .options import DEFAULT_MAX_WINDOW, LearningOptions
+from .options import DEFAULT_MAX_WINDOW, LearningOptions, as_options
 from .regulator import _learn
 from .result import SIDES, LearningResult, both_failed, learn_sides
 
@@ -77,6 +76,7 @@ def learn_regulators(
     >>> bool(res.initial.error_estimate.total < 1e-6)
     True
     """
+    options = as_options(options)
     plant = _as_plant(source)
     if isinstance(source, Problem):
         if any(v is not None for v in (Q, R, horizon, x0, xT)):
@@ -88,9 +88,7 @@ def learn_regulators(
         missing = [k for k, v in (("Q", Q), ("R", R), ("horizon", horizon), ("x0", x0), ("xT", xT)) if v is None]
         if missing:
             raise InvalidArgumentError(f"learning on a Plant needs {', '.join(missing)}")
-        T = float(horizon)
-        if not (math.isfinite(T) and T > 0):
-            raise InvalidArgumentError(f"horizon must be finite and > 0, got {horizon!r}")
+        T = as_number(horizon, "horizon", low=0.0, low_open=True)
         n, m = plant.states, plant.inputs
         Q0 = Q1 = as_matrix(Q, "Q", shape=(n, n))
         R0 = R1 = as_matrix(R, "R", shape=(m, m))

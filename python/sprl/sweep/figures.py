@@ -11,6 +11,12 @@ from .study import PROBLEM_AXES, Study, columns
 from .table import as_float, slope_with_interval
 
 
+def spread_label(study: Study, name: str) -> str:
+    """What the band around each point spans: the other axes that vary at one value of ``name``."""
+    over = [("seeds" if a == "seed" else a) for a, values in study.axes.items() if a != name and len(values) > 1]
+    return f"mean ± 1 sd over {', '.join(over)}" if over else "one run per point"
+
+
 def draw_figures(study: Study, rows: list[dict], out: Path) -> dict:
     files = {}
     kinds = [c for c in columns(study) if c.endswith("_state_error")]
@@ -43,7 +49,7 @@ def draw_figures(study: Study, rows: list[dict], out: Path) -> dict:
         ax.set_xscale("log" if name in PROBLEM_AXES or name in ("measurement_noise", "amplitude") else "linear")
         ax.set_yscale("log")
         ax.set_xlabel(xlabel)
-        ax.set_ylabel("max |x(t) − x*(t)| (mean ± 1 sd over seeds)")
+        ax.set_ylabel(f"max |x(t) − x*(t)| ({spread_label(study, name)})")
         ax.grid(alpha=0.3, which="both")
         if ax.lines:
             ax.legend(fontsize=8)

@@ -67,10 +67,27 @@ class Study:
         return math.prod(len(v) for v in self.axes.values())
 
 
+def _check_value(name: str, value: Any) -> None:
+    """An axis value is a number, a string or a boolean (a TOML scalar; no dates, arrays or tables);
+    a seed an integer >= 0 and epsilon or horizon a number > 0."""
+    ok = isinstance(value, (bool, int, float, str))
+    if name == "seed":
+        ok = isinstance(value, int) and not isinstance(value, bool) and value >= 0
+    elif name in PROBLEM_AXES:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
+    if not ok:
+        what = {"seed": "an integer >= 0"}.get(
+            name, "a number > 0" if name in PROBLEM_AXES else "a number, string or boolean"
+        )
+        raise InvalidArgumentError(f"[axes] {name}: each value must be {what}, got {value!r}")
+
+
 def _values(name: str, spec: Any) -> tuple:
     if isinstance(spec, list):
         if not spec:
             raise InvalidArgumentError(f"[axes] {name} is empty; give at least one value")
+        for v in spec:
+            _check_value(name, v)
         return tuple(spec)
     if isinstance(spec, Mapping):
         if set(spec) <= {"start", "stop", "num", "scale"} and {"start", "stop", "num"} <= set(spec):

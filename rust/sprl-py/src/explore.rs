@@ -177,8 +177,8 @@ impl PyRows {
     }
 
     /// The rows read backwards in time, β = T − t: the data of (−A, −B).
-    fn reversed(&self, horizon: f64) -> PyRows {
-        PyRows(self.0.reversed(horizon))
+    fn reversed(&self, py: Python<'_>, horizon: f64) -> PyResult<PyRows> {
+        self.0.reversed_checked(horizon).map(PyRows).or_raise(py)
     }
 
     /// ``"iv"`` for noise-robust rows with instruments, else ``"ls"``.

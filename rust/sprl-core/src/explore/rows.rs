@@ -279,6 +279,23 @@ impl Rows {
         }
     }
 
+    /// [`Rows::reversed`] for a horizon that ends at or after the last row: finite, and
+    /// `T ≥ t_N` (to rounding), else β would be negative or NaN and the window search
+    /// would measure lengths from the wrong end.
+    pub fn reversed_checked(&self, horizon: f64) -> Result<Rows> {
+        let last = self.t.last().copied().unwrap_or(0.0);
+        if !horizon.is_finite() || horizon < last - 1e-9 * last.abs().max(1.0) {
+            return Err(invalid(
+                "horizon",
+                format!(
+                    "reading the rows backwards needs a finite T at or after their last time {last}, got {horizon} \
+                     (T is the end of the horizon, β = T − t)"
+                ),
+            ));
+        }
+        Ok(self.reversed(horizon))
+    }
+
     /// The same data read backwards in time, β = T - t. Rows run in reverse
     /// order, each interval's endpoints swap so δxx changes sign, and every
     /// integral keeps its value: exactly the data of the reversed pair (-A, -B).

@@ -5,14 +5,36 @@
 use super::frozen_pair::{regress, regress_increments, Regression};
 use crate::explore::{DriftBlocks, Rows, MAX_DRIFT_ORDER};
 use nalgebra::DMatrix;
+use std::cell::OnceCell;
 
-/// The window's rows and `S_j = ∫ s^j (·) dt` per row (j = 1, 2), `s = t − t_0`.
+/// The window's rows and `S_j = ∫ s^j (·) dt` per row (j = 1, 2), `s = t − t_0`,
+/// each order's blocks computed when first asked for (a frozen fit, or a
+/// window's length, needs none).
 pub struct Window<'a> {
     pub rows: &'a Rows,
     /// Per order j - 1: Sxx_j, Sxu_j, Sx_j, Su_j.
-    blocks: [[Vec<f64>; 4]; MAX_DRIFT_ORDER],
+    blocks: [OnceCell<[Vec<f64>; 4]>; MAX_DRIFT_ORDER],
     /// The instruments' Sxx_j, Sxu_j, when the rows carry instruments.
-    instrument_blocks: Option<[[Vec<f64>; 2]; MAX_DRIFT_ORDER]>,
+    instrument_blocks: [OnceCell<[Vec<f64>; 2]>; MAX_DRIFT_ORDER],
+}
+
+/// `S1_k = J_k + c_k I_k` (`order` 1) or `S2_k = J2_k + 2 c_k J_k + c_k² I_k` (2) per row of width `w`,
+/// with `c_k = t_k − t_0`.
+fn shift(rows: &Rows, [i, j, j2]: [&[f64]; 3], w: usize, order: usize) -> Vec<f64> {
+    let w = w.max(1);
+    let mut out = Vec::with_capacity(i.len());
+    let rows_k = i.chunks_exact(w).zip(j.chunks_exact(w)).zip(j2.chunks_exact(w)).zip(&rows.t);
+    for (((ik, jk), j2k), &tk) in rows_k {
+        let c = tk - rows.origin;
+        out.extend(ik.iter().zip(jk).zip(j2k).map(|((&i, &j), &j2)| {
+            if order == 1 {
+                j + c * i
+            } else {
+                j2 + 2.0 * c * j + c * c * i
+            }
+        }));
+    }
+    out
 }
 
 impl<'a> Window<'a> {
@@ -21,39 +43,31 @@ impl<'a> Window<'a> {
     /// endpoint's even when the first row starts after it):
     /// `S1_k = J_k + c_k I_k` and `S2_k = J2_k + 2 c_k J_k + c_k² I_k`.
     pub fn new(rows: &'a Rows) -> Self {
-        let t0 = rows.origin;
-        let (n, m, nv) = (rows.n, rows.m, crate::linalg::vech_len(rows.n));
-        let shift = |[i, j, j2]: [&[f64]; 3], w: usize, order: usize| -> Vec<f64> {
-            let w = w.max(1);
-            let mut out = Vec::with_capacity(i.len());
-            let rows_k = i.chunks_exact(w).zip(j.chunks_exact(w)).zip(j2.chunks_exact(w)).zip(&rows.t);
-            for (((ik, jk), j2k), &tk) in rows_k {
-                let c = tk - t0;
-                out.extend(ik.iter().zip(jk).zip(j2k).map(|((&i, &j), &j2)| {
-                    if order == 1 {
-                        j + c * i
-                    } else {
-                        j2 + 2.0 * c * j + c * c * i
-                    }
-                }));
-            }
-            out
-        };
-        let block = |order: usize| {
+        Window { rows, blocks: Default::default(), instrument_blocks: Default::default() }
+    }
+
+    /// Order `j + 1`'s drift blocks of the rows.
+    fn block(&self, j: usize) -> &[Vec<f64>; 4] {
+        self.blocks[j].get_or_init(|| {
+            let (rows, order) = (self.rows, j + 1);
+            let (n, m, nv) = (rows.n, rows.m, crate::linalg::vech_len(rows.n));
             [
-                shift([&rows.ixx, &rows.jxx, &rows.j2xx], nv, order),
-                shift([&rows.ixu, &rows.jxu, &rows.j2xu], n * m, order),
-                shift([&rows.ix, &rows.jx, &rows.j2x], n, order),
-                shift([&rows.iu, &rows.ju, &rows.j2u], m, order),
+                shift(rows, [&rows.ixx, &rows.jxx, &rows.j2xx], nv, order),
+                shift(rows, [&rows.ixu, &rows.jxu, &rows.j2xu], n * m, order),
+                shift(rows, [&rows.ix, &rows.jx, &rows.j2x], n, order),
+                shift(rows, [&rows.iu, &rows.ju, &rows.j2u], m, order),
             ]
-        };
-        let instrument_blocks = rows.instruments.as_ref().map(|z| {
-            let block = |order: usize| {
-                [shift([&z.ixx, &z.jxx, &z.j2xx], nv, order), shift([&z.ixu, &z.jxu, &z.j2xu], n * m, order)]
-            };
-            [block(1), block(2)]
-        });
-        Window { rows, blocks: [block(1), block(2)], instrument_blocks }
+        })
+    }
+
+    /// Order `j + 1`'s drift blocks of the instruments, when the rows carry them.
+    fn instrument_block(&self, j: usize) -> Option<&[Vec<f64>; 2]> {
+        let z = self.rows.instruments.as_ref()?;
+        Some(self.instrument_blocks[j].get_or_init(|| {
+            let (rows, order) = (self.rows, j + 1);
+            let (n, m, nv) = (rows.n, rows.m, crate::linalg::vech_len(rows.n));
+            [shift(rows, [&z.ixx, &z.jxx, &z.j2xx], nv, order), shift(rows, [&z.ixu, &z.jxu, &z.j2xu], n * m, order)]
+        }))
     }
 
     /// Physical length of the window, from its origin (the endpoint).
@@ -64,12 +78,11 @@ impl<'a> Window<'a> {
     /// The regressor blocks with the drift blocks of orders 1..=`order`.
     pub fn regressors(&self, order: usize) -> crate::explore::Regressors<'_> {
         let mut r = self.rows.regressors();
-        for (j, b) in self.blocks.iter().enumerate().take(order.min(MAX_DRIFT_ORDER)) {
+        for j in 0..order.min(MAX_DRIFT_ORDER) {
+            let b = self.block(j);
             r.drift[j] = Some(DriftBlocks { sxx: &b[0], sxu: &b[1] });
-        }
-        if let (Some(z), Some(zb)) = (r.instruments.as_mut(), self.instrument_blocks.as_ref()) {
-            for (j, b) in zb.iter().enumerate().take(order.min(MAX_DRIFT_ORDER)) {
-                z.drift[j] = Some(DriftBlocks { sxx: &b[0], sxu: &b[1] });
+            if let (Some(z), Some(zb)) = (r.instruments.as_mut(), self.instrument_block(j)) {
+                z.drift[j] = Some(DriftBlocks { sxx: &zb[0], sxu: &zb[1] });
             }
         }
         r
@@ -92,7 +105,8 @@ impl<'a> Window<'a> {
     fn pair_blocks(&self, order: usize) -> Vec<(&[f64], usize)> {
         let (n, m, r) = (self.rows.n, self.rows.m, self.rows);
         let mut blocks = vec![(&r.ix[..], n), (&r.iu[..], m)];
-        for b in self.blocks.iter().take(order.min(MAX_DRIFT_ORDER)) {
+        for j in 0..order.min(MAX_DRIFT_ORDER) {
+            let b = self.block(j);
             blocks.extend([(&b[2][..], n), (&b[3][..], m)]);
         }
         blocks
