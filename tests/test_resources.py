@@ -2,6 +2,7 @@
 ``--points`` had a test). Each case must raise within a second: the budget is estimated, not discovered."""
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -79,3 +80,26 @@ def test_the_replanned_tables_have_a_budget():
     )
     with pytest.raises(sprl.InvalidArgumentError, match="MiB"):
         sprl.simulate_composite(p, paper_gains(p), form="replanned", step=1e-3)
+
+
+def test_an_allocation_failure_is_a_memory_error_not_an_abort():
+    # Under an address-space limit the episode's buffers cannot all be allocated: Rust's default would
+    # abort the process (SIGABRT); the core's checked allocations raise OutOfMemoryError (a MemoryError).
+    import subprocess
+    import sys
+
+    code = """
+import re, resource, sprl
+vm = int(re.search(r"VmSize:\\s+(\\d+) kB", open("/proc/self/status").read()).group(1)) * 1024
+resource.setrlimit(resource.RLIMIT_AS, (vm + (512 << 20), vm + (512 << 20)))
+try:
+    sprl.explore(sprl.paper_example(horizon=1000.0), sprl.LearningOptions(interval=1e-4, substeps=1), t1=1000.0)
+    print("allocated")
+except sprl.OutOfMemoryError as exc:
+    print("raised", isinstance(exc, MemoryError), exc.bytes > 0, "GB buffer" in str(exc))
+"""
+    if not Path("/proc/self/status").exists():
+        pytest.skip("needs Linux's /proc")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-500:]
+    assert out.stdout.split() == ["raised", "True", "True", "True"]

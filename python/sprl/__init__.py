@@ -38,6 +38,7 @@ from .errors import (
     NoConvergenceError,
     NonFiniteError,
     NotPositiveDefiniteError,
+    OutOfMemoryError,
     ProblemFileError,
     ShapeError,
     SprlError,
@@ -152,5 +153,6 @@ __all__ = [
     "DivergenceError",
     "NoConvergenceError",
     "AccuracyError",
+    "OutOfMemoryError",
     "InternalError",
 ]

@@ -13,6 +13,7 @@ Each typed error of the Rust core maps onto exactly one class here:
 | ``Divergence`` | :class:`DivergenceError` |
 | ``NoConvergence`` | :class:`NoConvergenceError` |
 | ``Accuracy`` | :class:`AccuracyError` |
+| ``OutOfMemory`` | :class:`OutOfMemoryError` |
 | (a caught panic) | :class:`InternalError` |
 """
 
@@ -33,6 +34,7 @@ __all__ = [
     "DivergenceError",
     "NoConvergenceError",
     "AccuracyError",
+    "OutOfMemoryError",
     "InternalError",
     "LEARNING_ERRORS",
 ]
@@ -138,6 +140,13 @@ class AccuracyError(SprlError):
     estimate: object
     max_error: float
     window: float
+
+
+class OutOfMemoryError(SprlError, MemoryError):
+    """A buffer the computation needs could not be allocated (also a :class:`MemoryError`); ``bytes``
+    says how large it was."""
+
+    bytes: int
 
 
 class InternalError(SprlError):

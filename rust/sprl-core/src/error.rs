@@ -29,6 +29,8 @@ pub enum SprlError {
     Accuracy { estimate: crate::learn::ErrorEstimate, max_error: f64, window: f64 },
     /// The host asked to stop (Ctrl-C), see [`crate::interrupt`].
     Interrupted,
+    /// A buffer could not be allocated (an allocation failure would abort the process).
+    OutOfMemory { what: String, bytes: usize },
 }
 
 /// Which regression a `RankDeficient` error is about.
@@ -62,6 +64,12 @@ impl fmt::Display for SprlError {
             SprlError::InvalidArgument { what, reason } => write!(f, "{what}: {reason}"),
             SprlError::Assumption { what, detail } => write!(f, "{what}: {detail}"),
             SprlError::Interrupted => write!(f, "interrupted"),
+            SprlError::OutOfMemory { what, bytes } => write!(
+                f,
+                "out of memory: a {:.3} GB buffer for {what} could not be allocated; use fewer rows (a shorter \
+                 window or a longer interval) or a machine with more memory",
+                *bytes as f64 / 1e9
+            ),
             SprlError::NotPositiveDefinite { what, detail } => write!(
                 f,
                 "{what} must be symmetric positive definite ({detail}); use a symmetric matrix with positive eigenvalues"
@@ -161,4 +169,20 @@ pub fn check_positive(what: &str, value: f64) -> Result<()> {
     } else {
         Err(invalid(what, format!("must be finite and > 0, got {value}")))
     }
+}
+
+/// A zeroed buffer of `len` values for `what`, or [`SprlError::OutOfMemory`]: a failed
+/// allocation would abort the host process (Python) instead of raising.
+pub fn try_zeros(what: &str, len: usize) -> Result<Vec<f64>> {
+    let mut v = try_with_capacity(what, len)?;
+    v.resize(len, 0.0);
+    Ok(v)
+}
+
+/// An empty buffer with room for `len` values for `what`, or [`SprlError::OutOfMemory`].
+pub fn try_with_capacity(what: &str, len: usize) -> Result<Vec<f64>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(len)
+        .map_err(|_| SprlError::OutOfMemory { what: what.to_string(), bytes: len.saturating_mul(8) })?;
+    Ok(v)
 }

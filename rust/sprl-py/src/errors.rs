@@ -20,6 +20,7 @@ struct ErrorTypes {
     divergence: Py<PyType>,
     no_convergence: Py<PyType>,
     accuracy: Py<PyType>,
+    out_of_memory: Py<PyType>,
     internal: Py<PyType>,
 }
 
@@ -39,6 +40,7 @@ fn error_types(py: Python<'_>) -> PyResult<&'static ErrorTypes> {
             divergence: get("DivergenceError")?,
             no_convergence: get("NoConvergenceError")?,
             accuracy: get("AccuracyError")?,
+            out_of_memory: get("OutOfMemoryError")?,
             internal: get("InternalError")?,
         })
     })
@@ -68,6 +70,7 @@ pub(crate) fn to_py(py: Python<'_>, err: SprlError) -> PyErr {
             SprlError::Divergence { .. } => &types.divergence,
             SprlError::NoConvergence { .. } => &types.no_convergence,
             SprlError::Accuracy { .. } => &types.accuracy,
+            SprlError::OutOfMemory { .. } => &types.out_of_memory,
             SprlError::Interrupted => return Ok(PyErr::new::<pyo3::exceptions::PyKeyboardInterrupt, _>(())),
         };
         let exc = cls.bind(py).call1((err.to_string(),))?;
@@ -80,6 +83,7 @@ pub(crate) fn to_py(py: Python<'_>, err: SprlError) -> PyErr {
                 exc.setattr("rtol", *rtol)?;
             }
             SprlError::Divergence { iteration, .. } => exc.setattr("iteration", *iteration)?,
+            SprlError::OutOfMemory { bytes, .. } => exc.setattr("bytes", *bytes)?,
             SprlError::NoConvergence { iterations, last_change, tol } => {
                 exc.setattr("iterations", *iterations)?;
                 exc.setattr("last_change", *last_change)?;

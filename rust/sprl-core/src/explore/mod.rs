@@ -7,7 +7,7 @@ mod multisine;
 mod rows;
 mod samples;
 
-use crate::error::{check_matrix, check_vector, invalid, Result, SprlError};
+use crate::error::{check_matrix, check_vector, invalid, try_with_capacity, try_zeros, Result, SprlError};
 use crate::linalg::{control_into, vech_len};
 use crate::plant::{with_dims, Dims, Plant, Rk4, MAX_STEPS, RHO_STEP, RK4_WEIGHTS};
 
@@ -281,26 +281,28 @@ fn collect_with<D: Dims>(
     let s = sampling.substeps;
     let h = sampling.interval / s as f64;
 
+    // Allocated up front, and checked: a failed allocation would abort Python.
+    let block = |width: usize| try_zeros("the episode's rows", rows * width);
     let mut out = Rows {
         n,
         m,
-        t: Vec::with_capacity(rows + 1),
+        t: try_with_capacity("the episode's rows", rows + 1)?,
         origin: sampling.t0,
-        x: Vec::with_capacity((rows + 1) * n),
-        u: Vec::with_capacity((rows + 1) * m),
-        dxx: vec![0.0; rows * nv],
-        ixx: vec![0.0; rows * nv],
-        ixu: vec![0.0; rows * n * m],
-        ix: vec![0.0; rows * n],
-        iu: vec![0.0; rows * m],
-        jxx: vec![0.0; rows * nv],
-        jxu: vec![0.0; rows * n * m],
-        jx: vec![0.0; rows * n],
-        ju: vec![0.0; rows * m],
-        j2xx: vec![0.0; rows * nv],
-        j2xu: vec![0.0; rows * n * m],
-        j2x: vec![0.0; rows * n],
-        j2u: vec![0.0; rows * m],
+        x: try_with_capacity("the episode's rows", (rows + 1) * n)?,
+        u: try_with_capacity("the episode's rows", (rows + 1) * m)?,
+        dxx: block(nv)?,
+        ixx: block(nv)?,
+        ixu: block(n * m)?,
+        ix: block(n)?,
+        iu: block(m)?,
+        jxx: block(nv)?,
+        jxu: block(n * m)?,
+        jx: block(n)?,
+        ju: block(m)?,
+        j2xx: block(nv)?,
+        j2xu: block(n * m)?,
+        j2x: block(n)?,
+        j2u: block(m)?,
         instruments: None,
         sampled: None,
         simulated: None,

@@ -26,13 +26,15 @@ fn shift(rows: &Rows, [i, j, j2]: [&[f64]; 3], w: usize, order: usize) -> Vec<f6
     let rows_k = i.chunks_exact(w).zip(j.chunks_exact(w)).zip(j2.chunks_exact(w)).zip(&rows.t);
     for (((ik, jk), j2k), &tk) in rows_k {
         let c = tk - rows.origin;
-        out.extend(ik.iter().zip(jk).zip(j2k).map(|((&i, &j), &j2)| {
-            if order == 1 {
-                j + c * i
-            } else {
-                j2 + 2.0 * c * j + c * c * i
-            }
-        }));
+        out.extend(ik.iter().zip(jk).zip(j2k).map(
+            |((&i, &j), &j2)| {
+                if order == 1 {
+                    j + c * i
+                } else {
+                    j2 + 2.0 * c * j + c * c * i
+                }
+            },
+        ));
     }
     out
 }
