@@ -357,3 +357,46 @@ def test_written_files_follow_the_umask(tmp_path):
     finally:
         os.umask(old)
     assert oct(out.stat().st_mode & 0o777) == oct(0o644) and oct(fig.stat().st_mode & 0o777) == oct(0o644)
+
+
+# One problem slow in each phase of `sprl solve` (seconds to minutes if not interrupted).
+SLOW_PHASE = {
+    "exact optimum": ("horizon = 2e5\nA = '[[-(1 + 0.5*tau)]]'", ["--no-learning"]),
+    "learning both regulators": ("horizon = 400.0\nA = [[-1.0]]\n[learning]\ninterval = 1e-4\nwindow = 150.0", []),
+    "composites in closed loop": ("horizon = 3e3\nA = '[[-(100 + 10*tau)]]'", ["--no-learning"]),
+}
+
+
+@pytest.mark.parametrize("phase", SLOW_PHASE)
+def test_ctrl_c_in_every_phase_exits_130_without_a_traceback(tmp_path, phase):
+    import signal
+    import time
+
+    body, flags = SLOW_PHASE[phase]
+    head, _, learning = body.partition("\n[learning]")
+    lines = head.splitlines()
+    text = f"{lines[0]}\nx0 = [0.5]\nxT = [0.9]\n[coefficients]\n{lines[1]}\nB = [[1.0]]\nQ = [[1.0]]\nR = [[1.0]]\n"
+    if learning:
+        text += "[learning]" + learning + "\n"
+    f = tmp_path / "slow.toml"
+    f.write_text(text)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sprl", "solve", str(f), *flags],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    seen = ""
+    deadline = time.time() + 60
+    while phase not in seen and time.time() < deadline:
+        seen += proc.stderr.readline()
+    assert phase in seen, seen
+    time.sleep(1.0)  # inside the phase
+    proc.send_signal(signal.SIGINT)
+    try:
+        rest = proc.communicate(timeout=30)[1]
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise AssertionError(f"{phase}: Ctrl-C was not honoured within 30 s") from None
+    assert proc.returncode == 130, (phase, proc.returncode, rest[-500:])
+    assert "interrupted" in rest and "Traceback" not in rest, rest[-500:]

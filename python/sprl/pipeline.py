@@ -107,11 +107,15 @@ def run_problem(
         composites if composites is not None else {"model": ("model", "feedback"), "learned": ("learned", "feedback")}
     )
     ra, rb = initial_regulator(problem), terminal_regulator(problem)
+    model = CompositeGains.from_regulators(ra, rb)
+    # The closed loops' step budgets first (their grids are cheap): a horizon too long for them is refused
+    # in milliseconds, not after the exact solve and the learning (T = 1e6 failed after 35 s).
+    for _, form in composites.values():
+        problem.core.closed_loop_grid(model.core, as_form(form).name, points=loop_points)
     say("exact optimum (Riccati dichotomy)")
     t0 = time.perf_counter()
     exact = solve_exact(problem, points=max(int(points), 2), gains=(ra.K, rb.K))
     seconds = {"exact": time.perf_counter() - t0}
-    model = CompositeGains.from_regulators(ra, rb)
     learned, error = None, None
     if learning:
         say("learning both regulators from exploration")
