@@ -182,3 +182,34 @@ def test_parse_study_inline_problem():
     data = tomllib.loads(PROBLEM)
     study = parse_study({"problem": data, "axes": {"seed": {"start": 0, "stop": 3}}})
     assert study.axes == {"seed": (0, 1, 2)} and study.size == 3
+
+
+def test_ctrl_c_to_the_process_group_stops_the_study_quietly(tmp_path):
+    # A terminal's Ctrl-C signals every process of the group: each Dask worker printed a
+    # KeyboardInterrupt traceback (30+ lines); now only this process handles it.
+    import os
+    import signal
+
+    f = study_file(
+        tmp_path,
+        "epsilon = {start = 0.5, stop = 0.01, num = 40, scale = 'log'}\nseed = {start = 0, stop = 20}",
+        'forms = ["feedback"]',
+    )
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sprl", "sweep", str(f), "--out", str(out), "--workers", "2"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    seen, deadline = "", time.time() + 120
+    while "runs done" not in seen and time.time() < deadline:
+        seen += proc.stderr.readline()
+    os.killpg(proc.pid, signal.SIGINT)
+    err = seen + proc.communicate(timeout=60)[1]
+    assert proc.returncode == 130, err[-800:]
+    assert "Traceback" not in err and err.strip().endswith("sprl: interrupted"), err[-800:]
+    # What was written is whole: every row has its key and every key is a grid point's, once.
+    rows = read(out / "runs.csv")
+    assert 0 < len(rows) < 800 and len({r["key"] for r in rows}) == len(rows)

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -140,6 +142,21 @@ def sweep(
     return SweepResult(rows, summary, files, time.perf_counter() - start, len(done))
 
 
+@contextlib.contextmanager
+def _workers_ignore_ctrl_c():
+    """Ctrl-C in a terminal signals the whole process group: the local workers, started with SIGINT
+    ignored (a disposition a spawned process inherits), leave it to this process, which stops the study
+    and closes the cluster; otherwise each printed a KeyboardInterrupt traceback."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _connect(Client: Any, address: str) -> Any:
     """A client of the scheduler at ``address``, or a typed error within SCHEDULER_TIMEOUT: Dask's own
     timeout does not cover a peer that accepts the connection and never answers, so the client is
@@ -177,14 +194,15 @@ def _run_dask(study: Study, tasks: list, client: Any, workers: int | None, chunk
     if client is None or isinstance(client, str):
         if client is None:
             n = workers or os.cpu_count() or 1
-            cluster = LocalCluster(
-                n_workers=n,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=":0",
-                env=SINGLE_THREAD_ENV,
-                silence_logs=40,
-            )
+            with _workers_ignore_ctrl_c():
+                cluster = LocalCluster(
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=":0",
+                    env=SINGLE_THREAD_ENV,
+                    silence_logs=40,
+                )
             own = Client(cluster)
         else:
             own = _connect(Client, client)
