@@ -27,6 +27,7 @@ MODULES = [
     "summary",
     "expr",
     "plotting",
+    "display",
 ]
 
 # the public entry points the API reference documents: each shows an example

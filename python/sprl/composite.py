@@ -39,6 +39,7 @@ import numpy as np
 
 from . import _core, plotting
 from ._arrays import as_matrix, as_number
+from .display import Tabular
 from .errors import InvalidArgumentError
 from .exact import ExactSolution
 from .layers import Regulator
@@ -252,7 +253,7 @@ TERMINAL_MISS_PER_EPSILON = 2.0
 
 
 @dataclass(frozen=True)
-class Metrics:
+class Metrics(Tabular):
     """A closed loop against the exact optimum on the same grid.
 
     ``warnings`` names what lies beyond the composite's O(ε) theory: a cost above the optimum by more than
@@ -270,6 +271,11 @@ class Metrics:
     @property
     def relative_cost_gap(self) -> float:
         return (self.cost - self.optimal_cost) / abs(self.optimal_cost)
+
+    def _table(self):
+        header = ("cost", "optimal cost", "relative gap", "terminal error", "max |x − x*|", "max |u − u*|", "warnings")
+        row = [self.cost, self.optimal_cost, self.relative_cost_gap, self.terminal_error, self.max_state_error]
+        return header, [[*row, self.max_control_error, "; ".join(self.warnings) or None]]
 
     def as_dict(self) -> dict:
         return {

@@ -10,6 +10,7 @@ import numpy as np
 
 from .. import _core
 from .._arrays import as_matrix
+from ..display import Tabular
 from ..pycontrol import pair_statespace
 from .episode import Episode
 from .explore import _gain
@@ -32,7 +33,7 @@ class WindowTrial:
 
 
 @dataclass(frozen=True)
-class LearnedRegulator:
+class LearnedRegulator(Tabular):
     """A regulator learned by policy iteration or certainty equivalence, with its error estimate.
 
     Attributes
@@ -98,6 +99,16 @@ class LearnedRegulator:
     B_estimate: np.ndarray
     gain: str = "pi"
     alternatives: dict = field(default_factory=dict)
+
+    #: The columns of the notebook table (``_repr_markdown_``, ``_repr_html_``).
+    TABLE = ("gain", "K", "estimate", "limited by", "window", "rows", "drift model", "K0")
+
+    def _row(self) -> list:
+        e = self.error_estimate
+        return [self.gain, self.K, e.total, e.limited_by, self.window, self.rows, self.drift, self.initial_gain_source]
+
+    def _table(self):
+        return self.TABLE, [self._row()]
 
     def pair_statespace(self, *, name: str | None = None):
         """The estimated frozen pair as a python-control ``StateSpace`` (C = I, D = 0); see

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..composite import CompositeGains, Controller, Form
+from ..display import Tabular
 from ..errors import LEARNING_ERRORS, InvalidArgumentError, SprlError
 from .regulator import LearnedRegulator
 
@@ -14,7 +15,7 @@ SIDES = ("initial", "terminal")
 
 
 @dataclass(frozen=True)
-class LearningResult:
+class LearningResult(Tabular):
     """Both learned regulators, or one and the typed error of the other.
 
     ``initial`` is learned in forward time; ``terminal`` on the reversed pair,
@@ -47,6 +48,17 @@ class LearningResult:
         for side in SIDES:
             if (getattr(self, side) is None) == (getattr(self, f"{side}_error") is None):
                 raise InvalidArgumentError(f"a LearningResult's {side} side is a regulator or an error, exactly one")
+
+    def _table(self):
+        """One row per side: the learned regulator's, or the side's error."""
+        rows = []
+        for side in SIDES:
+            reg, exc = getattr(self, side), getattr(self, f"{side}_error")
+            if reg is not None:
+                rows.append([side, *reg._row()])
+            else:
+                rows.append([side, "—", type(exc).__name__, str(exc)[:120], *[None] * 4])
+        return ("side", *LearnedRegulator.TABLE), rows
 
     @property
     def complete(self) -> bool:
