@@ -132,3 +132,17 @@ def test_a_controller_pickled_mid_run_continues_it(made, form):
     np.testing.assert_array_equal(back.b, ctrl.b)
     for t, x in zip(times[200:], states[200:]):
         assert back(t, x).tobytes() == ctrl(t, x).tobytes()
+
+
+def test_errors_pickle_under_tblib_too():
+    # Dask installs tblib's exception pickling, which rebuilt errors by __new__: for OutOfMemoryError (a
+    # MemoryError) that raised "MemoryError.__new__(OutOfMemoryError) is not safe".
+    pickling_support = pytest.importorskip("tblib.pickling_support")
+    pickling_support.install()
+    for name in PUBLIC_CLASSES:
+        cls = getattr(sprl, name)
+        if issubclass(cls, Exception):
+            exc = cls("message")
+            exc.rank = 2
+            back = pickle.loads(pickle.dumps(exc))
+            assert type(back) is cls and str(back) == "message" and back.rank == 2

@@ -55,6 +55,11 @@ class SprlError(Exception):
             args = (f"{text[: MAX_MESSAGE - 260]} ... ({cut} characters cut) ... {text[-200:]}",)
         super().__init__(*args)
 
+    def __reduce__(self):
+        # An explicit reduction (class, message, the typed fields): pickling helpers that rebuild exceptions
+        # by __new__ (tblib, which Dask installs) cannot do so for a MemoryError subclass.
+        return type(self), self.args, self.__dict__ or None
+
 
 class InvalidProblemError(SprlError, ValueError):
     """Invalid problem data or arguments (also a :class:`ValueError`)."""
