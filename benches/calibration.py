@@ -139,7 +139,7 @@ def noise_run(plant: str, sigma: float, seed: int) -> list:
     for max_error in (np.inf, LearningOptions().max_error):
         try:
             L = sprl.learn_from_recorded(
-                t, x, u, np.eye(n), np.eye(m), interval=0.02, options=LearningOptions(max_error=max_error)
+                t, x, u, Q=np.eye(n), R=np.eye(m), interval=0.02, options=LearningOptions(max_error=max_error)
             )
             out.append([(rel(L.K, K), float(L.error_estimate.total))])
         except sprl.SprlError:

@@ -117,7 +117,7 @@ def learning_comparison(name, prob, opts, window, repeat, rtols, quick):
 
     def ours():
         ep = sprl.explore(lti, opts, t1=window)
-        return sprl.learn_regulator(ep, Q, R, initial_gain=K0, options=opts).K
+        return sprl.learn_regulator(ep, Q=Q, R=R, initial_gain=K0, options=opts).K
 
     # Sub-millisecond: best of many runs; the baselines: best of 3 (1 in quick mode).
     t_ours, K_ours = best(ours, 5 if quick else 200)
@@ -363,7 +363,7 @@ def lti_problem(n, m):
 def learn_once(p, o, window):
     ep = sprl.explore(p, o, t1=window)
     _, _, Q, R = p.at(0.0)
-    return sprl.learn_regulator(ep, Q, R, initial_gain=np.zeros((p.inputs, p.states)), options=o)
+    return sprl.learn_regulator(ep, Q=Q, R=R, initial_gain=np.zeros((p.inputs, p.states)), options=o)
 
 
 if __name__ == "__main__":

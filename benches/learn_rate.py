@@ -71,7 +71,7 @@ def run(model, options):
     t0 = time.perf_counter()
     try:
         ep = sprl.explore(p, opts, t1=100.0, x0=np.ones(n))
-        reg = sprl.learn_regulator(ep, Q, R, options=opts)
+        reg = sprl.learn_regulator(ep, Q=Q, R=R, options=opts)
     except sprl.SprlError as exc:
         return dict(
             outcome="refused", error=f"{type(exc).__name__}: {str(exc)[:160]}", seconds=time.perf_counter() - t0

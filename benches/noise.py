@@ -32,8 +32,8 @@ def learn(plant, seed, sigma, estimator):
         t,
         x,
         u,
-        np.eye(n),
-        np.eye(m),
+        Q=np.eye(n),
+        R=np.eye(m),
         interval=0.02,
         options=sprl.LearningOptions(max_error=np.inf, estimator=estimator, gain="pi"),
     )

@@ -55,7 +55,7 @@ def main() -> None:
                 n, m = x.shape[1], u.shape[1]
                 for gain in acc:
                     opts = sprl.LearningOptions(gain=gain, max_error=np.inf)
-                    reg = sprl.learn_from_recorded(t, x, u, np.eye(n), np.eye(m), interval=0.02, options=opts)
+                    reg = sprl.learn_from_recorded(t, x, u, Q=np.eye(n), R=np.eye(m), interval=0.02, options=opts)
                     acc[gain].append(rel(reg.K, truth(plant)))
             print(f"{f'{plant} record, noise {sigma:g} x RMS, seeds 0-2':42s}", both(acc))
     p = sprl.paper_example(horizon=201.0)

@@ -185,7 +185,7 @@ def test_estimate_covers_the_truth_at_n_20():
     p = Problem.create(A, B, np.eye(n), np.eye(m), horizon=1000.0, x0=np.ones(n), xT=np.zeros(n))
     opts = LearningOptions(amplitude=1.0, max_window=20.0, max_error=np.inf)
     ep = sprl.explore(p, opts, t1=20.0)
-    reg = sprl.learn_regulator(ep, np.eye(n), np.eye(m), options=opts)
+    reg = sprl.learn_regulator(ep, Q=np.eye(n), R=np.eye(m), options=opts)
     truth, est = check_covers(reg, initial_regulator(p).K, "n=20 m=5")
     # Learned to ~2e-6 (the benchmark's figure). The only comparison window 2000 rows allow
     # (2/3 of them, for 310 unknowns) is poorly determined itself, so the estimate (~1e-3) is
@@ -248,11 +248,11 @@ def test_drift_falls_back_when_the_data_cannot_resolve_it():
     opts = LearningOptions(amplitude=1.0, max_frequency=5.0, max_error=np.inf)
     ep = sprl.explore(p, opts, t1=10.0)
     with pytest.raises(sprl.ExcitationError):
-        sprl.learn_regulator(ep, np.eye(6), np.eye(1), options=dataclasses.replace(opts, drift=True, gain="pi"))
-    ce = sprl.learn_regulator(ep, np.eye(6), np.eye(1), options=dataclasses.replace(opts, drift=True))
+        sprl.learn_regulator(ep, Q=np.eye(6), R=np.eye(1), options=dataclasses.replace(opts, drift=True, gain="pi"))
+    ce = sprl.learn_regulator(ep, Q=np.eye(6), R=np.eye(1), options=dataclasses.replace(opts, drift=True))
     assert ce.drift is True and ce.gain == "ce"
     assert check_covers(ce, initial_regulator(p).K, "n=6 drift by CE")[0] < 1e-8  # measured 1.6e-10
-    reg = sprl.learn_regulator(ep, np.eye(6), np.eye(1), options=opts)
+    reg = sprl.learn_regulator(ep, Q=np.eye(6), R=np.eye(1), options=opts)
     assert reg.drift is False
     truth, _ = check_covers(reg, initial_regulator(p).K, "n=6 fallback")
     assert truth < 1e-8  # an LTI plant: the frozen model is exact (measured 1.3e-12)

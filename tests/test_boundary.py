@@ -193,7 +193,7 @@ def test_a_reversed_record_needs_a_horizon_at_or_after_its_end(record, horizon):
     # NaN hung the window search (ignoring Ctrl-C); -1 and 5 returned a wrong gain (K = -2.380 for -2.762).
     t, x, u = record
     with pytest.raises(sprl.InvalidArgumentError, match="horizon"):
-        sprl.learn_from_recorded(t, x, u, [[1.0]], [[1.0]], reverse=True, horizon=horizon)
+        sprl.learn_from_recorded(t, x, u, Q=[[1.0]], R=[[1.0]], reverse=True, horizon=horizon)
 
 
 def test_timestamps_in_float32_and_unix_time_are_uniform_to_their_rounding(record):
@@ -230,3 +230,17 @@ def test_true_is_not_a_horizon_or_epsilon():
 def test_a_table_with_a_nan_tau_is_a_typed_error():
     with pytest.raises(sprl.NonFiniteError, match="tau values must be finite"):
         sprl.as_coefficient({"tau": [0.0, float("nan"), 1.0], "values": [[[-1.0]], [[-1.1]], [[-1.2]]]}, name="A")
+
+
+def test_the_weights_are_keywords_everywhere_and_positional_ones_warn():
+    p = sprl.paper_example(epsilon=0.1)
+    ep = sprl.explore(p, sprl.LearningOptions(), t1=5.0)
+    want = sprl.learn_regulator(ep, Q=[[1.0]], R=[[1.0]]).K
+    with pytest.warns(FutureWarning, match="pass Q= and R= by keyword"):
+        assert sprl.learn_regulator(ep, [[1.0]], [[1.0]]).K.tobytes() == want.tobytes()
+    with pytest.warns(FutureWarning, match="learn_from_recorded"):
+        sprl.learn_from_recorded(ep.t, ep.x, ep.u, [[1.0]], [[1.0]])
+    with pytest.raises(sprl.InvalidArgumentError, match="needs the weights"):
+        sprl.learn_regulator(ep)
+    with pytest.raises(sprl.InvalidArgumentError, match="extra positional"):
+        sprl.learn_regulator(ep, [[1.0]], R=[[1.0]])

@@ -382,8 +382,8 @@ def test_problem_level_bad_inputs():
             np.arange(10) * 0.01,
             np.ones((ns, 10)),
             np.ones(10),
-            [[1.0]],
-            [[1.0]],
+            Q=[[1.0]],
+            R=[[1.0]],
             expected=sprl.InvalidProblemError,
         )
 

@@ -37,7 +37,7 @@ def learned_lti(n, m, seed, seconds):
     ep = sprl.explore(sprl.Plant.from_matrices(A, B), opts, t1=seconds, x0=np.ones(n))
     out = {}
     for gain in GAINS:
-        reg = sprl.learn_regulator(ep, np.eye(n), np.eye(m), options=dataclasses.replace(opts, gain=gain))
+        reg = sprl.learn_regulator(ep, Q=np.eye(n), R=np.eye(m), options=dataclasses.replace(opts, gain=gain))
         out[gain] = (rel(reg.K, are_gain(A, B)), reg.error_estimate.total, reg.gain)
     return out
 
@@ -86,7 +86,7 @@ def test_records_learn_with_every_choice(plant, sigma):
     Ka, Kb = reversed_truth(plant)
     for gain in GAINS:
         opts = sprl.LearningOptions(gain=gain, max_error=np.inf)
-        one = sprl.learn_from_recorded(t, x, u, np.eye(n), np.eye(m), interval=0.02, options=opts)
+        one = sprl.learn_from_recorded(t, x, u, Q=np.eye(n), R=np.eye(m), interval=0.02, options=opts)
         assert one.gain == gain or (gain == "auto" and one.gain in ("pi", "ce"))
         assert rel(one.K, Ka) <= min(one.error_estimate.total, bound), (gain, one.error_estimate)
         both = sprl.learn_regulators_from_recorded(t, x, u, Q=np.eye(n), R=np.eye(m), interval=0.02, options=opts)

@@ -56,7 +56,7 @@ def test_learn_from_recorded_is_layout_independent(record):
     t, x, u, A, B = record
     opts = sprl.LearningOptions(max_error=np.inf)
     res = {
-        k: sprl.learn_from_recorded(t, xv, uv, np.eye(2), 1.0, options=opts).K
+        k: sprl.learn_from_recorded(t, xv, uv, Q=np.eye(2), R=1.0, options=opts).K
         for (k, xv), uv in zip(layouts(x).items(), layouts(u).values())
     }
     same(res)
@@ -97,7 +97,7 @@ def test_policy_iteration_and_pairs_are_layout_independent():
         }
     )
     same({k: sprl._core.frozen_pair(blocks["x"][k], blocks["ix"][k], blocks["iu"][k]) for k in k0})
-    same({k: sprl.learn_regulator(ep, q[k], [[1.0]], initial_gain=k0[k]).K for k in k0})
+    same({k: sprl.learn_regulator(ep, Q=q[k], R=[[1.0]], initial_gain=k0[k]).K for k in k0})
 
 
 def test_model_entry_points_are_layout_independent():

@@ -49,7 +49,7 @@ def test_core_third_order_gain_matches_are(third_order):
     A, B = third_order
     p = lti(A, B, x0=[0, 0, 0])
     ep = explore(p, LearningOptions(), t1=5.0)
-    res = learn_regulator(ep, np.eye(3), np.eye(1), initial_gain=np.zeros((1, 3)))
+    res = learn_regulator(ep, Q=np.eye(3), R=np.eye(1), initial_gain=np.zeros((1, 3)))
     # Integrals are exact RK4 states: the gain matches the ARE to 1e-7 relative (issue 2).
     assert rel(res.K, are_gain(A, B, np.eye(3), np.eye(1))) < 1e-7
     # Full rank: n(n+1)/2 + mn = 9 unknowns, twice that with the drift model.
@@ -65,7 +65,7 @@ def test_two_input_unstable_plant_with_stabilizing_k0():
     p = lti(A, B)
     opts = LearningOptions(exploration_gain=K0)
     ep = explore(p, opts, t1=4.0)
-    res = learn_regulator(ep, np.eye(3), np.eye(2), initial_gain=K0, options=opts)
+    res = learn_regulator(ep, Q=np.eye(3), R=np.eye(2), initial_gain=K0, options=opts)
     assert rel(res.K, are_gain(A, B, np.eye(3), np.eye(2))) < 1e-7
 
 
@@ -82,13 +82,13 @@ def test_one_sinusoid_in_steady_state_is_rank_deficient(third_order):
     ep = explore(p, opts, t1=5.0)
     pi = dataclasses.replace(opts, gain="pi")
     with pytest.raises(ExcitationError) as info:
-        learn_regulator(ep, np.eye(3), np.eye(1), initial_gain=np.zeros((1, 3)), options=pi)
+        learn_regulator(ep, Q=np.eye(3), R=np.eye(1), initial_gain=np.zeros((1, 3)), options=pi)
     assert info.value.needed == 9 and info.value.rank < 9
     assert "longer window" in str(info.value)
     # The pair's regression needs rank n + m = 4 only, which the decaying
     # mismatch from the integrator's steady state supplies: the default
     # delivers the certainty-equivalent gain, and its estimate covers the truth.
-    reg = learn_regulator(ep, np.eye(3), np.eye(1), initial_gain=np.zeros((1, 3)), options=opts)
+    reg = learn_regulator(ep, Q=np.eye(3), R=np.eye(1), initial_gain=np.zeros((1, 3)), options=opts)
     K = B.T @ solve_continuous_are(A, B, np.eye(3), np.eye(1))
     assert reg.gain == "ce" and rel(reg.K, K) <= reg.error_estimate.total <= 1e-2
 
@@ -99,7 +99,7 @@ def test_non_stabilizing_k0_raises_divergence():
     opts = LearningOptions(exploration_gain=[[3.0]])
     ep = explore(p, opts, t1=2.0)
     with pytest.raises(DivergenceError):
-        learn_regulator(ep, [[1.0]], [[1.0]], initial_gain=[[0.0]], options=opts)
+        learn_regulator(ep, Q=[[1.0]], R=[[1.0]], initial_gain=[[0.0]], options=opts)
 
 
 def test_pipeline_lti_both_regulators_match_are(third_order):
@@ -170,7 +170,9 @@ def test_recorded_data_accuracy_against_sampling_rate(third_order, h, bound):
     p = lti(A, B, x0=[0, 0, 0])
     opts = LearningOptions(interval=h, substeps=4, max_frequency=20.0)
     ep = explore(p, opts, t1=5.0)
-    res = learn_from_recorded(ep.t, ep.x, ep.u, np.eye(3), np.eye(1), interval=10 * h, initial_gain=np.zeros((1, 3)))
+    res = learn_from_recorded(
+        ep.t, ep.x, ep.u, Q=np.eye(3), R=np.eye(1), interval=10 * h, initial_gain=np.zeros((1, 3))
+    )
     assert rel(res.K, are_gain(A, B, np.eye(3), np.eye(1))) < bound
 
 
@@ -212,7 +214,7 @@ def test_excitation_error_carries_its_numbers_on_the_no_k0_path(third_order):
     A, B = third_order
     ep = explore(lti(A, B), LearningOptions(amplitude=0.0), t1=1.0)
     with pytest.raises(ExcitationError) as info:
-        learn_regulator(ep, np.eye(3), np.eye(1))
+        learn_regulator(ep, Q=np.eye(3), R=np.eye(1))
     e = info.value
     assert (e.regressor, e.needed, e.rows, e.rtol) == ("pair", 4, ep.rows, LearningOptions().rank_rtol) and e.rank < 4
     assert "rank[∫x, ∫u]" in str(e) and "input that never moves" in str(e)

@@ -62,8 +62,8 @@ def learned(plant: str, seed: int, sigma: float, estimator: str, gain: str = "pi
         t,
         x,
         u,
-        np.eye(n),
-        np.eye(m),
+        Q=np.eye(n),
+        R=np.eye(m),
         interval=0.02,
         options=sprl.LearningOptions(max_error=np.inf, gain=gain, drift=drift, estimator=estimator),
     )
@@ -178,7 +178,7 @@ def test_a_default_user_gets_gains_under_noise(plant):
             t, x, u = noisy(plant, seed, sigma)
             n, m = x.shape[1], u.shape[1]
             try:
-                reg = sprl.learn_from_recorded(t, x, u, np.eye(n), np.eye(m), interval=0.02)
+                reg = sprl.learn_from_recorded(t, x, u, Q=np.eye(n), R=np.eye(m), interval=0.02)
             except sprl.AccuracyError as exc:
                 assert sigma == 1e-2 and plant == "oscillator" and exc.estimate.limited_by == "noise", exc
                 continue

@@ -107,8 +107,8 @@ def test_a_pickled_episode_learns_the_same_gains(made):
     for name in ("t", "x", "dxx", "ixx", "ixu"):
         np.testing.assert_array_equal(getattr(back.core, name), getattr(ep.core, name))
     A, B, Q, R = p.at(0.0)
-    one = sprl.learn_regulator(ep, Q, R, options=opts)
-    two = sprl.learn_regulator(back, Q, R, options=opts)
+    one = sprl.learn_regulator(ep, Q=Q, R=R, options=opts)
+    two = sprl.learn_regulator(back, Q=Q, R=R, options=opts)
     assert one.K.tobytes() == two.K.tobytes() and one.error_estimate == two.error_estimate
 
 

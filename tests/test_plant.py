@@ -121,7 +121,7 @@ def test_a_nonlinear_pendulum_learns_its_linearizations_lqr_to_the_amplitudes_sq
     for amp in amps:
         opts = sprl.LearningOptions(amplitude=amp, window=20.0, drift=False, max_error=np.inf)
         ep = sprl.explore(plant, opts, t1=20.0, x0=[0.0, 0.0])
-        reg = sprl.learn_regulator(ep, np.eye(2), np.eye(1), options=opts)
+        reg = sprl.learn_regulator(ep, Q=np.eye(2), R=np.eye(1), options=opts)
         gaps.append(np.abs(reg.K - K).max() / np.abs(K).max())
     slope = np.polyfit(np.log(amps), np.log(gaps), 1)[0]
     assert 1.7 <= slope <= 2.3, (slope, gaps)

@@ -43,7 +43,7 @@ def test_auto_band_follows_the_behaviour_loop_of_a_slow_chain(n):
     true = np.abs(np.linalg.eigvals(A - B @ K))
     np.testing.assert_allclose(d.loop_band, [true.min(), true.max()], rtol=0.1)
     assert d.band[1] == pytest.approx(10 * d.loop_band[1])
-    reg = sprl.learn_regulator(ep, np.eye(n), np.eye(1), options=opts)
+    reg = sprl.learn_regulator(ep, Q=np.eye(n), R=np.eye(1), options=opts)
     err = np.abs(reg.K - K).max() / np.abs(K).max()
     assert err <= reg.error_estimate.total and err < 1e-5
 

@@ -35,7 +35,7 @@ def learn(n, m, seed, window=20.0):
     # single-input chain; 50 rad/s probes are filtered away for n >= 4, m = 1,
     # and 20 s resolves enough distinct frequencies for n(n+1)/2 + mn <= 39 unknowns.
     opts = LearningOptions(exploration_gain=K0, seed=seed % 1000, amplitude=1.0, max_frequency=5.0)
-    res = learn_regulator(explore(p, opts, t1=window), Q, R, initial_gain=K0, options=opts)
+    res = learn_regulator(explore(p, opts, t1=window), Q=Q, R=R, initial_gain=K0, options=opts)
     return A, B, K0, K_star, res, (p, opts, Q, R)
 
 
@@ -58,7 +58,7 @@ def test_learned_gain_equals_are_gain(sys_):
     assert np.abs(res.K - K_star).max() <= 1e-6 * np.abs(K_star).max()
     np.testing.assert_allclose(res.P, res.P.T, atol=1e-12 * np.abs(res.P).max())
     assert np.linalg.eigvalsh(res.P).min() >= -1e-9 * np.abs(res.P).max()
-    again = learn_regulator(explore(p, opts, t1=20.0), Q, R, initial_gain=K0, options=opts)
+    again = learn_regulator(explore(p, opts, t1=20.0), Q=Q, R=R, initial_gain=K0, options=opts)
     np.testing.assert_array_equal(res.K, again.K)  # deterministic for a fixed seed
 
 

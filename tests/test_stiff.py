@@ -21,7 +21,7 @@ def learn_initial(A, B, *, exploration_gain=None, **kw):
     p = sprl.Problem.create(A, B, Q, R, horizon=200.0, x0=np.ones(n), xT=np.zeros(n))
     opts = sprl.LearningOptions(exploration_gain=exploration_gain, **kw)
     ep = sprl.explore(p, opts, t1=100.0)
-    reg = sprl.learn_regulator(ep, Q, R, options=opts)
+    reg = sprl.learn_regulator(ep, Q=Q, R=R, options=opts)
     K = sprl.lqr(A, B, Q, R)[0]
     return ep, reg, np.abs(reg.K - K).max() / np.abs(K).max()
 
@@ -67,7 +67,7 @@ def test_fast_time_varying_loops_get_more_substeps():
     ep = sprl.explore(p, opts, t1=20.0)
     # h ρ <= 0.01 over the episode: ρ reaches 51 at τ = 0.1, so at least 51 substeps, rounded up to even.
     assert ep.integrator == "rk4" and ep.substeps >= 52 and ep.substeps % 2 == 0
-    reg = sprl.learn_regulator(ep, np.eye(2), np.eye(1), options=opts)
+    reg = sprl.learn_regulator(ep, Q=np.eye(2), R=np.eye(1), options=opts)
     A0, B0, Q0, R0 = p.at(0.0)
     K = sprl.lqr(A0, B0, Q0, R0)[0]
     err = np.abs(reg.K - K).max() / np.abs(K).max()

@@ -15,7 +15,9 @@ B3 = np.array([[0.0], [0.0], [1.0]])
 def test_learning_is_amplitude_invariant(amplitude):
     p = Problem.create(A3, B3, np.eye(3), np.eye(1), horizon=20, x0=[0, 0, 0], xT=[0, 0, 0])
     opts = LearningOptions(amplitude=amplitude)
-    res = learn_regulator(explore(p, opts, t1=5.0), np.eye(3), np.eye(1), initial_gain=np.zeros((1, 3)), options=opts)
+    res = learn_regulator(
+        explore(p, opts, t1=5.0), Q=np.eye(3), R=np.eye(1), initial_gain=np.zeros((1, 3)), options=opts
+    )
     K = lqr(A3, B3, np.eye(3), np.eye(1))[0]
     # From x0 = 0 every datum scales with the amplitude and the PI equations are
     # homogeneous, so only rounding changes across 6 decades: same 1e-7 as at 0.1.
@@ -40,7 +42,7 @@ def test_weakly_controllable_mode_never_gives_a_wrong_gain():
     opts = LearningOptions(exploration_gain=K0)
     ep = explore(p, opts, t1=5.0)
     try:
-        res = learn_regulator(ep, np.eye(2), [[1.0]], initial_gain=K0, options=opts)
+        res = learn_regulator(ep, Q=np.eye(2), R=[[1.0]], initial_gain=K0, options=opts)
     except (sprl.ExcitationError, sprl.ConvergenceError):
         return
     K = lqr(A, B, np.eye(2), [[1.0]])[0]

@@ -46,7 +46,7 @@ def main():
     for amplitude in (0.05, 0.1, 0.2):
         opts = sprl.LearningOptions(amplitude=amplitude, window=20.0, drift=False, max_error=np.inf)
         episode = sprl.explore(plant, opts, t1=20.0, x0=[0.0, 0.0])
-        learned = sprl.learn_regulator(episode, np.eye(2), np.eye(1), options=opts)
+        learned = sprl.learn_regulator(episode, Q=np.eye(2), R=np.eye(1), options=opts)
         theta_rms = float(np.sqrt(np.mean(episode.x[:, 0] ** 2)))
         gap = float(np.abs(learned.K - K_lin).max() / np.abs(K_lin).max())
         print(

@@ -44,8 +44,8 @@ for sigma in sigmas:
             t,
             noisy,
             u(t),
-            np.eye(2),
-            np.eye(1),
+            Q=np.eye(2),
+            R=np.eye(1),
             interval=0.02,
             options=sprl.LearningOptions(max_error=np.inf, estimator=est, gain="pi"),
         )

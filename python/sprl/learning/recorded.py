@@ -10,7 +10,7 @@ import numpy as np
 from ..errors import InvalidArgumentError
 from .episode import rows_from_samples
 from .options import LearningOptions, as_options
-from .regulator import LearnedRegulator, _learn, learn_regulator
+from .regulator import LearnedRegulator, _learn, keyword_weights, learn_regulator
 from .result import SIDES, LearningResult, both_failed, learn_sides
 
 
@@ -18,9 +18,9 @@ def learn_from_recorded(
     t,
     x,
     u,
-    Q,
-    R,
-    *,
+    *args,
+    Q=None,
+    R=None,
     interval: float | None = None,
     reverse: bool = False,
     horizon: float | None = None,
@@ -34,8 +34,10 @@ def learn_from_recorded(
     ----------
     t, x, u : arrays (k,), (k, n), (k, m)
         Uniformly sampled data (see :func:`rows_from_samples` for the accuracy).
+    *args : (Q, R), deprecated
+        The weights positionally, as before: a ``FutureWarning``; pass ``Q=`` and ``R=``.
     Q, R : array_like, shapes (n, n), (m, m)
-        Weights of the regulator.
+        Weights of the regulator, by keyword as in every learning entry point.
     reverse : bool
         Read the data backwards in time (terminal regulator); needs ``horizon``.
     estimator : {"auto", "ls", "iv"}, optional
@@ -71,17 +73,18 @@ def learn_from_recorded(
     >>> probe = lambda s: 0.1 * (np.sin(3 * s) + np.sin(7.3 * s) + np.cos(1.1 * s))
     >>> run = solve_ivp(lambda s, x: -x + probe(s), (0.0, 10.0), [0.5], t_eval=t, rtol=1e-12, atol=1e-12)
     >>> x, u = run.y.T, probe(t)[:, None]
-    >>> reg = sprl.learn_from_recorded(t, x, u, 1.0, 1.0)
+    >>> reg = sprl.learn_from_recorded(t, x, u, Q=1.0, R=1.0)
     >>> round(float(reg.K[0, 0]), 6), bool(reg.error_estimate.total < 1e-6)
     (0.414214, True)
     """
+    Q, R = keyword_weights("learn_from_recorded", args, Q, R)
     options = _estimator_keyword(options, estimator)
     ep = rows_from_samples(t, x, u, interval=interval, estimator=options.estimator)
     if reverse:
         if horizon is None:
             raise InvalidArgumentError("reverse=True needs the horizon T")
         ep = ep.reversed(horizon)
-    return learn_regulator(ep, Q, R, initial_gain=initial_gain, options=options)
+    return learn_regulator(ep, Q=Q, R=R, initial_gain=initial_gain, options=options)
 
 
 def learn_regulators_from_recorded(

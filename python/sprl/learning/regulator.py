@@ -3,6 +3,7 @@ window's rows by the core's learning policy, with the error estimate."""
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -11,6 +12,7 @@ import numpy as np
 from .. import _core
 from .._arrays import as_matrix
 from ..display import Tabular
+from ..errors import InvalidArgumentError
 from ..pycontrol import pair_statespace
 from .episode import Episode
 from .explore import _gain
@@ -116,8 +118,25 @@ class LearnedRegulator(Tabular):
         return pair_statespace(self, name=name)
 
 
+def keyword_weights(where: str, args: tuple, Q: Any, R: Any) -> tuple:
+    """``(Q, R)`` from the keywords, or from the deprecated positional form (with a ``FutureWarning``):
+    every learning entry point takes the weights by keyword."""
+    if args:
+        if len(args) != 2 or Q is not None or R is not None:
+            raise InvalidArgumentError(f"{where} takes the weights as Q= and R= (got {len(args)} extra positional)")
+        warnings.warn(
+            f"{where}(..., Q, R) with positional weights is deprecated; pass Q= and R= by keyword",
+            FutureWarning,
+            stacklevel=3,
+        )
+        Q, R = args
+    if Q is None or R is None:
+        raise InvalidArgumentError(f"{where} needs the weights Q= and R=")
+    return Q, R
+
+
 def learn_regulator(
-    ep: Episode, Q, R, *, initial_gain=None, options: LearningOptions = LearningOptions()
+    ep: Episode, *args, Q=None, R=None, initial_gain=None, options: LearningOptions = LearningOptions()
 ) -> LearnedRegulator:
     """Off-policy policy iteration on the rows of ``ep``, with an error estimate.
 
@@ -133,8 +152,10 @@ def learn_regulator(
     ep : Episode
         Rows in the regulator's own time, starting at its endpoint (use
         :meth:`Episode.reversed` for the terminal regulator).
+    *args : (Q, R), deprecated
+        The weights positionally, as before: a ``FutureWarning``; pass ``Q=`` and ``R=``.
     Q, R : array_like, shapes (n, n), (m, m)
-        The regulator's weights.
+        The regulator's weights, by keyword as in every learning entry point.
     initial_gain : (m, n), optional
         K0; it must stabilize the data's estimated frozen pair. If absent, the
         stabilizing Riccati root of that pair.
@@ -163,11 +184,12 @@ def learn_regulator(
     >>> import numpy as np, sprl
     >>> A, B = [[0, 1], [-1, -0.5]], [[0], [1]]
     >>> ep = sprl.explore(sprl.Plant.from_matrices(A, B), t1=10.0, x0=[1.0, 0.0])
-    >>> reg = sprl.learn_regulator(ep, np.eye(2), 1.0)
+    >>> reg = sprl.learn_regulator(ep, Q=np.eye(2), R=1.0)
     >>> K, S, E = sprl.lqr(A, B, np.eye(2), 1.0)
     >>> bool(np.max(np.abs(reg.K - K)) <= reg.error_estimate.total * np.max(np.abs(K)))
     True
     """
+    Q, R = keyword_weights("learn_regulator", args, Q, R)
     options = as_options(options)
     return _learn(ep, Q, R, initial_gain, options, options.learn_options())
 
