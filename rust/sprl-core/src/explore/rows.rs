@@ -236,6 +236,16 @@ impl Rows {
         })
     }
 
+    /// The first `stop` rows: borrowed when that is all of them (no copy of a whole window), else
+    /// [`Rows::select`]'s copy.
+    pub fn prefix(&self, stop: usize) -> std::borrow::Cow<'_, Rows> {
+        if stop >= self.len() {
+            std::borrow::Cow::Borrowed(self)
+        } else {
+            std::borrow::Cow::Owned(self.select(0, stop))
+        }
+    }
+
     /// Rows `start..stop` (their boundary times and states `start..=stop`).
     pub fn select(&self, start: usize, stop: usize) -> Rows {
         let (n, m, nv) = (self.n, self.m, vech_len(self.n));

@@ -366,7 +366,7 @@ fn partner(
         let size = rows.len() * num / den;
         let res = match (i, &known) {
             (0, Some(k)) => k.clone(),
-            _ => solve(&rows.select(0, size), q, r, k0, opts),
+            _ => solve(&rows.prefix(size), q, r, k0, opts),
         };
         match res {
             Ok(pi) => return Ok(Partner { fraction: size as f64 / rows.len() as f64, pi }),
@@ -519,11 +519,11 @@ fn certainty_alone(
     k0: &DMatrix<f64>,
     order: usize,
 ) -> Option<Learned> {
-    let window = rows.select(0, size.min(rows.len()));
+    let window = rows.prefix(size);
     let (ce, mut estimate) = certainty(&window, k0, q, r, order)?;
     let longer = (2 * size).min(rows.len());
     if longer > window.len() {
-        let (other, other_estimate) = certainty(&rows.select(0, longer), k0, q, r, order)?;
+        let (other, other_estimate) = certainty(&rows.prefix(longer), k0, q, r, order)?;
         let (d, e_other) = distance(&ce.stats.k, &other.stats.k, other_estimate.total);
         if d > estimate.total + e_other {
             contradicted(&mut estimate, d + e_other);
@@ -568,7 +568,7 @@ fn certainty(
     // iteration, so it often fits the half that policy iteration cannot.
     let (fraction, ce_half) = PARTNER_FRACTIONS.iter().find_map(|&(num, den)| {
         let size = rows.len() * num / den;
-        certainty_equivalent(&rows.select(0, size), q, r, &ce.stats.k, order)
+        certainty_equivalent(&rows.prefix(size), q, r, &ce.stats.k, order)
             .map(|h| (size as f64 / rows.len() as f64, h))
     })?;
     let ce_higher = certainty_equivalent(rows, q, r, &ce.stats.k, order + 1);
@@ -615,7 +615,7 @@ pub fn fit_windows(
     let mut previous: Option<(usize, Result<PiResult>)> = None;
     let (mut fits, mut trials) = (Vec::new(), Vec::new());
     for &size in sizes {
-        let window = rows.select(0, size.min(rows.len()));
+        let window = rows.prefix(size);
         if window.len() < pi_rows {
             if let Some(ce) = certainty_alone(rows, size, q, r, k0, opts.order) {
                 let length = Window::new(&window).length();

@@ -219,7 +219,7 @@ pub fn learn_regulator(
         }
         WindowChoice::Auto { max } => max.map_or(rows.len(), |w| rows_within(rows, w).min(rows.len())),
     };
-    let data = rows.select(0, max_rows);
+    let data = rows.prefix(max_rows);
     let (n, m) = (rows.n, rows.m);
     let (mut fits, mut trials): (Vec<Fit>, Vec<Trial>) = (Vec::new(), Vec::new());
     let mut failures: Vec<(usize, SprlError)> = Vec::new();
@@ -349,7 +349,7 @@ fn derive_gain(rows: &Rows, sizes: &[usize], q: &DMatrix<f64>, r: &DMatrix<f64>,
     // pair is a smear of the plant over its span, which need not be stabilizable.
     let mut first = None;
     for &size in std::iter::once(&rows.len()).chain(sizes.iter().rev().filter(|&&s| s < rows.len())) {
-        match derive_gain_from(&rows.select(0, size), q, r, order) {
+        match derive_gain_from(&rows.prefix(size), q, r, order) {
             Ok(k) => return Ok(k),
             Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
             Err(e) => {
