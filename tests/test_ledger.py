@@ -94,6 +94,9 @@ def test_a_changed_study_is_refused_in_the_same_folder(tmp_path):
         sprl.sweep(f, out=out, inline=True)
     (tmp_path / "paper.toml").write_text(PROBLEM)  # the same study again: it resumes
     assert sprl.sweep(f, out=out, inline=True).skipped == 1
+    (out / "study.json").unlink()  # runs whose study cannot be told (an earlier sprl's folder)
+    with pytest.raises(sprl.InvalidArgumentError, match="no study.json"):
+        sprl.sweep(f, out=out, inline=True)
 
 
 def test_a_second_writer_is_locked_out(tmp_path):

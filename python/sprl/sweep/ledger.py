@@ -91,6 +91,12 @@ class Ledger:
                 theirs = None
         else:
             theirs = None
+        if has_runs and theirs is None:
+            raise InvalidArgumentError(
+                f"{self.out} holds runs but no study.json naming their study (written by an earlier sprl, or "
+                "not by sprl), so they cannot be checked against this study; use another --out, or delete the "
+                "folder to start over"
+            )
         if has_runs and theirs != mine:
             raise InvalidArgumentError(
                 f"{self.out} holds the runs of another study (its base problem, axes, forms, learning or seed "
