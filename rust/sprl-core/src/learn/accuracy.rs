@@ -568,8 +568,7 @@ fn certainty(
     // iteration, so it often fits the half that policy iteration cannot.
     let (fraction, ce_half) = PARTNER_FRACTIONS.iter().find_map(|&(num, den)| {
         let size = rows.len() * num / den;
-        certainty_equivalent(&rows.prefix(size), q, r, &ce.stats.k, order)
-            .map(|h| (size as f64 / rows.len() as f64, h))
+        certainty_equivalent(&rows.prefix(size), q, r, &ce.stats.k, order).map(|h| (size as f64 / rows.len() as f64, h))
     })?;
     let ce_higher = certainty_equivalent(rows, q, r, &ce.stats.k, order + 1);
     let est = estimate(&ce.stats, &ce_half.stats, fraction, ce_higher.as_ref().map(|h| &h.stats), order);
