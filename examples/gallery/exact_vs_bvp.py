@@ -24,6 +24,6 @@ print(f"max |x_dichotomy - x_bvp| = {np.abs(xs - ref.x).max():.2e}; costs {exact
 fig, axes = plotting.new_figure(size=(6.0, 4.0))
 ax = axes[0][0]
 exact.plot(ax)
-ax.plot(ref.t, ref.x, "C1:", lw=2, label="solve_bvp")
+plotting.trajectory(ref.t, ref.x, ax=ax, label="solve_bvp", style="C1:", lw=2)  # one legend entry
 ax.legend(fontsize=8)
 fig.savefig(OUT / "exact_vs_bvp.png", dpi=100)
