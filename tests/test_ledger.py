@@ -185,3 +185,16 @@ def test_the_band_label_names_what_varies():
 def test_bad_axis_values_are_typed_errors(tmp_path, axes, word):
     with pytest.raises(sprl.InvalidArgumentError, match=f"\\[axes\\] {word}: each value must be"):
         sprl.sweep(study_file(tmp_path, axes=axes), inline=True)
+
+
+def test_a_table_of_other_columns_is_refused_untouched(tmp_path):
+    f, out = study_file(tmp_path, axes="epsilon = [0.2]"), tmp_path / "out"
+    sprl.sweep(f, out=out, inline=True)
+    runs = out / "runs.csv"
+    lines = runs.read_text().splitlines(keepends=True)
+    lines[0] = lines[0].rstrip("\n") + ",extra\n"  # as an sprl with another column would have written it
+    runs.write_text("".join(lines))
+    before = runs.read_bytes()
+    with pytest.raises(sprl.InvalidArgumentError, match="columns differ"):
+        sprl.sweep(f, out=out, inline=True)
+    assert runs.read_bytes() == before  # no row "repaired" away

@@ -113,20 +113,21 @@ class Ledger:
             return []
         data = self.path.read_bytes()
         lines = data.split(b"\n")
-        # A last line without its newline was cut short by a kill or a full disk: drop it.
         complete, torn = lines[:-1], lines[-1]
-        if complete and self._fields(complete[-1]) != len(self.cols):
+        # The header first, before any repair: a file of other columns is refused untouched.
+        if complete and next(csv.reader([complete[0].decode("utf-8", "replace")]), []) != self.cols:
+            raise InvalidArgumentError(
+                f"{self.path} holds another study's runs (its columns differ); use another --out"
+            )
+        # A last line without its newline, or with the wrong field count, was cut short by a kill or a full
+        # disk: drop it (its run is done again).
+        if len(complete) > 1 and self._fields(complete[-1]) != len(self.cols):
             torn = complete.pop() + b"\n" + torn
         if torn:
             with self.path.open("r+b") as f:
                 f.truncate(sum(len(line) + 1 for line in complete))
         if not complete:
             return []
-        header = next(csv.reader([complete[0].decode("utf-8", "replace")]))
-        if header != self.cols:
-            raise InvalidArgumentError(
-                f"{self.path} holds another study's runs (its columns differ); use another --out"
-            )
         rows = []
         for number, line in enumerate(complete[1:], start=2):
             values = next(csv.reader([line.decode("utf-8", "replace")]), [])
