@@ -179,6 +179,7 @@ def test_options_as_a_dict_are_checked_like_the_dataclass():
         sprl.explore(p, {"interval": "0.01"}, t1=1.0)
     with pytest.raises(sprl.InvalidArgumentError, match="LearningOptions"):
         sprl.learn_regulators(p, options=3)
+    assert sprl.learn_regulators(p, options=None).Ka.tobytes() == sprl.learn_regulators(p).Ka.tobytes()
 
 
 @pytest.fixture(scope="module")

@@ -252,8 +252,9 @@ class LearningOptions:
 
 
 def as_options(options: Any) -> LearningOptions:
-    """The one conversion of an ``options`` argument: a :class:`LearningOptions`, or a mapping of its
-    fields (as a study file's ``[learning]`` table), checked as the constructor checks them.
+    """The one conversion of an ``options`` argument: a :class:`LearningOptions`, a mapping of its
+    fields (as a study file's ``[learning]`` table), checked as the constructor checks them, or None
+    for the defaults.
 
     Raises
     ------
@@ -262,6 +263,8 @@ def as_options(options: Any) -> LearningOptions:
     """
     if isinstance(options, LearningOptions):
         return options
+    if options is None:
+        return LearningOptions()
     if isinstance(options, Mapping):
         unknown = sorted(set(map(str, options)) - set(LearningOptions.__dataclass_fields__))
         if unknown:
