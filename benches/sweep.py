@@ -13,11 +13,11 @@ Usage: python benches/sweep.py [--runs N]
 import argparse
 import time
 
-from dask.distributed import Client, LocalCluster
+from dask.distributed import Client
 
 import sprl
 from sprl.reproduction import PAPER_DATA
-from sprl.sweep import SINGLE_THREAD_ENV, Study
+from sprl.sweep import Study, local_cluster
 
 
 def study(kind: str, runs: int) -> Study:
@@ -41,15 +41,7 @@ def main():
     clients = {}
     for n in (1, 2):
         t0 = time.perf_counter()
-        cluster = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=":0",
-            env=SINGLE_THREAD_ENV,
-            silence_logs=40,
-        )
-        clients[n] = Client(cluster)
+        clients[n] = Client(local_cluster(n))
         print(f"LocalCluster of {n} worker(s) started in {time.perf_counter() - t0:.2f} s")
     for kind, runs in (("small", args.runs), ("large", max(40, args.runs // 5))):
         st = study(kind, runs)

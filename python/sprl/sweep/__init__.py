@@ -39,6 +39,7 @@ scheduler address. ``inline=True`` runs in this process (no Dask).
 
 from .engine import SINGLE_THREAD_ENV as SINGLE_THREAD_ENV
 from .engine import SweepResult as SweepResult
+from .engine import local_cluster as local_cluster
 from .engine import sweep as sweep
 from .run import run_point as run_point
 from .study import PROBLEM_AXES as PROBLEM_AXES

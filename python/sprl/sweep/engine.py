@@ -142,6 +142,22 @@ def sweep(
     return SweepResult(rows, summary, files, time.perf_counter() - start, len(done))
 
 
+def local_cluster(workers: int) -> Any:
+    """The default cluster: a ``LocalCluster`` of ``workers`` single-threaded worker processes that leave
+    Ctrl-C to this process."""
+    from dask.distributed import LocalCluster
+
+    with _workers_ignore_ctrl_c():
+        return LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            env=SINGLE_THREAD_ENV,
+            silence_logs=40,
+        )
+
+
 @contextlib.contextmanager
 def _workers_ignore_ctrl_c():
     """Ctrl-C in a terminal signals the whole process group: the local workers, started with SIGINT
@@ -184,7 +200,7 @@ def _connect(Client: Any, address: str) -> Any:
 
 def _run_dask(study: Study, tasks: list, client: Any, workers: int | None, chunk: int | None, record, say) -> None:
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, as_completed
     except ImportError:
         raise InvalidArgumentError(
             "sprl sweep runs on Dask: pip install 'sprl[distributed]' (or pass inline=True / "
@@ -193,17 +209,7 @@ def _run_dask(study: Study, tasks: list, client: Any, workers: int | None, chunk
     own = None
     if client is None or isinstance(client, str):
         if client is None:
-            n = workers or os.cpu_count() or 1
-            with _workers_ignore_ctrl_c():
-                cluster = LocalCluster(
-                    n_workers=n,
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address=":0",
-                    env=SINGLE_THREAD_ENV,
-                    silence_logs=40,
-                )
-            own = Client(cluster)
+            own = Client(local_cluster(workers or os.cpu_count() or 1))
         else:
             own = _connect(Client, client)
         client = own

@@ -235,6 +235,17 @@ fn sign_function(h: &DMatrix<f64>) -> Option<DMatrix<f64>> {
     None
 }
 
+/// The Hamiltonian `M_H = [[A, −S], [−Q, −A']]`.
+pub fn hamiltonian(a: &DMatrix<f64>, s: &DMatrix<f64>, q: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = a.nrows();
+    let mut h = DMatrix::<f64>::zeros(2 * n, 2 * n);
+    h.view_mut((0, 0), (n, n)).copy_from(a);
+    h.view_mut((0, n), (n, n)).copy_from(&(-s));
+    h.view_mut((n, 0), (n, n)).copy_from(&(-q));
+    h.view_mut((n, n), (n, n)).copy_from(&(-a.transpose()));
+    h
+}
+
 /// The stabilizing root of `A'P + PA − PSP + Q = 0` (S = BR⁻¹B') and its gain.
 ///
 /// Errors with `Assumption` when the pair has no stabilizing root to rounding
@@ -244,11 +255,7 @@ pub fn care(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f6
     let n = a.nrows();
     let rinv = inverse(r, "R")?;
     let s = b * &rinv * b.transpose();
-    let mut h = DMatrix::<f64>::zeros(2 * n, 2 * n);
-    h.view_mut((0, 0), (n, n)).copy_from(a);
-    h.view_mut((0, n), (n, n)).copy_from(&(-&s));
-    h.view_mut((n, 0), (n, n)).copy_from(&(-q));
-    h.view_mut((n, n), (n, n)).copy_from(&(-a.transpose()));
+    let h = hamiltonian(a, &s, q);
     let no_root = |detail: String| SprlError::Assumption { what: "the frozen pair's Riccati equation".into(), detail };
     let w = sign_function(&h).ok_or_else(|| {
         no_root(

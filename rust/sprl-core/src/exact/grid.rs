@@ -12,7 +12,9 @@
 use super::model::Model;
 use crate::error::{invalid, Result, SprlError};
 use crate::layers::LAYER_CUTOFF;
+use crate::plant::spectral_radius;
 use crate::problem::LqProblem;
+use crate::riccati::hamiltonian;
 use nalgebra::DMatrix;
 
 /// The exact solver's step budget (about 7 µs per step for n = 1: 30 s).
@@ -40,22 +42,13 @@ pub fn layer_decay(problem: &LqProblem, ka: &DMatrix<f64>, kb: &DMatrix<f64>) ->
 }
 
 /// The largest `|eig(M_H)|` over the horizon, `M_H = [[A, −S], [−Q, −A']]`.
-fn hamiltonian_radius(model: &Model<'_>, problem: &LqProblem, constant: bool) -> Result<f64> {
-    let n = problem.states();
+fn hamiltonian_radius(model: &Model<'_>, horizon: f64) -> Result<f64> {
     let taus: Vec<f64> =
-        if constant { vec![0.0] } else { (0..RHO_TAUS).map(|k| k as f64 / (RHO_TAUS - 1) as f64).collect() };
+        if model.is_constant() { vec![0.0] } else { (0..RHO_TAUS).map(|k| k as f64 / (RHO_TAUS - 1) as f64).collect() };
     let mut rho = 0.0f64;
     for tau in taus {
-        let f = model.at(tau * problem.horizon())?;
-        let mut h = DMatrix::<f64>::zeros(2 * n, 2 * n);
-        h.view_mut((0, 0), (n, n)).copy_from(&f.a);
-        h.view_mut((0, n), (n, n)).copy_from(&(-&f.s));
-        h.view_mut((n, 0), (n, n)).copy_from(&(-&f.q));
-        h.view_mut((n, n), (n, n)).copy_from(&(-f.a.transpose()));
-        let eig = crate::riccati::eigenvalues(&h).ok_or_else(|| SprlError::NonFinite {
-            what: "the Hamiltonian M_H's eigenvalues (check the coefficients' magnitudes)".into(),
-        })?;
-        rho = eig.iter().map(|z| z.norm()).fold(rho, f64::max);
+        let f = model.at(tau * horizon)?;
+        rho = rho.max(spectral_radius(&hamiltonian(&f.a, &f.s, &f.q)));
     }
     if !rho.is_finite() {
         return Err(SprlError::NonFinite {
@@ -70,7 +63,7 @@ fn hamiltonian_radius(model: &Model<'_>, problem: &LqProblem, constant: bool) ->
 pub fn exact_grid(problem: &LqProblem, mu: f64, step: Option<f64>) -> Result<Vec<f64>> {
     let horizon = problem.horizon();
     let model = Model::new(problem)?;
-    let rho = hamiltonian_radius(&model, problem, model.is_constant())?;
+    let rho = hamiltonian_radius(&model, horizon)?;
     let h = match step {
         None => (FINE_STEP / rho).min(horizon / 1000.0),
         Some(h) => h,
