@@ -36,6 +36,8 @@ def made():
         "BVPReference": sprl.solve_bvp_reference(p),
         "Regulator": ra,
         "CompositeGains": gains,
+        "EndCoefficients": sprl.EndCoefficients.of(p, "terminal"),
+        "LayerCorrection": sprl.layer_correction(sprl.EndCoefficients.of(p, "initial"), "initial"),
         "Controller": gains.controller(horizon=p.horizon, x0=p.x0, xT=p.xT),
         "ClosedLoop": run,
         "Plant": sprl.Plant.from_problem(p),

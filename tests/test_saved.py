@@ -41,7 +41,8 @@ def test_a_saved_controller_reproduces_its_controls_in_a_fresh_process(learned, 
     subprocess.run([sys.executable, "-c", script, str(path), str(pathlib.Path(__file__).parent), out], check=True)
     assert np.load(out).tobytes() == expected.tobytes()
     meta = json.loads(str(np.load(path)["meta"]))
-    assert meta["format"] == "sprl.controller" and meta["version"] == sprl.saved.FORMAT_VERSION
+    # First-order files stay version 1, which older sprl reads.
+    assert meta["format"] == "sprl.controller" and meta["version"] == 1
     assert meta["metadata"]["estimate_Ka"] == learned.initial.error_estimate.total and meta["source"] == "learned"
 
 

@@ -45,7 +45,15 @@ from .errors import (
 )
 from .exact import BVPReference, ExactSolution, solve_bvp_reference, solve_exact
 from .expr import compile_expression
-from .layers import Regulator, initial_regulator, regulator_from_matrices, terminal_regulator
+from .layers import (
+    EndCoefficients,
+    LayerCorrection,
+    Regulator,
+    initial_regulator,
+    layer_correction,
+    regulator_from_matrices,
+    terminal_regulator,
+)
 from .learning import (
     Episode,
     ErrorEstimate,
@@ -97,6 +105,9 @@ __all__ = [
     "initial_regulator",
     "terminal_regulator",
     "regulator_from_matrices",
+    "EndCoefficients",
+    "LayerCorrection",
+    "layer_correction",
     "CompositeGains",
     "Controller",
     "ClosedLoop",

@@ -9,8 +9,15 @@ frozen classes (:class:`Additive`, :class:`Feedback`, :class:`Switching`,
 :class:`Replanned`); each runs as one call into the Rust core.
 
 Gains and layer matrices may come from any source: the model
-(:meth:`CompositeGains.from_regulators`) or learning
-(:meth:`CompositeGains.from_estimates`).
+(:meth:`CompositeGains.from_regulators`, :meth:`CompositeGains.from_problem`)
+or learning (:meth:`CompositeGains.from_estimates`).
+
+**Order 2.** With each end's coefficients and their rates
+(:class:`sprl.EndCoefficients`), each layer is corrected to first order in ε
+(:meth:`CompositeGains.second_order`): the composite is then ``O(ε²)`` off
+the optimum instead of ``O(ε)``. The additive and feedback forms support it
+(the feedback form applies ``K_a`` to the deviation from the predicted
+``x_a + x_b``); the switching and re-planned forms are first-order only.
 
 :class:`Controller` is the same control law outside sprl's simulator,
 ``u = controller(t, x)`` (:meth:`CompositeGains.controller`). Its forms:
@@ -32,6 +39,7 @@ Gains and layer matrices may come from any source: the model
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -42,7 +50,7 @@ from ._arrays import as_matrix, as_number
 from .display import Tabular
 from .errors import InvalidArgumentError
 from .exact import ExactSolution
-from .layers import Regulator
+from .layers import EndCoefficients, Regulator, initial_regulator, terminal_regulator
 from .problem import Problem
 from .pycontrol import iosystem
 
@@ -58,6 +66,8 @@ __all__ = [
     "Replanned",
     "FORMS",
     "as_form",
+    "as_order",
+    "ORDERS",
     "boundary_split",
     "simulate_composite",
     "compare",
@@ -134,6 +144,17 @@ FORMS: dict[str, Form] = {f.name: f for f in (Additive(), Feedback(), Switching(
 assert tuple(FORMS) == tuple(_core.FORMS), "the forms are the core's"
 
 
+#: The composite's orders in ε: the paper's (1) and the corrected one (2).
+ORDERS = (1, 2)
+
+
+def as_order(order) -> int:
+    """``order`` checked: 1 or 2."""
+    if isinstance(order, bool) or order not in ORDERS:
+        raise InvalidArgumentError(f"order must be 1 or 2, got {order!r}")
+    return int(order)
+
+
 def as_form(form: str | Form) -> Form:
     """A :class:`Form` from itself or its name."""
     if isinstance(form, Form):
@@ -154,6 +175,9 @@ class CompositeGains:
         ``A(0) - B(0) K_a`` and ``A(1) - B(1) K_b`` (model or estimates).
     source : str
         ``"model"`` or ``"learned"``.
+    ends : (EndCoefficients, EndCoefficients) or None
+        The initial and terminal ends' coefficients and rates a second-order composite is corrected from;
+        None for the paper's first-order composite. :attr:`order` is 2 when given.
 
     Raises
     ------
@@ -175,23 +199,66 @@ class CompositeGains:
     Ma: np.ndarray
     Mb: np.ndarray
     source: str = "model"
+    ends: tuple[EndCoefficients, EndCoefficients] | None = None
     core: Any = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         # The one conversion rule: arrays of real numbers, whatever was passed (lists included).
         for name in ("Ka", "Kb", "Ma", "Mb"):
             object.__setattr__(self, name, as_matrix(getattr(self, name), name))
-        object.__setattr__(self, "core", _core.CompositeGains(self.Ka, self.Kb, self.Ma, self.Mb))
+        ends = self.ends
+        if ends is not None:
+            if not (isinstance(ends, tuple) and len(ends) == 2 and all(isinstance(e, EndCoefficients) for e in ends)):
+                raise InvalidArgumentError(
+                    f"ends must be None or a pair (initial, terminal) of sprl.EndCoefficients, got {ends!r}"
+                )
+            ends = tuple(e.astuple() for e in ends)
+        object.__setattr__(self, "core", _core.CompositeGains(self.Ka, self.Kb, self.Ma, self.Mb, ends))
+
+    @property
+    def order(self) -> int:
+        """1 (the paper's composite, O(ε)) or 2 (corrected from :attr:`ends`, O(ε²))."""
+        return 1 if self.ends is None else 2
 
     @classmethod
     def from_regulators(cls, initial: Regulator, terminal: Regulator, *, source: str = "model") -> CompositeGains:
         return cls(initial.K, terminal.K, initial.closed_loop, terminal.closed_loop, source)
 
     @classmethod
-    def from_estimates(cls, Ka, Kb, A0, B0, A1, B1, *, source: str = "learned") -> CompositeGains:
-        """From gains and (estimated) frozen pairs ``(A0, B0)`` at τ = 0 and ``(A1, B1)`` at τ = 1."""
+    def from_problem(cls, problem: Problem, *, order: int = 1) -> CompositeGains:
+        """The model's composite: its boundary-layer regulators, corrected to second order from the
+        coefficients' exact rates at both ends when ``order=2``.
+
+        >>> import sprl
+        >>> gains = sprl.CompositeGains.from_problem(sprl.paper_example(epsilon=0.1), order=2)
+        >>> gains.order
+        2
+        """
+        order = as_order(order)
+        gains = cls.from_regulators(initial_regulator(problem), terminal_regulator(problem))
+        if order == 1:
+            return gains
+        return gains.second_order(EndCoefficients.of(problem, "initial"), EndCoefficients.of(problem, "terminal"))
+
+    @classmethod
+    def from_estimates(
+        cls, Ka, Kb, A0, B0, A1, B1, *, source: str = "learned", ends: tuple | None = None
+    ) -> CompositeGains:
+        """From gains and (estimated) frozen pairs ``(A0, B0)`` at τ = 0 and ``(A1, B1)`` at τ = 1, and, for
+        a second-order composite, the ends' (estimated) coefficients and rates."""
         Ka, Kb, A0, B0, A1, B1 = (np.asarray(v, dtype=float) for v in (Ka, Kb, A0, B0, A1, B1))
-        return cls(Ka, Kb, A0 - B0 @ Ka, A1 - B1 @ Kb, source)
+        return cls(Ka, Kb, A0 - B0 @ Ka, A1 - B1 @ Kb, source, ends)
+
+    def second_order(self, initial: EndCoefficients, terminal: EndCoefficients) -> CompositeGains:
+        """The same gains with each layer corrected to first order in ε from its end's coefficients and
+        rates: an ``O(ε²)`` composite (see the module docs).
+
+        Raises
+        ------
+        AssumptionError
+            A corrected layer does not decay (at a short horizon the correction is not small).
+        """
+        return dataclasses.replace(self, ends=(initial, terminal))
 
     def controller(
         self,

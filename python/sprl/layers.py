@@ -1,17 +1,34 @@
 """Boundary-layer decomposition (the paper's Section III): the initial
-regulator at τ = 0 and the terminal regulator at τ = 1 in reversed time."""
+regulator at τ = 0 and the terminal regulator at τ = 1 in reversed time, and
+each layer's first correction for the second-order composite (issue 22):
+:class:`EndCoefficients` and :func:`layer_correction`."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
+from . import _core
+from ._arrays import as_matrix
 from .errors import InvalidArgumentError
 from .problem import Problem
 from .riccati import lqr
 
-__all__ = ["Regulator", "initial_regulator", "terminal_regulator", "regulator_from_matrices"]
+__all__ = [
+    "Regulator",
+    "initial_regulator",
+    "terminal_regulator",
+    "regulator_from_matrices",
+    "EndCoefficients",
+    "LayerCorrection",
+    "layer_correction",
+    "SIDES",
+]
+
+#: The two boundary layers, by the end of the horizon they sit at.
+SIDES = {"initial": 0.0, "terminal": 1.0}
 
 
 @dataclass(frozen=True)
@@ -127,3 +144,90 @@ def terminal_regulator(problem: Problem) -> Regulator:
     (array([[-2.76204994]]), array([[-2.76204994]]), array([[1.56204994]]))
     """
     return regulator_from_matrices("terminal", *problem.at(1.0))
+
+
+@dataclass(frozen=True)
+class EndCoefficients:
+    """The coefficients at one end of the horizon and their rates: what the second-order composite needs
+    of that end.
+
+    Attributes
+    ----------
+    A, B, Q, R : ndarray
+        Frozen at τ = 0 (the initial end) or τ = 1 (the terminal end), in forward time.
+    A_rate, B_rate, Q_rate, R_rate : ndarray
+        Their rates in physical time, ``dA/dt = ε dA/dτ`` and so on, in forward time. From a model,
+        :meth:`of`; from data, the learned drift of the end's window (:meth:`LearningResult.composite_gains`).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    A_rate: np.ndarray
+    B_rate: np.ndarray
+    Q_rate: np.ndarray
+    R_rate: np.ndarray
+
+    FIELDS: ClassVar[tuple] = ("A", "B", "Q", "R", "A_rate", "B_rate", "Q_rate", "R_rate")
+
+    def __post_init__(self):
+        for name in self.FIELDS:
+            object.__setattr__(self, name, as_matrix(getattr(self, name), name))
+
+    @classmethod
+    def of(cls, problem: Problem, side: str) -> EndCoefficients:
+        """The model's coefficients at the ``"initial"`` (τ = 0) or ``"terminal"`` (τ = 1) end, with their
+        exact rates (the core differentiates each coefficient's representation, divided by T).
+
+        >>> import sprl
+        >>> end = sprl.EndCoefficients.of(sprl.paper_example(epsilon=0.1), "terminal")
+        >>> end.A, end.A_rate
+        (array([[-1.2]]), array([[-0.02]]))
+        """
+        if side not in SIDES:
+            raise InvalidArgumentError(f"side must be 'initial' or 'terminal', got {side!r}")
+        return cls(*problem.core.end_coefficients(SIDES[side]))
+
+    def astuple(self) -> tuple:
+        """The eight matrices in :attr:`FIELDS` order (the core's layout)."""
+        return tuple(getattr(self, name) for name in self.FIELDS)
+
+
+@dataclass(frozen=True)
+class LayerCorrection:
+    """One boundary layer's first-order correction (the method page's "Second order" section).
+
+    Attributes
+    ----------
+    side : {"initial", "terminal"}
+    P0 : ndarray, shape (n, n)
+        The frozen root at the end: stabilizing (initial) or anti-stabilizing (terminal).
+    P_rate : ndarray, shape (n, n)
+        ``dP₀/dt = ε dP₀/dτ``, from ``F₀'Ṗ₀ + Ṗ₀F₀ = −(Ȧ'P₀ + P₀Ȧ − P₀ṠP₀ + Q̇)``, ``F₀ = A − SP₀``.
+    P1 : ndarray, shape (n, n)
+        ``εP₁``, from ``F₀'X + XF₀ = −Ṗ₀``: the slow Riccati solution is ``P₀(τ) + εP₁(τ) + O(ε²)``.
+    K_rate, K1 : ndarray, shape (m, n)
+        ``dK₀/dt`` and ``εK₁ = R⁻¹B'(εP₁)``: the layer's gain is ``K₀ + K1 ± s K_rate`` at ``s`` from its end.
+    """
+
+    side: str
+    P0: np.ndarray
+    P_rate: np.ndarray
+    P1: np.ndarray
+    K_rate: np.ndarray
+    K1: np.ndarray
+
+
+def layer_correction(end: EndCoefficients, side: str) -> LayerCorrection:
+    """The ``"initial"`` or ``"terminal"`` layer's correction from its end's coefficients and rates.
+
+    >>> import sprl
+    >>> p = sprl.paper_example(epsilon=0.1)
+    >>> c = sprl.layer_correction(sprl.EndCoefficients.of(p, "initial"), "initial")
+    >>> round(float(c.P_rate[0, 0]), 6), round(float(c.P1[0, 0]), 6)
+    (-0.005858, -0.002071)
+    """
+    if not isinstance(end, EndCoefficients):
+        raise InvalidArgumentError(f"end must be an EndCoefficients, got {type(end).__name__}")
+    return LayerCorrection(side, *_core.layer_correction(end.astuple(), side))

@@ -4,13 +4,17 @@ Learn on the bench, deploy on the target: :func:`save` writes a :class:`Composit
 :class:`Controller` to one ``.npz`` file, and :func:`load` reads it back in any process with a compatible
 sprl. The file is numpy's ``npz`` (read with ``allow_pickle=False``: loading a file never runs code) with
 
-* arrays ``Ka``, ``Kb`` (m, n), ``Ma``, ``Mb`` (n, n), and for a controller ``x0``, ``xT`` (n,);
+* arrays ``Ka``, ``Kb`` (m, n), ``Ma``, ``Mb`` (n, n), and for a controller ``x0``, ``xT`` (n,); for a
+  second-order composite also each end's coefficients and rates, ``initial_A``, ..., ``terminal_R_rate``
+  (:attr:`sprl.EndCoefficients.FIELDS`);
 * ``meta``, a JSON string: ``format`` (``"sprl.gains"`` or ``"sprl.controller"``), ``version``
   (:data:`FORMAT_VERSION`), ``sprl_version``, ``source`` (``"model"`` or ``"learned"``), for a controller
   ``horizon``, ``t0``, ``form`` (its name and options) and ``sample_time``, and the caller's ``metadata``.
 
 A controller is rebuilt from exactly these numbers by the same core law, so it reproduces
-``u = ctrl(t, x)`` bit for bit. A file of a newer format version is refused.
+``u = ctrl(t, x)`` bit for bit. A file of a newer format version is refused. Second-order files are
+version 2 (a version-1 reader would drop the correction and deploy the first-order law); first-order
+files stay version 1.
 """
 
 from __future__ import annotations
@@ -24,11 +28,13 @@ import numpy as np
 from . import _core
 from .composite import FORMS, CompositeGains, Controller, Replanned
 from .errors import InvalidArgumentError
+from .layers import SIDES, EndCoefficients
 
 __all__ = ["save", "load", "FORMAT_VERSION"]
 
-#: The format version this sprl writes and the newest it reads.
-FORMAT_VERSION = 1
+#: The newest format version this sprl writes and reads (2: second-order composites; first-order files
+#: are written as version 1, which older sprl reads).
+FORMAT_VERSION = 2
 
 _GAINS, _CONTROLLER = "sprl.gains", "sprl.controller"
 
@@ -65,12 +71,14 @@ def save(obj: CompositeGains | Controller, path: str | Path, *, metadata: dict |
         raise InvalidArgumentError(f"save takes CompositeGains or a Controller, got {type(obj).__name__}")
     meta: dict[str, Any] = {
         "format": kind,
-        "version": FORMAT_VERSION,
+        "version": gains.order,
         "sprl_version": _core.VERSION,
         "source": gains.source,
         "metadata": metadata or {},
     }
     arrays = {"Ka": gains.Ka, "Kb": gains.Kb, "Ma": gains.Ma, "Mb": gains.Mb}
+    for side, end in zip(SIDES, gains.ends or ()):
+        arrays.update({f"{side}_{name}": getattr(end, name) for name in EndCoefficients.FIELDS})
     if isinstance(obj, Controller):
         form = obj.form
         meta.update(
@@ -117,7 +125,10 @@ def load(path: str | Path) -> CompositeGains | Controller:
             f"{meta.get('sprl_version')}): upgrade sprl"
         )
     try:
-        gains = CompositeGains(arrays["Ka"], arrays["Kb"], arrays["Ma"], arrays["Mb"], meta["source"])
+        ends = None
+        if version >= 2:
+            ends = tuple(EndCoefficients(*(arrays[f"{side}_{f}"] for f in EndCoefficients.FIELDS)) for side in SIDES)
+        gains = CompositeGains(arrays["Ka"], arrays["Kb"], arrays["Ma"], arrays["Mb"], meta["source"], ends)
         if kind == _GAINS:
             return gains
         options = dict(meta["form"])

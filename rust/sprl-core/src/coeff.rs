@@ -165,6 +165,38 @@ impl Coefficient {
         }
     }
 
+    /// `dC/dτ` at `tau` (a matrix; allocates). Exact for each representation; a
+    /// piecewise cubic gives its piece's derivative (one-sided at a break: the
+    /// piece on the right, and at τ = 1 the last piece), so a table's kink
+    /// inside an end's boundary layer is not seen by its end's derivative.
+    pub fn derivative(&self, tau: f64) -> DMatrix<f64> {
+        let (r, c) = self.shape();
+        let mut out = DMatrix::zeros(r, c);
+        match self {
+            Coefficient::Constant(_) => {}
+            Coefficient::Polynomial(terms) => {
+                // Horner on Σ k C_k τ^(k-1).
+                for (k, t) in terms.iter().enumerate().skip(1).rev() {
+                    for (o, v) in out.as_mut_slice().iter_mut().zip(t.as_slice()) {
+                        *o = *o * tau + k as f64 * v;
+                    }
+                }
+            }
+            Coefficient::PiecewiseCubic { breaks, coeffs, rows, cols } => {
+                let len = rows * cols;
+                let pieces = breaks.len() - 1;
+                let i = breaks.partition_point(|&b| b <= tau).saturating_sub(1).min(pieces - 1);
+                let s = tau - breaks[i];
+                let base = i * 4 * len;
+                for (e, o) in out.as_mut_slice().iter_mut().enumerate() {
+                    let (c0, c1, c2) = (coeffs[base + e], coeffs[base + len + e], coeffs[base + 2 * len + e]);
+                    *o = (3.0 * c0 * s + 2.0 * c1) * s + c2;
+                }
+            }
+        }
+        out
+    }
+
     /// The coefficient at `tau` as a matrix (allocates; not for inner loops).
     pub fn eval(&self, tau: f64) -> DMatrix<f64> {
         let (r, c) = self.shape();
@@ -204,6 +236,28 @@ mod tests {
         let p = Coefficient::piecewise_cubic(breaks, coeffs, 1, 1).unwrap();
         for &t in &[0.0, 0.1, 0.5, 0.77, 1.0, 1.2] {
             assert!((p.eval(t)[(0, 0)] - f(t)).abs() < 1e-14, "tau = {t}");
+        }
+    }
+
+    #[test]
+    fn derivatives_are_exact() {
+        let c = |v: f64| DMatrix::from_element(1, 1, v);
+        let p = Coefficient::polynomial(vec![c(1.0), c(0.5), c(3.0), c(-2.0)]).unwrap();
+        for &t in &[0.0, 0.3, 1.0] {
+            let d = 0.5 + 6.0 * t - 6.0 * t * t;
+            assert!((p.derivative(t)[(0, 0)] - d).abs() < 1e-14, "tau = {t}");
+        }
+        assert_eq!(Coefficient::constant(c(2.0)).unwrap().derivative(0.5)[(0, 0)], 0.0);
+        let f = |t: f64| t * t * t - 2.0 * t + 1.0;
+        let (df, ddf) = (|t: f64| 3.0 * t * t - 2.0, |t: f64| 6.0 * t);
+        let breaks = vec![0.0, 0.5, 1.0];
+        let mut coeffs = vec![];
+        for &b in &breaks[..2] {
+            coeffs.extend([1.0, ddf(b) / 2.0, df(b), f(b)]);
+        }
+        let s = Coefficient::piecewise_cubic(breaks, coeffs, 1, 1).unwrap();
+        for &t in &[0.0, 0.2, 0.5, 1.0] {
+            assert!((s.derivative(t)[(0, 0)] - df(t)).abs() < 1e-14, "tau = {t}");
         }
     }
 

@@ -5,6 +5,7 @@
 //! (anti-Hurwitz), the layers are `x_a(t) = e^{M_a t} a`, decaying forward,
 //! and `x_b(t) = e^{M_b (t - T)} b`, decaying backward from T.
 use crate::error::{check_matrix, check_vector, Result, SprlError};
+use crate::second_order::{corrected_loop, correction, frozen_root, EndCoefficients, LayerSystem};
 use nalgebra::DMatrix;
 
 /// A layer counts as decayed once it is below `e^{-LAYER_CUTOFF}` ≈ 2.3e-16
@@ -25,6 +26,13 @@ pub struct CompositeGains {
     /// M_a = A(0) - B(0) K_a and M_b = A(1) - B(1) K_b, n × n.
     pub ma: DMatrix<f64>,
     pub mb: DMatrix<f64>,
+    /// Each layer as a system in its decaying direction: first order from
+    /// the gains and layer matrices, or corrected to second order
+    /// ([`CompositeGains::second_order`]).
+    pub initial: LayerSystem,
+    pub terminal: LayerSystem,
+    /// The ends a second-order composite was corrected from (None: first order).
+    pub ends: Option<Box<(EndCoefficients, EndCoefficients)>>,
 }
 
 impl CompositeGains {
@@ -47,11 +55,60 @@ impl CompositeGains {
         }
         require_decay("Ma = A(0) - B(0) K_a", &ma, 1.0)?;
         require_decay("Mb = A(1) - B(1) K_b", &mb, -1.0)?;
-        Ok(CompositeGains { ka, kb, ma, mb })
+        let initial = LayerSystem::first_order(&ka, &ma, 1.0);
+        let terminal = LayerSystem::first_order(&kb, &mb, -1.0);
+        Ok(CompositeGains { ka, kb, ma, mb, initial, terminal, ends: None })
+    }
+
+    /// The same gains with each layer corrected to second order from its
+    /// end's coefficients and their rates (`crate::second_order`): the
+    /// frozen roots are solved from the ends' (A, B, Q, R), so for learned
+    /// gains from the estimated pairs.
+    pub fn second_order(&self, initial: &EndCoefficients, terminal: &EndCoefficients) -> Result<Self> {
+        let (m, n) = self.ka.shape();
+        for (what, end) in [("the initial end", initial), ("the terminal end", terminal)] {
+            end.check()?;
+            if end.b.shape() != (n, m) {
+                return Err(SprlError::DimensionMismatch {
+                    what: format!("{what}'s B"),
+                    expected: format!("({n}, {m}), the gains' shape transposed"),
+                    found: format!("{:?}", end.b.shape()),
+                });
+            }
+        }
+        let ca = correction(initial, &frozen_root(initial, 1.0)?)?;
+        let cb = correction(terminal, &frozen_root(terminal, -1.0)?)?;
+        // The corrected loops must still decay: at a short horizon the O(ε) terms are O(1).
+        let short = "(the O(ε) correction is not small at this horizon: use a longer horizon or order 1)";
+        require_decay(&format!("the corrected Ma + D0 {short}"), &corrected_loop(&self.ma, &ca), 1.0)?;
+        require_decay(&format!("the corrected Mb + D0 {short}"), &corrected_loop(&self.mb, &cb), -1.0)?;
+        Ok(CompositeGains {
+            initial: LayerSystem::second_order(&self.ka, &self.ma, &ca, 1.0),
+            terminal: LayerSystem::second_order(&self.kb, &self.mb, &cb, -1.0),
+            ends: Some(Box::new((initial.clone(), terminal.clone()))),
+            ..self.clone()
+        })
     }
 
     pub fn states(&self) -> usize {
         self.ma.nrows()
+    }
+
+    /// 1, or 2 for a second-order composite.
+    pub fn order(&self) -> usize {
+        self.initial.order
+    }
+
+    /// An `InvalidArgument` error for `what` (a form or a quantity) that has
+    /// no second-order version.
+    pub fn require_first_order(&self, what: &str) -> Result<()> {
+        if self.order() == 1 {
+            return Ok(());
+        }
+        Err(crate::error::invalid(
+            what,
+            "is defined for the first-order composite only; use form='feedback' or 'additive' with order 2",
+        ))
     }
 }
 
@@ -119,18 +176,19 @@ pub fn solve_split(phi: &DMatrix<f64>, psi: &DMatrix<f64>, x0: &[f64], xt: &[f64
     Ok((ab.as_slice()[..n].to_vec(), ab.as_slice()[n..].to_vec()))
 }
 
-/// The split of the composite's frozen layers over `horizon`:
-/// `Φ = e^{M_a T}`, `Ψ = e^{-M_b T}`.
+/// The split of the composite's layers over `horizon`: `Φ` and `Ψ` their
+/// transitions over T (first order: `Φ = e^{M_a T}`, `Ψ = e^{-M_b T}`).
 pub fn layer_split(gains: &CompositeGains, horizon: f64, x0: &[f64], xt: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
     crate::error::check_positive("horizon", horizon)?;
-    let phi = (&gains.ma * horizon).exp();
-    let psi = (&gains.mb * -horizon).exp();
+    let phi = gains.initial.transition(horizon);
+    let psi = gains.terminal.transition(horizon);
     solve_split(&phi, &psi, x0, xt)
 }
 
 /// `t_c` with `x_a(t_c) = x_b(t_c)`: the paper's switching time, which
 /// exists for scalar plants only.
 pub fn switching_time(gains: &CompositeGains, horizon: f64, x0: &[f64], xt: &[f64]) -> Result<f64> {
+    gains.require_first_order("the switching form")?;
     if gains.states() != 1 {
         return Err(SprlError::DimensionMismatch {
             what: "the switching form".into(),

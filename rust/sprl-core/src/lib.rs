@@ -9,6 +9,7 @@
 //!   rank test, the least-squares frozen pair;
 //! * [`exact`]: the exact fixed-endpoint optimum by the Riccati dichotomy;
 //! * [`layers`]: the boundary layers' split of the endpoint conditions and reach;
+//! * [`second_order`]: the layers' first corrections, for the O(ε²) composite;
 //! * [`sim`]: closed-loop runs of the composite controllers;
 //! * [`linalg`]: small dense kernels and the vech layout;
 //! * [`simd`]: clearing the vector-register state faer's kernels leave behind.
@@ -23,6 +24,7 @@ pub mod linalg;
 pub mod plant;
 pub mod problem;
 pub mod riccati;
+pub mod second_order;
 pub mod sim;
 pub mod simd;
 
@@ -43,4 +45,5 @@ pub use linalg::{unknowns, vech_index, vech_len};
 pub use nalgebra;
 pub use plant::Plant;
 pub use problem::LqProblem;
+pub use second_order::{EndCoefficients, LayerSystem};
 pub use sim::{closed_loop_grid, composite_grid, simulate_composite, ControlLaw, Form, Segment, SimGrid, Trajectory};

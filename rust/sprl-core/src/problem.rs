@@ -62,6 +62,23 @@ impl LqProblem {
     pub fn horizon(&self) -> f64 {
         self.plant.horizon
     }
+
+    /// The coefficients at `tau` and their rates in physical time,
+    /// `d/dt = (1/T) d/dτ`: what the second-order composite needs of an end.
+    pub fn end_coefficients(&self, tau: f64) -> crate::second_order::EndCoefficients {
+        let rate = 1.0 / self.horizon();
+        let (a, b) = (&self.plant.a, &self.plant.b);
+        crate::second_order::EndCoefficients {
+            a: a.eval(tau),
+            b: b.eval(tau),
+            q: self.q.eval(tau),
+            r: self.r.eval(tau),
+            a_rate: a.derivative(tau) * rate,
+            b_rate: b.derivative(tau) * rate,
+            q_rate: self.q.derivative(tau) * rate,
+            r_rate: self.r.derivative(tau) * rate,
+        }
+    }
 }
 
 fn asymmetry(w: &DMatrix<f64>) -> (f64, f64) {

@@ -1,10 +1,10 @@
 //! Composite controllers: gains and layer matrices, the layer split, and the
 //! deployable controller (the core's control law, the one the simulator runs).
-use numpy::PyArray1;
+use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyTuple, PyType};
 use sprl_core::sim::{default_step, Controller};
-use sprl_core::{CompositeGains, ControlLaw, Form, SprlError};
+use sprl_core::{CompositeGains, ControlLaw, EndCoefficients, Form, SprlError};
 
 use crate::convert::{count, mat, np1, npm, vector, VectorPair};
 use crate::errors::{run, to_py, OrRaise};
@@ -29,23 +29,44 @@ pub(crate) struct PyCompositeGains(pub(crate) CompositeGains);
 
 #[pymethods]
 impl PyCompositeGains {
+    /// ``ends``: None (first order) or the two ends' ``(A, B, Q, R, A_rate,
+    /// B_rate, Q_rate, R_rate)`` for the second-order composite.
     #[new]
+    #[pyo3(signature = (ka, kb, ma, mb, ends = None))]
     fn new(
         py: Python<'_>,
         ka: &Bound<'_, PyAny>,
         kb: &Bound<'_, PyAny>,
         ma: &Bound<'_, PyAny>,
         mb: &Bound<'_, PyAny>,
+        ends: Option<(Bound<'_, PyAny>, Bound<'_, PyAny>)>,
     ) -> PyResult<Self> {
         let g = CompositeGains::new(mat(py, ka, "Ka")?, mat(py, kb, "Kb")?, mat(py, ma, "Ma")?, mat(py, mb, "Mb")?);
-        Ok(PyCompositeGains(g.or_raise(py)?))
+        let g = g.or_raise(py)?;
+        let Some((initial, terminal)) = ends else { return Ok(PyCompositeGains(g)) };
+        let (initial, terminal) =
+            (end_coefficients(py, &initial, "the initial end")?, end_coefficients(py, &terminal, "the terminal end")?);
+        Ok(PyCompositeGains(run(py, || g.second_order(&initial, &terminal))?))
     }
 
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyType>, Bound<'py, PyTuple>)> {
         let py = slf.py();
         let g = &slf.get().0;
-        let args = (npm(py, &g.ka), npm(py, &g.kb), npm(py, &g.ma), npm(py, &g.mb)).into_pyobject(py)?;
+        let ends = slf.get().ends(py);
+        let args = (npm(py, &g.ka), npm(py, &g.kb), npm(py, &g.ma), npm(py, &g.mb), ends).into_pyobject(py)?;
         Ok((py.get_type::<PyCompositeGains>(), args))
+    }
+
+    /// 1, or 2 for a second-order composite.
+    #[getter]
+    fn order(&self) -> usize {
+        self.0.order()
+    }
+
+    /// The ends a second-order composite was corrected from, as given (None at first order).
+    #[getter]
+    fn ends(&self, py: Python<'_>) -> Option<(EndTuple, EndTuple)> {
+        self.0.ends.as_ref().map(|e| (end_tuple(py, &e.0), end_tuple(py, &e.1)))
     }
 
     /// ``(a, b) = (x_a(0), x_b(T))`` splitting ``x0`` and ``xT`` over ``horizon``.
@@ -72,6 +93,70 @@ impl PyCompositeGains {
         let (x0, xt) = (vector(py, x0, "x0")?, vector(py, xt, "xT")?);
         run(py, || sprl_core::switching_time(&self.0, horizon, &x0, &xt))
     }
+}
+
+/// An end's eight matrices, in `EndCoefficients`'s order.
+pub(crate) type EndTuple = (
+    Py<PyArray2<f64>>,
+    Py<PyArray2<f64>>,
+    Py<PyArray2<f64>>,
+    Py<PyArray2<f64>>,
+    Py<PyArray2<f64>>,
+    Py<PyArray2<f64>>,
+    Py<PyArray2<f64>>,
+    Py<PyArray2<f64>>,
+);
+
+pub(crate) fn end_tuple(py: Python<'_>, e: &EndCoefficients) -> EndTuple {
+    let m = |x: &sprl_core::nalgebra::DMatrix<f64>| npm(py, x);
+    (m(&e.a), m(&e.b), m(&e.q), m(&e.r), m(&e.a_rate), m(&e.b_rate), m(&e.q_rate), m(&e.r_rate))
+}
+
+/// An `EndCoefficients` from a sequence of its eight matrices.
+fn end_coefficients(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<EndCoefficients> {
+    let names = ["A", "B", "Q", "R", "A_rate", "B_rate", "Q_rate", "R_rate"];
+    let items: Vec<Bound<'_, PyAny>> = obj.try_iter()?.collect::<PyResult<_>>()?;
+    if items.len() != names.len() {
+        let reason = format!("needs the eight matrices {names:?}, got {} items", items.len());
+        return Err(to_py(py, SprlError::InvalidArgument { what: what.into(), reason }));
+    }
+    let m: Vec<_> =
+        items.iter().zip(names).map(|(x, n)| mat(py, x, &format!("{what}'s {n}"))).collect::<PyResult<_>>()?;
+    let mut m = m.into_iter();
+    let mut next = || m.next().expect("eight matrices");
+    Ok(EndCoefficients {
+        a: next(),
+        b: next(),
+        q: next(),
+        r: next(),
+        a_rate: next(),
+        b_rate: next(),
+        q_rate: next(),
+        r_rate: next(),
+    })
+}
+
+type Correction5 = (Py<PyArray2<f64>>, Py<PyArray2<f64>>, Py<PyArray2<f64>>, Py<PyArray2<f64>>, Py<PyArray2<f64>>);
+
+/// One layer's second-order correction from its end's eight matrices:
+/// ``(P0, P_rate, P1, K_rate, K1)``, side ``"initial"`` (the stabilizing root)
+/// or ``"terminal"`` (the anti-stabilizing one).
+#[pyfunction]
+pub(crate) fn layer_correction(py: Python<'_>, end: &Bound<'_, PyAny>, side: &str) -> PyResult<Correction5> {
+    let sign = match side {
+        "initial" => 1.0,
+        "terminal" => -1.0,
+        other => {
+            let reason = format!("side must be 'initial' or 'terminal', got {other:?}");
+            return Err(to_py(py, SprlError::InvalidArgument { what: "layer correction".into(), reason }));
+        }
+    };
+    let end = end_coefficients(py, end, &format!("the {side} end"))?;
+    let c = run(py, || {
+        let p0 = sprl_core::second_order::frozen_root(&end, sign)?;
+        sprl_core::second_order::correction(&end, &p0)
+    })?;
+    Ok((npm(py, &c.p0), npm(py, &c.p_rate), npm(py, &c.p1), npm(py, &c.k_rate), npm(py, &c.k1)))
 }
 
 /// Solves the layer split ``[[I, Ψ], [Φ, I]] [a; b] = [x0; xT]``.

@@ -26,6 +26,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<controller::PyCompositeGains>()?;
     m.add_class::<controller::PyController>()?;
     m.add_function(wrap_pyfunction!(controller::solve_split, m)?)?;
+    m.add_function(wrap_pyfunction!(controller::layer_correction, m)?)?;
     m.add_class::<explore::PyPlant>()?;
     m.add_class::<explore::PyRows>()?;
     m.add_function(wrap_pyfunction!(explore::rows_from_samples, m)?)?;

@@ -153,6 +153,20 @@ impl PyLqProblem {
         Ok(self.exact_trajectory(py, res))
     }
 
+    /// The coefficients at ``tau`` and their rates in physical time
+    /// ``(A, B, Q, R, dA/dt, dB/dt, dQ/dt, dR/dt)``, ``d/dt = (1/T) d/dτ``: an end of
+    /// the second-order composite.
+    fn end_coefficients(&self, py: Python<'_>, tau: f64) -> PyResult<crate::controller::EndTuple> {
+        if !(0.0..=1.0).contains(&tau) {
+            let reason = format!("tau must be in [0, 1], got {tau}");
+            return Err(crate::errors::to_py(
+                py,
+                sprl_core::SprlError::InvalidArgument { what: "end coefficients".into(), reason },
+            ));
+        }
+        Ok(crate::controller::end_tuple(py, &self.0.end_coefficients(tau)))
+    }
+
     /// The exact solver's RK4 grid (step control in the core) for the layer
     /// gains ``K_a`` and ``K_b``, or ``step``'s uniform grid.
     #[pyo3(signature = (ka, kb, *, step = None))]

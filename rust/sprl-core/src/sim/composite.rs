@@ -104,6 +104,7 @@ pub fn simulate_composite(
         }
         Form::Replanned { every, stop_before } => {
             check_replanned(every, stop_before)?;
+            gains.require_first_order("the re-planned form")?;
             let reach = crate::layers::decay_time(&(-&gains.mb), f64::INFINITY);
             let tables = ReplanTables::new(gains, &half, xt, reach)?;
             let last_h = grid.segments.last().map_or(0.0, |s| s.h);
@@ -115,8 +116,9 @@ pub fn simulate_composite(
     }
 }
 
-/// The additive and feedback forms' feedforward from the tabulated layers:
-/// `F_b x_b(t)` plus, additive, `−K_a x_a(t)`.
+/// The additive and feedback forms' feedforward from the tabulated layer
+/// states: the law's maps, `F_b z_b(t)` plus `F_a z_a(t)` where it is not
+/// zero (first order: `(K_a − K_b) x_b` feedback, `−K_a x_a − K_b x_b` additive).
 struct Layers<'a> {
     half: &'a HalfSteps,
     initial: Option<(DMatrix<f64>, InitialWalker)>,
@@ -128,9 +130,8 @@ struct Layers<'a> {
 impl<'a> Layers<'a> {
     fn new(law: &ControlLaw, half: &'a HalfSteps) -> Self {
         let g = &law.gains;
-        let additive = law.form == Form::Additive;
-        let initial = additive.then(|| (-&g.ka, InitialWalker::new(g, half, &law.a, law.reach_a)));
-        let f_b = if additive { -&g.kb } else { &g.ka - &g.kb };
+        let initial = law.feed_a.clone().map(|f_a| (f_a, InitialWalker::new(g, half, &law.a, law.reach_a)));
+        let f_b = law.feed_b.clone();
         let terminal = TerminalTable::new(g, half, law.b(), law.reach_b);
         Layers { half, initial, terminal, f_b, buf: vec![0.0; g.ka.nrows()] }
     }

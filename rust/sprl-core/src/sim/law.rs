@@ -14,6 +14,13 @@
 //!   `Ψ = e^{−M_b s}`, `W = I − ΦΨ` and s = T − t, while the terminal layer
 //!   is above rounding and no later than `stop_before` before T.
 //!
+//! A second-order composite (`crate::second_order`) replaces each layer by
+//! its corrected system `z' = G z`, `x = E z`, `u = −C z`: additive
+//! `u = −C_a z_a − C_b z_b`, feedback `u = −K_a x + (K_a E_a − C_a) z_a +
+//! (K_a E_b − C_b) z_b` (the additive control plus `K_a` on the deviation from
+//! the predicted `x_a + x_b`; at first order the two forms above). The
+//! switching and re-planned forms are first-order only.
+//!
 //! The law evaluates at any t (matrix exponentials of decaying matrices); the
 //! simulator tabulates the same quantities on its grid (`tables.rs`).
 use super::composite::{Form, DEFAULT_STOP_STEPS, MAX_SPLIT_GAIN};
@@ -49,7 +56,10 @@ pub struct ControlLaw {
     samples: usize,
     /// Switching: whether the last sample was at or after `t_c` (None: decide by the time alone).
     switched: Option<bool>,
-    diff: DMatrix<f64>,
+    /// The form's feedforward maps of the layer states `z_a`, `z_b` (m × dim);
+    /// `None` for a map that is zero (the first-order feedback form's `z_a`).
+    pub feed_a: Option<DMatrix<f64>>,
+    pub feed_b: DMatrix<f64>,
 }
 
 impl ControlLaw {
@@ -85,7 +95,11 @@ impl ControlLaw {
         let n = gains.states();
         check_vector("x0", x0, n)?;
         check_vector("xT", xt, n)?;
+        if let Form::Replanned { .. } = form {
+            gains.require_first_order("the re-planned form")?;
+        }
         let (a, b) = layer_split(gains, horizon, x0, xt)?;
+        let (feed_a, feed_b) = feed_maps(gains, form);
         let switching = if form == Form::Switching { Some(switching_time(gains, horizon, x0, xt)?) } else { None };
         Ok(ControlLaw {
             form,
@@ -97,11 +111,12 @@ impl ControlLaw {
             b_split: b,
             switching_time: switching,
             stop_before,
-            reach_a: decay_time(&gains.ma, f64::INFINITY),
-            reach_b: decay_time(&(-&gains.mb), f64::INFINITY),
+            reach_a: decay_time(&gains.initial.g, f64::INFINITY),
+            reach_b: decay_time(&gains.terminal.g, f64::INFINITY),
             samples: 0,
             switched: None,
-            diff: &gains.ka - &gains.kb,
+            feed_a,
+            feed_b,
             gains: gains.clone(),
         })
     }
@@ -161,46 +176,72 @@ impl ControlLaw {
         Ok(rhs)
     }
 
-    /// `x_a(t) = e^{M_a t} a` (zero once below rounding).
-    pub fn x_a(&self, t: f64) -> Vec<f64> {
-        if t > self.reach_a {
-            return vec![0.0; self.a.len()];
-        }
-        ((&self.gains.ma * t.max(0.0)).exp() * nalgebra::DVector::from_column_slice(&self.a)).as_slice().to_vec()
+    /// The initial layer's state `z_a(t) = e^{G_a t} L a` (None once below rounding).
+    fn z_a(&self, t: f64) -> Option<nalgebra::DVector<f64>> {
+        let layer = &self.gains.initial;
+        (t <= self.reach_a).then(|| (&layer.g * t.max(0.0)).exp() * nalgebra::DVector::from_vec(layer.inject(&self.a)))
     }
 
-    /// `x_b(t) = e^{−M_b (T − t)} b` with the current b (zero once below rounding).
-    pub fn x_b(&self, t: f64) -> Vec<f64> {
+    /// The terminal layer's state `z_b(t) = e^{G_b (T − t)} L b` with the current b (None once below rounding).
+    fn z_b(&self, t: f64) -> Option<nalgebra::DVector<f64>> {
         let s = (self.horizon - t).max(0.0);
-        if s > self.reach_b {
-            return vec![0.0; self.b.len()];
-        }
-        ((&self.gains.mb * -s).exp() * nalgebra::DVector::from_column_slice(&self.b)).as_slice().to_vec()
+        let layer = &self.gains.terminal;
+        (s <= self.reach_b).then(|| (&layer.g * s).exp() * nalgebra::DVector::from_vec(layer.inject(&self.b)))
+    }
+
+    /// `x_a(t) = E z_a(t)` (first order: `e^{M_a t} a`; zero once below rounding).
+    pub fn x_a(&self, t: f64) -> Vec<f64> {
+        let e = self.gains.initial.output_map();
+        self.z_a(t).map_or_else(|| vec![0.0; self.a.len()], |z| (e * z).as_slice().to_vec())
+    }
+
+    /// `x_b(t) = E z_b(t)` (first order: `e^{−M_b (T − t)} b`; zero once below rounding).
+    pub fn x_b(&self, t: f64) -> Vec<f64> {
+        let e = self.gains.terminal.output_map();
+        self.z_b(t).map_or_else(|| vec![0.0; self.b.len()], |z| (e * z).as_slice().to_vec())
     }
 
     /// The control `u` (m) at `t` for the measured `x` (n); no state changes.
     pub fn control(&self, t: f64, x: &[f64], u: &mut [f64]) {
         let g = &self.gains;
-        let (m, n) = g.ka.shape();
+        let m = g.ka.nrows();
         let times = |k: &DMatrix<f64>, v: &[f64], out: &mut [f64], sign: f64| {
-            for i in 0..m {
-                out[i] += sign * (0..n).map(|j| k[(i, j)] * v[j]).sum::<f64>();
+            for (i, o) in out.iter_mut().enumerate().take(m) {
+                *o += sign * (0..v.len()).map(|j| k[(i, j)] * v[j]).sum::<f64>();
             }
         };
         u[..m].iter_mut().for_each(|v| *v = 0.0);
         match self.form {
-            Form::Additive => {
-                times(&g.ka, &self.x_a(t), u, -1.0);
-                times(&g.kb, &self.x_b(t), u, -1.0);
-            }
             Form::Switching => {
                 let after = self.switched.unwrap_or(t >= self.switching_time.unwrap_or(f64::INFINITY));
                 times(if after { &g.kb } else { &g.ka }, x, u, -1.0);
             }
-            Form::Feedback | Form::Replanned { .. } => {
-                times(&g.ka, x, u, -1.0);
-                times(&self.diff, &self.x_b(t), u, 1.0);
+            Form::Additive | Form::Feedback | Form::Replanned { .. } => {
+                if self.form != Form::Additive {
+                    times(&g.ka, x, u, -1.0);
+                }
+                if let (Some(f), Some(z)) = (&self.feed_a, self.z_a(t)) {
+                    times(f, z.as_slice(), u, 1.0);
+                }
+                if let Some(z) = self.z_b(t) {
+                    times(&self.feed_b, z.as_slice(), u, 1.0);
+                }
             }
+        }
+    }
+}
+
+/// The feedforward maps of `z_a` and `z_b` for `form` (see the module docs):
+/// additive `−C_a`, `−C_b`; feedback `K_a E_a − C_a` (None when zero, as at
+/// first order) and `K_a E_b − C_b`. The switching form has none.
+pub(crate) fn feed_maps(gains: &CompositeGains, form: Form) -> (Option<DMatrix<f64>>, DMatrix<f64>) {
+    let (ia, tb) = (&gains.initial, &gains.terminal);
+    match form {
+        Form::Additive => (Some(-&ia.c), -&tb.c),
+        _ => {
+            let fa = &gains.ka * ia.output_map() - &ia.c;
+            let fa = (fa.iter().any(|v| *v != 0.0)).then_some(fa);
+            (fa, &gains.ka * tb.output_map() - &tb.c)
         }
     }
 }

@@ -73,8 +73,9 @@ impl HalfSteps {
     }
 }
 
-/// `x_a` at increasing half points: `e^{M_a h/2}` steps from `a`, zero once
-/// past its decay time.
+/// The initial layer's state `z_a` at increasing half points: `e^{G_a h/2}`
+/// steps from `L a` (first order: `x_a`, steps `e^{M_a h/2}`), none once past
+/// its decay time.
 pub(crate) struct InitialWalker {
     forward: Vec<DMatrix<f64>>,
     at: usize,
@@ -85,7 +86,8 @@ pub(crate) struct InitialWalker {
 
 impl InitialWalker {
     pub(crate) fn new(gains: &CompositeGains, half: &HalfSteps, a: &[f64], reach: f64) -> Self {
-        InitialWalker { forward: half.transitions(&gains.ma), at: 0, w: a.to_vec(), next: vec![0.0; a.len()], reach }
+        let w = gains.initial.inject(a);
+        InitialWalker { forward: half.transitions(&gains.initial.g), at: 0, next: vec![0.0; w.len()], w, reach }
     }
 
     /// `x_a(τ_j)` for `j` not below the last one asked for; None once below rounding.
@@ -103,7 +105,8 @@ impl InitialWalker {
     }
 }
 
-/// `x_b(τ_j) = e^{−M_b (T − τ_j)} b` for `j ≥ first`, computed backward from
+/// The terminal layer's state `z_b(τ_j) = e^{G_b (T − τ_j)} L b` (first
+/// order: `x_b = e^{−M_b (T − τ_j)} b`) for `j ≥ first`, computed backward from
 /// T and stored as a checkpoint every [`CHUNK`] half-steps; the forward run
 /// reads it a chunk at a time, each regenerated backward from the checkpoint
 /// at its end (memory O(reach/CHUNK + CHUNK), every product decaying).
@@ -120,11 +123,12 @@ pub(crate) struct TerminalTable {
 
 impl TerminalTable {
     pub(crate) fn new(gains: &CompositeGains, half: &HalfSteps, b: &[f64], reach: f64) -> Self {
-        let n = b.len();
-        let back = half.transitions(&(-&gains.mb));
+        let z = gains.terminal.inject(b);
+        let n = z.len();
+        let back = half.transitions(&gains.terminal.g);
         let (first, last) = (half.first_within(reach), half.last);
-        let mut checkpoints = vec![b.to_vec()];
-        let (mut v, mut next) = (b.to_vec(), vec![0.0; n]);
+        let mut checkpoints = vec![z.clone()];
+        let (mut v, mut next) = (z, vec![0.0; n]);
         for j in (first..last).rev() {
             matvec(back[half.segment(j)].as_slice(), n, &v, &mut next);
             std::mem::swap(&mut v, &mut next);
@@ -135,7 +139,7 @@ impl TerminalTable {
         TerminalTable { n, first, last, back, checkpoints, chunk: Vec::new(), hi: None }
     }
 
-    /// `x_b(τ_j)`; None before `first` (below rounding).
+    /// `z_b(τ_j)`; None before `first` (below rounding).
     pub(crate) fn at(&mut self, half: &HalfSteps, j: usize) -> Option<&[f64]> {
         if j < self.first || j > self.last {
             return None;
