@@ -11,6 +11,7 @@ _F64: TypeAlias = npt.NDArray[np.float64]
 
 ARE_RESIDUAL: float
 FORMS: list[str]
+SECOND_ORDER_FORMS: list[str]
 LAYER_CUTOFF: float
 MAX_EXACT_STEPS: float
 MAX_SPLIT_GAIN: float
@@ -133,6 +134,7 @@ class Learned:
     initial_gain_source: Literal["given", "data"]
     method: Literal["pi", "ce"]
     alternatives: list[tuple[Literal["pi", "ce"], ErrorEstimate]]
+    rates: tuple[_F64, _F64, _F64, _F64, float, float, int, float] | None
 
 @final
 class LearnOptions:

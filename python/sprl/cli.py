@@ -56,6 +56,7 @@ def _solve(args) -> int:
         learning=not args.no_learning,
         points=args.points,
         form=form,
+        order=args.order,
         progress=_progress(args.quiet),
         runs=runs,
     )
@@ -89,6 +90,8 @@ def _solve(args) -> int:
             f"  {key:18s} J = {m['cost']:.8g}  |x(T)-xT| = {m['terminal_error']:.2e}  "
             f"max|x-x*| = {m['max_state_error']:.2e}  max|u-u*| = {m['max_control_error']:.2e}"
         )
+    for key, err in summary["composite_errors"].items():
+        print(f"  {key:18s} not built ({err['type']}): {err['message']}")
     for w in summary["warnings"]:
         print(f"  warning: {w}")
     if args.json:
@@ -98,22 +101,24 @@ def _solve(args) -> int:
         _plot(runs, args.plot)
         print(f"  wrote {args.plot}")
     if args.save:
-        for path in _save(runs["run"], form, Path(args.save)):
+        for path in _save(runs["run"], form, Path(args.save), args.order):
             print(f"  wrote {path}")
     if failed:
         return LEARNING_FAILED
     return RESULT_WARNING if summary["warnings"] else 0
 
 
-def _save(run, form, folder: Path) -> list:
-    """The model-based and (when both gains were learned) learned controllers, saved in ``folder``."""
+def _save(run, form, folder: Path, order: int = 1) -> list:
+    """The model-based and (when both gains were learned) learned controllers of ``order``, saved in
+    ``folder``."""
+    from .composite import CompositeGains
     from .saved import save
 
     folder.mkdir(parents=True, exist_ok=True)
     p = run.problem
-    sources = {"model": run.model}
+    sources = {"model": run.model if order == 1 else CompositeGains.from_problem(p, order=order)}
     if run.learned is not None and run.learned.complete:
-        sources["learned"] = run.learned.composite_gains()
+        sources["learned"] = run.learned.composite_gains(order)
     return [
         save(gains.controller(horizon=p.horizon, x0=p.x0, xT=p.xT, form=form), folder / f"{name}.npz")
         for name, gains in sources.items()
@@ -275,6 +280,14 @@ def build_parser() -> argparse.ArgumentParser:
         default="feedback",
         choices=list(_core_forms()),
         help="composite form of the model and learned entries (default feedback)",
+    )
+    s.add_argument(
+        "--order",
+        type=int,
+        choices=[1, 2],
+        default=1,
+        help="2: also run the second-order composites (O(eps^2)) in --form, as model_order2 and learned_order2; "
+        "--save then saves them",
     )
     s.add_argument("--points", type=int, default=201, help="samples of the optimal trajectory in the JSON")
     s.add_argument("--no-learning", action="store_true", help="model-based results only")

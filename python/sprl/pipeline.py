@@ -15,14 +15,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .composite import ClosedLoop, CompositeGains, Form, Metrics, as_form, compare, simulate_composite
-from .errors import LEARNING_ERRORS, SprlError
+from . import _core
+from .composite import ClosedLoop, CompositeGains, Form, Metrics, as_form, as_order, compare, simulate_composite
+from .errors import LEARNING_ERRORS, AssumptionError, InvalidArgumentError, SprlError
 from .exact import ExactSolution, solve_exact
 from .layers import Regulator, initial_regulator, terminal_regulator
 from .learning import LearningOptions, LearningResult, learn_regulators
 from .problem import Problem
 
-__all__ = ["LEARNING_ERRORS", "Run", "run_problem", "as_loop_dict"]
+__all__ = ["LEARNING_ERRORS", "Run", "run_problem", "as_loop_dict", "SOURCES"]
+
+#: Where a composite's gains come from.
+SOURCES = ("model", "learned")
 
 Progress = Callable[[str], None]
 
@@ -45,6 +49,9 @@ class Run:
         Why learning did not deliver both regulators (a failed side's error), else None.
     loops : dict of str to ClosedLoop
         The composites run, by the key they were asked under.
+    loop_errors : dict of str to SprlError
+        The composites asked for that could not be built, by key (a second-order composite refused at a
+        short horizon, or whose learned drift rates the data do not identify), with why.
     metrics : dict of str to Metrics
         Each loop against the exact optimum.
     seconds : dict of str to float
@@ -61,6 +68,7 @@ class Run:
     loops: dict = field(default_factory=dict)
     metrics: dict = field(default_factory=dict)
     seconds: dict = field(default_factory=dict)
+    loop_errors: dict = field(default_factory=dict)
 
     @property
     def warnings(self) -> list[str]:
@@ -87,9 +95,11 @@ def run_problem(
         The learning options (defaults if absent).
     learning : bool
         Learn both regulators from exploration of the plant.
-    composites : mapping of key to (source, form)
+    composites : mapping of key to (source, form) or (source, form, order)
         The closed loops to run: source ``"model"`` or ``"learned"`` (skipped when learning did not
-        deliver both regulators) in a form. Default: the feedback form of each source.
+        deliver both regulators) in a form, of order 1 (the default) or 2 (:meth:`CompositeGains.second_order`;
+        one that cannot be built is skipped with its error in :attr:`Run.loop_errors`). Default: the feedback
+        form of each source.
     points : int
         Samples of the exact optimum.
     loop_points : int
@@ -106,12 +116,13 @@ def run_problem(
     composites = (
         composites if composites is not None else {"model": ("model", "feedback"), "learned": ("learned", "feedback")}
     )
+    specs = {key: _spec(key, spec) for key, spec in composites.items()}
     ra, rb = initial_regulator(problem), terminal_regulator(problem)
     model = CompositeGains.from_regulators(ra, rb)
     # The closed loops' step budgets first (their grids are cheap): a horizon too long for them is refused
     # in milliseconds, not after the exact solve and the learning (T = 1e6 failed after 35 s).
-    for _, form in composites.values():
-        problem.core.closed_loop_grid(model.core, as_form(form).name, points=loop_points)
+    for _, form, _ in specs.values():
+        problem.core.closed_loop_grid(model.core, form.name, points=loop_points)
     say("exact optimum (Riccati dichotomy)")
     t0 = time.perf_counter()
     exact = solve_exact(problem, points=max(int(points), 2), gains=(ra.K, rb.K))
@@ -129,17 +140,44 @@ def run_problem(
             error = next(iter(learned.errors.values()), None)
         seconds["learning"] = time.perf_counter() - t0
     complete = learned is not None and learned.complete
-    sources = {"model": model, "learned": learned.composite_gains() if complete else None}
-    loops, metrics = {}, {}
+    builders = {
+        "model": lambda order: model if order == 1 else CompositeGains.from_problem(problem, order=order),
+        "learned": lambda order: learned.composite_gains(order) if complete else None,
+    }
+    built: dict = {}
+    loops, metrics, loop_errors = {}, {}, {}
     say("composites in closed loop")
-    for key, (source, form) in composites.items():
-        gains = sources[source]
-        if gains is None:
+    for key, (source, form, order) in specs.items():
+        try:
+            if (source, order) not in built:
+                built[source, order] = builders[source](order)
+            gains = built[source, order]
+            if gains is None:
+                continue
+            loops[key] = simulate_composite(problem, gains, form=form, points=loop_points)
+        except (*LEARNING_ERRORS, AssumptionError, InvalidArgumentError) as exc:
+            if order == 1:
+                raise
+            loop_errors[key] = exc  # order 2 has conditions of its own: the run stands without it
             continue
-        loops[key] = simulate_composite(problem, gains, form=as_form(form), points=loop_points)
         metrics[key] = compare(loops[key], exact)
     seconds["total"] = time.perf_counter() - start
-    return Run(problem, exact, ra, rb, model, learned, error, loops, metrics, seconds)
+    return Run(problem, exact, ra, rb, model, learned, error, loops, metrics, seconds, loop_errors)
+
+
+def _spec(key: str, spec) -> tuple[str, Form, int]:
+    """A composite's ``(source, form[, order])`` checked: the source's name, a :class:`Form`, the order."""
+    if not isinstance(spec, tuple) or len(spec) not in (2, 3):
+        raise InvalidArgumentError(f"composite {key!r} must be (source, form) or (source, form, order), got {spec!r}")
+    source, form, *order = spec
+    if source not in SOURCES:
+        raise InvalidArgumentError(f"composite {key!r}: source must be one of {SOURCES}, got {source!r}")
+    form, order = as_form(form), as_order(order[0] if order else 1)
+    if order == 2 and form.name not in _core.SECOND_ORDER_FORMS:
+        raise InvalidArgumentError(
+            f"composite {key!r}: the {form.name} form is first-order only; order 2 runs in {_core.SECOND_ORDER_FORMS}"
+        )
+    return source, form, order
 
 
 def as_loop_dict(loop: ClosedLoop, metrics: Metrics, points: int) -> dict:

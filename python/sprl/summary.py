@@ -7,7 +7,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .composite import Form, Replanned, as_form
+from .composite import Form, Replanned, as_form, as_order
 from .learning import LearningOptions
 from .pipeline import as_loop_dict, run_problem
 from .problem import Problem
@@ -38,6 +38,20 @@ def _estimate(e) -> dict:
     }
 
 
+def _rates(reg) -> dict | None:
+    """A learned side's drift rates at its end (regulator's time) with their bounds, for the JSON."""
+    r = reg.rates
+    if r is None:
+        return None
+    return {
+        "A_rate": _m(r.A_rate),
+        "B_rate": _m(r.B_rate),
+        "rate_error": r.rate_error,
+        "pair_error": r.pair_error,
+        "window": r.window,
+    }
+
+
 def solve_problem(
     problem: Problem,
     *,
@@ -45,6 +59,7 @@ def solve_problem(
     learning: bool = True,
     points: int = 201,
     form: str | Form = "feedback",
+    order: int = 1,
     progress: Progress | None = None,
     runs: dict | None = None,
 ) -> dict:
@@ -54,6 +69,9 @@ def solve_problem(
     ----------
     form : the composite form of the ``model`` and ``learned`` entries (the
         ``*_replanned`` entries are always the replanned form).
+    order : 2 adds the second-order composites in ``form`` as ``model_order2`` and ``learned_order2``
+        (a form of ``sprl._core.SECOND_ORDER_FORMS``); one that cannot be built is reported under
+        ``composite_errors``.
     runs : dict, optional
         Filled with the :class:`ClosedLoop` runs by key, the exact solution under ``"exact"`` (for plots) and
         the :class:`sprl.Run` under ``"run"``.
@@ -64,17 +82,23 @@ def solve_problem(
         ``epsilon``, ``horizon``, ``states``, ``inputs``, ``form``, ``model``,
         ``optimal``, ``composite`` (each entry: cost, terminal_error,
         max_state_error, max_control_error, warnings, and its trajectory t, x, u),
-        ``warnings`` (every composite's, see :class:`sprl.Metrics`) and
-        (with learning) ``learned``. When learning fails, ``learned`` is
+        ``warnings`` (every composite's, see :class:`sprl.Metrics`), ``order``, ``composite_errors``
+        (composites that could not be built: ``{key: {"type", "message"}}``) and
+        (with learning) ``learned``, whose ``rates`` give each side's learned drift rates' bounds. When learning fails, ``learned`` is
         ``{"error": {"type": ..., "message": ...}}`` and the model-based part
         is complete.
     """
     options = options or LearningOptions()
     form = as_form(form)
     runs = {} if runs is None else runs
+    order = as_order(order)
     composites = {"model": ("model", form), "model_replanned": ("model", Replanned())}
+    if order == 2:
+        composites["model_order2"] = ("model", form, 2)
     if learning:
         composites.update(learned=("learned", form), learned_replanned=("learned", Replanned()))
+        if order == 2:
+            composites["learned_order2"] = ("learned", form, 2)
     run = run_problem(
         problem, options=options, learning=learning, composites=composites, points=points, progress=progress
     )
@@ -95,7 +119,9 @@ def solve_problem(
             "x": exact.x.tolist(),
             "u": exact.u.tolist(),
         },
+        "order": order,
         "composite": {key: as_loop_dict(run.loops[key], m, points) for key, m in run.metrics.items()},
+        "composite_errors": {key: _error(e) for key, e in run.loop_errors.items()},
         "warnings": run.warnings,
     }
     if not learning:
@@ -126,6 +152,7 @@ def solve_problem(
         "drift": each(lambda r: r.drift),
         "error_estimate": each(lambda r: _estimate(r.error_estimate)),
         "condition": each(lambda r: r.condition),
+        "rates": each(_rates),
         "pair_error": res.pair_error,
         "seed": int(options.seed),
         "errors": {

@@ -29,6 +29,7 @@ from .recorded import learn_from_recorded as learn_from_recorded
 from .recorded import learn_regulators_from_recorded as learn_regulators_from_recorded
 from .regulator import ErrorEstimate as ErrorEstimate
 from .regulator import LearnedRegulator as LearnedRegulator
+from .regulator import PairRates as PairRates
 from .regulator import WindowTrial as WindowTrial
 from .regulator import learn_regulator as learn_regulator
 from .regulators import learn_regulators as learn_regulators
@@ -43,6 +44,7 @@ __all__ = [
     "WindowTrial",
     "ProbeDesign",
     "LearnedRegulator",
+    "PairRates",
     "LearningResult",
     "explore",
     "learn_regulator",

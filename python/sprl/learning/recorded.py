@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .._arrays import as_matrix
 from ..errors import InvalidArgumentError
 from .episode import rows_from_samples
 from .options import LearningOptions, as_options
@@ -191,7 +192,18 @@ def learn_regulators_from_recorded(
         t0=float(t[0]),
         initial_error=failed.get("initial"),
         terminal_error=failed.get("terminal"),
+        weights=_constant_weights(Q0, R0, Q1, R1, ep.states, ep.inputs),
     )
+
+
+def _constant_weights(Q0, R0, Q1, R1, n: int, m: int) -> dict | None:
+    """The ends' weights with zero rates when they are the same at both ends (constant weights); None when
+    they differ, since their rates are then unknown."""
+    Q0, Q1 = as_matrix(Q0, "Q0", shape=(n, n)), as_matrix(Q1, "Q1", shape=(n, n))
+    R0, R1 = as_matrix(R0, "R0", shape=(m, m)), as_matrix(R1, "R1", shape=(m, m))
+    if not (np.array_equal(Q0, Q1) and np.array_equal(R0, R1)):
+        return None
+    return dict.fromkeys(SIDES, (Q0, R0, np.zeros_like(Q0), np.zeros_like(R0)))
 
 
 def _estimator_keyword(options: LearningOptions, estimator: str | None) -> LearningOptions:

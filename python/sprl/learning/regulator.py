@@ -35,6 +35,39 @@ class WindowTrial:
 
 
 @dataclass(frozen=True)
+class PairRates:
+    """The frozen pair at the regulator's endpoint and its drift rates, with bounds: what the learned
+    second-order composite needs of that end.
+
+    Fitted by the pair regression with a linear drift, ``Δx = A∫x + B∫u + A_rate∫s x + B_rate∫s u``
+    (s from the endpoint), on the window whose rate bound is smallest (rates need longer windows than
+    gains). In the regulator's own time: for the terminal regulator the reversed pair ``(−A(1), −B(1))``,
+    whose rates are the forward rates ``dA/dt``, ``dB/dt`` at T.
+
+    Attributes
+    ----------
+    A, B : ndarray, shapes (n, n), (n, m)
+    A_rate, B_rate : ndarray, shapes (n, n), (n, m)
+        ``dA/ds`` and ``dB/ds`` at the endpoint (s the regulator's time).
+    pair_error, rate_error : float
+        Bounds on ``max|[A B] − [A B]*|`` and ``max|[A_rate B_rate] − [A_rate B_rate]*|`` (absolute):
+        ``2·(2·standard error + the change under a quadratic drift model)``, the gain estimate's rule.
+    rows : int
+    window : float
+        The window the rates were fitted on.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    A_rate: np.ndarray
+    B_rate: np.ndarray
+    pair_error: float
+    rate_error: float
+    rows: int
+    window: float
+
+
+@dataclass(frozen=True)
 class LearnedRegulator(Tabular):
     """A regulator learned by policy iteration or certainty equivalence, with its error estimate.
 
@@ -80,6 +113,9 @@ class LearnedRegulator(Tabular):
     alternatives : dict
         Both estimators' :class:`ErrorEstimate` on the returned window and
         drift model, ``{"pi": ..., "ce": ...}``.
+    rates : PairRates or None
+        The pair and its drift rates at the endpoint with their bounds (the learned second-order
+        composite's data); None when no window identifies a quadratic drift model.
     """
 
     K: np.ndarray
@@ -101,6 +137,7 @@ class LearnedRegulator(Tabular):
     B_estimate: np.ndarray
     gain: str = "pi"
     alternatives: dict = field(default_factory=dict)
+    rates: PairRates | None = None
 
     #: The columns of the notebook table (``_repr_markdown_``, ``_repr_html_``).
     TABLE = ("gain", "K", "estimate", "limited by", "window", "rows", "drift model", "K0")
@@ -225,4 +262,5 @@ def _learn(ep: Episode, Q, R, initial_gain, options: LearningOptions, core_optio
         B_estimate=B_est,
         gain=res.method,
         alternatives=dict(res.alternatives),
+        rates=None if res.rates is None else PairRates(*res.rates),
     )

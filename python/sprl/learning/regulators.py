@@ -9,6 +9,7 @@ import numpy as np
 
 from .._arrays import as_matrix, as_number, as_vector
 from ..errors import AccuracyError, DivergenceError, ExcitationError, InvalidArgumentError
+from ..layers import EndCoefficients
 from ..plant import Plant
 from ..problem import Problem
 from .explore import _as_plant, explore
@@ -84,6 +85,8 @@ def learn_regulators(
         T, x0, xT = source.horizon, source.x0, source.xT
         _, _, Q0, R0 = source.at(0.0)
         _, _, Q1, R1 = source.at(1.0)
+        ends = {side: EndCoefficients.of(source, side) for side in SIDES}
+        weights = {side: (e.Q, e.R, e.Q_rate, e.R_rate) for side, e in ends.items()}
     else:
         missing = [k for k, v in (("Q", Q), ("R", R), ("horizon", horizon), ("x0", x0), ("xT", xT)) if v is None]
         if missing:
@@ -92,6 +95,8 @@ def learn_regulators(
         n, m = plant.states, plant.inputs
         Q0 = Q1 = as_matrix(Q, "Q", shape=(n, n))
         R0 = R1 = as_matrix(R, "R", shape=(m, m))
+        # Constant weights: no rates.
+        weights = dict.fromkeys(SIDES, (Q0, R0, np.zeros_like(Q0), np.zeros_like(R0)))
         x0, xT = as_vector(x0, "x0", length=n), as_vector(xT, "xT", length=n)
     if options.window == "auto":
         w = min(T / 2, DEFAULT_MAX_WINDOW if options.max_window is None else float(options.max_window))
@@ -140,6 +145,7 @@ def learn_regulators(
         np.asarray(xT, float),
         initial_error=failed.get("initial"),
         terminal_error=failed.get("terminal"),
+        weights=weights,
     )
 
 

@@ -6,12 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..composite import CompositeGains, Controller, Form
+from ..composite import CompositeGains, Controller, Form, as_order
 from ..display import Tabular
-from ..errors import LEARNING_ERRORS, InvalidArgumentError, SprlError
+from ..errors import LEARNING_ERRORS, ExcitationError, InvalidArgumentError, SprlError
+from ..layers import SIDES, EndCoefficients
 from .regulator import LearnedRegulator
-
-SIDES = ("initial", "terminal")
 
 
 @dataclass(frozen=True)
@@ -43,6 +42,10 @@ class LearningResult(Tabular):
     t0: float = 0.0
     initial_error: SprlError | None = None
     terminal_error: SprlError | None = None
+    #: Each end's weights and their rates in physical time, ``{"initial": (Q, R, Q_rate, R_rate), ...}``
+    #: (the learned second-order composite's); None where they are not known (end weights that differ
+    #: with no rates given).
+    weights: dict | None = None
 
     def __post_init__(self):
         for side in SIDES:
@@ -95,18 +98,53 @@ class LearningResult(Tabular):
     def Pb(self) -> np.ndarray:
         return -self.regulator("terminal").P
 
-    def composite_gains(self) -> CompositeGains:
-        """:class:`sprl.CompositeGains` from the learned gains and estimated layers (no model)."""
+    def composite_gains(self, order: int = 1) -> CompositeGains:
+        """:class:`sprl.CompositeGains` from the learned gains and estimated layers (no model).
+
+        ``order=2`` corrects each layer from its end's learned pair and drift rates
+        (:attr:`LearnedRegulator.rates`) and the weights' rates (:attr:`weights`): the O(ε²) composite.
+
+        Raises
+        ------
+        ExcitationError
+            ``order=2`` and a side's data do not identify its drift rates.
+        InvalidArgumentError
+            ``order=2`` and the weights' rates are not known.
+        """
+        order = as_order(order)
         initial, terminal = self.regulator("initial"), self.regulator("terminal")
         A1, B1 = -terminal.A_estimate, -terminal.B_estimate
+        ends = None
+        if order == 2:
+            ends = (self._end("initial", initial, 1.0), self._end("terminal", terminal, -1.0))
         return CompositeGains.from_estimates(
-            initial.K, terminal.K, initial.A_estimate, initial.B_estimate, A1, B1, source="learned"
+            initial.K, terminal.K, initial.A_estimate, initial.B_estimate, A1, B1, source="learned", ends=ends
+        )
+
+    def _end(self, side: str, reg: LearnedRegulator, sign: float) -> EndCoefficients:
+        """A side's learned end in forward time: the rates' pair (the terminal one un-reversed) and rates
+        (the reversed pair's rates are the forward ones), with the weights and their rates."""
+        if reg.rates is None:
+            raise ExcitationError(
+                f"{side} regulator: the data do not identify the drift rates at its end (a quadratic drift "
+                "model of the pair is rank deficient on every window): use a longer window (max_window) or more "
+                "excitation, or order 1"
+            )
+        if self.weights is None or self.weights.get(side) is None:
+            raise InvalidArgumentError(
+                "the weights' rates at the ends are not known (the end weights differ): pass constant Q and R, or "
+                "build the composite with CompositeGains.from_estimates(..., ends=...)"
+            )
+        r = reg.rates
+        return EndCoefficients(
+            sign * r.A, sign * r.B, *self.weights[side][:2], r.A_rate, r.B_rate, *self.weights[side][2:]
         )
 
     def controller(
         self,
         form: str | Form = "feedback",
         *,
+        order: int = 1,
         horizon: float | None = None,
         x0=None,
         xT=None,
@@ -116,14 +154,15 @@ class LearningResult(Tabular):
         """The learned composite as a deployable :class:`sprl.Controller` ``u = c(t, x)``.
 
         The horizon, endpoints and start time ``t0`` default to those the regulators were learned for (for
-        a record, its first sample time: the controller then takes the record's own clock).
+        a record, its first sample time: the controller then takes the record's own clock). ``order=2``: the
+        second-order composite (:meth:`composite_gains`).
         """
         horizon = self.horizon if horizon is None else horizon
         x0 = self.x0 if x0 is None else x0
         xT = self.xT if xT is None else xT
         if horizon is None or x0 is None or xT is None:
             raise InvalidArgumentError("the controller needs the horizon and both endpoints: pass horizon, x0 and xT")
-        return self.composite_gains().controller(
+        return self.composite_gains(order).controller(
             horizon=horizon, x0=x0, xT=xT, form=form, sample_time=sample_time, t0=self.t0 if t0 is None else t0
         )
 

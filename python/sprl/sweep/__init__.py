@@ -9,6 +9,7 @@ per run::
     seed = [0, 1, 2, 3]                # or {start = 0, stop = 4}; any [learning] key too
     [outputs]
     forms = ["feedback", "replanned"]  # composite forms to run (model-based and learned)
+    orders = [1, 2]                    # add the second-order composites (of the forms that have one)
     learning = true                    # learn the gains (false: model-based only)
     plot = ["window"]                  # error against these axes, besides epsilon
 

@@ -126,7 +126,7 @@ def sweep(
             pass
         elif inline:
             for c in _chunks(tasks, 1, chunk or 1):
-                record(run_chunk(study.problem, c, study.forms, study.learning))
+                record(run_chunk(study.problem, c, study))
         else:
             _run_dask(study, tasks, client, workers, chunk, record, say)
     finally:
@@ -220,7 +220,7 @@ def _run_dask(study: Study, tasks: list, client: Any, workers: int | None, chunk
         # The problem is a small dict: sent with each task (a scattered copy would be shared by key
         # between studies on one client, and could be released under another's feet).
         futures = [
-            client.submit(run_chunk, study.problem, c, study.forms, study.learning, pure=False, retries=1)
+            client.submit(run_chunk, study.problem, c, study, pure=False, retries=1)
             for c in _chunks(tasks, n_workers, chunk)
         ]
         for fut in as_completed(futures):

@@ -34,7 +34,7 @@ _TEXT_PREFIXES = ("model_K", "learned_K")
 
 
 def fingerprint(study: Study) -> str:
-    """A hash of what fixes every run: the base problem, the axes, the forms, learning and the seed."""
+    """A hash of what fixes every run: the base problem, the axes, the forms, learning, the seed and the orders."""
     ident = {
         "problem": study.problem,
         "axes": {k: list(v) for k, v in study.axes.items()},
@@ -42,6 +42,8 @@ def fingerprint(study: Study) -> str:
         "learning": study.learning,
         "seed": study.seed,
     }
+    if study.orders != (1,):
+        ident["orders"] = list(study.orders)  # only when asked: first-order studies keep their identity
     return hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()
 
 

@@ -10,12 +10,14 @@ import numpy as np
 from ..errors import SprlError
 from ..pipeline import run_problem
 from ..problem_file import parse_problem
-from .study import PROBLEM_AXES, point_key
+from .study import PROBLEM_AXES, Study, point_key
 
 
-def run_point(problem: dict, point: dict, *, index: int, run_seed: int, forms: tuple, learning: bool) -> dict:
+def run_point(problem: dict, point: dict, *, index: int, run_seed: int, study: Study) -> dict:
     """One run of the study: the problem at ``point``, its exact optimum, the model-based and (with
-    ``learning``) learned gains and composites. Typed sprl errors become the row's ``error_*``."""
+    the study's ``learning``) learned gains and composites. Typed sprl errors become the row's ``error_*``;
+    a second-order composite that cannot be built leaves its columns empty."""
+    learning = study.learning
     start = time.perf_counter()
     row: dict = {
         "index": index,
@@ -42,7 +44,7 @@ def run_point(problem: dict, point: dict, *, index: int, run_seed: int, forms: t
             pf.problem,
             options=pf.learning,
             learning=learning,
-            composites={f"{src}_{form}": (src, form) for src in sources for form in forms},
+            composites=study.composites(sources),
         )
         ra, rb = run.initial, run.terminal
         row["seconds_exact"] = run.seconds["exact"]
@@ -89,13 +91,11 @@ def run_point(problem: dict, point: dict, *, index: int, run_seed: int, forms: t
     return row
 
 
-def run_chunk(problem: dict, tasks: list, forms: tuple, learning: bool) -> list[dict]:
+def run_chunk(problem: dict, tasks: list, study: Study) -> list[dict]:
     """A chunk of runs on one worker (small tasks are chunked so that Dask's overhead stays small)."""
     import warnings
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         with np.errstate(all="ignore"):
-            return [
-                run_point(problem, point, index=i, run_seed=s, forms=forms, learning=learning) for i, point, s in tasks
-            ]
+            return [run_point(problem, point, index=i, run_seed=s, study=study) for i, point, s in tasks]

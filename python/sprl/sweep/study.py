@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from ..composite import FORMS
+from .. import _core
+from ..composite import FORMS, as_order
 from ..errors import InvalidArgumentError, ProblemFileError, SprlError
 from ..learning import LearningOptions
 from ..problem_file import parse_problem, read_toml
@@ -38,6 +39,9 @@ class Study:
         Axis values, in the file's order; the grid is their Cartesian product.
     forms : tuple of str
         Composite forms run per grid point.
+    orders : tuple of int
+        The composites' orders: ``(1,)``, or ``(1, 2)`` to add the second-order composites of the forms
+        that have one (columns ``{source}_{form}_order2_*``).
     learning : bool
     plot : tuple of str
         Axes to draw the errors against (besides ε).
@@ -61,6 +65,22 @@ class Study:
     plot: tuple = ()
     seed: int = 0
     path: str | None = None
+    orders: tuple = (1,)
+
+    def __post_init__(self):
+        orders = self.orders
+        if not isinstance(orders, (list, tuple)) or not orders or 1 not in orders:
+            raise InvalidArgumentError(f"[outputs] orders must be a list holding 1, and 2 if wanted, got {orders!r}")
+        object.__setattr__(self, "orders", tuple(sorted({as_order(o) for o in orders})))
+
+    def composites(self, sources: tuple) -> dict:
+        """The composites of each run by key: ``{source}_{form}`` and, with order 2, ``{source}_{form}_order2``
+        for the forms that have a second order."""
+        out = {f"{src}_{form}": (src, form) for src in sources for form in self.forms}
+        if 2 in self.orders:
+            for src in sources:
+                out.update({f"{src}_{f}_order2": (src, f, 2) for f in self.forms if f in _core.SECOND_ORDER_FORMS})
+        return out
 
     @property
     def size(self) -> int:
@@ -159,9 +179,9 @@ def parse_study(data: Mapping[str, Any], *, base: Path | None = None, path: str 
     outputs = data.get("outputs", {})
     if not isinstance(outputs, Mapping):
         raise ProblemFileError("study: [outputs] must be a table")
-    unknown = set(outputs) - {"forms", "learning", "plot"}
+    unknown = set(outputs) - {"forms", "learning", "plot", "orders"}
     if unknown:
-        raise ProblemFileError(f"unknown [outputs] keys {sorted(unknown)}; allowed: forms, learning, plot")
+        raise ProblemFileError(f"unknown [outputs] keys {sorted(unknown)}; allowed: forms, learning, plot, orders")
     forms = outputs.get("forms", ("feedback", "replanned"))
     if not isinstance(forms, (list, tuple)) or not forms or any(f not in _FORMS for f in forms):
         raise InvalidArgumentError(f"[outputs] forms must be a non-empty list of {_FORMS}, got {forms!r}")
@@ -179,7 +199,13 @@ def parse_study(data: Mapping[str, Any], *, base: Path | None = None, path: str 
     seed = data.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InvalidArgumentError(f"study seed must be an integer >= 0, got {seed!r}")
-    return Study(problem, axes, forms, learning, plot, seed, path)
+    orders = outputs.get("orders", [1])
+    if isinstance(orders, list) and 2 in orders and not set(forms) & set(_core.SECOND_ORDER_FORMS):
+        raise InvalidArgumentError(
+            f"[outputs] orders asks for order 2, which none of the forms {forms} has; add one of "
+            f"{_core.SECOND_ORDER_FORMS}"
+        )
+    return Study(problem, axes, forms, learning, plot, seed, path, orders)
 
 
 def load_study(path: str | Path) -> Study:
@@ -227,8 +253,7 @@ def columns(study: Study) -> list[str]:
             "window_a",
             "window_b",
         ]
-    for source in ("model", "learned") if study.learning else ("model",):
-        for form in study.forms:
-            cols += [f"{source}_{form}_{m}" for m in ("state_error", "control_error", "terminal_error", "cost_gap")]
+    for key in study.composites(("model", "learned") if study.learning else ("model",)):
+        cols += [f"{key}_{m}" for m in ("state_error", "control_error", "terminal_error", "cost_gap")]
     cols += ["seconds_exact", "seconds_learning", "seconds_total"]
     return cols

@@ -98,18 +98,6 @@ impl CompositeGains {
     pub fn order(&self) -> usize {
         self.initial.order
     }
-
-    /// An `InvalidArgument` error for `what` (a form or a quantity) that has
-    /// no second-order version.
-    pub fn require_first_order(&self, what: &str) -> Result<()> {
-        if self.order() == 1 {
-            return Ok(());
-        }
-        Err(crate::error::invalid(
-            what,
-            "is defined for the first-order composite only; use form='feedback' or 'additive' with order 2",
-        ))
-    }
 }
 
 /// `sign · Re λ < 0` for every eigenvalue λ of `m` (sign 1: Hurwitz, -1:
@@ -188,7 +176,7 @@ pub fn layer_split(gains: &CompositeGains, horizon: f64, x0: &[f64], xt: &[f64])
 /// `t_c` with `x_a(t_c) = x_b(t_c)`: the paper's switching time, which
 /// exists for scalar plants only.
 pub fn switching_time(gains: &CompositeGains, horizon: f64, x0: &[f64], xt: &[f64]) -> Result<f64> {
-    gains.require_first_order("the switching form")?;
+    crate::sim::Form::Switching.check_order(gains.order())?;
     if gains.states() != 1 {
         return Err(SprlError::DimensionMismatch {
             what: "the switching form".into(),

@@ -226,7 +226,12 @@ pub(crate) struct PyLearned {
     method: &'static str,
     /// Both methods' estimates on the returned window and model: ``{"pi": ..., "ce": ...}``.
     alternatives: Vec<(&'static str, Py<PyErrorEstimate>)>,
+    /// ``(A0, B0, A1, B1, pair_error, rate_error, rows, window)``: the pair and its drift rates at the
+    /// endpoint on the window best for the rates, or None.
+    rates: Option<RatesTuple>,
 }
+
+type RatesTuple = (Py<PyArray2<f64>>, Py<PyArray2<f64>>, Py<PyArray2<f64>>, Py<PyArray2<f64>>, f64, f64, usize, f64);
 
 fn pi_result(py: Python<'_>, res: &PiResult) -> PyPiResult {
     PyPiResult {
@@ -273,6 +278,10 @@ fn learned(py: Python<'_>, res: &Learning) -> PyResult<PyLearned> {
         drift: l.drift,
         pair: l.pair.as_ref().map(|(a, b)| (npm(py, a), npm(py, b))),
         trials,
+        rates: res.rates.as_ref().map(|r| {
+            let (a, b, ar, br) = (npm(py, &r.a), npm(py, &r.b), npm(py, &r.a_rate), npm(py, &r.b_rate));
+            (a, b, ar, br, r.pair_error, r.rate_error, r.rows, r.window)
+        }),
     })
 }
 

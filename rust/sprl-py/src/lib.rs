@@ -48,6 +48,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MAX_SPLIT_GAIN", sprl_core::sim::MAX_SPLIT_GAIN)?;
     m.add("RHO_STEP", sprl_core::plant::RHO_STEP)?;
     m.add("FORMS", sprl_core::Form::NAMES)?;
+    m.add("SECOND_ORDER_FORMS", sprl_core::Form::SECOND_ORDER)?;
     m.add("MAX_STEPS", sprl_core::plant::MAX_STEPS)?;
     m.add("MAX_EXACT_STEPS", sprl_core::exact::MAX_EXACT_STEPS)?;
     m.add("RHO_TAUS", sprl_core::exact::RHO_TAUS)?;

@@ -8,6 +8,7 @@
 //! * `regressor`: the one QR of the fixed data that every iteration reuses;
 //! * `window`: a window's rows with its drift blocks and frozen pair;
 //! * `accuracy`: one fit with its error estimate, the automatic windows, acceptance;
+//! * `rates`: the pair and its drift rates at the endpoint, with bounds (second-order composite);
 //! * `policy`: the drift models and windows fitted, the stability and
 //!   consistency checks, and which fit is returned.
 mod accuracy;
@@ -16,6 +17,7 @@ mod excitation;
 mod frozen_pair;
 mod policy;
 mod policy_iteration;
+mod rates;
 mod regressor;
 mod window;
 
@@ -30,6 +32,7 @@ pub use policy::{
     DEFAULT_MAX_ERROR, FROZEN_PREFERENCE,
 };
 pub use policy_iteration::{policy_iteration, PiOptions, PiResult};
+pub use rates::{pair_rates, PairRates};
 pub use window::Window;
 
 use faer::Mat;

@@ -173,6 +173,9 @@ pub struct Learning {
     pub trials: Vec<Trial>,
     pub initial_gain: DMatrix<f64>,
     pub initial_gain_source: GainSource,
+    /// The pair and its drift rates at the endpoint, with bounds, on the window
+    /// best for the rates (`None` when no window identifies a quadratic drift).
+    pub rates: Option<super::PairRates>,
 }
 
 /// A candidate fit, the first policy of its model and where that came from.
@@ -312,7 +315,9 @@ pub fn learn_regulator(
         .collect();
     let (best, initial_gain, initial_gain_source) = fits.swap_remove(chosen);
     let best = accept(best, opts.max_error, opts.pi.rank_rtol)?;
-    Ok(Learning { best, alternatives, trials, initial_gain, initial_gain_source })
+    crate::interrupt::poll()?;
+    let rates = super::pair_rates(&data);
+    Ok(Learning { best, alternatives, trials, initial_gain, initial_gain_source, rates })
 }
 
 /// The estimated pair of `rows` at `order`, or `RankDeficient` with the

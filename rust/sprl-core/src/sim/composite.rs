@@ -33,6 +33,21 @@ impl Form {
     /// The names of the forms, in the order the documentation lists them.
     pub const NAMES: [&'static str; 4] = ["additive", "feedback", "switching", "replanned"];
 
+    /// The forms the second-order composite supports (`crate::second_order`):
+    /// the switching time and the re-planned split are first-order constructions.
+    pub const SECOND_ORDER: [&'static str; 2] = ["additive", "feedback"];
+
+    /// An `InvalidArgument` error unless this form runs composites of `order`.
+    pub fn check_order(self, order: usize) -> Result<()> {
+        if order == 1 || Self::SECOND_ORDER.contains(&self.name()) {
+            return Ok(());
+        }
+        Err(crate::error::invalid(
+            &format!("the {} form", self.name()),
+            format!("is defined for the first-order composite only; use one of {:?} with order 2", Self::SECOND_ORDER),
+        ))
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Form::Additive => "additive",
@@ -81,6 +96,7 @@ pub fn simulate_composite(
     check_matrix("Ka", &gains.ka, m, n)?;
     let horizon = problem.horizon();
     grid.check(horizon)?;
+    form.check_order(gains.order())?;
     let half = HalfSteps::new(grid);
     let (x0, xt) = (&problem.x0, &problem.xt);
     match form {
@@ -104,7 +120,6 @@ pub fn simulate_composite(
         }
         Form::Replanned { every, stop_before } => {
             check_replanned(every, stop_before)?;
-            gains.require_first_order("the re-planned form")?;
             let reach = crate::layers::decay_time(&(-&gains.mb), f64::INFINITY);
             let tables = ReplanTables::new(gains, &half, xt, reach)?;
             let last_h = grid.segments.last().map_or(0.0, |s| s.h);

@@ -95,9 +95,7 @@ impl ControlLaw {
         let n = gains.states();
         check_vector("x0", x0, n)?;
         check_vector("xT", xt, n)?;
-        if let Form::Replanned { .. } = form {
-            gains.require_first_order("the re-planned form")?;
-        }
+        form.check_order(gains.order())?;
         let (a, b) = layer_split(gains, horizon, x0, xt)?;
         let (feed_a, feed_b) = feed_maps(gains, form);
         let switching = if form == Form::Switching { Some(switching_time(gains, horizon, x0, xt)?) } else { None };
