@@ -52,6 +52,7 @@ def made():
         "ErrorEstimate": res.initial.error_estimate,
         "WindowTrial": res.initial.trials[0],
         "LearnedRegulator": res.initial,
+        "PairRates": res.initial.rates,
         "LearningResult": res,
         "Run": sprl.run_problem(p, learning=False),
         "Study": study,

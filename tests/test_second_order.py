@@ -195,3 +195,167 @@ def test_order_two_round_trips_through_pickle_and_save(tmp_path):
         assert back.gains.order == 2
         assert back(3.0, x).tobytes() == ctrl(3.0, x).tobytes()
     assert pickle.loads(pickle.dumps(gains)).core.order == 2
+
+
+# -- learned ------------------------------------------------------------------------------------------
+
+
+def sine_plant(horizon):
+    """Curved drift: the linear-drift rates carry a bias the bounds must see."""
+    return sprl.Problem.create("-(1 + 0.5*sin(3*tau))", 1, 1, 1, horizon=horizon, x0=[0.5], xT=[0.9])
+
+
+def true_pair_rates(problem, side):
+    """The model's pair and rates in the regulator's own time (the terminal pair reversed)."""
+    end = sprl.EndCoefficients.of(problem, side)
+    sign = 1.0 if side == "initial" else -1.0
+    return sign * end.A, sign * end.B, end.A_rate, end.B_rate
+
+
+def random_ltv(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 4))
+    m = int(rng.integers(1, n + 1))
+    A0, A1 = rng.standard_normal((n, n)) - np.eye(n), 0.5 * rng.standard_normal((n, n))
+    shape = ["tau", "sin(3*tau)", "0.3*sin(10*tau)", "exp(-3*tau)-1"][seed % 4]
+    rows = ",".join(
+        "[" + ",".join(f"{A0[i, j]:.4f} + {A1[i, j]:.4f}*({shape})" for j in range(n)) + "]" for i in range(n)
+    )
+    horizon = float(rng.choice([20, 40, 80]))
+    x0, xT = rng.standard_normal(n), rng.standard_normal(n)
+    return sprl.Problem.create(
+        f"[{rows}]", rng.standard_normal((n, m)), np.eye(n), np.eye(m), horizon=horizon, x0=x0, xT=xT
+    )
+
+
+def check_rates(problem, res):
+    checked = 0
+    for side in ("initial", "terminal"):
+        reg = getattr(res, side)
+        if reg is None or reg.rates is None:
+            continue
+        r = reg.rates
+        A, B, A_rate, B_rate = true_pair_rates(problem, side)
+        assert max(np.abs(r.A - A).max(), np.abs(r.B - B).max()) <= r.pair_error, (side, r)
+        assert max(np.abs(r.A_rate - A_rate).max(), np.abs(r.B_rate - B_rate).max()) <= r.rate_error, (side, r)
+        checked += 1
+    return checked
+
+
+def test_learned_rates_cover_the_models_clean():
+    """Random LTV plants, n ≤ 3, four drift shapes, T ∈ {20, 40, 80}: every learned pair and rate is
+    within its bound (measured over seeds 0–23: 43 of 43, median bound/true 4.4; exactly linear drifts
+    are learned to rounding, which the regression's first-order floor covers)."""
+    checked = 0
+    for seed in range(12):
+        problem = random_ltv(seed)
+        try:
+            res = sprl.learn_regulators(problem, sprl.LearningOptions(max_error=np.inf))
+        except sprl.SprlError:
+            continue  # neither side learnable: not this test's subject
+        checked += check_rates(problem, res)
+    assert checked >= 18
+
+
+@pytest.mark.parametrize("noise", [1e-3, 1e-2])
+def test_learned_rates_cover_the_models_under_noise(noise):
+    for make in (sine_plant, spring):
+        for seed in range(2):
+            problem = make(40.0)
+            options = sprl.LearningOptions(measurement_noise=noise, seed=seed, max_error=np.inf)
+            assert check_rates(problem, sprl.learn_regulators(problem, options)) == 2
+
+
+def test_learned_order_two_is_the_models_where_the_gains_are_accurate():
+    """The issue's targets: the learned second-order composite within 2× of the model's whenever both
+    learned gains' estimates are below 1e-6 (measured: equal to 3 digits), and the paper example at
+    T = 10 within 2e-5 of the optimum (measured 1.5e-5, the model's)."""
+    compared = 0
+    for make, horizon in ((sprl.paper_example, 10.0), (spring, 20.0), (weighted, 40.0), (sine_plant, 160.0)):
+        problem = make(horizon=horizon) if make is sprl.paper_example else make(horizon)
+        res = sprl.learn_regulators(problem)
+        if max(res.initial.error_estimate.total, res.terminal.error_estimate.total) >= 1e-6:
+            continue
+        exact = sprl.solve_exact(problem)
+        model = sprl.compare(
+            sprl.simulate_composite(problem, sprl.CompositeGains.from_problem(problem, order=2)), exact
+        )
+        learned = sprl.compare(sprl.simulate_composite(problem, res.composite_gains(2)), exact)
+        assert learned.max_state_error <= 2 * model.max_state_error
+        if make is sprl.paper_example:
+            assert learned.max_state_error <= 2e-5
+        compared += 1
+    assert compared >= 3
+
+
+def test_learned_order_two_converges_like_epsilon_squared():
+    errs = []
+    for eps in EPSILONS:
+        problem = sprl.paper_example(epsilon=eps)
+        gains = sprl.learn_regulators(problem).composite_gains(2)
+        errs.append(sprl.compare(sprl.simulate_composite(problem, gains), sprl.solve_exact(problem)).max_state_error)
+    assert abs(slope(np.array(errs)) - 2) < 0.2, errs
+
+
+def closed_loop_gap(problem, res):
+    """max |x_learned − x_model| of the two second-order feedback closed loops on the true plant."""
+    runs = [
+        sprl.simulate_composite(problem, g, form="feedback")
+        for g in (sprl.CompositeGains.from_problem(problem, order=2), res.composite_gains(2))
+    ]
+    t = np.linspace(0.0, problem.horizon, 4001)
+    x = [np.column_stack([np.interp(t, r.t, r.x[:, j]) for j in range(problem.states)]) for r in runs]
+    return np.abs(x[0] - x[1]).max()
+
+
+@pytest.mark.parametrize(
+    ("make", "horizon", "noise"),
+    [
+        (sine_plant, 10.0, 0.0),
+        (sine_plant, 40.0, 0.0),
+        (weighted, 10.0, 0.0),
+        (spring, 40.0, 1e-3),
+        (sine_plant, 10.0, 1e-3),
+    ],
+)
+def test_the_learned_composites_bound_covers_its_distance_from_the_models(make, horizon, noise):
+    """The error statement against the truth from the model: the closed loops of the learned and the
+    model's second-order composites stay within ``composite_bound().total`` (measured over the paper
+    example, the sine plant, the spring and the weighted plant at T = 10, 40, clean and at 1e-3 noise:
+    16 of 16 covered; clean, 20×–800× above the gap; under noise often infinite: a perturbation within
+    the bounds stops a layer from decaying, so the data do not support the correction)."""
+    problem = make(horizon)
+    res = sprl.learn_regulators(problem, sprl.LearningOptions(measurement_noise=noise, max_error=np.inf))
+    bound = res.composite_bound()
+    assert closed_loop_gap(problem, res) <= bound.total
+    assert bound.total == pytest.approx(2 * (bound.prediction + bound.mismatch))
+    with pytest.raises(sprl.InvalidArgumentError, match="feedback form"):
+        res.composite_bound(form="additive")
+
+
+def test_recorded_data_give_a_learned_order_two_composite():
+    """A record of the sine plant made by scipy (1 kHz, 20 s, multisine input under a stabilizing
+    feedback): constant weights have no rates, so order 2 builds; its rates cover the model's; end
+    weights that differ have unknown rates, a typed error."""
+    problem = sine_plant(20.0)
+    T = problem.horizon
+    rng = np.random.default_rng(3)
+    freqs, phases = rng.uniform(0.5, 20, 40), rng.uniform(0, 2 * np.pi, 40)
+
+    def u_of(t, x):
+        return -0.5 * x[0] + 0.3 * np.sin(np.outer(np.atleast_1d(t), freqs) + phases).sum(axis=1)
+
+    def rhs(t, x):
+        a = -(1 + 0.5 * np.sin(3 * t / T))
+        return [a * x[0] + u_of(t, x)[0]]
+
+    t = np.linspace(0.0, T, 20001)
+    sol = solve_ivp(rhs, (0.0, T), [0.5], t_eval=t, rtol=1e-11, atol=1e-12)
+    x = sol.y.T
+    u = np.array([u_of(ti, xi)[0] for ti, xi in zip(t, x)])[:, None]
+    res = sprl.learn_regulators_from_recorded(t, x, u, Q=1.0, R=1.0)
+    assert check_rates(problem, res) == 2
+    assert res.composite_gains(2).order == 2
+    other = sprl.learn_regulators_from_recorded(t, x, u, Q0=1.0, R0=1.0, Q1=2.0, R1=1.0)
+    with pytest.raises(sprl.InvalidArgumentError, match="weights' rates"):
+        other.composite_gains(2)

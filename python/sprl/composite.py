@@ -611,6 +611,12 @@ class Controller:
         """The terminal layer ``e^{M_b (t - t0 - T)} b`` (with the latest re-split ``b``)."""
         return self._law.x_b(float(t))
 
+    def predict(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """The composite's prediction at the times ``t`` (k,): the states ``x̂ = x_a + x_b`` (k, n) and
+        the controls ``û`` (k, m) along them (``-K_a x_a - K_b x_b`` at first order). The additive,
+        feedback and re-planned forms (before a re-split) apply ``û`` along ``x̂``."""
+        return self._law.predict(np.atleast_1d(np.asarray(t, dtype=float)))
+
     def to_iosystem(self, *, name: str = "sprl_controller") -> Any:
         """This controller as a static python-control I/O system (inputs the states, outputs the controls)
         for ``control.interconnect`` and ``control.input_output_response``; see :func:`sprl.pycontrol.iosystem`."""

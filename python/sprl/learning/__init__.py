@@ -17,6 +17,7 @@ The package holds one concept per module: ``options``, ``probe``,
 regulators from a plant) and ``recorded`` (from measurements).
 """
 
+from .bound import CompositeBound as CompositeBound
 from .episode import Episode as Episode
 from .episode import estimate_pair as estimate_pair
 from .episode import rows_from_samples as rows_from_samples
@@ -45,6 +46,7 @@ __all__ = [
     "ProbeDesign",
     "LearnedRegulator",
     "PairRates",
+    "CompositeBound",
     "LearningResult",
     "explore",
     "learn_regulator",

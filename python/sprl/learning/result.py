@@ -10,6 +10,7 @@ from ..composite import CompositeGains, Controller, Form, as_order
 from ..display import Tabular
 from ..errors import LEARNING_ERRORS, ExcitationError, InvalidArgumentError, SprlError
 from ..layers import SIDES, EndCoefficients
+from .bound import CompositeBound, composite_bound
 from .regulator import LearnedRegulator
 
 
@@ -115,11 +116,17 @@ class LearningResult(Tabular):
         initial, terminal = self.regulator("initial"), self.regulator("terminal")
         A1, B1 = -terminal.A_estimate, -terminal.B_estimate
         ends = None
+        A0, B0 = initial.A_estimate, initial.B_estimate
         if order == 2:
+            # The rates' pairs throughout: every number of the composite then carries a bound.
             ends = (self._end("initial", initial, 1.0), self._end("terminal", terminal, -1.0))
-        return CompositeGains.from_estimates(
-            initial.K, terminal.K, initial.A_estimate, initial.B_estimate, A1, B1, source="learned", ends=ends
-        )
+            (A0, B0), (A1, B1) = (ends[0].A, ends[0].B), (ends[1].A, ends[1].B)
+        return CompositeGains.from_estimates(initial.K, terminal.K, A0, B0, A1, B1, source="learned", ends=ends)
+
+    def composite_bound(self, *, form: str = "feedback") -> CompositeBound:
+        """The learned second-order composite's error statement: a bound on how far its closed loop is
+        from the model's second-order composite's (:func:`sprl.learning.bound.composite_bound`)."""
+        return composite_bound(self, form=form)
 
     def _end(self, side: str, reg: LearnedRegulator, sign: float) -> EndCoefficients:
         """A side's learned end in forward time: the rates' pair (the terminal one un-reversed) and rates

@@ -6,7 +6,7 @@ use pyo3::types::{PyTuple, PyType};
 use sprl_core::sim::{default_step, Controller};
 use sprl_core::{CompositeGains, ControlLaw, EndCoefficients, Form, SprlError};
 
-use crate::convert::{count, mat, np1, npm, vector, VectorPair};
+use crate::convert::{count, mat, np1, np2, npm, vector, VectorPair};
 use crate::errors::{run, to_py, OrRaise};
 
 /// The form named ``name`` (one of ``FORMS``), with the re-planned options.
@@ -252,6 +252,27 @@ impl PyController {
     /// The terminal layer ``e^{-M_b (T - (t - t0))} b`` with the latest split ``b``.
     fn x_b(&self, py: Python<'_>, t: f64) -> Py<PyArray1<f64>> {
         np1(py, self.0.law.x_b(t - self.0.t0))
+    }
+
+    /// The composite's prediction at the times ``ts`` (k,): the states
+    /// ``x̂ = x_a + x_b`` (k, n) and the controls ``û`` (k, m) along them.
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        ts: &Bound<'py, PyAny>,
+    ) -> PyResult<(Py<PyArray2<f64>>, Py<PyArray2<f64>>)> {
+        let ts = vector(py, ts, "ts")?;
+        let law = &self.0.law;
+        let (n, m) = (law.a.len(), law.gains.ka.nrows());
+        let t0 = self.0.t0;
+        let (x, u) = py.detach(|| {
+            let (mut x, mut u) = (vec![0.0; ts.len() * n], vec![0.0; ts.len() * m]);
+            for (k, &t) in ts.iter().enumerate() {
+                law.predicted(t - t0, &mut x[k * n..(k + 1) * n], &mut u[k * m..(k + 1) * m]);
+            }
+            (x, u)
+        });
+        Ok((np2(py, x, ts.len(), n), np2(py, u, ts.len(), m)))
     }
 
     /// ``x_a(0)`` of the split of the endpoints.

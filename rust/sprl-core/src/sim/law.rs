@@ -199,6 +199,21 @@ impl ControlLaw {
         self.z_b(t).map_or_else(|| vec![0.0; self.b.len()], |z| (e * z).as_slice().to_vec())
     }
 
+    /// The composite's prediction at `t`: the state `x̂ = x_a + x_b` and the
+    /// control `û = −C_a z_a − C_b z_b` (first order: `−K_a x_a − K_b x_b`),
+    /// which every form but the switching one applies along `x̂`.
+    pub fn predicted(&self, t: f64, x: &mut [f64], u: &mut [f64]) {
+        let (n, m) = (self.a.len(), self.gains.ka.nrows());
+        x[..n].iter_mut().for_each(|v| *v = 0.0);
+        u[..m].iter_mut().for_each(|v| *v = 0.0);
+        for (z, layer) in [(self.z_a(t), &self.gains.initial), (self.z_b(t), &self.gains.terminal)] {
+            let Some(z) = z else { continue };
+            let (xs, us) = (layer.output_map() * &z, &layer.c * &z);
+            x[..n].iter_mut().zip(xs.iter()).for_each(|(o, v)| *o += v);
+            u[..m].iter_mut().zip(us.iter()).for_each(|(o, v)| *o -= v);
+        }
+    }
+
     /// The control `u` (m) at `t` for the measured `x` (n); no state changes.
     pub fn control(&self, t: f64, x: &[f64], u: &mut [f64]) {
         let g = &self.gains;
