@@ -6,7 +6,7 @@ use pyo3::types::{PyTuple, PyType};
 use sprl_core::sim::{default_step, Controller};
 use sprl_core::{CompositeGains, ControlLaw, EndCoefficients, Form, SprlError};
 
-use crate::convert::{count, mat, np1, np2, npm, vector, VectorPair};
+use crate::convert::{count, mat, np1, np2, npm, vector, MatrixPair, VectorPair};
 use crate::errors::{run, to_py, OrRaise};
 
 /// The form named ``name`` (one of ``FORMS``), with the re-planned options.
@@ -256,11 +256,7 @@ impl PyController {
 
     /// The composite's prediction at the times ``ts`` (k,): the states
     /// ``x̂ = x_a + x_b`` (k, n) and the controls ``û`` (k, m) along them.
-    fn predict<'py>(
-        &self,
-        py: Python<'py>,
-        ts: &Bound<'py, PyAny>,
-    ) -> PyResult<(Py<PyArray2<f64>>, Py<PyArray2<f64>>)> {
+    fn predict<'py>(&self, py: Python<'py>, ts: &Bound<'py, PyAny>) -> PyResult<MatrixPair> {
         let ts = vector(py, ts, "ts")?;
         let law = &self.0.law;
         let (n, m) = (law.a.len(), law.gains.ka.nrows());
