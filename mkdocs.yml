@@ -25,6 +25,7 @@ nav:
       - gallery/figure1.md
       - gallery/error_vs_epsilon.md
       - gallery/mimo_ltv.md
+      - gallery/second_order.md
       - gallery/recorded_noisy.md
       - gallery/pendulum.md
       - gallery/exact_vs_bvp.md

@@ -243,6 +243,7 @@ def _reproduce(args) -> int:
     for g in rep.gains:
         print(f"  epsilon = {g['epsilon']:g}: learned K_a = {g['Ka']:.5f}, K_b = {g['Kb']:.5f}")
     print(f"  error-vs-epsilon slopes: model {rep.slope_model:.3f}, learned {rep.slope_learned:.3f}")
+    print(f"  second order:            model {rep.slope_model2:.3f}, learned {rep.slope_learned2:.3f}")
     return 0
 
 

@@ -4,6 +4,8 @@ matplotlib is imported on first use."""
 
 from __future__ import annotations
 
+import itertools
+
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -64,7 +66,9 @@ def error_vs_epsilon(
     """
     fig, axes = new_figure(size=(5.8, 4.4))
     ax = axes[0][0]
-    for marker, (name, err) in zip(("o-", "s--", "^:", "d-."), errors.items()):
+    # As many markers as curves (zip with a short list dropped the fifth: issue 22's learned order 2).
+    markers = itertools.cycle(("o-", "s--", "^:", "d-.", "v-", "P--", "X:"))
+    for marker, (name, err) in zip(markers, errors.items()):
         s = slopes[name]
         s, ci = (s, None) if np.isscalar(s) else s
         label = f"{name} (slope {s:.2f}" + (f" ± {ci:.2f})" if ci is not None and np.isfinite(ci) else ")")

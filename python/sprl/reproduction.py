@@ -28,6 +28,10 @@ from .sweep import sweep as run_sweep
 
 __all__ = ["reproduce", "Reproduction", "PAPER_GAINS"]
 
+#: The second-order composites' slopes are fitted over ε up to this (the issue's range, where the ε²
+#: term dominates; at ε = 0.9, T ≈ 1.1, the layers overlap).
+ORDER2_FIT_MAX = 0.2
+
 #: The learned gains printed in the paper.
 PAPER_GAINS = {"Ka": 0.410, "Kb": -2.46}
 
@@ -48,6 +52,9 @@ class Reproduction:
     seconds: float
     #: Half-widths of the slopes' 95 % intervals, by composite.
     slope_intervals: dict | None = None
+    #: The second-order composites' slopes (fitted over ε ≤ ORDER2_FIT_MAX).
+    slope_model2: float | None = None
+    slope_learned2: float | None = None
 
 
 #: The paper's example as problem-file data (what a study's runs parse on the workers).
@@ -126,6 +133,7 @@ def reproduce(
         {"epsilon": tuple(float(e) for e in sorted(sweep, reverse=True)), "seed": tuple(seeds)},
         forms=("feedback", "replanned"),
         learning=True,
+        orders=(1, 2),
     )
     res = run_sweep(study, inline=True)
     failed = [r for r in res.rows if r["error_type"]]
@@ -136,12 +144,17 @@ def reproduce(
         "model-based composite": "model_feedback_state_error",
         "learned composite": "learned_feedback_state_error",
         "learned, re-planned": "learned_replanned_state_error",
+        "model-based, order 2": "model_feedback_order2_state_error",
+        "learned, order 2": "learned_feedback_order2_state_error",
     }
     errors, bands, slopes = {}, {}, {}
     for label, col in kinds.items():
         per = np.array([[float(r[col]) for r in res.rows if r["epsilon"] == e] for e in eps_arr])
         errors[label], bands[label] = per.mean(axis=1), per.std(axis=1)
-        slopes[label] = slope_with_interval(np.repeat(eps_arr, per.shape[1]), per.ravel())
+        # Order 2 is fitted where it is asymptotic, ε ≤ ORDER2_FIT_MAX (its ε² term dominates there).
+        keep = eps_arr <= (ORDER2_FIT_MAX if "order 2" in label else np.inf)
+        keep = keep if keep.sum() >= 2 else np.ones_like(keep)  # a short sweep: all its ε
+        slopes[label] = slope_with_interval(np.repeat(eps_arr[keep], per.shape[1]), per[keep].ravel())
     rows = []
     for i, e in enumerate(eps_arr):
         sel = [r for r in res.rows if r["epsilon"] == e]
@@ -152,11 +165,14 @@ def reproduce(
                 float(np.mean([float(r["learned_feedback_cost_gap"]) for r in sel])),
                 float(np.mean([float(r["learned_feedback_terminal_error"]) for r in sel])),
                 errors["learned, re-planned"][i],
+                errors["model-based, order 2"][i],
+                errors["learned, order 2"][i],
             )
         )
     error_plot = outdir / "error_vs_epsilon.png"
     plotting.error_vs_epsilon(eps_arr, errors, slopes, bands=bands).savefig(error_plot, dpi=110)
     slope_model, slope_learned = slopes["model-based composite"][0], slopes["learned composite"][0]
+    slope_model2, slope_learned2 = slopes["model-based, order 2"][0], slopes["learned, order 2"][0]
 
     seconds = time.perf_counter() - start
     ka, kb = math.sqrt(2) - 1, -1.2 - math.sqrt(2.44)
@@ -174,8 +190,8 @@ def reproduce(
         err_ka=", ".join(f"{abs(g['Ka'] - ka) / ka:.1e}" for g in gains),
         err_kb=", ".join(f"{abs(g['Kb'] - kb) / abs(kb):.1e}" for g in gains),
         error_rows="\n".join(
-            f"| {e:.4g} | {a:.3e} | {b:.3e} | {f:.3e} | {c:.3e} | {d:.2e} |"
-            for e, (a, b, c, d, f) in zip(eps_arr, rows)
+            f"| {e:.4g} | {a:.3e} | {b:.3e} | {f:.3e} | {g:.3e} | {h:.3e} | {c:.3e} | {d:.2e} |"
+            for e, (a, b, c, d, f, g, h) in zip(eps_arr, rows)
         ),
         eps_min=f"{eps_arr.min():.3g}",
         eps_max=f"{eps_arr.max():.3g}",
@@ -183,6 +199,9 @@ def reproduce(
         slope_model=_slope_text(slopes["model-based composite"]),
         slope_learned=_slope_text(slopes["learned composite"]),
         slope_replanned=_slope_text(slopes["learned, re-planned"]),
+        slope_model2=_slope_text(slopes["model-based, order 2"]),
+        slope_learned2=_slope_text(slopes["learned, order 2"]),
+        order2_max=f"{ORDER2_FIT_MAX:g}",
         seconds=f"{seconds:.1f}",
     )
     report = outdir / "report.md"
@@ -197,4 +216,6 @@ def reproduce(
         slope_learned,
         seconds,
         {k: v[1] for k, v in slopes.items()},
+        slope_model2,
+        slope_learned2,
     )
