@@ -5,7 +5,6 @@ matplotlib is imported on first use."""
 from __future__ import annotations
 
 import itertools
-
 from collections.abc import Mapping, Sequence
 from typing import Any
 
