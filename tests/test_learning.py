@@ -277,3 +277,16 @@ def test_a_record_delivers_the_regulator_its_data_support():
     assert not res.complete and isinstance(res.terminal_error, AccuracyError)
     K = are_gain(np.array([[-3.0]]), np.eye(1), np.eye(1), np.eye(1))
     assert rel(res.Ka, K) <= res.initial.error_estimate.total <= 1e-5
+
+
+def test_learning_reports_its_phases_to_a_progress_callback():
+    lines = []
+    res = learn_regulators(paper_example(epsilon=0.1), progress=lines.append)
+    assert res.complete
+    # T = 10 and windows of up to T/2: one episode over the horizon, both regulators from its rows.
+    assert lines[0] == "learning: exploring the whole horizon [0, 10]"
+    rows = len(explore(paper_example(epsilon=0.1), LearningOptions(), t1=10.0).t) - 1
+    assert lines[1:] == [
+        f"learning: the initial regulator from {rows} rows",
+        f"learning: the terminal regulator from {rows} rows (reversed time)",
+    ]

@@ -42,3 +42,23 @@ def test_figure1_has_labelled_axes(runs):
     exact, (fb, rp) = runs
     fig = plotting.figure1([{"epsilon": 0.1, "horizon": 10.0, "exact": exact, "runs": {"feedback": fb}}])
     assert [ax.get_ylabel() for ax in fig.axes] == ["x(t)", "u(t)"]
+
+
+def test_compare_tells_overlapping_runs_apart_by_their_error(runs):
+    """The third panel is each run's max |x − x*| along t, from the exact solution: the numbers drawn are
+    the runs' own distances (checked against sprl.compare's maximum)."""
+    exact, fb_rp = runs
+    fig = plotting.compare(exact, *fb_rp, errors=True)
+    ax_e = fig.axes[2]
+    assert ax_e.get_yscale() == "log" and len(ax_e.lines) == 2
+    for line, run in zip(ax_e.lines, fb_rp):
+        assert np.max(line.get_ydata()) == pytest.approx(sprl.compare(run, exact).max_state_error, rel=1e-9)
+    with pytest.raises(sprl.InvalidArgumentError, match="exact solution"):
+        plotting.compare(None, *fb_rp, errors=True)
+
+
+def test_error_vs_epsilon_draws_every_curve():
+    eps = np.array([0.2, 0.1])
+    curves = {f"c{i}": eps**i for i in range(1, 7)}
+    fig = plotting.error_vs_epsilon(eps, curves, {k: float(i) for i, k in enumerate(curves, 1)})
+    assert len(fig.axes[0].lines) == 6  # a fixed list of markers used to drop the fifth and later

@@ -71,6 +71,21 @@ def test_files_that_are_not_ours_or_newer_are_refused(learned, tmp_path):
     with pytest.raises(sprl.InvalidArgumentError, match="not a file sprl.save wrote"):
         sprl.load(pickled)  # object arrays need pickle, which load never allows
     with pytest.raises(sprl.InvalidArgumentError, match="CompositeGains or a Controller"):
-        sprl.save(learned, tmp_path / "result")
+        sprl.save(object(), tmp_path / "result")
     with pytest.raises(sprl.InvalidArgumentError, match="JSON"):
         sprl.save(learned.controller(), tmp_path / "bad", metadata={"x": np.float32(1.0)})
+
+
+def test_a_learning_result_saves_its_controller_with_what_it_measured(learned, tmp_path):
+    for order in (1, 2):
+        path = learned.save(tmp_path / f"learned{order}", order=order, metadata={"bench": "paper"})
+        back = sprl.load(path)
+        ctrl = learned.controller(order=order)
+        assert back.gains.order == order and back(0.4, [0.3]).tobytes() == ctrl(0.4, [0.3]).tobytes()
+        meta = json.loads(str(np.load(path)["meta"]))
+        assert meta["version"] == order and meta["metadata"]["bench"] == "paper"
+        side = meta["metadata"]["learning"]["terminal"]
+        assert side["error_estimate"]["total"] == learned.terminal.error_estimate.total
+        assert side["rates"]["rate_error"] == learned.terminal.rates.rate_error
+    with pytest.raises(sprl.InvalidArgumentError, match="result.save"):
+        sprl.save(learned, tmp_path / "result")

@@ -2,7 +2,8 @@
 
 Two states, two inputs, `A(τ)` and `B(τ)` drifting over the horizon: the exact optimum, the model-based and
 learned composites (feedback and re-planned), and the learned gains against the model's, with their error
-estimates.
+estimates. The curves lie on top of each other; the bottom panel tells them apart by their distance from
+the optimum.
 """
 
 import os
@@ -40,6 +41,6 @@ runs = [
 for label, run in zip(("model feedback", "learned feedback", "learned re-planned"), runs):
     m = sprl.compare(run, exact)
     print(f"{label:20s} max state error {m.max_state_error:.2e}, terminal miss {m.terminal_error:.2e}")
-plotting.compare(exact, *runs, labels=["model-based", "learned", "learned, re-planned"]).savefig(
+plotting.compare(exact, *runs, labels=["model-based", "learned", "learned, re-planned"], errors=True).savefig(
     OUT / "mimo_ltv.png", dpi=100
 )

@@ -36,19 +36,8 @@ for label, run in runs.items():
     print(f"T = 20, {label:17s} max |x - x*| = {sprl.compare(run, exact).max_state_error:.2e}")
 bound = learned.composite_bound()
 print(f"learned order 2: bound on its distance from the model's order 2 {bound.total:.1e}")
-plotting.compare(exact, *runs.values(), labels=list(runs)).savefig(OUT / "trajectories.png", dpi=100)
-# The curves overlap at this scale: their distance from the optimum along the horizon.
-fig, axes = plotting.new_figure(size=(6.5, 3.6))
-ax = axes[0][0]
-for label, run in runs.items():
-    gap = np.abs(run.x - exact.at(run.t)[0]).max(axis=1)
-    ax.semilogy(run.t, np.maximum(gap, 1e-12), label=label)
-ax.set_xlabel("t")
-ax.set_ylabel("|x(t) - x*(t)|, max over states")
-ax.grid(alpha=0.3, which="both")
-ax.legend(fontsize=8)
-fig.tight_layout()
-fig.savefig(OUT / "errors_along_t.png", dpi=100)
+# The curves lie on top of each other; the bottom panel tells them apart by their distance from the optimum.
+plotting.compare(exact, *runs.values(), labels=list(runs), errors=True).savefig(OUT / "trajectories.png", dpi=100)
 
 epsilons = np.array([0.2, 0.1, 0.05] if quick else [0.2, 0.1, 0.05, 0.02, 0.01])
 errors = {name: [] for name in ("order 1, model", "order 1, learned", "order 2, model", "order 2, learned")}

@@ -132,7 +132,7 @@ def run_problem(
         say("learning both regulators from exploration")
         t0 = time.perf_counter()
         try:
-            learned = learn_regulators(problem, options or LearningOptions())
+            learned = learn_regulators(problem, options or LearningOptions(), progress=say)
         except LEARNING_ERRORS as exc:
             error = exc
         else:

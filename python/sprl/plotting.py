@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import InvalidArgumentError
+
 __all__ = ["new_figure", "figure1", "error_vs_epsilon", "exact_optimum", "trajectory", "compare"]
 
 
@@ -131,7 +133,13 @@ def trajectory(
     return ax
 
 
-def compare(exact, *runs, labels: Sequence[str] | None = None, size: tuple[float, float] = (7.0, 6.0)):
+def compare(
+    exact,
+    *runs,
+    labels: Sequence[str] | None = None,
+    size: tuple[float, float] | None = None,
+    errors: bool = False,
+):
     """x(t) (top) and u(t) (bottom) of the exact optimum and each closed-loop run, with a legend.
 
     Parameters
@@ -139,6 +147,9 @@ def compare(exact, *runs, labels: Sequence[str] | None = None, size: tuple[float
     exact : ExactSolution or None
     runs : ClosedLoop
         Labelled by ``labels`` or by their form.
+    errors : bool
+        Add a third panel, ``max_i |x_i(t) − x*_i(t)|`` of each run on a log scale (needs ``exact``): runs
+        that lie on top of each other and of the optimum are told apart there.
 
     Returns
     -------
@@ -156,7 +167,10 @@ def compare(exact, *runs, labels: Sequence[str] | None = None, size: tuple[float
 
     ``fig.savefig("compare.png")`` writes it; no pyplot state is touched.
     """
-    fig, axes = new_figure(2, 1, size=size)
+    if errors and exact is None:
+        raise InvalidArgumentError("compare(errors=True) needs the exact solution")
+    rows = 3 if errors else 2
+    fig, axes = new_figure(rows, 1, size=size or (7.0, 3.0 * rows))
     ax_x, ax_u = axes[0][0], axes[1][0]
     if exact is not None:
         trajectory(exact.t, exact.x, ax=ax_x, label="optimal (exact)", style="k-", lw=2)
@@ -171,5 +185,13 @@ def compare(exact, *runs, labels: Sequence[str] | None = None, size: tuple[float
     ax_x.set_ylabel("state x(t)" + (f", all {n} components" if n > 1 else ""))
     ax_u.set_ylabel("control u(t)" + (f", all {m} components" if m > 1 else ""))
     ax_x.legend(fontsize=8, loc="best")
+    if errors:
+        ax_e = axes[2][0]
+        for i, (run, name) in enumerate(zip(runs, names)):
+            gap = np.abs(np.asarray(run.x) - exact.at(run.t)[0]).max(axis=1)
+            ax_e.semilogy(run.t, np.maximum(gap, 1e-16), styles[i % len(styles)], label=name, lw=1.4)
+        ax_e.set_xlabel("t")
+        ax_e.set_ylabel("|x(t) − x*(t)|")
+        ax_e.grid(alpha=0.3, which="both")
     fig.tight_layout()
     return fig

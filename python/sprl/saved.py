@@ -68,7 +68,8 @@ def save(obj: CompositeGains | Controller, path: str | Path, *, metadata: dict |
     elif isinstance(obj, CompositeGains):
         gains, kind = obj, _GAINS
     else:
-        raise InvalidArgumentError(f"save takes CompositeGains or a Controller, got {type(obj).__name__}")
+        hint = "; a LearningResult saves itself: result.save(path)" if hasattr(obj, "composite_gains") else ""
+        raise InvalidArgumentError(f"save takes CompositeGains or a Controller, got {type(obj).__name__}{hint}")
     meta: dict[str, Any] = {
         "format": kind,
         "version": gains.order,

@@ -3,6 +3,7 @@ end, the terminal one read backwards in time, grown when the data fall short."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -27,6 +28,7 @@ def learn_regulators(
     horizon: float | None = None,
     x0=None,
     xT=None,
+    progress: Callable[[str], None] | None = None,
 ) -> LearningResult:
     """Learns K_a and K_b from exploration data, without the model.
 
@@ -60,6 +62,9 @@ def learn_regulators(
         With a Plant: T.
     x0, xT : (n,), optional
         With a Plant: the endpoints (x0 starts the episodes; xT is kept for the controller).
+    progress : callable, optional
+        Called with a line before each phase (exploration, each side's learning, a retry with more
+        excitation): ``sprl solve`` prints them on stderr with the elapsed time.
 
     Returns
     -------
@@ -107,14 +112,19 @@ def learn_regulators(
                 f"[learning] window = {options.window} is longer than the horizon "
                 f"T = {T:g}; use a window <= T (or 'auto')"
             )
+    say = progress or (lambda line: None)
     grown, learned, failed, designs = options, {}, {}, {}
     for growth in range(int(options.max_growth) + 1):
         if growth:
             # More excitation for the sides still missing: twice the sines and the amplitude (the same seed).
             grown = replace(grown, sines=2 * int(grown.sines), amplitude=2 * float(grown.amplitude))
-        got, failed, tried = _learn_both(
-            plant, grown, w, T, x0, (Q0, R0, Q1, R1), [s for s in SIDES if s not in learned]
-        )
+        missing = [s for s in SIDES if s not in learned]
+        if growth:
+            say(
+                f"learning: exploring the {' and '.join(missing)} side again, {grown.sines} sines, amplitude "
+                f"{grown.amplitude:g}"
+            )
+        got, failed, tried = _learn_both(plant, grown, w, T, x0, (Q0, R0, Q1, R1), missing, say)
         learned.update(got)
         designs.update(tried)
         if not failed or not all(_more_excitation_may_help(side, e, options) for side, e in failed.items()):
@@ -159,21 +169,30 @@ def _more_excitation_may_help(side: str, exc: Exception, options: LearningOption
     return isinstance(exc, DivergenceError) and given is None
 
 
-def _learn_both(plant: Plant, options: LearningOptions, w: float, T: float, x0, weights, sides) -> tuple:
+def _learn_both(plant: Plant, options: LearningOptions, w: float, T: float, x0, weights, sides, say) -> tuple:
     """Explores and learns the regulators of ``sides`` from windows of at most ``w`` time units at each end:
-    the regulators and the data's errors by side, and each side's probe design."""
+    the regulators and the data's errors by side, and each side's probe design. ``say`` gets a line per
+    phase."""
     Q0, R0, Q1, R1 = weights
     if 2 * w < T * (1 - 1e-9):
+        say(f"learning: exploring the windows [0, {w:g}] and [{T - w:g}, {T:g}]")
         first = explore(plant, options, t1=w, x0=x0) if "initial" in sides else None
         last = explore(plant, options, t0=T - w, t1=T, x0=x0) if "terminal" in sides else None
     else:
+        say(f"learning: exploring the whole horizon [0, {T:g}]")
         first = last = explore(plant, options, t1=T, x0=x0)
     core = options.learn_options(max_window=w)
-    learners = {
-        "initial": lambda: _learn(first, Q0, R0, options.initial_gain, options, core),
+
+    def initial():
+        say(f"learning: the initial regulator from {first.rows} rows")
+        return _learn(first, Q0, R0, options.initial_gain, options, core)
+
+    def terminal():
         # Read backwards from T: the core counts the window's rows from the reversed start.
-        "terminal": lambda: _learn(last.reversed(T), Q1, R1, options.terminal_gain, options, core),
-    }
+        say(f"learning: the terminal regulator from {last.rows} rows (reversed time)")
+        return _learn(last.reversed(T), Q1, R1, options.terminal_gain, options, core)
+
+    learners = {"initial": initial, "terminal": terminal}
     learned, failed = learn_sides({s: learners[s] for s in sides})
     episodes = {"initial": first, "terminal": last}
     return learned, failed, {s: episodes[s].design for s in sides}

@@ -10,6 +10,7 @@ from ..composite import CompositeGains, Controller, Form, as_order
 from ..display import Tabular
 from ..errors import LEARNING_ERRORS, ExcitationError, InvalidArgumentError, SprlError
 from ..layers import SIDES, EndCoefficients
+from ..saved import save
 from .bound import CompositeBound, composite_bound
 from .regulator import LearnedRegulator
 
@@ -122,6 +123,39 @@ class LearningResult(Tabular):
             ends = (self._end("initial", initial, 1.0), self._end("terminal", terminal, -1.0))
             (A0, B0), (A1, B1) = (ends[0].A, ends[0].B), (ends[1].A, ends[1].B)
         return CompositeGains.from_estimates(initial.K, terminal.K, A0, B0, A1, B1, source="learned", ends=ends)
+
+    def save(self, path, *, form: str | Form = "feedback", order: int = 1, metadata: dict | None = None):
+        """Saves the learned controller in ``form`` and of ``order`` (:meth:`controller`) with what the
+        learning measured, under ``metadata["learning"]``: each side's error estimate (every part), window,
+        rows, estimator, drift model and drift-rate bounds (:func:`sprl.save`; :func:`sprl.load` reads it
+        back as a :class:`sprl.Controller`). Both regulators must have been learned.
+
+        >>> import sprl, tempfile, os
+        >>> res = sprl.learn_regulators(sprl.paper_example(epsilon=0.1))
+        >>> ctrl = sprl.load(res.save(os.path.join(tempfile.mkdtemp(), "learned"), order=2))
+        >>> ctrl.gains.order, ctrl.gains.source
+        (2, 'learned')
+        """
+        notes = {**(metadata or {}), "learning": self._measured()}
+        return save(self.controller(form, order=order), path, metadata=notes)
+
+    def _measured(self) -> dict:
+        """What the learning measured, per side, as JSON-ready numbers."""
+        out = {}
+        for side in SIDES:
+            reg = self.regulator(side)
+            e = reg.error_estimate
+            parts = ("total", "statistical", "drift", "discretization", "disagreement")
+            rates = reg.rates
+            out[side] = {
+                "error_estimate": {**{k: float(getattr(e, k)) for k in parts}, "limited_by": str(e.limited_by)},
+                "window": reg.window,
+                "rows": reg.rows,
+                "gain": reg.gain,
+                "drift": reg.drift,
+                "rates": None if rates is None else {"rate_error": rates.rate_error, "pair_error": rates.pair_error},
+            }
+        return out
 
     def composite_bound(self, *, form: str = "feedback") -> CompositeBound:
         """The learned second-order composite's error statement: a bound on how far its closed loop is
