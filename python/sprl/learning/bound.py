@@ -42,7 +42,7 @@ UNIFORM_POINTS, LAYER_POINTS = 201, 60
 @dataclass(frozen=True)
 class CompositeBound(Tabular):
     """A bound on ``max_t |x_learned(t) − x_model(t)|`` for the learned second-order composite in the
-    feedback form (see :mod:`sprl.learning.bound`).
+    feedback form (see :func:`composite_bound` for its two parts).
 
     Attributes
     ----------
@@ -74,6 +74,13 @@ def _times(horizon: float) -> np.ndarray:
 
 def composite_bound(result, *, form: str = "feedback") -> CompositeBound:
     """The error statement of ``result.composite_gains(order=2)`` in ``form`` (the feedback form only).
+
+    ``prediction`` is the first-order change of the composite's predicted state ``x̂ = x_a + x_b`` when
+    every learned entry (the gains, each end's pair and drift rates) moves by its bound, summed in
+    absolute value; ``mismatch`` bounds the feedback loop's answer to the learned model's error along the
+    prediction. ``total = SAFETY·(prediction + mismatch)`` bounds the distance of the learned closed loop
+    from the model's second-order composite's; it does not include the O(ε²) distance of the
+    second-order composite itself from the optimum.
 
     Raises
     ------
