@@ -26,7 +26,9 @@
 //! * **choice**: among the fits within `max_error` (else all), the one with
 //!   the smallest estimate; with `Drift::Auto` the drift model unless the
 //!   frozen one's estimate is below [`FROZEN_PREFERENCE`] of it.
-use super::accuracy::{accept, auto_sizes, contradicted, distance, fit_windows, FitOptions, Learned, Method, Trial};
+use super::accuracy::{
+    accept, auto_sizes, contradicted, distance, fit_windows, FitOptions, Learned, Method, Trial, ROUNDING_FLOOR,
+};
 use super::excitation::rank_of;
 use super::normalize_columns;
 use super::policy_iteration::PiOptions;
@@ -227,6 +229,10 @@ pub fn learn_regulator(
     let (mut fits, mut trials): (Vec<Fit>, Vec<Trial>) = (Vec::new(), Vec::new());
     let mut failures: Vec<(usize, SprlError)> = Vec::new();
     for &order in opts.drift.orders() {
+        if order == 0 && drift_settles(&fits, opts) {
+            // The frozen model could not be chosen (`choose`): skip its windows (issue 21).
+            continue;
+        }
         let fit = FitOptions { pi: opts.pi, order };
         // Policy iteration's doubling windows from the shortest its unknowns fit in (row_margin rows each,
         // in each half), and below it the windows certainty equivalence alone can fit ((n + m)(d + 2)
@@ -470,6 +476,19 @@ fn reconcile(fits: &mut [Fit], noisy: bool) {
         }
         contradicted(&mut learned.estimate, bound);
     }
+}
+
+/// Whether the drift model's fits already settle the choice against the frozen
+/// model that `Drift::Auto` fits next: a frozen fit is chosen only with an
+/// estimate below [`FROZEN_PREFERENCE`] of the drift model's best, and no
+/// estimate is below [`ROUNDING_FLOOR`], so a best drift estimate (of an
+/// allowed method, within `max_error`) at or below `ROUNDING_FLOOR /
+/// FROZEN_PREFERENCE` is final. The frozen fits do not enter the drift fits'
+/// checks (`reconcile`), so the result is the same without them.
+fn drift_settles(fits: &[Fit], opts: &LearnOptions) -> bool {
+    fits.iter()
+        .filter(|(l, _, _)| l.drift && opts.gain.allows(l.method) && l.estimate.total <= opts.max_error)
+        .any(|(l, _, _)| l.estimate.total <= ROUNDING_FLOOR / FROZEN_PREFERENCE)
 }
 
 /// The index of the fit to return (module docs).
