@@ -167,7 +167,7 @@ def run_problem(
 
 def _spec(key: str, spec) -> tuple[str, Form, int]:
     """A composite's ``(source, form[, order])`` checked: the source's name, a :class:`Form`, the order."""
-    if not isinstance(spec, tuple) or len(spec) not in (2, 3):
+    if not isinstance(spec, (tuple, list)) or len(spec) not in (2, 3):
         raise InvalidArgumentError(f"composite {key!r} must be (source, form) or (source, form, order), got {spec!r}")
     source, form, *order = spec
     if source not in SOURCES:
