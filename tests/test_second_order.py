@@ -3,6 +3,7 @@ differences of scipy's frozen ARE for P₀', a scipy-integrated Riccati equation
 convergence by a fitted slope against the exact optimum, one law in the simulator and the Controller, and
 typed refusals where order 2 is not defined."""
 
+import dataclasses
 import pickle
 
 import numpy as np
@@ -359,3 +360,92 @@ def test_recorded_data_give_a_learned_order_two_composite():
     other = sprl.learn_regulators_from_recorded(t, x, u, Q0=1.0, R0=1.0, Q1=2.0, R1=1.0)
     with pytest.raises(sprl.InvalidArgumentError, match="weights' rates"):
         other.composite_gains(2)
+
+
+# -- refusals found by an adversarial pass ------------------------------------------------------------
+
+
+def test_the_ends_must_be_the_composites_own():
+    p = sprl.paper_example(epsilon=0.1)
+    q = sprl.Problem.create("5 + tau", "3", "10", "0.1", horizon=10, x0=[0.5], xT=[0.9])
+    first = sprl.CompositeGains.from_problem(p)
+    ends = [sprl.EndCoefficients.of(p, s) for s in ("initial", "terminal")]
+    with pytest.raises(sprl.InvalidArgumentError, match="not this composite's"):
+        first.second_order(sprl.EndCoefficients.of(q, "initial"), sprl.EndCoefficients.of(q, "terminal"))
+    with pytest.raises(sprl.InvalidArgumentError, match="not this composite's"):
+        first.second_order(ends[1], ends[0])  # swapped
+
+
+def test_end_weights_are_checked_like_a_problems():
+    p = weighted(20.0)
+    first = sprl.CompositeGains.from_problem(p)
+    a, b = (sprl.EndCoefficients.of(p, s) for s in ("initial", "terminal"))
+    with pytest.raises(sprl.InvalidArgumentError, match="rate of a symmetric weight"):
+        first.second_order(dataclasses.replace(a, Q_rate=[[0, 0.5], [0, 0]]), b)
+    with pytest.raises(sprl.NotPositiveDefiniteError, match="end's R"):
+        first.second_order(dataclasses.replace(a, R=[[-1.0]]), b)
+    with pytest.raises(sprl.ShapeError, match="end's B"):
+        first.second_order(dataclasses.replace(a, B=np.zeros((3, 3))), b)
+
+
+def test_a_correction_that_is_not_small_is_refused_where_order_two_would_lose():
+    """a = −(1 + 5τ), b = 1 + 3τ: order 2 is worse than order 1 at T ≤ 5 (6.8× at T = 3; the correction
+    is 0.52 of the gain there) and better from T = 10 (0.16): refused below, built above."""
+
+    def fast(T):
+        return sprl.Problem.create("-(1 + 5*tau)", "1 + 3*tau", 1, 1, horizon=T, x0=[0.5], xT=[0.9])
+
+    with pytest.raises(sprl.AssumptionError, match="too short for the O"):
+        sprl.CompositeGains.from_problem(fast(3.0), order=2)
+    p = fast(10.0)
+    exact = sprl.solve_exact(p)
+    err = [
+        sprl.compare(sprl.simulate_composite(p, sprl.CompositeGains.from_problem(p, order=o)), exact).max_state_error
+        for o in (1, 2)
+    ]
+    assert err[1] < err[0]
+    run = sprl.run_problem(
+        fast(3.0), learning=False, composites={"m": ("model", "feedback"), "m2": ("model", "feedback", 2)}
+    )
+    assert set(run.loops) == {"m"} and isinstance(run.loop_errors["m2"], sprl.AssumptionError)
+
+
+def test_the_prediction_is_defined_on_the_horizon_only():
+    p = sprl.paper_example(epsilon=0.1)
+    ctrl = sprl.CompositeGains.from_problem(p, order=2).controller(horizon=10.0, x0=p.x0, xT=p.xT)
+    x, u = ctrl.predict([0.0, 10.0])
+    np.testing.assert_allclose(x[:, 0], [0.5, 0.9], atol=1e-12)  # the split meets both endpoints
+    for t in (np.nan, -1.0, 10.5):
+        with pytest.raises(sprl.InvalidArgumentError, match="outside the controller's horizon"):
+            ctrl.predict([t])
+        with pytest.raises(sprl.InvalidArgumentError, match="outside the controller's horizon"):
+            ctrl.x_a(t)
+
+
+def test_orders_are_integers():
+    p = sprl.paper_example(epsilon=0.1)
+    for bad in (2.0, np.float64(2.0)):
+        with pytest.raises(sprl.InvalidArgumentError, match="an integer"):
+            sprl.CompositeGains.from_problem(p, order=bad)
+    assert sprl.CompositeGains.from_problem(p, order=np.int64(2)).order == 2
+    for bad_side in (None, ["initial"], 0):
+        with pytest.raises(sprl.InvalidArgumentError, match="side must be"):
+            sprl.layer_correction(sprl.EndCoefficients.of(p, "initial"), bad_side)
+
+
+def test_a_study_records_why_a_second_order_composite_was_refused(tmp_path):
+    study = sprl.Study(
+        {
+            "horizon": 10.0,
+            "x0": [0.5],
+            "xT": [0.9],
+            "coefficients": {"A": "[[-(1 + 0.2*tau)]]", "B": [[1.0]], "Q": [[1.0]], "R": [[1.0]]},
+        },
+        {"epsilon": (20.0, 0.1)},
+        forms=("feedback",),
+        learning=False,
+        orders=(1, 2),
+    )
+    rows = {r["epsilon"]: r for r in sprl.sweep(study, inline=True).rows}
+    assert rows[20.0]["model_feedback_order2_refused"].startswith("AssumptionError: ")
+    assert rows[0.1]["model_feedback_order2_state_error"] < 2e-5 and not rows[0.1].get("model_feedback_order2_refused")

@@ -40,6 +40,7 @@ the optimum instead of ``O(ε)``. The additive and feedback forms support it
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -150,8 +151,8 @@ ORDERS = (1, 2)
 
 def as_order(order) -> int:
     """``order`` checked: 1 or 2."""
-    if isinstance(order, bool) or order not in ORDERS:
-        raise InvalidArgumentError(f"order must be 1 or 2, got {order!r}")
+    if isinstance(order, bool) or not isinstance(order, numbers.Integral) or order not in ORDERS:
+        raise InvalidArgumentError(f"order must be 1 or 2 (an integer), got {order!r}")
     return int(order)
 
 

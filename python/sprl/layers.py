@@ -178,15 +178,18 @@ class EndCoefficients:
     @classmethod
     def of(cls, problem: Problem, side: str) -> EndCoefficients:
         """The model's coefficients at the ``"initial"`` (τ = 0) or ``"terminal"`` (τ = 1) end, with their
-        exact rates (the core differentiates each coefficient's representation, divided by T).
+        rates: the core differentiates each coefficient's representation exactly (divided by T), so
+        constants and polynomials give exact rates and a tabulated expression or callable its spline's
+        (about 1e-7 relative on the default grid; refine it for more).
 
         >>> import sprl
         >>> end = sprl.EndCoefficients.of(sprl.paper_example(epsilon=0.1), "terminal")
         >>> end.A, end.A_rate
         (array([[-1.2]]), array([[-0.02]]))
         """
-        if side not in SIDES:
-            raise InvalidArgumentError(f"side must be 'initial' or 'terminal', got {side!r}")
+        _check_side(side)
+        if not isinstance(problem, Problem):
+            raise InvalidArgumentError(f"problem must be an sprl.Problem, got {type(problem).__name__}")
         return cls(*problem.core.end_coefficients(SIDES[side]))
 
     def astuple(self) -> tuple:
@@ -230,4 +233,10 @@ def layer_correction(end: EndCoefficients, side: str) -> LayerCorrection:
     """
     if not isinstance(end, EndCoefficients):
         raise InvalidArgumentError(f"end must be an EndCoefficients, got {type(end).__name__}")
+    _check_side(side)
     return LayerCorrection(side, *_core.layer_correction(end.astuple(), side))
+
+
+def _check_side(side) -> None:
+    if not (isinstance(side, str) and side in SIDES):
+        raise InvalidArgumentError(f"side must be 'initial' or 'terminal', got {side!r}")

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InvalidArgumentError
-from .study import Study
+from .study import REFUSED, Study
 
 try:  # POSIX; elsewhere concurrent writers are not locked out
     import fcntl
@@ -101,7 +101,7 @@ class Ledger:
             )
         if has_runs and theirs != mine:
             raise InvalidArgumentError(
-                f"{self.out} holds the runs of another study (its base problem, axes, forms, learning or seed "
+                f"{self.out} holds the runs of another study (its base problem, axes, forms, learning, seed or orders "
                 "differ, which change every run's problem or seed); use another --out, or delete the folder "
                 "to start over"
             )
@@ -154,7 +154,7 @@ class Ledger:
                     out[col] = axes[col]
                 elif col in ("index", "run_seed"):
                     out[col] = int(v)
-                elif col in _TEXT or col.startswith(_TEXT_PREFIXES) or v == "":
+                elif col in _TEXT or col.startswith(_TEXT_PREFIXES) or col.endswith(REFUSED) or v == "":
                     out[col] = v
                 elif col == "covered":
                     out[col] = {"True": True, "False": False}[v]

@@ -10,7 +10,7 @@ import numpy as np
 from ..errors import SprlError
 from ..pipeline import run_problem
 from ..problem_file import parse_problem
-from .study import PROBLEM_AXES, Study, point_key
+from .study import PROBLEM_AXES, REFUSED, Study, point_key
 
 
 def run_point(problem: dict, point: dict, *, index: int, run_seed: int, study: Study) -> dict:
@@ -75,6 +75,8 @@ def run_point(problem: dict, point: dict, *, index: int, run_seed: int, study: S
                 )
             if res.complete:  # covered is a property of both gains
                 row["covered"] = covered
+        for key, exc in run.loop_errors.items():
+            row[f"{key}{REFUSED}"] = f"{type(exc).__name__}: {exc}"[:500]
         for key, m in run.metrics.items():
             prefix = f"{key}_"
             row.update(

@@ -238,6 +238,10 @@ def seed_of_run(study_seed: int, index: int, size: int) -> int:
     return int(child.generate_state(1)[0] & 0x7FFFFFFF)
 
 
+#: A composite that could not be built: its ``{key}_refused`` column holds the typed error (``Type: message``).
+REFUSED = "_refused"
+
+
 def columns(study: Study) -> list[str]:
     """The fixed column order of ``runs.csv``."""
     cols = ["index", "key", *study.axes, "run_seed", "error_type", "error_message", "model_Ka", "model_Kb"]
@@ -253,7 +257,9 @@ def columns(study: Study) -> list[str]:
             "window_a",
             "window_b",
         ]
-    for key in study.composites(("model", "learned") if study.learning else ("model",)):
+    for key, spec in study.composites(("model", "learned") if study.learning else ("model",)).items():
         cols += [f"{key}_{m}" for m in ("state_error", "control_error", "terminal_error", "cost_gap")]
+        if len(spec) == 3:
+            cols.append(f"{key}{REFUSED}")  # why a second-order composite could not be built, if it could not
     cols += ["seconds_exact", "seconds_learning", "seconds_total"]
     return cols

@@ -5,7 +5,9 @@
 //! (anti-Hurwitz), the layers are `x_a(t) = e^{M_a t} a`, decaying forward,
 //! and `x_b(t) = e^{M_b (t - T)} b`, decaying backward from T.
 use crate::error::{check_matrix, check_vector, Result, SprlError};
-use crate::second_order::{corrected_loop, correction, frozen_root, EndCoefficients, LayerSystem};
+use crate::second_order::{
+    corrected_loop, correction, correction_size, frozen_root, EndCoefficients, LayerSystem, MAX_CORRECTION,
+};
 use nalgebra::DMatrix;
 
 /// A layer counts as decayed once it is below `e^{-LAYER_CUTOFF}` ≈ 2.3e-16
@@ -76,12 +78,43 @@ impl CompositeGains {
                 });
             }
         }
+        for (what, end, k, mm) in [("initial", initial, &self.ka, &self.ma), ("terminal", terminal, &self.kb, &self.mb)]
+        {
+            // The ends must be this composite's: A − B K is its layer matrix (to rounding; learned
+            // composites build both from the same pair).
+            let gap = (&end.a - &end.b * k - mm).abs().max();
+            let scale = end.a.abs().max() + end.b.abs().max() * k.abs().max() * n as f64;
+            if gap.is_nan() || gap > 1e-8 * scale.max(f64::MIN_POSITIVE) {
+                return Err(crate::error::invalid(
+                    &format!("the {what} end"),
+                    format!(
+                        "its A − B K differs from the composite's layer matrix by {gap:.3e}: the end coefficients \
+                         are not this composite's (another problem's, or the ends swapped); pass the ends of the \
+                         pairs the gains' layers were built from"
+                    ),
+                ));
+            }
+        }
         let ca = correction(initial, &frozen_root(initial, 1.0)?)?;
         let cb = correction(terminal, &frozen_root(terminal, -1.0)?)?;
-        // The corrected loops must still decay: at a short horizon the O(ε) terms are O(1).
+        // The corrected loops must still decay, and the correction be small: at a short horizon the O(ε)
+        // terms are O(1) and the expansion does not hold.
         let short = "(the O(ε) correction is not small at this horizon: use a longer horizon or order 1)";
         require_decay(&format!("the corrected Ma + D0 {short}"), &corrected_loop(&self.ma, &ca), 1.0)?;
         require_decay(&format!("the corrected Mb + D0 {short}"), &corrected_loop(&self.mb, &cb), -1.0)?;
+        for (what, k, mm, c) in [("initial", &self.ka, &self.ma, &ca), ("terminal", &self.kb, &self.mb, &cb)] {
+            let size = correction_size(k, mm, c);
+            if size.is_nan() || size > MAX_CORRECTION {
+                return Err(SprlError::Assumption {
+                    what: format!("the {what} layer's second-order correction"),
+                    detail: format!(
+                        "its first-order terms are {size:.2} of the frozen gain (above {MAX_CORRECTION}): the \
+                         horizon is too short for the O(ε²) expansion, which would be less accurate than order 1 \
+                         here; use order 1 or a longer horizon"
+                    ),
+                });
+            }
+        }
         Ok(CompositeGains {
             initial: LayerSystem::second_order(&self.ka, &self.ma, &ca, 1.0),
             terminal: LayerSystem::second_order(&self.kb, &self.mb, &cb, -1.0),

@@ -46,11 +46,15 @@ pub struct EndCoefficients {
 }
 
 impl EndCoefficients {
-    /// Checks shapes and finiteness.
+    /// Checks shapes, finiteness, the weights (`Q = Q' ⪰ 0`, `R = R' ≻ 0`, as a
+    /// problem's) and that the weights' rates are symmetric (a symmetric
+    /// weight's rate is).
     pub fn check(&self) -> Result<()> {
-        let (n, m) = self.b.shape();
+        let n = self.a.nrows();
+        let m = self.b.ncols();
         for (what, mat, rows, cols) in [
             ("A", &self.a, n, n),
+            ("B", &self.b, n, m),
             ("Q", &self.q, n, n),
             ("R", &self.r, m, m),
             ("A rate", &self.a_rate, n, n),
@@ -60,8 +64,39 @@ impl EndCoefficients {
         ] {
             check_matrix(&format!("the end's {what}"), mat, rows, cols)?;
         }
-        crate::error::check_finite("the end's B", self.b.as_slice())
+        crate::problem::check_weight_psd("the end's Q", &self.q)?;
+        crate::problem::check_weight_pd("the end's R", &self.r)?;
+        for (what, rate, weight) in [("Q rate", &self.q_rate, &self.q), ("R rate", &self.r_rate, &self.r)] {
+            let scale = rate.abs().max().max(weight.abs().max()).max(f64::MIN_POSITIVE);
+            if (rate - rate.transpose()).abs().max() > crate::problem::WEIGHT_RTOL * scale {
+                return Err(invalid(
+                    &format!("the end's {what}"),
+                    "must be symmetric: the rate of a symmetric weight is symmetric (pass dW/dt of W(t))",
+                ));
+            }
+        }
+        Ok(())
     }
+}
+
+/// The largest first-order correction, relative to the frozen gain, at which
+/// the second-order composite is built: `max(max|K̄₁|, max|K̇₀|/μ) / max|K₀|`,
+/// with μ the layer's slowest decay rate (so `K̇₀/μ` is the gain's change
+/// across the layer). Above it the O(ε) terms are not small and the O(ε²)
+/// expansion does not hold: measured on a plant with `a = −(1 + 5τ)`,
+/// `b = 1 + 3τ`, order 2 was worse than order 1 from a ratio of 0.31 (T = 5)
+/// up, and better below 0.16 (T = 10); on the paper example, the spring and
+/// `a = −(1 + 0.5 sin 3τ)` it was better at every ratio up to 0.25.
+pub const MAX_CORRECTION: f64 = 0.25;
+
+/// The correction's size (see [`MAX_CORRECTION`]) for the layer matrix `m`
+/// (forward time) of gain `k`.
+pub fn correction_size(k: &DMatrix<f64>, m: &DMatrix<f64>, correction: &Correction) -> f64 {
+    let mu = crate::riccati::eigenvalues(m)
+        .map(|ev| ev.iter().map(|z| z.re.abs()).fold(f64::INFINITY, f64::min))
+        .unwrap_or(f64::NAN);
+    let k0 = k.abs().max().max(f64::MIN_POSITIVE);
+    correction.k1.abs().max().max(correction.k_rate.abs().max() / mu) / k0
 }
 
 /// One layer's first-order correction terms (see the module docs).

@@ -245,13 +245,15 @@ impl PyController {
     }
 
     /// The initial layer ``e^{M_a (t - t0)} a``.
-    fn x_a(&self, py: Python<'_>, t: f64) -> Py<PyArray1<f64>> {
-        np1(py, self.0.law.x_a(t - self.0.t0))
+    fn x_a(&self, py: Python<'_>, t: f64) -> PyResult<Py<PyArray1<f64>>> {
+        sprl_core::sim::check_time(&self.0.law, t - self.0.t0).or_raise(py)?;
+        Ok(np1(py, self.0.law.x_a(t - self.0.t0)))
     }
 
     /// The terminal layer ``e^{-M_b (T - (t - t0))} b`` with the latest split ``b``.
-    fn x_b(&self, py: Python<'_>, t: f64) -> Py<PyArray1<f64>> {
-        np1(py, self.0.law.x_b(t - self.0.t0))
+    fn x_b(&self, py: Python<'_>, t: f64) -> PyResult<Py<PyArray1<f64>>> {
+        sprl_core::sim::check_time(&self.0.law, t - self.0.t0).or_raise(py)?;
+        Ok(np1(py, self.0.law.x_b(t - self.0.t0)))
     }
 
     /// The composite's prediction at the times ``ts`` (k,): the states
@@ -261,6 +263,9 @@ impl PyController {
         let law = &self.0.law;
         let (n, m) = (law.a.len(), law.gains.ka.nrows());
         let t0 = self.0.t0;
+        for &t in &ts {
+            sprl_core::sim::check_time(law, t - t0).or_raise(py)?;
+        }
         let (x, u) = py.detach(|| {
             let (mut x, mut u) = (vec![0.0; ts.len() * n], vec![0.0; ts.len() * m]);
             for (k, &t) in ts.iter().enumerate() {

@@ -43,8 +43,12 @@ impl Form {
             return Ok(());
         }
         Err(crate::error::invalid(
-            &format!("the {} form", self.name()),
-            format!("is defined for the first-order composite only; use one of {:?} with order 2", Self::SECOND_ORDER),
+            "order 2",
+            format!(
+                "the {} form is defined for the first-order composite only; use one of {:?} with order 2",
+                self.name(),
+                Self::SECOND_ORDER
+            ),
         ))
     }
 

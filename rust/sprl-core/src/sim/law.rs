@@ -310,6 +310,17 @@ pub(crate) fn default_stop(gains: Vec<(f64, f64)>, sample: f64) -> f64 {
 
 /// The law's domain: `t ∈ [0, T]` (to [`TIME_RTOL`]) and a finite state of length n.
 pub fn check_call(law: &ControlLaw, t: f64, x: &[f64]) -> Result<()> {
+    check_time(law, t)?;
+    check_vector("the measured state x", x, law.gains.states()).map_err(|e| match e {
+        SprlError::NonFinite { .. } => {
+            SprlError::NonFinite { what: format!("the measured state x at t = {t} (a failed sensor?)") }
+        }
+        other => other,
+    })
+}
+
+/// `t ∈ [0, T]` (to [`TIME_RTOL`]): where the law, its layers and its prediction are defined.
+pub fn check_time(law: &ControlLaw, t: f64) -> Result<()> {
     let tol = TIME_RTOL * law.horizon.max(1.0);
     if !(t.is_finite() && t >= -tol && t <= law.horizon + tol) {
         return Err(invalid(
@@ -321,10 +332,5 @@ pub fn check_call(law: &ControlLaw, t: f64, x: &[f64]) -> Result<()> {
             ),
         ));
     }
-    check_vector("the measured state x", x, law.gains.states()).map_err(|e| match e {
-        SprlError::NonFinite { .. } => {
-            SprlError::NonFinite { what: format!("the measured state x at t = {t} (a failed sensor?)") }
-        }
-        other => other,
-    })
+    Ok(())
 }

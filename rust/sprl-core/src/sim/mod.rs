@@ -19,7 +19,7 @@ mod tables;
 pub use composite::{composite_grid, simulate_composite, Form, DEFAULT_STOP_STEPS, MAX_SPLIT_GAIN};
 pub use controller::{Controller, RunState};
 pub use grid::{closed_loop_grid, default_step, Segment, SimGrid};
-pub use law::{check_call, ControlLaw, TIME_RTOL};
+pub use law::{check_call, check_time, ControlLaw, TIME_RTOL};
 
 use crate::error::{Result, SprlError};
 use crate::linalg::{control_into, dot, matvec};
