@@ -62,6 +62,93 @@ pub(crate) struct Regression {
     pub condition: f64,
 }
 
+/// A pair regression's coefficients with what their i.i.d. standard errors
+/// need, in O(p²) memory beyond the rows.
+pub(crate) struct LeanRegression {
+    /// `C_j` per block, n × w_j.
+    pub coefficients: Vec<DMatrix<f64>>,
+    /// `(Z'Z)⁻¹` of the raw regressors, p × p.
+    pub gram_inverse: DMatrix<f64>,
+    /// The residuals' covariance `E'E/(N − p)`, n × n.
+    pub sigma: DMatrix<f64>,
+    /// `‖E‖/‖ΔX‖` and the column-scaled regressor's 2-norm condition number.
+    pub relative_residual: f64,
+    pub condition: f64,
+}
+
+/// [`regress`]'s coefficients, `(Z'Z)⁻¹`, residual covariance, relative
+/// residual and condition without its N-row copies (for the drift rates,
+/// which need no batch means): `(Z'Z)⁻¹ = Π R⁻¹R⁻ᵀ Πᵀ` from the pivoted QR
+/// `Z Π = Q R` of the column-scaled regressor, κ from R's singular values
+/// (Z's), and the residuals accumulated row by row.
+pub(crate) fn regress_lean(n: usize, x: &[f64], blocks: &[(&[f64], usize)]) -> Option<LeanRegression> {
+    let cols: usize = blocks.iter().map(|b| b.1).sum();
+    let nr = x.len() / n - 1;
+    if nr < cols {
+        return None;
+    }
+    let mut starts = Vec::with_capacity(blocks.len());
+    let mut acc = 0;
+    for &(_, w) in blocks {
+        starts.push(acc);
+        acc += w;
+    }
+    let entry = |r: usize, c: usize| {
+        let j = starts.iter().rposition(|&s| s <= c).expect("a block starts at 0");
+        let (data, w) = blocks[j];
+        data[r * w + (c - starts[j])]
+    };
+    let mut z = Mat::<f64>::from_fn(nr, cols, entry);
+    let scales = normalize_columns(&mut z);
+    let dx = Mat::<f64>::from_fn(nr, n, |r, i| x[(r + 1) * n + i] - x[r * n + i]);
+    let qr = z.col_piv_qr();
+    let (dmax, dmin) = pivot_range((0..cols).map(|i| qr.R()[(i, i)]));
+    if !(dmax > 0.0 && dmin > nr.max(cols) as f64 * f64::EPSILON * dmax) {
+        crate::simd::clear_upper_state();
+        return None;
+    }
+    let sol = qr.solve_lstsq(&dx);
+    let r = DMatrix::from_fn(cols, cols, |i, j| if i <= j { qr.R()[(i, j)] } else { 0.0 });
+    let forward: Vec<usize> = qr.P().arrays().0.to_vec();
+    crate::simd::clear_upper_state();
+    let coef = DMatrix::from_fn(n, cols, |i, c| sol[(c, i)] / scales[c]);
+    let rinv = r.solve_upper_triangular(&DMatrix::identity(cols, cols))?;
+    let g = &rinv * rinv.transpose(); // (Πᵀ Z'Z Π)⁻¹ of the scaled regressor
+    let mut gram_inverse = DMatrix::zeros(cols, cols);
+    for i in 0..cols {
+        for j in 0..cols {
+            gram_inverse[(forward[i], forward[j])] = g[(i, j)] / (scales[forward[i]] * scales[forward[j]]);
+        }
+    }
+    let sv = r.singular_values();
+    let condition = sv.max() / sv.min();
+    let (mut sigma, mut e2, mut d2) = (DMatrix::<f64>::zeros(n, n), 0.0, 0.0);
+    let mut e = vec![0.0; n];
+    for row in 0..nr {
+        for (i, ei) in e.iter_mut().enumerate() {
+            let d = dx[(row, i)];
+            *ei = d - (0..cols).map(|c| coef[(i, c)] * entry(row, c)).sum::<f64>();
+            d2 += d * d;
+        }
+        for a in 0..n {
+            e2 += e[a] * e[a];
+            for b in 0..n {
+                sigma[(a, b)] += e[a] * e[b];
+            }
+        }
+    }
+    sigma /= (nr - cols).max(1) as f64;
+    let coefficients =
+        blocks.iter().zip(&starts).map(|(&(_, w), &s)| coef.view((0, s), (n, w)).clone_owned()).collect();
+    Some(LeanRegression {
+        coefficients,
+        gram_inverse,
+        sigma,
+        relative_residual: e2.sqrt() / d2.sqrt().max(f64::MIN_POSITIVE),
+        condition,
+    })
+}
+
 /// [`regress_increments`] with the residual covariance, `(Z'Z)⁻¹` and the
 /// coefficients' batch-means errors over `batches` contiguous batches (none
 /// when 0).
@@ -143,4 +230,34 @@ pub(crate) fn regress(n: usize, x: &[f64], blocks: &[(&[f64], usize)], batches: 
         relative_residual,
         condition: if smin > 0.0 { smax / smin } else { f64::INFINITY },
     })
+}
+
+#[cfg(test)]
+mod lean_tests {
+    use super::*;
+
+    /// The lean statistics are the full regression's (to rounding), on a random ill-scaled regressor.
+    #[test]
+    fn lean_regression_matches_the_full_one() {
+        let (n, nr) = (2usize, 300usize);
+        let mut state = 12345u64;
+        let mut rand = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let a: Vec<f64> = (0..nr * 3).map(|k| rand() * if k % 3 == 2 { 1e-3 } else { 1.0 }).collect();
+        let b: Vec<f64> = (0..nr * 2).map(|k| rand() * if k % 2 == 0 { 50.0 } else { 1.0 }).collect();
+        let x: Vec<f64> = (0..(nr + 1) * n).map(|_| rand()).collect();
+        let blocks: [(&[f64], usize); 2] = [(&a, 3), (&b, 2)];
+        let full = regress(n, &x, &blocks, 1).unwrap();
+        let lean = regress_lean(n, &x, &blocks).unwrap();
+        let rel = |p: &DMatrix<f64>, q: &DMatrix<f64>| (p - q).abs().max() / q.abs().max();
+        for (p, q) in lean.coefficients.iter().zip(&full.coefficients) {
+            assert!(rel(p, q) < 1e-12);
+        }
+        assert!(rel(&lean.gram_inverse, &full.gram_inverse) < 1e-9, "{}", rel(&lean.gram_inverse, &full.gram_inverse));
+        assert!(rel(&lean.sigma, &full.sigma) < 1e-9);
+        assert!((lean.relative_residual / full.relative_residual - 1.0).abs() < 1e-9);
+        assert!((lean.condition / full.condition - 1.0).abs() < 1e-8);
+    }
 }

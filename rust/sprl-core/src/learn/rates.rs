@@ -55,7 +55,7 @@ pub fn pair_rates(rows: &Rows) -> Option<PairRates> {
 fn on_window(rows: &Rows) -> Option<PairRates> {
     let (n, m) = (rows.n, rows.m);
     let w = Window::new(rows);
-    let linear = w.pair_regression(1, 1)?;
+    let linear = w.pair_regression_lean(1)?;
     let quadratic = w.pair_regression(2, 0)?;
     let c = &linear.coefficients;
     // Standard errors of the coefficients in columns [lo, hi): sqrt(Σ_ii (Z'Z)⁻¹_cc).

@@ -114,6 +114,12 @@ impl<'a> Window<'a> {
         blocks
     }
 
+    /// The pair regression at `order` with its i.i.d. error model only, in
+    /// O(p²) memory beyond the rows (the drift rates').
+    pub(crate) fn pair_regression_lean(&self, order: usize) -> Option<super::frozen_pair::LeanRegression> {
+        super::frozen_pair::regress_lean(self.rows.n, &self.rows.x, &self.pair_blocks(order))
+    }
+
     /// The pair regression at `order` with its error model (residual
     /// covariance, `(Z'Z)⁻¹`, batch-means errors over `batches` batches).
     pub(crate) fn pair_regression(&self, order: usize, batches: usize) -> Option<Regression> {
