@@ -9,6 +9,7 @@ import numpy as np
 
 from .composite import Form, Replanned, as_form, as_order
 from .learning import LearningOptions
+from .learning.regulator import estimate_parts
 from .pipeline import as_loop_dict, run_problem
 from .problem import Problem
 
@@ -23,19 +24,6 @@ def _m(a) -> list:
 
 def _error(exc) -> dict:
     return {"type": type(exc).__name__, "message": str(exc)}
-
-
-def _estimate(e) -> dict:
-    """A learned gain's error estimate with all its parts (``total`` is their sum, or the disagreement
-    bound when that is larger, or the floor)."""
-    return {
-        "total": e.total,
-        "statistical": e.statistical,
-        "drift": e.drift,
-        "discretization": e.discretization,
-        "disagreement": e.disagreement,
-        "limited_by": e.limited_by,
-    }
 
 
 def _rates(reg) -> dict | None:
@@ -150,7 +138,7 @@ def solve_problem(
         "window": each(lambda r: r.window),
         "gain": each(lambda r: r.gain),
         "drift": each(lambda r: r.drift),
-        "error_estimate": each(lambda r: _estimate(r.error_estimate)),
+        "error_estimate": each(lambda r: estimate_parts(r.error_estimate)),
         "condition": each(lambda r: r.condition),
         "rates": each(_rates),
         "pair_error": res.pair_error,

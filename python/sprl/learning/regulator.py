@@ -21,6 +21,20 @@ from .options import LearningOptions, as_options
 ErrorEstimate = _core.ErrorEstimate
 
 
+def estimate_parts(e: ErrorEstimate) -> dict:
+    """A learned gain's error estimate with all its parts, JSON-ready (``total`` is their sum, or the
+    disagreement bound when that is larger, or the floor): the one serialization, for ``sprl solve``'s JSON
+    and saved controllers' metadata."""
+    return {
+        "total": e.total,
+        "statistical": e.statistical,
+        "drift": e.drift,
+        "discretization": e.discretization,
+        "disagreement": e.disagreement,
+        "limited_by": e.limited_by,
+    }
+
+
 @dataclass(frozen=True)
 class WindowTrial:
     """One window and drift model tried: rows, length, whether the drift was

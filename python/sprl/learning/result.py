@@ -12,7 +12,7 @@ from ..errors import LEARNING_ERRORS, ExcitationError, InvalidArgumentError, Spr
 from ..layers import SIDES, EndCoefficients
 from ..saved import save
 from .bound import CompositeBound, composite_bound
-from .regulator import LearnedRegulator
+from .regulator import LearnedRegulator, estimate_parts
 
 
 @dataclass(frozen=True)
@@ -144,11 +144,9 @@ class LearningResult(Tabular):
         out = {}
         for side in SIDES:
             reg = self.regulator(side)
-            e = reg.error_estimate
-            parts = ("total", "statistical", "drift", "discretization", "disagreement")
             rates = reg.rates
             out[side] = {
-                "error_estimate": {**{k: float(getattr(e, k)) for k in parts}, "limited_by": str(e.limited_by)},
+                "error_estimate": estimate_parts(reg.error_estimate),
                 "window": reg.window,
                 "rows": reg.rows,
                 "gain": reg.gain,

@@ -149,10 +149,7 @@ impl Coefficient {
             }
             Coefficient::PiecewiseCubic { breaks, coeffs, rows, cols } => {
                 let len = rows * cols;
-                let pieces = breaks.len() - 1;
-                // partition_point gives the first break > tau; the piece is one before.
-                let i = breaks.partition_point(|&b| b <= tau).saturating_sub(1).min(pieces - 1);
-                let s = tau - breaks[i];
+                let (i, s) = piece(breaks, tau);
                 let base = i * 4 * len;
                 for (e, o) in out.iter_mut().enumerate() {
                     let c0 = coeffs[base + e];
@@ -184,9 +181,7 @@ impl Coefficient {
             }
             Coefficient::PiecewiseCubic { breaks, coeffs, rows, cols } => {
                 let len = rows * cols;
-                let pieces = breaks.len() - 1;
-                let i = breaks.partition_point(|&b| b <= tau).saturating_sub(1).min(pieces - 1);
-                let s = tau - breaks[i];
+                let (i, s) = piece(breaks, tau);
                 let base = i * 4 * len;
                 for (e, o) in out.as_mut_slice().iter_mut().enumerate() {
                     let (c0, c1, c2) = (coeffs[base + e], coeffs[base + len + e], coeffs[base + 2 * len + e]);
@@ -204,6 +199,14 @@ impl Coefficient {
         self.eval_into(tau, m.as_mut_slice());
         m
     }
+}
+
+/// The piece of a piecewise cubic holding `tau` (the end pieces extrapolate)
+/// and the local variable `s = tau − breaks[i]`.
+fn piece(breaks: &[f64], tau: f64) -> (usize, f64) {
+    // partition_point gives the first break > tau; the piece is one before.
+    let i = breaks.partition_point(|&b| b <= tau).saturating_sub(1).min(breaks.len() - 2);
+    (i, tau - breaks[i])
 }
 
 #[cfg(test)]

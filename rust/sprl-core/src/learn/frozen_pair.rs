@@ -62,6 +62,79 @@ pub(crate) struct Regression {
     pub condition: f64,
 }
 
+/// The columns of a regression's blocks, side by side: `Z[r, c]` is read from
+/// the block holding column c.
+struct Layout<'a> {
+    blocks: &'a [(&'a [f64], usize)],
+    starts: Vec<usize>,
+    cols: usize,
+}
+
+impl<'a> Layout<'a> {
+    fn new(blocks: &'a [(&'a [f64], usize)]) -> Self {
+        let mut starts = Vec::with_capacity(blocks.len());
+        let mut acc = 0;
+        for &(_, w) in blocks {
+            starts.push(acc);
+            acc += w;
+        }
+        Layout { blocks, starts, cols: acc }
+    }
+
+    fn entry(&self, r: usize, c: usize) -> f64 {
+        let j = self.starts.iter().rposition(|&s| s <= c).expect("a block starts at 0");
+        let (data, w) = self.blocks[j];
+        data[r * w + (c - self.starts[j])]
+    }
+
+    /// The coefficients (n × cols) split per block.
+    fn split(&self, coef: &DMatrix<f64>) -> Vec<DMatrix<f64>> {
+        let n = coef.nrows();
+        self.blocks.iter().zip(&self.starts).map(|(&(_, w), &s)| coef.view((0, s), (n, w)).clone_owned()).collect()
+    }
+}
+
+/// The least squares of `ΔX = Z Cᵀ` by one column-pivoted faer QR `Z Π = Q R`
+/// of the column-scaled regressor, `None` when it is numerically rank
+/// deficient (pivot ratio at or below max(N, p)·ε).
+struct ScaledFit<'a> {
+    layout: Layout<'a>,
+    /// The column-scaled Z (N × p), its column scales, and ΔX (N × n).
+    z: Mat<f64>,
+    scales: Vec<f64>,
+    dx: Mat<f64>,
+    /// The raw coefficients (n × p), R (p × p) and Π's forward array.
+    coef: DMatrix<f64>,
+    r: DMatrix<f64>,
+    forward: Vec<usize>,
+}
+
+impl<'a> ScaledFit<'a> {
+    fn new(n: usize, x: &[f64], blocks: &'a [(&'a [f64], usize)]) -> Option<Self> {
+        let layout = Layout::new(blocks);
+        let cols = layout.cols;
+        let nr = x.len() / n - 1;
+        if nr < cols {
+            return None;
+        }
+        let mut z = Mat::<f64>::from_fn(nr, cols, |r, c| layout.entry(r, c));
+        let scales = normalize_columns(&mut z);
+        let dx = Mat::<f64>::from_fn(nr, n, |r, i| x[(r + 1) * n + i] - x[r * n + i]);
+        let qr = z.col_piv_qr();
+        let (dmax, dmin) = pivot_range((0..cols).map(|i| qr.R()[(i, i)]));
+        if !(dmax > 0.0 && dmin > nr.max(cols) as f64 * f64::EPSILON * dmax) {
+            crate::simd::clear_upper_state();
+            return None;
+        }
+        let sol = qr.solve_lstsq(&dx); // cols × n: row c is the coefficient of column c
+        let r = DMatrix::from_fn(cols, cols, |i, j| if i <= j { qr.R()[(i, j)] } else { 0.0 });
+        let forward: Vec<usize> = qr.P().arrays().0.to_vec();
+        crate::simd::clear_upper_state();
+        let coef = DMatrix::from_fn(n, cols, |i, c| sol[(c, i)] / scales[c]);
+        Some(ScaledFit { layout, z, scales, dx, coef, r, forward })
+    }
+}
+
 /// A pair regression's coefficients with what their i.i.d. standard errors
 /// need, in O(p²) memory beyond the rows.
 pub(crate) struct LeanRegression {
@@ -82,36 +155,9 @@ pub(crate) struct LeanRegression {
 /// `Z Π = Q R` of the column-scaled regressor, κ from R's singular values
 /// (Z's), and the residuals accumulated row by row.
 pub(crate) fn regress_lean(n: usize, x: &[f64], blocks: &[(&[f64], usize)]) -> Option<LeanRegression> {
-    let cols: usize = blocks.iter().map(|b| b.1).sum();
-    let nr = x.len() / n - 1;
-    if nr < cols {
-        return None;
-    }
-    let mut starts = Vec::with_capacity(blocks.len());
-    let mut acc = 0;
-    for &(_, w) in blocks {
-        starts.push(acc);
-        acc += w;
-    }
-    let entry = |r: usize, c: usize| {
-        let j = starts.iter().rposition(|&s| s <= c).expect("a block starts at 0");
-        let (data, w) = blocks[j];
-        data[r * w + (c - starts[j])]
-    };
-    let mut z = Mat::<f64>::from_fn(nr, cols, entry);
-    let scales = normalize_columns(&mut z);
-    let dx = Mat::<f64>::from_fn(nr, n, |r, i| x[(r + 1) * n + i] - x[r * n + i]);
-    let qr = z.col_piv_qr();
-    let (dmax, dmin) = pivot_range((0..cols).map(|i| qr.R()[(i, i)]));
-    if !(dmax > 0.0 && dmin > nr.max(cols) as f64 * f64::EPSILON * dmax) {
-        crate::simd::clear_upper_state();
-        return None;
-    }
-    let sol = qr.solve_lstsq(&dx);
-    let r = DMatrix::from_fn(cols, cols, |i, j| if i <= j { qr.R()[(i, j)] } else { 0.0 });
-    let forward: Vec<usize> = qr.P().arrays().0.to_vec();
-    crate::simd::clear_upper_state();
-    let coef = DMatrix::from_fn(n, cols, |i, c| sol[(c, i)] / scales[c]);
+    let fit = ScaledFit::new(n, x, blocks)?;
+    let (cols, nr, coef) = (fit.layout.cols, fit.dx.nrows(), &fit.coef);
+    let (r, forward, scales) = (&fit.r, &fit.forward, &fit.scales);
     let rinv = r.solve_upper_triangular(&DMatrix::identity(cols, cols))?;
     let g = &rinv * rinv.transpose(); // (Πᵀ Z'Z Π)⁻¹ of the scaled regressor
     let mut gram_inverse = DMatrix::zeros(cols, cols);
@@ -126,8 +172,8 @@ pub(crate) fn regress_lean(n: usize, x: &[f64], blocks: &[(&[f64], usize)]) -> O
     let mut e = vec![0.0; n];
     for row in 0..nr {
         for (i, ei) in e.iter_mut().enumerate() {
-            let d = dx[(row, i)];
-            *ei = d - (0..cols).map(|c| coef[(i, c)] * entry(row, c)).sum::<f64>();
+            let d = fit.dx[(row, i)];
+            *ei = d - (0..cols).map(|c| coef[(i, c)] * fit.layout.entry(row, c)).sum::<f64>();
             d2 += d * d;
         }
         for a in 0..n {
@@ -138,10 +184,8 @@ pub(crate) fn regress_lean(n: usize, x: &[f64], blocks: &[(&[f64], usize)]) -> O
         }
     }
     sigma /= (nr - cols).max(1) as f64;
-    let coefficients =
-        blocks.iter().zip(&starts).map(|(&(_, w), &s)| coef.view((0, s), (n, w)).clone_owned()).collect();
     Some(LeanRegression {
-        coefficients,
+        coefficients: fit.layout.split(coef),
         gram_inverse,
         sigma,
         relative_residual: e2.sqrt() / d2.sqrt().max(f64::MIN_POSITIVE),
@@ -153,36 +197,10 @@ pub(crate) fn regress_lean(n: usize, x: &[f64], blocks: &[(&[f64], usize)]) -> O
 /// coefficients' batch-means errors over `batches` contiguous batches (none
 /// when 0).
 pub(crate) fn regress(n: usize, x: &[f64], blocks: &[(&[f64], usize)], batches: usize) -> Option<Regression> {
-    let cols: usize = blocks.iter().map(|b| b.1).sum();
-    let nr = x.len() / n - 1;
-    if nr < cols {
-        return None;
-    }
-    let mut starts = Vec::with_capacity(blocks.len());
-    let mut acc = 0;
-    for &(_, w) in blocks {
-        starts.push(acc);
-        acc += w;
-    }
-    let entry = |r: usize, c: usize| {
-        let j = starts.iter().rposition(|&s| s <= c).expect("a block starts at 0");
-        let (data, w) = blocks[j];
-        data[r * w + (c - starts[j])]
-    };
-    let mut z = Mat::<f64>::from_fn(nr, cols, entry);
-    let scales = normalize_columns(&mut z);
-    let dx = Mat::<f64>::from_fn(nr, n, |r, i| x[(r + 1) * n + i] - x[r * n + i]);
-    let qr = z.col_piv_qr();
-    let (dmax, dmin) = pivot_range((0..cols).map(|i| qr.R()[(i, i)]));
-    if !(dmax > 0.0 && dmin > nr.max(cols) as f64 * f64::EPSILON * dmax) {
-        crate::simd::clear_upper_state();
-        return None;
-    }
-    let sol = qr.solve_lstsq(&dx); // cols × n: row c is the coefficient of column c
-    crate::simd::clear_upper_state();
-    let coef = DMatrix::from_fn(n, cols, |i, c| sol[(c, i)] / scales[c]);
-    let coefficients =
-        blocks.iter().zip(&starts).map(|(&(_, w), &s)| coef.view((0, s), (n, w)).clone_owned()).collect();
+    let fit = ScaledFit::new(n, x, blocks)?;
+    let (cols, nr, coef, scales, z, dx) = (fit.layout.cols, fit.dx.nrows(), &fit.coef, &fit.scales, &fit.z, &fit.dx);
+    let entry = |r: usize, c: usize| fit.layout.entry(r, c);
+    let coefficients = fit.layout.split(coef);
     if batches == 0 {
         let empty = DMatrix::zeros(0, 0);
         return Some(Regression {
