@@ -158,6 +158,26 @@ def test_auto_window_reports_its_length_and_trials(third_order):
     assert rel(res.Ka, initial_regulator(p).K) < 1e-7
 
 
+def test_auto_window_stops_once_a_gain_reaches_the_rounding_floor():
+    # Clean rows of the scalar plant: certainty equivalence reaches the estimates' rounding floor (1e-12) on
+    # the first window, so no longer window is fitted (none could be chosen: no estimate is below the floor,
+    # and a tie goes to the shorter window). The gain is the one the same window gives when fixed.
+    p = paper_example(epsilon=0.1)
+    opts = LearningOptions()
+    ep = explore(p, opts, t1=5.0)
+    _, _, Q, R = p.at(0.0)
+    auto = learn_regulator(ep, Q=Q, R=R, options=opts)
+    assert auto.error_estimate.total == 1e-12 and auto.gain == "ce"
+    assert max(t.rows for t in auto.trials) == auto.rows < len(ep.t) // 4
+    fixed = learn_regulator(ep, Q=Q, R=R, options=dataclasses.replace(opts, window=auto.window))
+    assert (fixed.rows, fixed.gain, fixed.error_estimate.total) == (auto.rows, "ce", 1e-12)
+    # Policy iteration from another K0 (designed from all the rows, or from this window) to its tolerance.
+    assert rel(fixed.K, auto.K) < 1e-12
+    # Where no gain reaches the floor the search goes on to the longest window.
+    pi = learn_regulator(ep, Q=Q, R=R, options=dataclasses.replace(opts, gain="pi"))
+    assert max(t.rows for t in pi.trials) == len(ep.t) - 1
+
+
 def test_window_longer_than_horizon_is_an_error():
     with pytest.raises(InvalidArgumentError, match="longer than the horizon"):
         learn_regulators(paper_example(horizon=1.0), LearningOptions(window=2.0))

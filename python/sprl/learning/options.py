@@ -60,7 +60,9 @@ class LearningOptions:
         doubled up to ``max_window``, and ``max_window``, and keeps the one
         with the smallest estimated gain error: longer windows average out
         row-to-row errors until the plant's drift across them makes the
-        estimate rise again.
+        estimate rise again. The search stops at a window whose gain
+        reaches the estimates' rounding floor (1e-12): no longer one can
+        be chosen.
     max_window : float, optional
         The longest window (default ``min(T/2, 100)``).
     max_error : float

@@ -600,8 +600,10 @@ pub fn auto_sizes(min_rows: usize, max_rows: usize) -> Result<Vec<usize>> {
 /// Algorithm 1 grows its data window the same way, but stops at the rank
 /// condition). A window's halving partner is the previous one when the
 /// sizes double. Windows of fewer than `pi_rows` rows, too few for policy
-/// iteration's estimate, are fitted by certainty equivalence alone. Returns
-/// every fit and every trial (with its failure).
+/// iteration's estimate, are fitted by certainty equivalence alone. After
+/// each window, `settled` is shown its fits; when it answers true, no longer
+/// window is fitted. Returns every fit and every trial (with its failure).
+#[allow(clippy::too_many_arguments)]
 pub fn fit_windows(
     rows: &Rows,
     q: &DMatrix<f64>,
@@ -610,10 +612,17 @@ pub fn fit_windows(
     opts: &FitOptions,
     sizes: &[usize],
     pi_rows: usize,
+    settled: &mut dyn FnMut(&[Learned]) -> bool,
 ) -> Result<(Vec<Learned>, Vec<Trial>)> {
     let mut previous: Option<(usize, Result<PiResult>)> = None;
-    let (mut fits, mut trials) = (Vec::new(), Vec::new());
+    let (mut fits, mut trials): (Vec<Learned>, Vec<Trial>) = (Vec::new(), Vec::new());
+    // Where the previous window's fits start.
+    let mut last = 0;
     for &size in sizes {
+        if fits.len() > last && settled(&fits[last..]) {
+            break;
+        }
+        last = fits.len();
         let window = rows.prefix(size);
         if window.len() < pi_rows {
             if let Some(ce) = certainty_alone(rows, size, q, r, k0, opts.order) {

@@ -1,5 +1,5 @@
 //! The frozen pair `(A, B)` that best explains a window's rows.
-use super::{normalize_columns, pivot_range};
+use super::{normalize_columns, pivot_range, Triangle};
 use crate::error::{check_finite, check_len, invalid, Result};
 use faer::linalg::solvers::SolveLstsq;
 use faer::Mat;
@@ -99,14 +99,12 @@ impl<'a> Layout<'a> {
 /// deficient (pivot ratio at or below max(N, p)·ε).
 struct ScaledFit<'a> {
     layout: Layout<'a>,
-    /// The column-scaled Z (N × p), its column scales, and ΔX (N × n).
-    z: Mat<f64>,
+    /// The column scales of Z, and ΔX (N × n).
     scales: Vec<f64>,
     dx: Mat<f64>,
-    /// The raw coefficients (n × p), R (p × p) and Π's forward array.
+    /// The raw coefficients (n × p) and the QR's triangle.
     coef: DMatrix<f64>,
-    r: DMatrix<f64>,
-    forward: Vec<usize>,
+    triangle: Triangle,
 }
 
 impl<'a> ScaledFit<'a> {
@@ -127,11 +125,10 @@ impl<'a> ScaledFit<'a> {
             return None;
         }
         let sol = qr.solve_lstsq(&dx); // cols × n: row c is the coefficient of column c
-        let r = DMatrix::from_fn(cols, cols, |i, j| if i <= j { qr.R()[(i, j)] } else { 0.0 });
-        let forward: Vec<usize> = qr.P().arrays().0.to_vec();
+        let triangle = Triangle::of(&qr, cols);
         crate::simd::clear_upper_state();
         let coef = DMatrix::from_fn(n, cols, |i, c| sol[(c, i)] / scales[c]);
-        Some(ScaledFit { layout, z, scales, dx, coef, r, forward })
+        Some(ScaledFit { layout, scales, dx, coef, triangle })
     }
 }
 
@@ -157,17 +154,8 @@ pub(crate) struct LeanRegression {
 pub(crate) fn regress_lean(n: usize, x: &[f64], blocks: &[(&[f64], usize)]) -> Option<LeanRegression> {
     let fit = ScaledFit::new(n, x, blocks)?;
     let (cols, nr, coef) = (fit.layout.cols, fit.dx.nrows(), &fit.coef);
-    let (r, forward, scales) = (&fit.r, &fit.forward, &fit.scales);
-    let rinv = r.solve_upper_triangular(&DMatrix::identity(cols, cols))?;
-    let g = &rinv * rinv.transpose(); // (Πᵀ Z'Z Π)⁻¹ of the scaled regressor
-    let mut gram_inverse = DMatrix::zeros(cols, cols);
-    for i in 0..cols {
-        for j in 0..cols {
-            gram_inverse[(forward[i], forward[j])] = g[(i, j)] / (scales[forward[i]] * scales[forward[j]]);
-        }
-    }
-    let sv = r.singular_values();
-    let condition = sv.max() / sv.min();
+    let gram_inverse = fit.triangle.gram_inverse(&fit.scales)?;
+    let condition = fit.triangle.condition();
     let (mut sigma, mut e2, mut d2) = (DMatrix::<f64>::zeros(n, n), 0.0, 0.0);
     let mut e = vec![0.0; n];
     for row in 0..nr {
@@ -198,7 +186,7 @@ pub(crate) fn regress_lean(n: usize, x: &[f64], blocks: &[(&[f64], usize)]) -> O
 /// when 0).
 pub(crate) fn regress(n: usize, x: &[f64], blocks: &[(&[f64], usize)], batches: usize) -> Option<Regression> {
     let fit = ScaledFit::new(n, x, blocks)?;
-    let (cols, nr, coef, scales, z, dx) = (fit.layout.cols, fit.dx.nrows(), &fit.coef, &fit.scales, &fit.z, &fit.dx);
+    let (cols, nr, coef, scales, dx) = (fit.layout.cols, fit.dx.nrows(), &fit.coef, &fit.scales, &fit.dx);
     let entry = |r: usize, c: usize| fit.layout.entry(r, c);
     let coefficients = fit.layout.split(coef);
     if batches == 0 {
@@ -218,13 +206,7 @@ pub(crate) fn regress(n: usize, x: &[f64], blocks: &[(&[f64], usize)], batches: 
     let zraw = DMatrix::from_fn(nr, cols, entry);
     let dxm = DMatrix::from_fn(nr, n, |r, i| dx[(r, i)]);
     let resid = &dxm - &zraw * coef.transpose();
-    let scaled = DMatrix::from_fn(nr, cols, |r, c| z[(r, c)]);
-    let svd = scaled.clone().svd(false, false);
-    let (smax, smin) = (svd.singular_values.max(), svd.singular_values.min());
-    // (Z'Z)⁻¹ = R⁻¹R⁻ᵀ from the QR, not by inverting Z'Z (which squares the condition).
-    let rinv = scaled.qr().r().solve_upper_triangular(&DMatrix::identity(cols, cols))?;
-    let gram_scaled = &rinv * rinv.transpose();
-    let gram_inverse = DMatrix::from_fn(cols, cols, |a, b| gram_scaled[(a, b)] / (scales[a] * scales[b]));
+    let gram_inverse = fit.triangle.gram_inverse(scales)?;
     let dof = (nr - cols).max(1) as f64;
     let sigma = resid.transpose() * &resid / dof;
     let batches = batches.clamp(1, nr);
@@ -246,7 +228,7 @@ pub(crate) fn regress(n: usize, x: &[f64], blocks: &[(&[f64], usize)], batches: 
         residuals: resid,
         leverage,
         relative_residual,
-        condition: if smin > 0.0 { smax / smin } else { f64::INFINITY },
+        condition: fit.triangle.condition(),
     })
 }
 
@@ -274,6 +256,16 @@ mod lean_tests {
             assert!(rel(p, q) < 1e-12);
         }
         assert!(rel(&lean.gram_inverse, &full.gram_inverse) < 1e-9, "{}", rel(&lean.gram_inverse, &full.gram_inverse));
+        // Both read the pivoted QR's triangle: against (Z'Z)⁻¹ of the raw columns by nalgebra's unpivoted QR
+        // (which catches a wrong permutation or scaling), and κ against Z's own singular values.
+        let z = DMatrix::from_fn(nr, 5, |r, c| if c < 3 { a[r * 3 + c] } else { b[r * 2 + c - 3] });
+        let rinv = z.clone().qr().r().solve_upper_triangular(&DMatrix::identity(5, 5)).unwrap();
+        let direct = &rinv * rinv.transpose();
+        assert!(rel(&lean.gram_inverse, &direct) < 1e-9, "{}", rel(&lean.gram_inverse, &direct));
+        let norms: Vec<f64> = (0..5).map(|c| z.column(c).norm()).collect();
+        let scaled = DMatrix::from_fn(nr, 5, |r, c| z[(r, c)] / norms[c]);
+        let sv = scaled.singular_values();
+        assert!((lean.condition / (sv.max() / sv.min()) - 1.0).abs() < 1e-8);
         assert!(rel(&lean.sigma, &full.sigma) < 1e-9);
         assert!((lean.relative_residual / full.relative_residual - 1.0).abs() < 1e-9);
         assert!((lean.condition / full.condition - 1.0).abs() < 1e-8);

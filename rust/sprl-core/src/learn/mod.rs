@@ -36,6 +36,7 @@ pub use rates::{pair_rates, PairRates};
 pub use window::Window;
 
 use faer::Mat;
+use nalgebra::DMatrix;
 
 /// Scales each column to unit 2-norm and returns the scales (zero columns keep scale 1).
 pub(crate) fn normalize_columns(a: &mut Mat<f64>) -> Vec<f64> {
@@ -55,4 +56,46 @@ pub(crate) fn normalize_columns(a: &mut Mat<f64>) -> Vec<f64> {
 /// The diagonal of a pivoted QR's R factor: (largest, smallest) magnitude.
 pub(crate) fn pivot_range(rdiag: impl Iterator<Item = f64>) -> (f64, f64) {
     rdiag.fold((0.0f64, f64::INFINITY), |(hi, lo), d| (hi.max(d.abs()), lo.min(d.abs())))
+}
+
+/// The triangle of faer's column-pivoted QR `Z Π = Q R` of a column-scaled
+/// regressor: R (p × p) and Π's forward array. It is what a regression's
+/// covariance and condition need; Q (N × p) is never formed.
+pub(crate) struct Triangle {
+    r: DMatrix<f64>,
+    forward: Vec<usize>,
+}
+
+impl Triangle {
+    pub(crate) fn of(qr: &faer::linalg::solvers::ColPivQr<f64>, cols: usize) -> Triangle {
+        let r = DMatrix::from_fn(cols, cols, |i, j| if i <= j { qr.R()[(i, j)] } else { 0.0 });
+        Triangle { r, forward: qr.P().arrays().0.to_vec() }
+    }
+
+    /// `(Z'Z)⁻¹` of the raw regressor, `diag(1/c) Π R⁻¹R⁻ᵀ Πᵀ diag(1/c)` for the column
+    /// scales c (never by inverting Z'Z, which squares the condition); `None` if R is singular.
+    pub(crate) fn gram_inverse(&self, scales: &[f64]) -> Option<DMatrix<f64>> {
+        let p = self.r.ncols();
+        let rinv = self.r.solve_upper_triangular(&DMatrix::identity(p, p))?;
+        let g = &rinv * rinv.transpose();
+        let f = &self.forward;
+        let mut out = DMatrix::zeros(p, p);
+        for i in 0..p {
+            for j in 0..p {
+                out[(f[i], f[j])] = g[(i, j)] / (scales[f[i]] * scales[f[j]]);
+            }
+        }
+        Some(out)
+    }
+
+    /// The scaled regressor's 2-norm condition number (R has Z's singular values).
+    pub(crate) fn condition(&self) -> f64 {
+        let sv = self.r.singular_values();
+        let (hi, lo) = (sv.max(), sv.min());
+        if lo > 0.0 {
+            hi / lo
+        } else {
+            f64::INFINITY
+        }
+    }
 }

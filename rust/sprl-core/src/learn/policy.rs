@@ -261,7 +261,9 @@ pub fn learn_regulator(
                 continue;
             }
         };
-        let (found, tried) = fit_windows(&data, q, r, &k_start, &fit, &sizes, pi_rows)?;
+        let noisy = data.instruments.is_some();
+        let mut settles = |latest: &[Learned]| settled(&fits, latest, opts, noisy);
+        let (found, tried) = fit_windows(&data, q, r, &k_start, &fit, &sizes, pi_rows, &mut settles)?;
         let before = trials.len();
         trials.extend(tried);
         let mut kept = 0;
@@ -453,29 +455,71 @@ fn a_b_unknowns(learned: &Learned) -> usize {
 /// counts as contradicted, and on rows with instruments, noisy rows, every
 /// one is held to cover the CE gain's region).
 fn reconcile(fits: &mut [Fit], noisy: bool) {
-    let snapshot: Vec<(DMatrix<f64>, f64, bool, usize, Method)> =
-        fits.iter().map(|(l, _, _)| (l.pi.k.clone(), l.estimate.total, l.drift, l.rows, l.method)).collect();
-    for (i, (learned, _, _)) in fits.iter_mut().enumerate() {
-        let (ki, ei) = (&snapshot[i].0, snapshot[i].1);
-        let mut bound = 0.0f64;
-        for (kj, ej, drift, rows, method) in &snapshot {
-            let sibling = *drift == learned.drift && *rows == learned.rows && *method != learned.method;
-            if !(sibling || (!learned.drift && *drift)) {
-                continue;
-            }
-            let (d, ej) = distance(ki, kj, *ej);
-            // Certainty equivalence arbitrates policy iteration on the same rows: its regression is linear
-            // in the noise, policy iteration's quadratic, and under noise the instrumental-variable fit keeps
-            // a bias that no shorter window or richer model shows (seen: 1.5e-2 on every window from 10 s to
-            // 99 s at 10 % noise, estimate 7e-3 to 1.2e-2). So a policy-iteration gain farther than its own
-            // estimate from the CE gain, or any on noisy rows, gets an estimate that covers the CE gain's region.
-            let pi_checked = sibling && learned.method == Method::PolicyIteration;
-            if d > ei + ej || (pi_checked && (noisy || d > ei)) {
-                bound = bound.max(d + ej);
-            }
-        }
-        contradicted(&mut learned.estimate, bound);
+    let arbiters: Vec<Arbiter> = fits.iter().map(|(l, _, _)| Arbiter::of(l)).collect();
+    for (learned, _, _) in fits.iter_mut() {
+        raise(learned, &arbiters, noisy);
     }
+}
+
+/// What [`reconcile`] reads of a fit, as it was before the pass.
+struct Arbiter {
+    k: DMatrix<f64>,
+    estimate: f64,
+    drift: bool,
+    rows: usize,
+    method: Method,
+}
+
+impl Arbiter {
+    fn of(l: &Learned) -> Arbiter {
+        Arbiter { k: l.pi.k.clone(), estimate: l.estimate.total, drift: l.drift, rows: l.rows, method: l.method }
+    }
+}
+
+/// `learned`'s estimate raised by the arbiters it contradicts ([`reconcile`]).
+fn raise(learned: &mut Learned, arbiters: &[Arbiter], noisy: bool) {
+    let (ki, ei) = (&learned.pi.k, learned.estimate.total);
+    let mut bound = 0.0f64;
+    for j in arbiters {
+        let sibling = j.drift == learned.drift && j.rows == learned.rows && j.method != learned.method;
+        if !(sibling || (!learned.drift && j.drift)) {
+            continue;
+        }
+        let (d, ej) = distance(ki, &j.k, j.estimate);
+        // Certainty equivalence arbitrates policy iteration on the same rows: its regression is linear
+        // in the noise, policy iteration's quadratic, and under noise the instrumental-variable fit keeps
+        // a bias that no shorter window or richer model shows (seen: 1.5e-2 on every window from 10 s to
+        // 99 s at 10 % noise, estimate 7e-3 to 1.2e-2). So a policy-iteration gain farther than its own
+        // estimate from the CE gain, or any on noisy rows, gets an estimate that covers the CE gain's region.
+        let pi_checked = sibling && learned.method == Method::PolicyIteration;
+        if d > ei + ej || (pi_checked && (noisy || d > ei)) {
+            bound = bound.max(d + ej);
+        }
+    }
+    contradicted(&mut learned.estimate, bound);
+}
+
+/// Whether a window's fits `latest` settle the choice within their drift
+/// model, so that no longer window need be fitted (issue 21): one of them, of
+/// an allowed method, stable and checked as [`reconcile`] will check it, has
+/// an estimate at [`ROUNDING_FLOOR`] within `max_error`. No estimate is below
+/// the floor, a tie goes to the shorter window (`choose`), and a longer window
+/// never enters its checks: those compare fits of one window, or a frozen fit
+/// with the drift model's, which are all in `fits` (fitted first).
+fn settled(fits: &[Fit], latest: &[Learned], opts: &LearnOptions, noisy: bool) -> bool {
+    let floor = ROUNDING_FLOOR.min(opts.max_error);
+    let candidates = || latest.iter().filter(|l| opts.gain.allows(l.method) && l.estimate.total <= floor);
+    if candidates().next().is_none() {
+        return false; // a check only raises an estimate
+    }
+    let stable: Vec<&Learned> = latest.iter().filter(|l| check_stable(l).is_ok()).collect();
+    let arbiters: Vec<Arbiter> =
+        fits.iter().map(|(l, _, _)| Arbiter::of(l)).chain(stable.iter().map(|l| Arbiter::of(l))).collect();
+    candidates().filter(|l| check_stable(l).is_ok()).any(|l| {
+        let mut checked = l.clone();
+        raise(&mut checked, &arbiters, noisy);
+        checked.estimate.total <= floor
+    })
 }
 
 /// Whether the drift model's fits already settle the choice against the frozen

@@ -2,7 +2,7 @@
 //! equation replaced by a least-squares fit to measured rows.
 use super::excitation::{check_rtol, DEFAULT_RANK_RTOL};
 use super::regressor::FactoredData;
-use super::{normalize_columns, pivot_range};
+use super::{normalize_columns, pivot_range, Triangle};
 use crate::error::{check_matrix, invalid, Result, SprlError};
 use crate::explore::Regressors;
 use crate::linalg::vech_len;
@@ -92,12 +92,12 @@ pub struct PiResult {
 }
 
 /// One least-squares solve: the evaluated P_k, the improved K_{k+1}, the
-/// column-scaled regressor, its column scales, right-hand side and solution
-/// (in scaled coordinates), and its pivot ratio.
+/// column scales of the regressor and its QR's triangle, right-hand side and
+/// solution (in scaled coordinates), and its pivot ratio.
 struct Step {
     p: DMatrix<f64>,
     k_next: DMatrix<f64>,
-    scaled: Mat<f64>,
+    triangle: Triangle,
     scales: Vec<f64>,
     /// The raw `D_k` and `g_k`.
     d: Mat<f64>,
@@ -179,17 +179,18 @@ pub fn policy_iteration_refined(
             change <= effective_tol
         });
         if converged {
-            let errors = standard_errors(&factored, data, &step, n, m);
+            let gram_inv = step.triangle.gram_inverse(&step.scales);
+            let errors = standard_errors(&factored, data, &step, gram_inv.as_ref(), n, m);
             let k_discretization = refined
                 .filter(|f| f.rows() == data.rows())
-                .map(|f| first_order_change(&factored, data, f, &step, n, m));
+                .map(|f| first_order_change(&factored, data, f, &step, gram_inv.as_ref(), n, m));
             return Ok(PiResult {
                 k: step.k_next,
                 p: step.p,
                 iterations: iteration,
                 history,
                 rank,
-                condition: condition_number(&step.scaled),
+                condition: step.triangle.condition(),
                 effective_tol,
                 k_std_error: errors.iid,
                 k_std_error_batch: errors.batch,
@@ -243,6 +244,7 @@ fn solve_step(
         });
     }
     let z = qr.solve_lstsq(&rhs);
+    let triangle = Triangle::of(&qr, factored.unknowns());
     crate::simd::clear_upper_state();
     let nv = vech_len(n);
     let mut p = DMatrix::<f64>::zeros(n, n);
@@ -259,7 +261,7 @@ fn solve_step(
     if !(p.iter().all(|v| v.is_finite()) && k_next.iter().all(|v| v.is_finite())) {
         return Err(SprlError::Divergence { iteration, reason: "P or K became non-finite".into() });
     }
-    Ok(Step { p, k_next, scaled, scales, d, g, z, pivot_ratio: dmin / dmax })
+    Ok(Step { p, k_next, triangle, scales, d, g, z, pivot_ratio: dmin / dmax })
 }
 
 /// The standard errors of K_{k+1} at the last solve.
@@ -271,7 +273,7 @@ struct StdErrors {
 
 /// The raw `c = D z − g` of a step (z unscaled).
 fn raw_residual_map(step: &Step) -> (Vec<f64>, Vec<f64>) {
-    let p = step.scaled.ncols();
+    let p = step.scales.len();
     let z_raw: Vec<f64> = (0..p).map(|j| step.z[(j, 0)] / step.scales[j]).collect();
     let c = (0..step.d.nrows())
         .map(|row| (0..p).map(|j| step.d[(row, j)] * z_raw[j]).sum::<f64>() - step.g[(row, 0)])
@@ -287,28 +289,20 @@ fn first_order_change(
     data: &Regressors<'_>,
     refined: &Regressors<'_>,
     step: &Step,
+    gram_inv: Option<&DMatrix<f64>>,
     n: usize,
     m: usize,
 ) -> DMatrix<f64> {
     let (c, _) = raw_residual_map(step);
     let y = factored.row_change(data, refined, &c);
     let v = factored.score(data, &y);
-    let gram_inv = gram_inverse(step);
-    let p = step.scaled.ncols();
+    let p = step.scales.len();
     let s: Vec<f64> = (0..p).map(|j| (0..v.len()).map(|row| step.d[(row, j)] * v[row]).sum()).collect();
     let nv = vech_len(n);
     DMatrix::from_fn(m, n, |a, b| {
         let idx = nv + a * n + b;
-        -(0..p).map(|l| gram_inv.as_ref().map_or(f64::NAN, |g| g[(idx, l)]) * s[l]).sum::<f64>()
+        -(0..p).map(|l| gram_inv.map_or(f64::NAN, |g| g[(idx, l)]) * s[l]).sum::<f64>()
     })
-}
-
-/// `(Θ'Θ)⁻¹` of the raw unknowns, `diag(1/c) R⁻¹ R⁻ᵀ diag(1/c)`; `None` if Θ is singular.
-fn gram_inverse(step: &Step) -> Option<DMatrix<f64>> {
-    let p = step.scaled.ncols();
-    let theta = DMatrix::from_fn(step.scaled.nrows(), p, |i, j| step.scaled[(i, j)]);
-    let inv = theta.qr().r().solve_upper_triangular(&DMatrix::identity(p, p))?;
-    Some(DMatrix::from_fn(p, p, |i, j| inv.row(i).dot(&inv.row(j)) / (step.scales[i] * step.scales[j])))
 }
 
 /// A step's residual over the rows, with the per-batch score vectors.
@@ -335,14 +329,21 @@ fn fit_residual(factored: &FactoredData, data: &Regressors<'_>, step: &Step) -> 
 /// (for least squares the compressed residual's norm; for instruments, which
 /// fit exactly, the structural residual), and `(Θ'Θ)⁻¹` the covariance map
 /// of either fit.
-fn standard_errors(factored: &FactoredData, data: &Regressors<'_>, step: &Step, n: usize, m: usize) -> StdErrors {
-    let p = step.scaled.ncols();
+fn standard_errors(
+    factored: &FactoredData,
+    data: &Regressors<'_>,
+    step: &Step,
+    gram_inv: Option<&DMatrix<f64>>,
+    n: usize,
+    m: usize,
+) -> StdErrors {
+    let p = step.scales.len();
     let fit = fit_residual(factored, data, step);
     let (residual, relative_residual) = (fit.norm, fit.relative);
     let dof = data.rows().saturating_sub(p);
     let nv = vech_len(n);
     let unknown = |a: usize, b: usize| nv + a * n + b;
-    let (Some(gram_inv), true) = (gram_inverse(step), dof > 0) else {
+    let (Some(gram_inv), true) = (gram_inv, dof > 0) else {
         let inf = DMatrix::from_element(m, n, f64::INFINITY);
         return StdErrors { iid: inf.clone(), batch: inf, relative_residual };
     };
@@ -352,7 +353,7 @@ fn standard_errors(factored: &FactoredData, data: &Regressors<'_>, step: &Step, 
         Some(s) => {
             let dm = DMatrix::from_fn(step.d.nrows(), p, |i, j| step.d[(i, j)]);
             let sm = DMatrix::from_fn(s.nrows(), s.ncols(), |i, j| s[(i, j)]);
-            let map = &gram_inv * dm.transpose();
+            let map = gram_inv * dm.transpose();
             let cov = &map * sm * map.transpose();
             DMatrix::from_fn(m, n, |a, b| cov[(unknown(a, b), unknown(a, b))].max(0.0).sqrt())
         }
@@ -428,13 +429,4 @@ fn check_value_matrix(p: &DMatrix<f64>, iteration: usize) -> Result<()> {
         });
     }
     Ok(())
-}
-
-fn condition_number(a: &Mat<f64>) -> f64 {
-    let sv = a.singular_values();
-    crate::simd::clear_upper_state();
-    match sv {
-        Ok(sv) if !sv.is_empty() && sv[sv.len() - 1] > 0.0 => sv[0] / sv[sv.len() - 1],
-        _ => f64::INFINITY,
-    }
 }
