@@ -1,4 +1,5 @@
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ from sprl import (
     ExcitationError,
     InvalidArgumentError,
     LearningOptions,
+    Plant,
     Problem,
     estimate_pair,
     explore,
@@ -237,7 +239,36 @@ def test_excitation_error_carries_its_numbers_on_the_no_k0_path(third_order):
         learn_regulator(ep, Q=np.eye(3), R=np.eye(1))
     e = info.value
     assert (e.regressor, e.needed, e.rows, e.rtol) == ("pair", 4, ep.rows, LearningOptions().rank_rtol) and e.rank < 4
-    assert "rank[∫x, ∫u]" in str(e) and "input that never moves" in str(e)
+    # What never moves is named: u = 0 on every row.
+    w, v = e.unexcited
+    assert np.abs(w).max() < 1e-9 and v.tolist() == [1.0]
+    assert "rank[∫x, ∫u]" in str(e) and "the rows never leave u[0] = 0" in str(e)
+
+
+def test_excitation_error_names_the_mode_the_input_cannot_move():
+    # An uncontrollable mode (left eigenvector w of A with w B = 0) that x0 does not excite keeps w x = 0 on
+    # every row, so the pair's regressor is short. The error names that combination: the truth is the model's
+    # left eigenvector, here a non-axis-aligned one (the plant diag(-1, -2, -0.5) seen through a change of
+    # coordinates T, its second mode uncontrollable and x0 free of it).
+    T = np.array([[1.0, 0.5, 0.0], [0.0, 1.0, -0.3], [0.2, 0.0, 1.0]])
+    Ti = np.linalg.inv(T)
+    A = T @ np.diag([-1.0, -2.0, -0.5]) @ Ti
+    B = T @ np.array([[1.0], [0.0], [1.0]])
+    x0 = T @ np.array([1.0, 0.0, 1.0])
+    w_true = Ti[1] / Ti[1][np.abs(Ti[1]).argmax()]
+    assert np.abs(w_true @ A - (-2.0) * w_true).max() < 1e-12 and abs(w_true @ B[:, 0]) < 1e-12
+    # A plant, not a problem: the terminal regulator's reversed pair is not stabilizable.
+    ep = explore(Plant.from_matrices(A, B), LearningOptions(), t1=5.0, x0=x0)
+    with pytest.raises(ExcitationError) as info:
+        learn_regulator(ep, Q=np.eye(3), R=np.eye(1))
+    e = info.value
+    assert e.regressor == "pair" and e.rank == 3
+    w, v = e.unexcited
+    # To rounding (measured 1.9e-14): the simulator's linear steps keep w x at zero up to rounding.
+    assert np.abs(w - w_true).max() < 1e-10 and np.abs(v).max() < 1e-10, (w, v)
+    assert "the rows never leave" in str(e) and "uncontrollable mode" in str(e)
+    back = pickle.loads(pickle.dumps(e))
+    assert str(back) == str(e) and back.unexcited[0].tobytes() == w.tobytes()
 
 
 # A plant constant near tau = 0 that drifts fast near tau = 1 (A = -1 + 3 tau^6): the

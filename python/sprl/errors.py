@@ -19,6 +19,11 @@ Each typed error of the Rust core maps onto exactly one class here:
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
+
 __all__ = [
     "SprlError",
     "InvalidProblemError",
@@ -101,6 +106,10 @@ class ExcitationError(SprlError):
     iteration nor certainty equivalence can be fitted).
 
     Attributes ``regressor``, ``rank``, ``needed``, ``rows`` and ``rtol`` give the numbers.
+    ``unexcited`` names what the rows never move when the pair's regressor is short:
+    ``(w, v)``, arrays of shapes (n,) and (m,) with largest entry 1, such that
+    ``w @ x + v @ u`` stays zero on every row (e.g. ``x[4] - x[5]`` for two
+    states the input cannot move, started equal); otherwise None.
     """
 
     regressor: str
@@ -108,6 +117,7 @@ class ExcitationError(SprlError):
     needed: int
     rows: int
     rtol: float
+    unexcited: tuple[np.ndarray, np.ndarray] | None = None
 
 
 class ConvergenceError(SprlError):

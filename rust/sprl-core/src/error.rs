@@ -20,7 +20,16 @@ pub enum SprlError {
     NotPositiveDefinite { what: String, detail: String },
     /// The excitation is not rich enough: Assumption 3 fails for policy
     /// iteration's regressor, or the frozen pair's regressor is short.
-    RankDeficient { rank: usize, needed: usize, rows: usize, rtol: f64, regressor: Regressor },
+    RankDeficient {
+        rank: usize,
+        needed: usize,
+        rows: usize,
+        rtol: f64,
+        regressor: Regressor,
+        /// For the pair's regressor: the combination `w'x + v'u` of state and input, `(w, v)` with
+        /// largest entry 1, that stays zero on every row (its regressor's null direction).
+        unexcited: Option<(Vec<f64>, Vec<f64>)>,
+    },
     /// Policy iteration left the set of stabilizing gains.
     Divergence { iteration: usize, reason: String },
     /// Policy iteration did not meet its tolerance within `max_iter`.
@@ -52,6 +61,34 @@ impl Regressor {
     }
 }
 
+/// `w'x + v'u` as text, its terms above 1e-3 of the largest (at most 8 shown).
+fn combination(w: &[f64], v: &[f64]) -> String {
+    let terms: Vec<(f64, String)> = w
+        .iter()
+        .enumerate()
+        .map(|(i, &c)| (c, format!("x[{i}]")))
+        .chain(v.iter().enumerate().map(|(i, &c)| (c, format!("u[{i}]"))))
+        .filter(|(c, _)| c.abs() > 1e-3)
+        .collect();
+    let mut out = String::new();
+    for (k, (c, name)) in terms.iter().take(8).enumerate() {
+        let sign = if *c < 0.0 {
+            "-"
+        } else if k > 0 {
+            "+"
+        } else {
+            ""
+        };
+        let sep = if k > 0 { " " } else { "" };
+        let magnitude = if (c.abs() - 1.0).abs() < 5e-4 { String::new() } else { format!("{:.3} ", c.abs()) };
+        out.push_str(&format!("{sep}{sign}{}{magnitude}{name}", if k > 0 { " " } else { "" }));
+    }
+    if terms.len() > 8 {
+        out.push_str(&format!(" ... ({} more terms)", terms.len() - 8));
+    }
+    out
+}
+
 impl fmt::Display for SprlError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
@@ -74,7 +111,7 @@ impl fmt::Display for SprlError {
                 f,
                 "{what} must be symmetric positive definite ({detail}); use a symmetric matrix with positive eigenvalues"
             ),
-            SprlError::RankDeficient { rank, needed, rows, rtol, regressor: Regressor::PolicyIteration } => write!(
+            SprlError::RankDeficient { rank, needed, rows, rtol, regressor: Regressor::PolicyIteration, .. } => write!(
                 f,
                 "insufficient excitation: rank[Ixx, Ixu] = {rank} from {rows} data rows, \
                  but {needed} is needed (Assumption 3: n(n+1)/2 + mn, twice that when the drift \
@@ -83,14 +120,29 @@ impl fmt::Display for SprlError {
                  (a mode the input cannot move, an uncontrollable one, is excited only by the initial \
                  state: no probe reaches it)"
             ),
-            SprlError::RankDeficient { rank, needed, rows, rtol, regressor: Regressor::Pair } => write!(
-                f,
-                "insufficient excitation: rank[∫x, ∫u] = {rank} from {rows} data rows, but {needed} is needed \
-                 to estimate the frozen pair (A, B) (n + m for each drift order; relative singular-value \
-                 tolerance {rtol:.1e}): some state or input direction never moves; use a larger exploration \
-                 amplitude, more sinusoids or a longer window (an input that never moves leaves B \
-                 unidentifiable)"
-            ),
+            SprlError::RankDeficient { rank, needed, rows, rtol, regressor: Regressor::Pair, unexcited } => {
+                write!(
+                    f,
+                    "insufficient excitation: rank[∫x, ∫u] = {rank} from {rows} data rows, but {needed} is needed \
+                     to estimate the frozen pair (A, B) (n + m for each drift order; relative singular-value \
+                     tolerance {rtol:.1e})"
+                )?;
+                match unexcited {
+                    Some((w, v)) => write!(
+                        f,
+                        ": the rows never leave {} = 0. If the input cannot move that direction (an \
+                         uncontrollable mode, which stays where x0 put it), no probe will: learn the part of the \
+                         plant the input moves; otherwise excite it more (a larger amplitude, more sinusoids, a \
+                         longer window)",
+                        combination(w, v)
+                    ),
+                    None => write!(
+                        f,
+                        ": some state or input direction never moves; use a larger exploration amplitude, more \
+                         sinusoids or a longer window (an input that never moves leaves B unidentifiable)"
+                    ),
+                }
+            }
             SprlError::Divergence { iteration, reason } => write!(
                 f,
                 "policy iteration diverged at iteration {iteration}: {reason}; \

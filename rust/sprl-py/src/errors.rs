@@ -2,6 +2,7 @@
 //! module init), and [`run`]: the core called without the GIL, panics caught.
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
+use numpy::IntoPyArray;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::PyType;
@@ -75,8 +76,14 @@ pub(crate) fn to_py(py: Python<'_>, err: SprlError) -> PyErr {
         };
         let exc = cls.bind(py).call1((err.to_string(),))?;
         match &err {
-            SprlError::RankDeficient { rank, needed, rows, rtol, regressor } => {
+            SprlError::RankDeficient { rank, needed, rows, rtol, regressor, unexcited } => {
                 exc.setattr("regressor", regressor.name())?;
+                match unexcited {
+                    Some((w, v)) => {
+                        exc.setattr("unexcited", (w.clone().into_pyarray(py), v.clone().into_pyarray(py)))?
+                    }
+                    None => exc.setattr("unexcited", py.None())?,
+                }
                 exc.setattr("rank", *rank)?;
                 exc.setattr("needed", *needed)?;
                 exc.setattr("rows", *rows)?;

@@ -702,6 +702,7 @@ pub fn accept(learned: Learned, max_error: f64, rank_rtol: f64) -> Result<Learne
                 rows: learned.rows,
                 rtol: rank_rtol,
                 regressor: crate::error::Regressor::PolicyIteration,
+                unexcited: None,
             });
         }
     }

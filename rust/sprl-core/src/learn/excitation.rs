@@ -58,6 +58,7 @@ fn deficient(rank: usize, data: &Integrals<'_>, rtol: f64) -> Result<usize> {
             rows: data.rows(),
             rtol,
             regressor: crate::error::Regressor::PolicyIteration,
+            unexcited: None,
         })
     } else {
         Ok(rank)

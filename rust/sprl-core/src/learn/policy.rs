@@ -340,18 +340,39 @@ fn estimated_pair(rows: &Rows, order: usize) -> Result<(DMatrix<f64>, DMatrix<f6
                 rows.iu[row * m + (c - n)]
             }
         });
-        normalize_columns(&mut z);
+        let scales = normalize_columns(&mut z);
         // The rank of [∫x, ∫u]; when it is full, the drift columns are what is missing.
         let rank = rank_of(z.as_ref(), 1e-12).map(|(k, _)| k).unwrap_or(0);
         let needed = if rank < n + m { n + m } else { (n + m) * (order + 1) };
+        let unexcited = if rank < n + m { null_direction(z, &scales, n) } else { None };
         SprlError::RankDeficient {
             rank,
             needed,
             rows: rows.len(),
             rtol: 1e-12,
             regressor: crate::error::Regressor::Pair,
+            unexcited,
         }
     })
+}
+
+/// The combination `(w, v)` of the raw columns `[∫x, ∫u]` that the column-scaled
+/// `z` (scales `scales`) maps closest to zero: its last right singular vector,
+/// unscaled, largest entry 1 (what the rows never move, named in the error).
+fn null_direction(z: Mat<f64>, scales: &[f64], n: usize) -> Option<(Vec<f64>, Vec<f64>)> {
+    let cols = z.ncols();
+    // The small triangle has z's right singular vectors.
+    let r = if z.nrows() > cols { z.qr().thin_R().to_owned() } else { z };
+    let svd = r.svd();
+    crate::simd::clear_upper_state();
+    let v = svd.ok()?.V().col(cols - 1).to_owned();
+    let raw: Vec<f64> = (0..cols).map(|c| v[c] / scales[c]).collect();
+    let top = raw.iter().copied().fold(0.0f64, |a, b| if b.abs() > a.abs() { b } else { a });
+    if !(top.is_finite() && top != 0.0) {
+        return None;
+    }
+    let unit: Vec<f64> = raw.iter().map(|c| c / top).collect();
+    Some((unit[..n].to_vec(), unit[n..].to_vec()))
 }
 
 /// K0 from the data: the stabilizing root of the estimated pair's Riccati
@@ -421,6 +442,7 @@ fn check_stable(learned: &Learned) -> Result<()> {
             rows: learned.rows,
             rtol: 1e-12,
             regressor: crate::error::Regressor::Pair,
+            unexcited: None,
         });
     };
     let f = a - b * &learned.pi.k;

@@ -150,6 +150,7 @@ pub fn policy_iteration_refined(
         rows: data.rows(),
         rtol: opts.rank_rtol,
         regressor: crate::error::Regressor::PolicyIteration,
+        unexcited: None,
     };
     if data.rows() < needed {
         let (rank, _) = super::excitation_rank(&data.integrals, opts.rank_rtol)?;
@@ -399,6 +400,7 @@ fn blame_excitation(
             rows: data.rows(),
             rtol: opts.rank_rtol,
             regressor: crate::error::Regressor::PolicyIteration,
+            unexcited: None,
         };
     }
     let residual = relative_residual.unwrap_or(1e-10 / super::RANK_NOISE_FACTOR);

@@ -179,6 +179,7 @@ impl FactoredData {
                     rows: data.rows(),
                     rtol,
                     regressor: crate::error::Regressor::PolicyIteration,
+                    unexcited: None,
                 });
             }
             let q_z = qr.compute_thin_Q();
