@@ -79,29 +79,8 @@ fn solve(
         };
         return Some(CertaintyEquivalent { p, stats, se_iid: zeros.clone(), se_batch: zeros });
     }
-    let f = a - b * &k;
-    let lyap = Lyapunov::new(&f)?;
-    let rinv = r.clone().try_inverse()?;
     let width = n + m;
-    // jac[i * width + c] = dK for a unit change of the pair's entry (i, c): A for c < n, B after.
-    let mut jac = Vec::with_capacity(n * width);
-    for i in 0..n {
-        for c in 0..width {
-            let mut df = DMatrix::<f64>::zeros(n, n);
-            let mut db = DMatrix::<f64>::zeros(n, m);
-            if c < n {
-                df[(i, c)] = 1.0;
-            } else {
-                db[(i, c - n)] = 1.0;
-                for j in 0..n {
-                    df[(i, j)] = -k[(c - n, j)];
-                }
-            }
-            let rhs = -(df.transpose() * &p + &p * &df);
-            let dp = lyap.solve(&rhs)?;
-            jac.push(&rinv * (db.transpose() * &p + b.transpose() * dp));
-        }
-    }
+    let jac = gain_jacobian(a, b, &k, &p, r)?;
     let g = reg.gram_inverse.view((0, 0), (width, width)).clone_owned();
     let mut se_iid = DMatrix::<f64>::zeros(m, n);
     let mut se_batch = DMatrix::<f64>::zeros(m, n);
@@ -114,20 +93,20 @@ fn solve(
     for ka in 0..m {
         for kb in 0..n {
             // M[i, c] = ∂K_ab/∂(pair)_ic.
-            let mm = DMatrix::from_fn(n, width, |i, c| jac[i * width + c][(ka, kb)]);
+            let mm = &jac[ka * n + kb];
             let iid = if sampled {
                 // g_k = e_k' M w_k with w_k row k of Z(Z'Z)⁻¹: row k's move of K_ab.
-                let em = &reg.residuals * &mm;
+                let em = &reg.residuals * mm;
                 let g: Vec<f64> = (0..em.nrows()).map(|k| em.row(k).dot(&leverage.row(k))).collect();
                 let lag0: f64 = g.iter().map(|v| v * v).sum();
                 let lag1: f64 = g.windows(2).map(|w| w[0] * w[1]).sum();
                 lag0 + 2.0 * lag1
             } else {
-                (&reg.sigma * &mm * &g).component_mul(&mm).sum()
+                (&reg.sigma * mm * &g).component_mul(mm).sum()
             };
             se_iid[(ka, kb)] = iid.max(0.0).sqrt();
             let batch: f64 =
-                reg.batch_errors.iter().map(|e| e.view((0, 0), (n, width)).component_mul(&mm).sum().powi(2)).sum();
+                reg.batch_errors.iter().map(|e| e.view((0, 0), (n, width)).component_mul(mm).sum().powi(2)).sum();
             se_batch[(ka, kb)] = batch.sqrt();
         }
     }
@@ -141,4 +120,93 @@ fn solve(
         relative_residual: reg.relative_residual,
     };
     Some(CertaintyEquivalent { p, stats, se_iid, se_batch })
+}
+
+/// The Jacobian of the stabilizing root's gain with respect to the pair: for each
+/// entry K_ab (at `a * n + b`), the n × (n + m) matrix of `∂K_ab/∂[A, B]_ic`.
+///
+/// By the adjoint of the Lyapunov operator, one solve per gain entry (m n of
+/// them) instead of one per pair entry (n (n + m)): with `F = A − BK`,
+/// `dP = L⁻¹(−C)` for `L(X) = F'X + XF` and `C = dF'P + P dF`, the entry
+/// `[R⁻¹B'dP]_ab = ⟨dP, G_ab⟩ = −⟨C, Y_ab⟩` where `FY + YF' = G_ab = g_a e_b'`,
+/// `g_a = B R⁻ᵀ e_a`. A unit `A_ic` has `C = e_c p_i' + p_i e_c'` (p_i = P e_i);
+/// a unit `B_ij` has `dF = −e_i k_j'` (k_j' row j of K), so
+/// `C = −(k_j p_i' + p_i k_j')`, plus the direct term `R⁻¹_aj P_ib`.
+fn gain_jacobian(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    k: &DMatrix<f64>,
+    p: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+) -> Option<Vec<DMatrix<f64>>> {
+    let (n, m) = (a.nrows(), b.ncols());
+    let f = a - b * k;
+    // F Y + Y F' = G is the Lyapunov operator of F'.
+    let adjoint = Lyapunov::new(&f.transpose())?;
+    let rinv = r.clone().try_inverse()?;
+    let g = b * rinv.transpose(); // column a is g_a
+    let mut out = Vec::with_capacity(m * n);
+    for ka in 0..m {
+        for kb in 0..n {
+            let mut rhs = DMatrix::<f64>::zeros(n, n);
+            rhs.column_mut(kb).copy_from(&g.column(ka));
+            let y = adjoint.solve(&rhs)?;
+            let (yp, py) = (&y * p, p * &y);
+            let sym = p * (&y + y.transpose()); // P (Y + Y')
+            let mut mm = DMatrix::<f64>::zeros(n, n + m);
+            for i in 0..n {
+                for c in 0..n {
+                    mm[(i, c)] = -(yp[(c, i)] + py[(i, c)]);
+                }
+            }
+            for j in 0..m {
+                let moved = &sym * k.row(j).transpose(); // (P (Y + Y') k_j)_i over i
+                for i in 0..n {
+                    mm[(i, n + j)] = rinv[(ka, j)] * p[(i, kb)] + moved[i];
+                }
+            }
+            out.push(mm);
+        }
+    }
+    Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The adjoint Jacobian against central differences of the Riccati root (an independent route: `care`
+    /// on perturbed pairs), on a random pair with a non-diagonal R.
+    #[test]
+    fn gain_jacobian_matches_finite_differences() {
+        let a = DMatrix::from_row_slice(3, 3, &[-1.0, 0.4, 0.1, 0.3, -0.5, 0.7, -0.2, 0.1, 0.2]);
+        let b = DMatrix::from_row_slice(3, 2, &[1.0, 0.2, -0.3, 0.8, 0.5, -0.4]);
+        let q = DMatrix::from_row_slice(3, 3, &[2.0, 0.3, 0.0, 0.3, 1.0, 0.1, 0.0, 0.1, 0.5]);
+        let r = DMatrix::from_row_slice(2, 2, &[1.5, 0.2, 0.2, 0.7]);
+        let root = care(&a, &b, &q, &r).unwrap();
+        let jac = gain_jacobian(&a, &b, &root.k, &root.p, &r).unwrap();
+        let (n, m, h) = (3, 2, 1e-6);
+        let mut worst = 0.0f64;
+        for i in 0..n {
+            for c in 0..n + m {
+                let moved = |d: f64| {
+                    let (mut a2, mut b2) = (a.clone(), b.clone());
+                    if c < n {
+                        a2[(i, c)] += d;
+                    } else {
+                        b2[(i, c - n)] += d;
+                    }
+                    care(&a2, &b2, &q, &r).unwrap().k
+                };
+                let fd = (moved(h) - moved(-h)) / (2.0 * h);
+                for ka in 0..m {
+                    for kb in 0..n {
+                        worst = worst.max((jac[ka * n + kb][(i, c)] - fd[(ka, kb)]).abs());
+                    }
+                }
+            }
+        }
+        // Central differences at h = 1e-6: truncation ~h², rounding of the roots ~1e-15/h (measured 2.3e-9).
+        assert!(worst < 1e-7, "{worst}");
+    }
 }

@@ -88,14 +88,15 @@ impl Triangle {
         Some(out)
     }
 
-    /// The scaled regressor's 2-norm condition number (R has Z's singular values).
+    /// The scaled regressor's 2-norm condition number (R has Z's singular values; faer's
+    /// SVD, several times nalgebra's speed at the hundreds of unknowns of n = 20).
     pub(crate) fn condition(&self) -> f64 {
-        let sv = self.r.singular_values();
-        let (hi, lo) = (sv.max(), sv.min());
-        if lo > 0.0 {
-            hi / lo
-        } else {
-            f64::INFINITY
+        let p = self.r.ncols();
+        let sv = Mat::<f64>::from_fn(p, p, |i, j| self.r[(i, j)]).singular_values();
+        crate::simd::clear_upper_state();
+        match sv {
+            Ok(sv) if !sv.is_empty() && sv[sv.len() - 1] > 0.0 => sv[0] / sv[sv.len() - 1],
+            _ => f64::INFINITY,
         }
     }
 }
