@@ -83,7 +83,8 @@ pub struct PiResult {
     /// Data rows N and unknowns p of each solve.
     pub rows: usize,
     pub unknowns: usize,
-    /// Singular values of the column-normalized `[Ixx, Ixu(, Sxx, Sxu)]`, descending.
+    /// Singular values of the column-normalized `[Ixx, Ixu(, Sxx, Sxu)]`, descending; empty when
+    /// its full rank at `rank_rtol` was proven without them (`FactoredData::surely_full_rank`).
     pub excitation_sv: Vec<f64>,
     /// With refined rows (the same episode at half the step): the gain's
     /// first-order change from them, `K(refined) − K`, m × n. The step-
@@ -157,10 +158,20 @@ pub fn policy_iteration_refined(
         return Err(rank_deficient(rank.min(data.rows())));
     }
     let factored = FactoredData::new(data, opts.rank_rtol)?;
-    let (rank, excitation_sv) = factored.excitation_rank(opts.rank_rtol)?;
+    // The singular values only when the cheap bound cannot settle the rank: they are read again only to
+    // explain a failure (`blame_excitation`, `accept`), where a proven full rank decides the same.
+    let (rank, excitation_sv) = if factored.surely_full_rank(opts.rank_rtol) {
+        (needed, Vec::new())
+    } else {
+        factored.excitation_rank(opts.rank_rtol)?
+    };
     if rank < needed {
         return Err(rank_deficient(rank));
     }
+    let singular_values = || match excitation_sv.is_empty() {
+        true => factored.excitation_rank(opts.rank_rtol).map(|(_, sv)| sv).unwrap_or_default(),
+        false => excitation_sv.clone(),
+    };
 
     let mut k = k0.clone();
     let mut p_prev: Option<DMatrix<f64>> = None;
@@ -168,10 +179,10 @@ pub fn policy_iteration_refined(
     for iteration in 1..=opts.max_iter {
         crate::interrupt::poll()?;
         let step = solve_step(&factored, q, r, &k, n, m, iteration)
-            .map_err(|e| blame_excitation(e, &excitation_sv, data, opts, None))?;
+            .map_err(|e| blame_excitation(e, &singular_values(), data, opts, None))?;
         check_value_matrix(&step.p, iteration).map_err(|e| {
             let residual = fit_residual(&factored, data, &step).relative;
-            blame_excitation(e, &excitation_sv, data, opts, Some(residual))
+            blame_excitation(e, &singular_values(), data, opts, Some(residual))
         })?;
         let effective_tol = opts.tol.max(100.0 * f64::EPSILON / step.pivot_ratio);
         let converged = p_prev.as_ref().is_some_and(|prev| {

@@ -202,6 +202,28 @@ impl FactoredData {
         rank_of(self.r_w.as_ref().submatrix(0, 0, k, k), rtol)
     }
 
+    /// Whether the normalized `[Ixx, Ixu, (Sxx_j, Sxu_j)_j]` surely has full rank at
+    /// `rtol`, without its singular values: for its triangular factor R,
+    /// `σ_max/σ_min ≤ ‖R‖_F ‖R⁻¹‖_F`, and R⁻¹ (one triangular solve) costs a small
+    /// fraction of an SVD at hundreds of unknowns. `false` decides nothing; with
+    /// instruments the leading block is not triangular, so it is never taken.
+    pub(super) fn surely_full_rank(&self, rtol: f64) -> bool {
+        if self.q_z.is_some() {
+            return false;
+        }
+        let k = self.unknowns();
+        let lead = self.r_w.as_ref().submatrix(0, 0, k, k);
+        if !(0..k).all(|i| lead[(i, i)].abs() > 0.0) {
+            return false;
+        }
+        let mut inverse = Mat::<f64>::identity(k, k);
+        faer::linalg::triangular_solve::solve_upper_triangular_in_place(lead, inverse.as_mut(), faer::Par::Seq);
+        let bound = lead.norm_l2() * inverse.norm_l2();
+        crate::simd::clear_upper_state();
+        // Half the tolerance: room for the rounding of R⁻¹ (relative κε, below 1e-3 where it decides).
+        bound.is_finite() && bound * rtol < 0.5
+    }
+
     /// The compressed system `(R D_k, R g_k)` of the iteration with gain K_k.
     ///
     /// Without drift: `δ(x'P x) − 2∫(u + K_k x)' R K_{k+1} x dt = −∫x'(Q + K_k'RK_k)x dt`
