@@ -116,7 +116,8 @@ def test_estimate_is_tight_on_every_family_and_seed(default_runs):
     # A true error is a draw of size ~sigma, and an estimate that covers reliably (6 sigma) exceeds 30x the
     # draw whenever the draw falls below sigma/5, which a fraction of honest draws does. So: at least 85 %
     # of the cases within 30x, the median within 10x, none beyond 300x, over every case whose true error is
-    # above rounding (measured over 215 such cases: median 5.5, 8.4 % above 30x, at most 189x).
+    # above rounding (measured over 217 such cases: median 3.4, 6.5 % above 30x, at most 240x; with the
+    # drift part a sum of its two comparisons, median 5.5, 8.4 %, 189x).
     ratios = []
     for name, seed, regs, truth in default_runs:
         for label, reg, gain in zip(("K_a", "K_b"), regs, truth):

@@ -86,6 +86,18 @@ def test_noise_level_is_estimated_from_the_samples(plant):
     assert clean.estimator == "ls" and clean.ls_bias < 1e-9
 
 
+def ls_bias(plant: str, sigma: float) -> float:
+    """Least squares' bias at σ: the relative gain error averaged over the seeds, signed, on the whole record."""
+    errors = []
+    for seed in SEEDS:
+        t, x, u = noisy(plant, seed, sigma)
+        n, m = x.shape[1], u.shape[1]
+        opts = sprl.LearningOptions(window=20.0, max_error=np.inf, gain="pi", drift=False, estimator="ls")
+        L = sprl.learn_from_recorded(t, x, u, Q=np.eye(n), R=np.eye(m), interval=0.02, options=opts)
+        errors.append((L.K - truth(plant)) / np.abs(truth(plant)).max())
+    return float(np.abs(np.mean(errors, axis=0)).max())
+
+
 @pytest.mark.parametrize("plant", PLANTS)
 def test_robust_estimator_meets_the_targets_and_least_squares_is_biased(plant):
     def worst(est, sigmas, drift="auto"):
@@ -98,12 +110,14 @@ def test_robust_estimator_meets_the_targets_and_least_squares_is_biased(plant):
     # error on log σ. Least squares' errors-in-variables bias grows as σ² until
     # it saturates (the oscillator's reaches 50 % at σ = 1 %): its slope is
     # fitted below the saturation, on σ = 1e-4..1e-3, with the frozen model on
-    # these LTI plants (its variance part is smallest there, so the bias shows:
-    # measured slopes 1.79 and 1.86; with the drift model's twice the unknowns
-    # the σ-proportional variance blurs it to 1.5).
+    # these LTI plants and the whole record (its variance part is smallest
+    # there), as the seeds' mean signed error: the bias has one sign, the
+    # variance's σ-proportional draws average out (measured slopes 2.29 and
+    # 1.80; the worst over seeds at the automatic window measured the window
+    # choice as well, and fell to 1.55 when a better window was chosen).
     slope_iv = np.polyfit(np.log(SIGMAS), np.log(iv), 1)[0]
     low = (1e-4, 3e-4, 1e-3)
-    slope_ls = np.polyfit(np.log(low), np.log(worst("ls", low, drift=False)), 1)[0]
+    slope_ls = np.polyfit(np.log(low), np.log([ls_bias(plant, s) for s in low]), 1)[0]
     assert 0.7 <= slope_iv <= 1.3, slope_iv
     assert 1.6 <= slope_ls <= 2.4, slope_ls
     # And the robust estimator is better by at least 10× at every σ here.

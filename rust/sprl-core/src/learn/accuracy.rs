@@ -21,7 +21,8 @@
 //!   when the data are weighted toward the window's start (an initial
 //!   transient); it needs rows for (d + 2)(n(n+1)/2 + mn) unknowns, and is
 //!   left out when the window cannot resolve them (the halving is then
-//!   extrapolated with the order q = max(d, 1), one lower).
+//!   extrapolated with the order q = max(d, 1), one lower). The drift part
+//!   is the larger of the two: they estimate the same bias.
 //!
 //! * **discretization** (simulated data): the gain's first-order change
 //!   when the same episode is simulated at half the step, times 16/15
@@ -281,7 +282,11 @@ pub(crate) fn estimate(
     let q = if embedded.is_nan() { order.max(1) } else { order + 1 };
     // The comparisons' differences count in full: discounting them by their own noise (in quadrature) hid
     // a frozen model's O(w/T) bias of 3.9e-2 behind a noisy drift fit (10 % measurement noise, w/T = 1/2).
-    let drift_part = halving / (1.0 - fraction.powi(q as i32)) + if embedded.is_nan() { 0.0 } else { embedded };
+    // The larger of the two, not their sum: both estimate the same bias. (The sum made clean estimates 5.3×
+    // their truth at the median; the one miss seen with the larger alone, a certainty-equivalent gain on a
+    // window too short for policy iteration, is now caught by its doubled window, `certainty_alone`.)
+    let embedded_part = if embedded.is_nan() { 0.0 } else { embedded };
+    let drift_part = (halving / (1.0 - fraction.powi(q as i32))).max(embedded_part);
     let discretization =
         full.discretization.as_ref().map_or(0.0, |d| full.discretization_factor * d.abs().max() / scale);
     // The comparisons' differences are what noise alone would give (within twice their noise): then noise,
