@@ -168,9 +168,12 @@ pub fn policy_iteration_refined(
     if rank < needed {
         return Err(rank_deficient(rank));
     }
-    let singular_values = || match excitation_sv.is_empty() {
-        true => factored.excitation_rank(opts.rank_rtol).map(|(_, sv)| sv).unwrap_or_default(),
-        false => excitation_sv.clone(),
+    let singular_values = || {
+        if excitation_sv.is_empty() {
+            factored.excitation_rank(opts.rank_rtol).map(|(_, sv)| sv).unwrap_or_default()
+        } else {
+            excitation_sv.clone()
+        }
     };
 
     let mut k = k0.clone();
