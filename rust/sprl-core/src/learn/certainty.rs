@@ -12,7 +12,7 @@
 //!
 //! `F'dP + dP F = −(dF'P + P dF)`, `dK = R⁻¹(dB'P + B'dP)`,
 //!
-//! one Lyapunov solve per pair entry (F's Schur form is computed once). The
+//! by the adjoint equation, one Lyapunov solve per gain entry (`gain_jacobian`). The
 //! pair's standard errors are the i.i.d. ones (residual covariance through
 //! `(Z'Z)⁻¹`) and the batch means (each batch's residuals through the fit);
 //! the gain's are their images through that Jacobian.
