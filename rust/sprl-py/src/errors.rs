@@ -78,11 +78,9 @@ pub(crate) fn to_py(py: Python<'_>, err: SprlError) -> PyErr {
         match &err {
             SprlError::RankDeficient { rank, needed, rows, rtol, regressor, unexcited } => {
                 exc.setattr("regressor", regressor.name())?;
-                match unexcited {
-                    Some((w, v)) => {
-                        exc.setattr("unexcited", (w.clone().into_pyarray(py), v.clone().into_pyarray(py)))?
-                    }
-                    None => exc.setattr("unexcited", py.None())?,
+                // Otherwise the class's None.
+                if let Some((w, v)) = unexcited {
+                    exc.setattr("unexcited", (w.clone().into_pyarray(py), v.clone().into_pyarray(py)))?;
                 }
                 exc.setattr("rank", *rank)?;
                 exc.setattr("needed", *needed)?;

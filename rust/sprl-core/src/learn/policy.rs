@@ -341,10 +341,13 @@ fn estimated_pair(rows: &Rows, order: usize) -> Result<(DMatrix<f64>, DMatrix<f6
             }
         });
         let scales = normalize_columns(&mut z);
+        // The small triangle has z's singular values and right singular vectors.
+        let r = if z.nrows() > z.ncols() { z.qr().thin_R().to_owned() } else { z };
+        crate::simd::clear_upper_state();
         // The rank of [∫x, ∫u]; when it is full, the drift columns are what is missing.
-        let rank = rank_of(z.as_ref(), 1e-12).map(|(k, _)| k).unwrap_or(0);
+        let rank = rank_of(r.as_ref(), 1e-12).map(|(k, _)| k).unwrap_or(0);
         let needed = if rank < n + m { n + m } else { (n + m) * (order + 1) };
-        let unexcited = if rank < n + m { null_direction(z, &scales, n) } else { None };
+        let unexcited = if rank < n + m { null_direction(r, &scales, n) } else { None };
         SprlError::RankDeficient {
             rank,
             needed,
@@ -357,12 +360,11 @@ fn estimated_pair(rows: &Rows, order: usize) -> Result<(DMatrix<f64>, DMatrix<f6
 }
 
 /// The combination `(w, v)` of the raw columns `[∫x, ∫u]` that the column-scaled
-/// `z` (scales `scales`) maps closest to zero: its last right singular vector,
-/// unscaled, largest entry 1 (what the rows never move, named in the error).
-fn null_direction(z: Mat<f64>, scales: &[f64], n: usize) -> Option<(Vec<f64>, Vec<f64>)> {
-    let cols = z.ncols();
-    // The small triangle has z's right singular vectors.
-    let r = if z.nrows() > cols { z.qr().thin_R().to_owned() } else { z };
+/// regressor (scales `scales`, triangle or rows `r`) maps closest to zero: its last
+/// right singular vector, unscaled, largest entry 1 (what the rows never move,
+/// named in the error).
+fn null_direction(r: Mat<f64>, scales: &[f64], n: usize) -> Option<(Vec<f64>, Vec<f64>)> {
+    let cols = r.ncols();
     let svd = r.svd();
     crate::simd::clear_upper_state();
     let v = svd.ok()?.V().col(cols - 1).to_owned();
@@ -530,15 +532,15 @@ fn raise(learned: &mut Learned, arbiters: &[Arbiter], noisy: bool) {
 /// with the drift model's, which are all in `fits` (fitted first).
 fn settled(fits: &[Fit], latest: &[Learned], opts: &LearnOptions, noisy: bool) -> bool {
     let floor = ROUNDING_FLOOR.min(opts.max_error);
-    let candidates = || latest.iter().filter(|l| opts.gain.allows(l.method) && l.estimate.total <= floor);
-    if candidates().next().is_none() {
+    let candidate = |l: &Learned| opts.gain.allows(l.method) && l.estimate.total <= floor;
+    if !latest.iter().any(candidate) {
         return false; // a check only raises an estimate
     }
     let stable: Vec<&Learned> = latest.iter().filter(|l| check_stable(l).is_ok()).collect();
     let arbiters: Vec<Arbiter> =
         fits.iter().map(|(l, _, _)| Arbiter::of(l)).chain(stable.iter().map(|l| Arbiter::of(l))).collect();
-    candidates().filter(|l| check_stable(l).is_ok()).any(|l| {
-        let mut checked = l.clone();
+    stable.iter().filter(|l| candidate(l)).any(|l| {
+        let mut checked = (*l).clone();
         raise(&mut checked, &arbiters, noisy);
         checked.estimate.total <= floor
     })
