@@ -31,6 +31,13 @@ CAPS = {
         ),
         "GiB",
     ),
+    # 10 000 rows of 200 states: n(n+1)/2 = 20 100 products per row, about 6.5 GB of rows from 32 MB of samples.
+    "recorded rows <= 4 GiB": (
+        lambda: sprl.rows_from_samples(
+            np.arange(20_001) * 1e-3, np.sin(np.arange(20_001)[:, None] * 1e-3 + np.arange(200)), np.ones(20_001)
+        ),
+        "GiB",
+    ),
     "closed-loop steps <= 1e8": (
         lambda: sprl.simulate_composite(
             sprl.paper_example(epsilon=0.1), paper_gains(sprl.paper_example(epsilon=0.1)), step=1e-8

@@ -25,12 +25,16 @@ pub(crate) fn rows_bytes(n: usize, m: usize, rows: usize) -> f64 {
 
 /// Refuses `bytes` beyond [`MAX_MEMORY`] before allocating them.
 pub(crate) fn check_memory(bytes: f64, what: &str) -> Result<()> {
+    check_memory_of(bytes, what, "window", "use a shorter window or a longer interval")
+}
+
+/// [`check_memory`] naming the `argument` to change and how (`advice`).
+pub(crate) fn check_memory_of(bytes: f64, what: &str, argument: &str, advice: &str) -> Result<()> {
     if bytes > MAX_MEMORY {
         return Err(invalid(
-            "window",
+            argument,
             format!(
-                "{what} would take {:.1} GiB, beyond the budget of {:.0} GiB; use a shorter window or a longer \
-                 interval",
+                "{what} would take {:.1} GiB, beyond the budget of {:.0} GiB; {advice}",
                 bytes / 1024f64.powi(3),
                 MAX_MEMORY / 1024f64.powi(3)
             ),

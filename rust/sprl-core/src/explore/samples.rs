@@ -24,7 +24,7 @@
 //! noise the fourth difference has variance 70 σ², while a signal sampled
 //! well above its bandwidth contributes `(ωh)⁴` of its amplitude.
 use super::rows::{fill_dxx, Instruments, Rows};
-use crate::error::{check_finite, check_len, check_positive, invalid, Result};
+use crate::error::{check_finite, check_len, check_positive, invalid, try_zeros, Result};
 use crate::linalg::vech_len;
 
 /// How rows are computed from noisy samples.
@@ -140,17 +140,18 @@ struct Products {
     m: usize,
     nv: usize,
     buf: Vec<f64>,
+    zero: Vec<f64>,
 }
 
 impl Products {
     fn new(n: usize, m: usize) -> Self {
         let nv = vech_len(n);
-        Products { n, m, nv, buf: vec![0.0; nv + n * m + n + m] }
+        Products { n, m, nv, buf: vec![0.0; nv + n * m + n + m], zero: vec![0.0; n] }
     }
 
     fn fill(&mut self, x: &[f64], u: &[f64]) {
         let (n, m, nv) = (self.n, self.m, self.nv);
-        fill_dxx(n, &vec![0.0; n], x, &mut self.buf[..nv]);
+        fill_dxx(n, &self.zero, x, &mut self.buf[..nv]);
         for (i, xi) in x.iter().enumerate() {
             for (j, uj) in u.iter().enumerate() {
                 self.buf[nv + i * m + j] = xi * uj;
@@ -161,29 +162,84 @@ impl Products {
     }
 }
 
-/// `[∫, ∫τ, ∫τ²]` of each product over each row by `rule`, N × width each.
-fn integrate((n, m): (usize, usize), x: &[f64], u: &[f64], boundaries: &[usize], rule: &Rule) -> [Vec<f64>; 3] {
+/// One rule's integrals of the products over each row, a block per product
+/// (N × its width, row-major): what [`Rows`] keeps, so the rows are written
+/// once, never assembled from a wider block and copied.
+struct Fields {
+    xx: Vec<f64>,
+    xu: Vec<f64>,
+    x: Vec<f64>,
+    u: Vec<f64>,
+}
+
+impl Fields {
+    /// Zeroed blocks for `rows` rows; `x` and `u` left empty unless `all`.
+    fn zeros((n, m): (usize, usize), rows: usize, all: bool) -> Result<Self> {
+        let z = |w: usize| try_zeros("the rows of these samples", rows.saturating_mul(w));
+        let (x, u) = if all { (z(n)?, z(m)?) } else { (Vec::new(), Vec::new()) };
+        Ok(Fields { xx: z(vech_len(n))?, xu: z(n * m)?, x, u })
+    }
+
+    /// Adds `wt` times the products `p` to row `k`.
+    fn add(&mut self, k: usize, wt: f64, p: &Products) {
+        let (n, m, nv) = (p.n, p.m, p.nv);
+        let parts = [
+            (&mut self.xx, 0, nv),
+            (&mut self.xu, nv, n * m),
+            (&mut self.x, nv + n * m, n),
+            (&mut self.u, nv + n * m + n, m),
+        ];
+        for (block, from, w) in parts {
+            if block.is_empty() {
+                continue;
+            }
+            for (acc, v) in block[k * w..(k + 1) * w].iter_mut().zip(&p.buf[from..from + w]) {
+                *acc += wt * v;
+            }
+        }
+    }
+
+    fn scale(&mut self, c: f64) {
+        for v in self.xx.iter_mut().chain(&mut self.xu).chain(&mut self.x).chain(&mut self.u) {
+            *v /= c;
+        }
+    }
+}
+
+/// `[∫, ∫τ, ∫τ²]` (the first `moments` of them) of each product over each row
+/// by `rule`; the x and u blocks only when `all`.
+fn integrate(
+    (n, m): (usize, usize),
+    x: &[f64],
+    u: &[f64],
+    boundaries: &[usize],
+    rule: &Rule,
+    moments: usize,
+    all: bool,
+) -> Result<Vec<Fields>> {
     let mut p = Products::new(n, m);
-    let width = p.buf.len();
-    let mut out: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; boundaries.len() * width]);
+    let mut out = (0..moments).map(|_| Fields::zeros((n, m), boundaries.len(), all)).collect::<Result<Vec<_>>>()?;
     for (k, &b) in boundaries.iter().enumerate() {
         for (s, (&w, &tau)) in rule.w.iter().zip(&rule.tau).enumerate() {
             let at = (b as isize + rule.first + s as isize) as usize;
             p.fill(&x[at * n..(at + 1) * n], &u[at * m..(at + 1) * m]);
             let weights = [w, w * tau, w * tau * tau];
             for (o, wt) in out.iter_mut().zip(weights) {
-                for (acc, v) in o[k * width..(k + 1) * width].iter_mut().zip(&p.buf) {
-                    *acc += wt * v;
-                }
+                o.add(k, wt, &p);
             }
         }
     }
-    out
+    Ok(out)
 }
 
-/// Columns `from..from + w` of an N × width row-major block.
-fn columns(block: &[f64], width: usize, from: usize, w: usize) -> Vec<f64> {
-    block.chunks_exact(width).flat_map(|r| r[from..from + w].iter().copied()).collect()
+/// Refuses rows from samples beyond the memory budget before they are made.
+fn check_memory(bytes: f64) -> Result<()> {
+    super::check_memory_of(
+        bytes,
+        "the rows of these samples",
+        "interval",
+        "use a longer interval (more samples per row) or learn from a shorter part of the record",
+    )
 }
 
 /// The predicted relative bias `max_e Var(noise of δxx_e)/Var(δxx_e)` of
@@ -281,6 +337,8 @@ fn rows_at(
     check_len("u", u, k * m)?;
     check_finite("x", x)?;
     check_finite("u", u)?;
+    // The least-squares rows are the least any estimator keeps: refused before the noise is analysed.
+    check_memory(super::rows_bytes(n, m, k.saturating_sub(1) / per))?;
     let sigma = noise_level(n, x);
     let point: Vec<usize> = (0..k.saturating_sub(1) / per + 1).map(|r| r * per).collect();
     let bias = errors_in_variables_bias(n, x, &point, &sigma);
@@ -314,77 +372,60 @@ fn rows_at(
     };
     let row_w: Vec<f64> = simpson(span, h).iter().enumerate().map(|(s, w)| w * phi(s)).collect();
     let row_rule = Rule::new(-(half as isize), row_w, h);
-    let [i0, i1, i2] = integrate((n, m), x, u, &boundaries[..rows], &row_rule);
+    // Checked before any block is allocated: the rows' own size, their
+    // instruments, and the boundary values while the rows are made.
+    let per_row = super::rows_bytes(n, m, 1) + if iv { 3 * (nv + n * m) * 8 } else { 0 } as f64;
+    check_memory(per_row * rows as f64 + ((rows + 1) * width * 8) as f64)?;
+    let mut blocks = integrate((n, m), x, u, &boundaries[..rows], &row_rule, 3, true)?;
 
     // Boundary values: single samples, or ramp averages `∫_ramp f / (ramp h)`.
     let ramp_rule = Rule::new(-(half as isize), simpson(ramp, h), h);
-    let avg = |v: &[f64]| -> Vec<f64> {
-        if ramp == 0 {
-            v.to_vec()
-        } else {
-            v.iter().map(|s| s / (ramp as f64 * h)).collect()
-        }
-    };
-    let [b0, _, _] = integrate((n, m), x, u, &boundaries, &ramp_rule);
-    let b0 = if ramp == 0 {
-        // The single-sample rule has weight h: undo it.
-        b0.iter().map(|v| v / h).collect()
-    } else {
-        avg(&b0)
-    };
-    let mut dxx = vec![0.0; rows * nv];
+    let mut ends = integrate((n, m), x, u, &boundaries, &ramp_rule, 1, true)?.swap_remove(0);
+    // The single-sample rule has weight h: undo it.
+    ends.scale(if ramp == 0 { h } else { ramp as f64 * h });
+    let mut dxx = try_zeros("the rows of these samples", rows * nv)?;
     for r in 0..rows {
         for e in 0..nv {
-            dxx[r * nv + e] = b0[(r + 1) * width + e] - b0[r * width + e];
+            dxx[r * nv + e] = ends.xx[(r + 1) * nv + e] - ends.xx[r * nv + e];
         }
     }
 
-    let mut blocks = [i0, i1, i2];
     let instruments = if iv {
         let inner = per - ramp - 2;
         let rule = Rule::new(half as isize + 1, simpson(inner, h), h);
-        let mut z = integrate((n, m), x, u, &boundaries[..rows], &rule);
+        let mut z = integrate((n, m), x, u, &boundaries[..rows], &rule, 3, false)?;
         for (p, block) in z.iter_mut().enumerate() {
-            subtract_noise_mean(n, &sigma, rule.moment(p as i32), block, width);
+            subtract_noise_mean(n, &sigma, rule.moment(p as i32), &mut block.xx);
         }
         for (p, block) in blocks.iter_mut().enumerate() {
-            subtract_noise_mean(n, &sigma, row_rule.moment(p as i32), block, width);
+            subtract_noise_mean(n, &sigma, row_rule.moment(p as i32), &mut block.xx);
         }
-        let [z0, z1, z2] = z;
-        Some(Box::new(Instruments {
-            ixx: columns(&z0, width, 0, nv),
-            ixu: columns(&z0, width, nv, n * m),
-            jxx: columns(&z1, width, 0, nv),
-            jxu: columns(&z1, width, nv, n * m),
-            j2xx: columns(&z2, width, 0, nv),
-            j2xu: columns(&z2, width, nv, n * m),
-        }))
+        let [z0, z1, z2]: [Fields; 3] = z.try_into().ok().expect("three moments");
+        Some(Box::new(Instruments { ixx: z0.xx, ixu: z0.xu, jxx: z1.xx, jxu: z1.xu, j2xx: z2.xx, j2xu: z2.xu }))
     } else {
         None
     };
-    let [i0, i1, i2] = blocks;
-    let block = |b: &[f64], from: usize, w: usize| columns(b, width, from, w);
-    let (ox, ou) = (nv + n * m, nv + n * m + n);
+    let [i0, i1, i2]: [Fields; 3] = blocks.try_into().ok().expect("three moments");
     Ok(Rows {
         n,
         m,
         t: boundaries.iter().map(|&b| t0 + b as f64 * h).collect(),
         origin: t0,
-        x: block(&b0, ox, n),
-        u: block(&b0, ou, m),
+        x: ends.x,
+        u: ends.u,
         dxx,
-        ixx: block(&i0, 0, nv),
-        ixu: block(&i0, nv, n * m),
-        ix: block(&i0, ox, n),
-        iu: block(&i0, ou, m),
-        jxx: block(&i1, 0, nv),
-        jxu: block(&i1, nv, n * m),
-        jx: block(&i1, ox, n),
-        ju: block(&i1, ou, m),
-        j2xx: block(&i2, 0, nv),
-        j2xu: block(&i2, nv, n * m),
-        j2x: block(&i2, ox, n),
-        j2u: block(&i2, ou, m),
+        ixx: i0.xx,
+        ixu: i0.xu,
+        ix: i0.x,
+        iu: i0.u,
+        jxx: i1.xx,
+        jxu: i1.xu,
+        jx: i1.x,
+        ju: i1.u,
+        j2xx: i2.xx,
+        j2xu: i2.xu,
+        j2x: i2.x,
+        j2u: i2.u,
         instruments,
         sampled: Some(super::rows::SampledBy { noise: sigma, ls_bias: bias, ramp, sample_step: h }),
         simulated: None,
@@ -394,9 +435,9 @@ fn rows_at(
 }
 
 /// Subtracts the noise's mean `σ_i² c` from the vech (i, i) entries of each
-/// row of an N × width block whose first n(n+1)/2 columns are vech ∫ x x'.
-fn subtract_noise_mean(n: usize, sigma: &[f64], c: f64, block: &mut [f64], width: usize) {
-    for row in block.chunks_exact_mut(width) {
+/// row of an N × n(n+1)/2 block of vech ∫ x x'.
+fn subtract_noise_mean(n: usize, sigma: &[f64], c: f64, xx: &mut [f64]) {
+    for row in xx.chunks_exact_mut(vech_len(n)) {
         for (i, s) in sigma.iter().enumerate() {
             row[crate::linalg::vech_index(n, i, i)] -= s * s * c;
         }
