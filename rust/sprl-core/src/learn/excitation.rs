@@ -37,7 +37,7 @@ pub fn excitation_rank(data: &Integrals<'_>, rtol: f64) -> Result<(usize, Vec<f6
     normalize_columns(&mut x);
     // The singular values of the small triangular factor are those of the
     // tall matrix, at a fraction of the cost of its SVD.
-    let r = if nr > cols { x.qr().thin_R().to_owned() } else { x };
+    let r = if nr > cols { super::thin_r(x) } else { x };
     rank_of(r.as_ref(), rtol)
 }
 

@@ -53,6 +53,87 @@ pub(crate) fn normalize_columns(a: &mut Mat<f64>) -> Vec<f64> {
     scales
 }
 
+/// `a`'s Householder QR computed in `a`'s own storage, which is left holding the
+/// Householder basis (the unit lower trapezoid); returns the coefficients.
+/// The same kernel, block size and parallelism as faer's `Mat::qr`, whose
+/// factors it reproduces bit for bit without that method's copy of `a`.
+fn qr_in_place(a: &mut Mat<f64>) -> Mat<f64> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::qr::no_pivoting::factor;
+    let (rows, cols) = a.shape();
+    let par = faer::get_global_parallelism();
+    let block = factor::recommended_block_size::<f64>(rows, cols);
+    let mut coefficients = Mat::<f64>::zeros(block, rows.min(cols));
+    let scratch = factor::qr_in_place_scratch::<f64>(rows, cols, block, par, Default::default());
+    factor::qr_in_place(
+        a.as_mut(),
+        coefficients.as_mut(),
+        par,
+        MemStack::new(&mut MemBuffer::new(scratch)),
+        Default::default(),
+    );
+    coefficients
+}
+
+/// The upper trapezoid (min(N, p) × p) of a factored `a`.
+fn upper(a: &Mat<f64>) -> Mat<f64> {
+    Mat::from_fn(a.nrows().min(a.ncols()), a.ncols(), |i, j| if i <= j { a[(i, j)] } else { 0.0 })
+}
+
+/// The thin R factor of `a`'s Householder QR: `a.qr().thin_R()`, in `a`'s
+/// storage (a tall regressor is not held twice).
+pub(crate) fn thin_r(mut a: Mat<f64>) -> Mat<f64> {
+    qr_in_place(&mut a);
+    upper(&a)
+}
+
+/// A Householder QR held as its basis (in the factored matrix's own storage)
+/// and coefficients, for the thin Q when it is needed.
+pub(crate) struct Householder {
+    basis: Mat<f64>,
+    coefficients: Mat<f64>,
+}
+
+/// The thin R factor of `a` (N × p, N ≥ p) and its Householder Q, from `a`'s
+/// storage: `a.qr()`'s `thin_R()` and, by [`Householder::thin_q`],
+/// `compute_thin_Q()` bit for bit, with two N × p matrices at once, not three.
+pub(crate) fn thin_qr(mut a: Mat<f64>) -> (Mat<f64>, Householder) {
+    let coefficients = qr_in_place(&mut a);
+    (upper(&a), Householder { basis: a, coefficients })
+}
+
+impl Householder {
+    /// The thin Q (N × min(N, p)).
+    pub(crate) fn thin_q(self) -> Mat<f64> {
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::linalg::householder;
+        let mut a = self.basis;
+        let (rows, size) = (a.nrows(), a.nrows().min(a.ncols()));
+        // The unit lower trapezoid, as faer's factorization object keeps it.
+        for j in 0..size {
+            for i in 0..j {
+                a[(i, j)] = 0.0;
+            }
+            a[(j, j)] = 1.0;
+        }
+        let mut q = Mat::<f64>::identity(rows, size);
+        let scratch = householder::apply_block_householder_sequence_on_the_left_in_place_scratch::<f64>(
+            rows,
+            self.coefficients.nrows(),
+            size,
+        );
+        householder::apply_block_householder_sequence_on_the_left_in_place_with_conj(
+            a.as_ref().get(.., ..size),
+            self.coefficients.as_ref(),
+            faer::Conj::No,
+            q.as_mut(),
+            faer::get_global_parallelism(),
+            MemStack::new(&mut MemBuffer::new(scratch)),
+        );
+        q
+    }
+}
+
 /// The diagonal of a pivoted QR's R factor: (largest, smallest) magnitude.
 pub(crate) fn pivot_range(rdiag: impl Iterator<Item = f64>) -> (f64, f64) {
     rdiag.fold((0.0f64, f64::INFINITY), |(hi, lo), d| (hi.max(d.abs()), lo.min(d.abs())))
@@ -97,6 +178,26 @@ impl Triangle {
         match sv {
             Ok(sv) if !sv.is_empty() && sv[sv.len() - 1] > 0.0 => sv[0] / sv[sv.len() - 1],
             _ => f64::INFINITY,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The in-place factors are faer's `Mat::qr` factors bit for bit, tall and wide (the learned gains'
+    /// rounding, and so their bit-for-bit reproducibility, must not depend on which is used).
+    #[test]
+    fn in_place_qr_is_faers_qr_bit_for_bit() {
+        for (rows, cols) in [(2000, 13), (37, 37), (5, 9), (300, 1)] {
+            let a =
+                Mat::<f64>::from_fn(rows, cols, |i, j| ((i * 31 + j * 17) as f64 * 0.37).sin() + (i == j) as u8 as f64);
+            let qr = a.qr();
+            let (r, householder) = thin_qr(a.clone());
+            assert_eq!(r, qr.thin_R().to_owned(), "R of {rows} x {cols}");
+            assert_eq!(thin_r(a.clone()), r);
+            assert_eq!(householder.thin_q(), qr.compute_thin_Q(), "Q of {rows} x {cols}");
         }
     }
 }

@@ -169,8 +169,8 @@ impl FactoredData {
         let (r_w, q_z) = if data.instruments.is_some() {
             let mut z = Mat::<f64>::from_fn(data.rows(), off.dxx(), |row, c| z_entry(data, &off, row, c));
             normalize_columns(&mut z);
-            let qr = z.qr();
-            let (rank, _) = rank_of(qr.thin_R(), rtol)?;
+            let (r_z, householder) = super::thin_qr(z);
+            let (rank, _) = rank_of(r_z.as_ref(), rtol)?;
             if rank < off.dxx() {
                 crate::simd::clear_upper_state();
                 return Err(crate::error::SprlError::RankDeficient {
@@ -182,10 +182,10 @@ impl FactoredData {
                     unexcited: None,
                 });
             }
-            let q_z = qr.compute_thin_Q();
+            let q_z = householder.thin_q();
             (q_z.transpose() * &w, Some(q_z))
         } else {
-            (w.qr().thin_R().to_owned(), None)
+            (super::thin_r(w), None)
         };
         crate::simd::clear_upper_state();
         Ok(FactoredData { n, m, order, r_w, scales, q_z })
