@@ -6,7 +6,12 @@ initial regulator learned on the whole episode (a fixed window, ``max_error = in
 core's estimate for the episode's rows and their half-step twin (what ``explore`` checks against its
 4 GiB budget).
 
+``--recorded SAMPLES ...``: a record instead, an oscillator sampled at 1 kHz with 0.1 % noise (exact
+discretization, a 20-sine input): the peak after ``rows_from_samples`` (the default interval of two samples,
+instrumental variables) and after ``learn_from_recorded`` on it, against the samples' own size.
+
 Run:  python benches/memory.py [ROWS ...]     (default 200000 1000000)
+      python benches/memory.py --recorded [SAMPLES ...]     (default 1000000)
 """
 
 from __future__ import annotations
@@ -33,10 +38,43 @@ print(f"rows {rows:>8}: explore +{explored - base:6.0f} MB (estimate {estimate:5
 """
 
 
+RECORDED = """
+import resource, sys, numpy as np, scipy.linalg, sprl
+k = int(sys.argv[1])
+rss = lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3
+rng = np.random.default_rng(0)
+t = np.arange(k) * 1e-3
+A, B = np.array([[0.0, 1.0], [-1.0, -0.2]]), np.array([[0.0], [1.0]])
+u = np.zeros((k, 1))
+for f, ph in zip(rng.uniform(0, 20, 20), rng.uniform(0, 6, 20)):
+    u[:, 0] += np.sin(f * t + ph)
+Ad = scipy.linalg.expm(A * 1e-3)
+Bd = np.linalg.solve(A, Ad - np.eye(2)) @ B
+x = np.zeros((k, 2))
+x[0] = 1.0
+for i in range(k - 1):
+    x[i + 1] = Ad @ x[i] + Bd @ u[i]
+x += 1e-3 * x.std() * rng.normal(size=x.shape)
+size = (t.nbytes + x.nbytes + u.nbytes) / 1e6
+base = rss()
+ep = sprl.rows_from_samples(t, x, u)
+rows, n_rows, estimator = rss(), ep.rows, ep.estimator
+del ep  # learn_from_recorded makes its own
+sprl.learn_from_recorded(t, x, u, Q=np.eye(2), R=np.eye(1), options=sprl.LearningOptions(max_error=float("inf")))
+learned = rss()
+print(f"samples {k:>8} ({size:.0f} MB, {n_rows} rows, {estimator}): rows_from_samples +{rows - base:.0f} MB "
+      f"({(rows - base) / size:.1f}x), learn_from_recorded +{learned - base:.0f} MB ({(learned - base) / size:.1f}x)")
+"""
+
+
 def main() -> None:
-    sizes = [int(a) for a in sys.argv[1:]] or [200_000, 1_000_000]
+    args = sys.argv[1:]
+    recorded = "--recorded" in args
+    args = [a for a in args if a != "--recorded"]
+    sizes = [int(a) for a in args] or ([1_000_000] if recorded else [200_000, 1_000_000])
     for rows in sizes:
-        out = subprocess.run([sys.executable, "-c", CHILD, str(rows)], capture_output=True, text=True)
+        child = RECORDED if recorded else CHILD
+        out = subprocess.run([sys.executable, "-c", child, str(rows)], capture_output=True, text=True)
         print(out.stdout.strip() or out.stderr.strip()[-300:], flush=True)
 
 

@@ -237,7 +237,7 @@ def test_accuracy_error_says_what_limited_it():
     exc = info.value
     assert isinstance(exc, sprl.SprlError)
     assert exc.estimate.total > exc.max_error == 1e-14 and exc.window > 0
-    assert exc.estimate.limited_by in ("noise", "excitation", "drift", "step") and exc.estimate.advice
+    assert exc.estimate.limited_by in ("noise", "excitation", "drift", "step", "misfit") and exc.estimate.advice
     assert "max_error" in str(exc) and exc.estimate.limited_by in str(exc)
 
 

@@ -102,7 +102,7 @@ class ErrorEstimate:
     embedded_noise: float
     discretization: float
     disagreement: float
-    limited_by: Literal["noise", "excitation", "drift", "step", "disagreement"]
+    limited_by: Literal["noise", "excitation", "drift", "step", "disagreement", "misfit"]
     advice: str
     def __new__(
         cls,

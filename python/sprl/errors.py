@@ -145,8 +145,8 @@ class AccuracyError(SprlError):
     ----------
     estimate : sprl.ErrorEstimate
         The estimate: ``total``, its ``statistical`` and ``drift`` parts,
-        ``limited_by`` (``"noise"``, ``"excitation"`` or ``"drift"``) and
-        ``advice`` (what to change).
+        ``limited_by`` (``"noise"``, ``"excitation"``, ``"drift"``, ``"step"``, ``"disagreement"`` or
+        ``"misfit"``: noise-free rows that the model does not fit) and ``advice`` (what to change).
     max_error : float
     window : float
         Physical length of the best window tried.

@@ -289,6 +289,13 @@ impl Rows {
         }
     }
 
+    /// Whether the rows carry no measurement noise: simulated without it, or
+    /// sampled where the noise estimate predicts a least-squares bias below
+    /// what clean data reach ([`crate::explore::AUTO_BIAS`]).
+    pub fn noise_free(&self) -> bool {
+        self.sampled.as_ref().is_none_or(|s| s.ls_bias <= crate::explore::AUTO_BIAS)
+    }
+
     /// [`Rows::reversed`] for a horizon that ends at or after the last row: finite, and
     /// `T ≥ t_N` (to rounding), else β would be negative or NaN and the window search
     /// would measure lengths from the wrong end.

@@ -95,11 +95,16 @@ pub enum Limit {
     /// Fits of the same data (the other drift model, other windows) that
     /// disagree beyond their estimates.
     Disagreement,
+    /// Row-to-row errors of noise-free rows: the rows' misfit to the model
+    /// (the plant's drift beyond the drift model across the window, its
+    /// nonlinearity, or the simulator's step), not measurement noise.
+    Misfit,
 }
 
 impl Limit {
     /// Every limit, in declaration order.
-    pub const ALL: [Limit; 5] = [Limit::Noise, Limit::Excitation, Limit::Drift, Limit::Step, Limit::Disagreement];
+    pub const ALL: [Limit; 6] =
+        [Limit::Noise, Limit::Excitation, Limit::Drift, Limit::Step, Limit::Disagreement, Limit::Misfit];
 
     /// The limit whose [`Limit::name`] is `name`.
     pub fn from_name(name: &str) -> Option<Limit> {
@@ -113,6 +118,7 @@ impl Limit {
             Limit::Drift => "drift",
             Limit::Step => "step",
             Limit::Disagreement => "disagreement",
+            Limit::Misfit => "misfit",
         }
     }
 
@@ -137,6 +143,11 @@ impl Limit {
                 "the fits of these data (frozen and drift models, shorter and longer windows) disagree beyond \
                  their own estimates, so the data do not pin the gain down: excite the plant better (more \
                  sinusoids, a larger amplitude), use a longer horizon (less drift per window) or pass a window"
+            }
+            Limit::Misfit => {
+                "the rows carry no measurement noise, so their scatter about the fit is the model's misfit: use a \
+                 shorter window or a longer horizon (the plant drifts across the window beyond the drift model), \
+                 check that the plant is linear, or raise substeps"
             }
         }
     }
@@ -264,6 +275,7 @@ pub(crate) fn estimate(
     fraction: f64,
     higher: Option<&GainStats>,
     order: usize,
+    noise_free: bool,
 ) -> ErrorEstimate {
     let scale = relative(&full.k);
     let std = |r: &GainStats| r.std / scale;
@@ -300,6 +312,9 @@ pub(crate) fn estimate(
         Limit::Drift
     } else if full.condition > EXCITATION_CONDITION {
         Limit::Excitation
+    } else if noise_free {
+        // Rows without measurement noise scatter about the fit only by what the model leaves out.
+        Limit::Misfit
     } else {
         Limit::Noise
     };
@@ -442,7 +457,14 @@ fn finish(
     let pair = window.frozen_pair(d);
     let ce = certainty(rows, &full.k, q, r, d);
     let pi = Learned {
-        estimate: estimate(&stats(&full), &stats(&half.pi), half.fraction, higher.as_ref().map(stats).as_ref(), d),
+        estimate: estimate(
+            &stats(&full),
+            &stats(&half.pi),
+            half.fraction,
+            higher.as_ref().map(stats).as_ref(),
+            d,
+            rows.noise_free(),
+        ),
         rows: rows.len(),
         window: window.length(),
         drift: d > 0,
@@ -576,7 +598,8 @@ fn certainty(
         certainty_equivalent(&rows.prefix(size), q, r, &ce.stats.k, order).map(|h| (size as f64 / rows.len() as f64, h))
     })?;
     let ce_higher = certainty_equivalent(rows, q, r, &ce.stats.k, order + 1);
-    let est = estimate(&ce.stats, &ce_half.stats, fraction, ce_higher.as_ref().map(|h| &h.stats), order);
+    let est =
+        estimate(&ce.stats, &ce_half.stats, fraction, ce_higher.as_ref().map(|h| &h.stats), order, rows.noise_free());
     Some((ce, est))
 }
 
