@@ -241,6 +241,35 @@ def test_accuracy_error_says_what_limited_it():
     assert "max_error" in str(exc) and exc.estimate.limited_by in str(exc)
 
 
+def test_rows_without_measurement_noise_are_never_limited_by_noise():
+    """The scatter of noise-free rows about their fit is what the model leaves out ("misfit"), never
+    "noise" (whose advice is cleaner measurements); with 1 % measurement noise on the same record it is
+    noise. Simulated episodes of the paper example and a record of an oscillator made by scipy."""
+    from scipy.integrate import solve_ivp
+
+    limits = lambda reg: {t.estimate.limited_by for t in reg.trials if t.estimate is not None}
+    for eps in (0.1, 0.02):
+        res = learn_regulators(sprl.paper_example(epsilon=eps))
+        for side in ("initial", "terminal"):
+            assert "noise" not in limits(res.regulator(side)), (eps, side, limits(res.regulator(side)))
+    rng = np.random.default_rng(0)
+    freqs, phases = rng.uniform(0.5, 10, 8), rng.uniform(0, 6, 8)
+    probe = lambda s: 0.5 * np.sin(np.multiply.outer(s, freqs) + phases).sum(-1)
+    t = np.linspace(0.0, 20.0, 20001)
+    run = solve_ivp(
+        lambda s, x: [x[1], -x[0] - 0.4 * x[1] + probe(s)], (0, 20), [1, 0], t_eval=t, rtol=1e-11, atol=1e-12
+    )
+    seen = {}
+    for sigma in (0.0, 1e-2):
+        x = run.y.T + sigma * run.y.std() * rng.normal(size=run.y.T.shape)
+        reg = sprl.learn_from_recorded(
+            t, x, probe(t)[:, None], Q=np.eye(2), R=np.eye(1), interval=0.02, options=LearningOptions(max_error=np.inf)
+        )
+        seen[sigma] = limits(reg)
+    assert "noise" not in seen[0.0] and "misfit" in seen[0.0], seen
+    assert "noise" in seen[1e-2] and "misfit" not in seen[1e-2], seen
+
+
 def test_drift_falls_back_when_the_data_cannot_resolve_it():
     # The drift model has twice the unknowns. With n = 6 and 10 s of data at 5 rad/s policy iteration
     # cannot resolve it, the frozen model can, and drift="auto" uses it (and says so). Certainty

@@ -147,7 +147,7 @@ impl Limit {
             Limit::Misfit => {
                 "the rows carry no measurement noise, so their scatter about the fit is the model's misfit: use a \
                  shorter window or a longer horizon (the plant drifts across the window beyond the drift model), \
-                 check that the plant is linear, or raise substeps"
+                 check that the plant is linear, or raise substeps (for a record, sample faster)"
             }
         }
     }
