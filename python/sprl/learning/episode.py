@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from .. import _core
-from .._arrays import as_number
+from .._arrays import as_number, as_real_array
 from ..errors import InvalidArgumentError, NonFiniteError, ShapeError
 from .options import ESTIMATORS
 from .probe import ProbeDesign
@@ -157,7 +157,10 @@ def rows_from_samples(t, x, u, *, interval: float | None = None, estimator: str 
     oscillate at up to 2ω, so the relative integral error is about
     ``(2ωh)⁴/180``: sample at least ~20× faster than the fastest probe
     frequency for 1e-6 (``tests/test_learning.py`` measures the learned-gain
-    error against the rate).
+    error against the rate). The error estimate measures it: rows of a
+    multiple of four steps carry a twin from every other sample (Simpson at
+    2h, Richardson), other rows without ramps a twin with each panel's error
+    ``−(h⁵/90) f⁗`` removed (from the nearest samples' differences).
 
     Returns
     -------
@@ -189,9 +192,9 @@ def rows_from_samples(t, x, u, *, interval: float | None = None, estimator: str 
         if isinstance(t, np.ndarray) and t.dtype.kind == "f"
         else float(np.finfo(float).eps)
     )
-    t = np.asarray(t, float)
-    x = np.atleast_2d(np.asarray(x, float))
-    u = np.asarray(u, float)
+    t = as_real_array(t, "t")
+    x = np.atleast_2d(as_real_array(x, "x"))
+    u = as_real_array(u, "u")
     if u.ndim == 1:
         u = u[:, None]
     if x.ndim == 2 and x.shape[0] != t.size and x.shape[1] == t.size:

@@ -61,7 +61,7 @@ use nalgebra::DMatrix;
 use rows::fill_dxx;
 pub use rows::{
     DriftBlocks, InstrumentBlocks, Instruments, Integrals, Regressors, RowIntegrals, Rows, SampledBy, Simulated,
-    Transient, DOUBLE_STEP_TWIN, HALF_STEP_TWIN, MAX_DRIFT_ORDER,
+    Transient, CORRECTED_TWIN, DOUBLE_STEP_TWIN, HALF_STEP_TWIN, MAX_DRIFT_ORDER,
 };
 pub use samples::{noise_level, rows_from_samples, Estimator, AUTO_BIAS};
 

@@ -53,7 +53,9 @@ pub struct Rows {
     /// gain's change from these rows is the step-doubling estimate of what
     /// the simulator's discretization contributes to its error. Rows from
     /// clean samples: the same rows from every other sample (Simpson's rule
-    /// at twice the step).
+    /// at twice the step), or, where the rows cannot be halved (an odd number
+    /// of Simpson panels per row, or noise-robust rows without ramps), the
+    /// same rows with each panel's error estimate removed.
     pub refined: Option<Box<Rows>>,
     /// `|K(refined) − K|` times this estimates the discretization error:
     /// 16/15 for a twin at half the step, 1/15 for one at twice the step
@@ -66,6 +68,10 @@ pub const HALF_STEP_TWIN: f64 = 16.0 / 15.0;
 
 /// [`Rows::refined_factor`] of a twin at twice the step.
 pub const DOUBLE_STEP_TWIN: f64 = 1.0 / 15.0;
+
+/// [`Rows::refined_factor`] of a corrected twin (the same rows with each
+/// quadrature panel's leading error removed): its difference is the estimate.
+pub const CORRECTED_TWIN: f64 = 1.0;
 
 /// The simulator's step for an episode.
 #[derive(Debug, Clone, PartialEq)]

@@ -308,8 +308,74 @@ pub fn rows_from_samples(
                 rows.refined_factor = super::rows::DOUBLE_STEP_TWIN;
             }
         }
+    } else if rows.sampled.as_ref().is_some_and(|s| s.ramp == 0) && x.len() / n >= TWIN_SAMPLES {
+        // No twin at twice the step (rows of two samples, the default; noise-robust rows without ramps):
+        // the quadrature error is estimated panel by panel instead. A clean record sampled at ωh = 0.2
+        // learned K 7e-6 off with an estimate of 4e-6 when none was.
+        rows.refined = Some(Box::new(corrected_twin(&rows, x, u, h, per)));
+        rows.refined_factor = super::rows::CORRECTED_TWIN;
     }
     Ok(rows)
+}
+
+/// Simpson's error on a panel of two steps from its nearest samples, in units of `h/90`:
+/// `∫f − S(f) ≈ (h/90) Σ c_j f(s_j)`. Centred, on the panel's five samples around it, it is
+/// `−Δ⁴f` (the rule then exact for quintics, by symmetry); at the record's ends, six samples on
+/// one side, exact for quintics too (a one-sided Δ⁴ halved the error of a transient's first row,
+/// these remove five sixths of it).
+const CENTRED: (isize, [f64; 6]) = (-1, [-1.0, 4.0, -6.0, 4.0, -1.0, 0.0]);
+const FORWARD: (isize, [f64; 6]) = (0, [-2.0, 9.0, -16.0, 14.0, -6.0, 1.0]);
+const BACKWARD: (isize, [f64; 6]) = (-3, [1.0, -6.0, 14.0, -16.0, 9.0, -2.0]);
+
+/// The fewest samples a corrected twin needs (one-sided stencils of six).
+const TWIN_SAMPLES: usize = 6;
+
+/// The rows with each Simpson panel's leading error removed: on a panel of
+/// two steps `∫f − S(f) = −(h⁵/90) f⁗ + O(h⁷)`, estimated from the samples
+/// nearest the panel ([`CENTRED`], or [`FORWARD`] and [`BACKWARD`] at the
+/// record's ends), so the twin's integrals are exact for quintics and its
+/// gain's difference from the rows' estimates their quadrature error. The
+/// time moments (`∫τ f`, `∫τ² f`) are corrected the same way, their
+/// integrands `τ^p f` taken at the same samples. Rows without ramps only (row
+/// `r` spans samples `r·per ..= (r + 1)·per`); at least [`TWIN_SAMPLES`].
+fn corrected_twin(rows: &Rows, x: &[f64], u: &[f64], h: f64, per: usize) -> Rows {
+    let (n, m) = (rows.n, rows.m);
+    let k = x.len() / n;
+    let mut twin = rows.clone();
+    let take = std::mem::take;
+    let mut moments = [
+        Fields { xx: take(&mut twin.ixx), xu: take(&mut twin.ixu), x: take(&mut twin.ix), u: take(&mut twin.iu) },
+        Fields { xx: take(&mut twin.jxx), xu: take(&mut twin.jxu), x: take(&mut twin.jx), u: take(&mut twin.ju) },
+        Fields { xx: take(&mut twin.j2xx), xu: take(&mut twin.j2xu), x: take(&mut twin.j2x), u: take(&mut twin.j2u) },
+    ];
+    let mut p = Products::new(n, m);
+    for r in 0..twin.len() {
+        let boundary = r * per;
+        for panel in 0..per / 2 {
+            let start = boundary + 2 * panel;
+            let (offset, coefficients) = if start >= 1 && start + 3 < k {
+                CENTRED
+            } else if start + 5 < k {
+                FORWARD
+            } else {
+                BACKWARD
+            };
+            for (j, c) in coefficients.iter().enumerate().filter(|(_, c)| **c != 0.0) {
+                let at = (start as isize + offset + j as isize) as usize;
+                p.fill(&x[at * n..(at + 1) * n], &u[at * m..(at + 1) * m]);
+                let (w, tau) = (h / 90.0 * c, (at as f64 - boundary as f64) * h);
+                for (o, wt) in moments.iter_mut().zip([w, w * tau, w * tau * tau]) {
+                    o.add(r, wt, &p);
+                }
+            }
+        }
+    }
+    let [i0, i1, i2] = moments;
+    (twin.ixx, twin.ixu, twin.ix, twin.iu) = (i0.xx, i0.xu, i0.x, i0.u);
+    (twin.jxx, twin.jxu, twin.jx, twin.ju) = (i1.xx, i1.xu, i1.x, i1.u);
+    (twin.j2xx, twin.j2xu, twin.j2x, twin.j2u) = (i2.xx, i2.xu, i2.x, i2.u);
+    twin.refined = None;
+    twin
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -374,7 +440,9 @@ fn rows_at(
     let row_rule = Rule::new(-(half as isize), row_w, h);
     // Checked before any block is allocated: the rows' own size, their
     // instruments, and the boundary values while the rows are made.
-    let per_row = super::rows_bytes(n, m, 1) + if iv { 3 * (nv + n * m) * 8 } else { 0 } as f64;
+    // A twin (at twice the step, or corrected) as large again when the rows have no ramps.
+    let twins = if ramp == 0 { 2.0 } else { 1.0 };
+    let per_row = twins * (super::rows_bytes(n, m, 1) + if iv { 3 * (nv + n * m) * 8 } else { 0 } as f64);
     check_memory(per_row * rows as f64 + ((rows + 1) * width * 8) as f64)?;
     let mut blocks = integrate((n, m), x, u, &boundaries[..rows], &row_rule, 3, true)?;
 
@@ -503,6 +571,37 @@ mod tests {
         // δxx of the first entry is the difference of single samples.
         let x0 = |s: usize| x[s * 2];
         assert!((rows.dxx[3 * 3] - (x0(16) * x0(16) - x0(12) * x0(12))).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_corrected_twin_removes_most_of_simpsons_error() {
+        // ∫ x_0 = ∫ sin(1.3t) + 0.2 over each row of two steps of h = 0.1 (ωh = 0.13), and ∫ t x_0 for the
+        // first moment (∫ (t − t_k) x_0 = ∫ t x_0 − t_k ∫ x_0), against their closed forms.
+        let (k, h, per) = (41, 0.1, 2);
+        let (x, u) = signal(k, h);
+        let rows = rows_from_samples(0.0, h, (2, 1), &x, &u, per, Estimator::LeastSquares).unwrap();
+        let twin = rows.refined.as_deref().expect("rows of two samples get a corrected twin");
+        assert_eq!(rows.refined_factor, super::super::rows::CORRECTED_TWIN);
+        let prim = |t: f64| -(1.3 * t).cos() / 1.3 + 0.2 * t;
+        let prim_t = |t: f64| ((1.3 * t).sin() / 1.69 - t * (1.3 * t).cos() / 1.3) + 0.1 * t * t;
+        for r in 0..rows.len() {
+            let (a, b) = (r as f64 * 2.0 * h, (r + 1) as f64 * 2.0 * h);
+            let exact = prim(b) - prim(a);
+            let exact_moment = prim_t(b) - prim_t(a) - a * exact;
+            let (simpson, corrected) = ((rows.ix[r * 2] - exact).abs(), (twin.ix[r * 2] - exact).abs());
+            let (simpson_m, corrected_m) =
+                ((rows.jx[r * 2] - exact_moment).abs(), (twin.jx[r * 2] - exact_moment).abs());
+            // Centred panels: exact for quintics, so the h⁷ term is left (a hundredth of Simpson's h⁵ here);
+            // the one-sided ends remove most of it too.
+            let gain = if r == 0 || r == rows.len() - 1 { 4.0 } else { 20.0 };
+            assert!(corrected * gain < simpson, "row {r}: Simpson {simpson:e}, corrected {corrected:e}");
+            assert!(corrected_m * gain < simpson_m.max(1e-15), "row {r}: moment {simpson_m:e} -> {corrected_m:e}");
+        }
+        // The rows' other fields are the rows' own.
+        assert_eq!(
+            (twin.dxx.clone(), twin.x.clone(), twin.t.clone()),
+            (rows.dxx.clone(), rows.x.clone(), rows.t.clone())
+        );
     }
 
     #[test]
