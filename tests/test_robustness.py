@@ -113,7 +113,7 @@ def records(draw):
         u = u[: max(k - 1, 0)]
     elif defect == "scalar":
         t = draw(st.sampled_from([1.0, "t", None]))
-    interval = draw(st.sampled_from([None, None, 2 * h, 3 * h, 0.0, -h, np.nan, "0.02", True]))
+    interval = draw(st.sampled_from([None, None, 2 * h, 6 * h, 20 * h, 3 * h, 0.0, -h, np.nan, "0.02", True]))
     return t, x, u, interval, (n, m, seed)
 
 

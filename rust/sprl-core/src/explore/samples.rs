@@ -308,14 +308,26 @@ pub fn rows_from_samples(
                 rows.refined_factor = super::rows::DOUBLE_STEP_TWIN;
             }
         }
-    } else if rows.sampled.as_ref().is_some_and(|s| s.ramp == 0) && x.len() / n >= TWIN_SAMPLES {
-        // No twin at twice the step (rows of two samples, the default; noise-robust rows without ramps):
-        // the quadrature error is estimated panel by panel instead. A clean record sampled at ωh = 0.2
-        // learned K 7e-6 off with an estimate of 4e-6 when none was.
-        rows.refined = Some(Box::new(corrected_twin(&rows, x, u, h, per)));
+    } else if let Some(ramp) = rows.sampled.as_ref().map(|s| s.ramp).filter(|_| x.len() / n >= TWIN_SAMPLES) {
+        // No twin at twice the step (an odd number of panels per row, as the default two samples; the
+        // noise-robust rows): the quadrature error is estimated panel by panel instead. Clean records
+        // sampled at ωh = 0.2 learned K 7e-6 off with an estimate of 4e-6, and 1.9e-3 off with 2.1e-4
+        // on ramped rows, when none was.
+        rows.refined = Some(Box::new(corrected_twin(&rows, x, u, h, per, ramp)?));
         rows.refined_factor = super::rows::CORRECTED_TWIN;
     }
     Ok(rows)
+}
+
+/// The row weight φ at sample `s` of a row's span (`per + ramp` steps from
+/// the start of its first ramp): 1 on the flat top, ramping linearly over
+/// `ramp` samples at each end (1 throughout without ramps).
+fn row_weight(s: usize, per: usize, ramp: usize) -> f64 {
+    if ramp == 0 {
+        return 1.0;
+    }
+    let (s, span) = (s as f64, (per + ramp) as f64);
+    (s / ramp as f64).min((span - s) / ramp as f64).min(1.0)
 }
 
 /// Simpson's error on a panel of two steps from its nearest samples, in units of `h/90`:
@@ -334,13 +346,19 @@ const TWIN_SAMPLES: usize = 6;
 /// two steps `∫f − S(f) = −(h⁵/90) f⁗ + O(h⁷)`, estimated from the samples
 /// nearest the panel ([`CENTRED`], or [`FORWARD`] and [`BACKWARD`] at the
 /// record's ends), so the twin's integrals are exact for quintics and its
-/// gain's difference from the rows' estimates their quadrature error. The
-/// time moments (`∫τ f`, `∫τ² f`) are corrected the same way, their
-/// integrands `τ^p f` taken at the same samples. Rows without ramps only (row
-/// `r` spans samples `r·per ..= (r + 1)·per`); at least [`TWIN_SAMPLES`].
-fn corrected_twin(rows: &Rows, x: &[f64], u: &[f64], h: f64, per: usize) -> Rows {
+/// gain's difference from the rows' estimates their quadrature error. Every
+/// quadrature of the rows is corrected: the row integrals and their time
+/// moments (`τ^p f` taken at the same samples), with the row weight φ on a
+/// ramped row (linear on each panel, since the ramps' kinks fall on panel
+/// boundaries: the panel's line is extended to the stencil's samples), and
+/// the ramp averages that make the boundary values and δxx. The stencils
+/// annihilate cubics, so the noise's mean removed from `∫φ x x'` is
+/// untouched. Instruments are kept as they are (any function of the samples
+/// is a valid instrument). At least [`TWIN_SAMPLES`] samples.
+fn corrected_twin(rows: &Rows, x: &[f64], u: &[f64], h: f64, per: usize, ramp: usize) -> Result<Rows> {
     let (n, m) = (rows.n, rows.m);
     let k = x.len() / n;
+    let half = ramp / 2;
     let mut twin = rows.clone();
     let take = std::mem::take;
     let mut moments = [
@@ -349,33 +367,60 @@ fn corrected_twin(rows: &Rows, x: &[f64], u: &[f64], h: f64, per: usize) -> Rows
         Fields { xx: take(&mut twin.j2xx), xu: take(&mut twin.j2xu), x: take(&mut twin.j2x), u: take(&mut twin.j2u) },
     ];
     let mut p = Products::new(n, m);
-    for r in 0..twin.len() {
-        let boundary = r * per;
-        for panel in 0..per / 2 {
-            let start = boundary + 2 * panel;
-            let (offset, coefficients) = if start >= 1 && start + 3 < k {
-                CENTRED
-            } else if start + 5 < k {
-                FORWARD
-            } else {
-                BACKWARD
-            };
-            for (j, c) in coefficients.iter().enumerate().filter(|(_, c)| **c != 0.0) {
-                let at = (start as isize + offset + j as isize) as usize;
-                p.fill(&x[at * n..(at + 1) * n], &u[at * m..(at + 1) * m]);
-                let (w, tau) = (h / 90.0 * c, (at as f64 - boundary as f64) * h);
-                for (o, wt) in moments.iter_mut().zip([w, w * tau, w * tau * tau]) {
-                    o.add(r, wt, &p);
-                }
+    // Adds the correction of the panel starting at sample `start`, on which the weight is the line
+    // through `(start, w0)` and `(start + 2, w2)`, to row `r` of `out` (τ from sample `origin`).
+    let mut correct = |out: &mut [Fields], r: usize, start: usize, (w0, w2): (f64, f64), origin: usize| {
+        let (offset, coefficients) = if start >= 1 && start + 3 < k {
+            CENTRED
+        } else if start + 5 < k {
+            FORWARD
+        } else {
+            BACKWARD
+        };
+        for (j, c) in coefficients.iter().enumerate().filter(|(_, c)| **c != 0.0) {
+            let rel = offset + j as isize;
+            let at = (start as isize + rel) as usize;
+            p.fill(&x[at * n..(at + 1) * n], &u[at * m..(at + 1) * m]);
+            let weight = w0 + (w2 - w0) * rel as f64 / 2.0;
+            let (w, tau) = (h / 90.0 * c * weight, (at as f64 - origin as f64) * h);
+            for (o, wt) in out.iter_mut().zip([w, w * tau, w * tau * tau]) {
+                o.add(r, wt, &p);
             }
+        }
+    };
+    for r in 0..twin.len() {
+        // The row's span starts at sample r·per (its boundary r·per + half less the ramp's half).
+        let (first, boundary) = (r * per, r * per + half);
+        for a in (0..per + ramp).step_by(2) {
+            let weights = (row_weight(a, per, ramp), row_weight(a + 2, per, ramp));
+            correct(&mut moments, r, first + a, weights, boundary);
         }
     }
     let [i0, i1, i2] = moments;
     (twin.ixx, twin.ixu, twin.ix, twin.iu) = (i0.xx, i0.xu, i0.x, i0.u);
     (twin.jxx, twin.jxu, twin.jx, twin.ju) = (i1.xx, i1.xu, i1.x, i1.u);
     (twin.j2xx, twin.j2xu, twin.j2x, twin.j2u) = (i2.xx, i2.xu, i2.x, i2.u);
+    if ramp > 0 {
+        // The boundary values are ramp averages `∫_ramp f / (ramp h)`: their panels too, then δxx anew.
+        let nv = vech_len(n);
+        let boundaries: Vec<usize> = (0..=twin.len()).map(|r| half + r * per).collect();
+        let ramp_rule = Rule::new(-(half as isize), simpson(ramp, h), h);
+        let mut ends = integrate((n, m), x, u, &boundaries, &ramp_rule, 1, true)?.swap_remove(0);
+        for (b, &boundary) in boundaries.iter().enumerate() {
+            for a in (0..ramp).step_by(2) {
+                correct(std::slice::from_mut(&mut ends), b, boundary - half + a, (1.0, 1.0), boundary);
+            }
+        }
+        ends.scale(ramp as f64 * h);
+        for r in 0..twin.len() {
+            for e in 0..nv {
+                twin.dxx[r * nv + e] = ends.xx[(r + 1) * nv + e] - ends.xx[r * nv + e];
+            }
+        }
+        (twin.x, twin.u) = (ends.x, ends.u);
+    }
     twin.refined = None;
-    twin
+    Ok(twin)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -428,21 +473,12 @@ fn rows_at(
 
     // The row weight: Simpson over the row and its ramps, times φ.
     let span = per + ramp;
-    let phi = |s: usize| -> f64 {
-        if ramp == 0 {
-            1.0
-        } else {
-            let s = s as f64;
-            (s / ramp as f64).min((span as f64 - s) / ramp as f64).min(1.0)
-        }
-    };
-    let row_w: Vec<f64> = simpson(span, h).iter().enumerate().map(|(s, w)| w * phi(s)).collect();
+    let row_w: Vec<f64> = simpson(span, h).iter().enumerate().map(|(s, w)| w * row_weight(s, per, ramp)).collect();
     let row_rule = Rule::new(-(half as isize), row_w, h);
     // Checked before any block is allocated: the rows' own size, their
     // instruments, and the boundary values while the rows are made.
-    // A twin (at twice the step, or corrected) as large again when the rows have no ramps.
-    let twins = if ramp == 0 { 2.0 } else { 1.0 };
-    let per_row = twins * (super::rows_bytes(n, m, 1) + if iv { 3 * (nv + n * m) * 8 } else { 0 } as f64);
+    // With the twin (at twice the step, or corrected), as large again.
+    let per_row = 2.0 * (super::rows_bytes(n, m, 1) + if iv { 3 * (nv + n * m) * 8 } else { 0 } as f64);
     check_memory(per_row * rows as f64 + ((rows + 1) * width * 8) as f64)?;
     let mut blocks = integrate((n, m), x, u, &boundaries[..rows], &row_rule, 3, true)?;
 
@@ -602,6 +638,36 @@ mod tests {
             (twin.dxx.clone(), twin.x.clone(), twin.t.clone()),
             (rows.dxx.clone(), rows.x.clone(), rows.t.clone())
         );
+    }
+
+    #[test]
+    fn the_corrected_twin_of_ramped_rows_removes_most_of_their_quadrature_error() {
+        // Noise-robust rows (a ramp of 16 samples) at h = 0.02: δxx of entry (0, 0) is the difference of two
+        // ramp averages of x_0² = ∫φ d(x_0²)/dt, and ∫φ x_0 is the row integral; both against fine quadrature.
+        let (k, h, per) = (601, 0.02, 20);
+        let (x, u) = signal(k, h);
+        let rows = rows_from_samples(0.0, h, (2, 1), &x, &u, per, Estimator::InstrumentalVariables).unwrap();
+        let twin = rows.refined.as_deref().expect("ramped rows get a corrected twin");
+        let ramp = per - 4;
+        let (r_half, len) = (ramp as f64 * h / 2.0, per as f64 * h);
+        let phi =
+            |tau: f64| ((tau + r_half) / (2.0 * r_half)).min((len + r_half - tau) / (2.0 * r_half)).clamp(0.0, 1.0);
+        let fine = |f: &dyn Fn(f64) -> f64| {
+            let steps = 200_000;
+            let (a, b) = (-r_half, len + r_half);
+            let dt = (b - a) / steps as f64;
+            (0..=steps).map(|i| f(a + i as f64 * dt) * if i == 0 || i == steps { 0.5 } else { 1.0 }).sum::<f64>() * dt
+        };
+        for r in [0, 7, rows.len() - 1] {
+            let tk = rows.t[r];
+            let x0 = |t: f64| (1.3 * t).sin() + 0.2;
+            let exact_dxx = fine(&|tau| phi(tau) * 2.0 * x0(tk + tau) * 1.3 * (1.3 * (tk + tau)).cos());
+            let exact_ix = fine(&|tau| phi(tau) * x0(tk + tau));
+            let (e_rows, e_twin) = ((rows.dxx[r * 3] - exact_dxx).abs(), (twin.dxx[r * 3] - exact_dxx).abs());
+            let (i_rows, i_twin) = ((rows.ix[r * 2] - exact_ix).abs(), (twin.ix[r * 2] - exact_ix).abs());
+            assert!(e_twin * 4.0 < e_rows, "row {r}: δxx error {e_rows:e} -> {e_twin:e}");
+            assert!(i_twin * 4.0 < i_rows, "row {r}: ∫φx error {i_rows:e} -> {i_twin:e}");
+        }
     }
 
     #[test]
