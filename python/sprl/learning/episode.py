@@ -150,7 +150,7 @@ def rows_from_samples(t, x, u, *, interval: float | None = None, estimator: str 
 
     Notes
     -----
-    The noise level per state is estimated from the samples' fourth
+    The noise level per state is estimated from the samples' sixth
     differences (``Episode.noise``); white noise is assumed, and noise on
     ``u`` is not modelled. Simpson's error per unit time is
     ``h⁴/180 max|f⁗|``. For an exploration at frequency ω the products

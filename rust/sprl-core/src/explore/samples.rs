@@ -21,8 +21,8 @@
 //!   errors-in-variables bias.
 //!
 //! The noise level is estimated from the samples themselves: for white
-//! noise the fourth difference has variance 70 σ², while a signal sampled
-//! well above its bandwidth contributes `(ωh)⁴` of its amplitude.
+//! noise the sixth difference has variance 924 σ², while a signal sampled
+//! well above its bandwidth contributes `(ωh)⁶` of its amplitude.
 use super::rows::{fill_dxx, Instruments, Rows};
 use crate::error::{check_finite, check_len, check_positive, invalid, try_zeros, Result};
 use crate::linalg::vech_len;
@@ -66,30 +66,35 @@ pub const AUTO_BIAS: f64 = 1e-9;
 /// Median of χ²₁: the median of squared N(0, 1) draws.
 const CHI2_1_MEDIAN: f64 = 0.454_936_423_119_572_8;
 
-/// `Σ c_j² = 70` for the fourth-difference stencil (1, −4, 6, −4, 1).
-const FOURTH_DIFFERENCE_GAIN: f64 = 70.0;
+/// The sixth-difference stencil and its `Σ c_j² = 924`: white noise's
+/// variance gain, while a signal sampled at ωh contributes `(ωh)⁶` of its
+/// amplitude. (The fourth difference, `(ωh)⁴` against a gain of 70, read a clean
+/// record's signal at ωh = 0.2 as noise of 5e-6 of its RMS, so `estimator =
+/// "auto"` chose instrumental variables for clean data.)
+const SIXTH_DIFFERENCE: [f64; 7] = [1.0, -6.0, 15.0, -20.0, 15.0, -6.0, 1.0];
+const SIXTH_DIFFERENCE_GAIN: f64 = 924.0;
 
 /// The standard deviation of white measurement noise on each of the `n`
-/// channels of `x` (k × n, row-major), from the median of the squared fourth
+/// channels of `x` (k × n, row-major), from the median of the squared sixth
 /// differences (robust to the few large differences a signal's fast
-/// transients make). Zero for fewer than 5 samples.
+/// transients make). Zero for fewer than 7 samples.
 pub fn noise_level(n: usize, x: &[f64]) -> Vec<f64> {
     let k = x.len().checked_div(n).unwrap_or(0);
-    if k < 5 {
+    let width = SIXTH_DIFFERENCE.len();
+    if k < width {
         return vec![0.0; n];
     }
     (0..n)
         .map(|i| {
-            let at = |s: usize| x[s * n + i];
-            let mut d: Vec<f64> = (0..k - 4)
+            let mut d: Vec<f64> = (0..=k - width)
                 .map(|s| {
-                    let v = at(s) - 4.0 * at(s + 1) + 6.0 * at(s + 2) - 4.0 * at(s + 3) + at(s + 4);
+                    let v: f64 = SIXTH_DIFFERENCE.iter().enumerate().map(|(j, c)| c * x[(s + j) * n + i]).sum();
                     v * v
                 })
                 .collect();
             let mid = d.len() / 2;
             let (_, median, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
-            (*median / CHI2_1_MEDIAN / FOURTH_DIFFERENCE_GAIN).sqrt()
+            (*median / CHI2_1_MEDIAN / SIXTH_DIFFERENCE_GAIN).sqrt()
         })
         .collect()
 }
