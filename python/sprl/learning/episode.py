@@ -159,8 +159,9 @@ def rows_from_samples(t, x, u, *, interval: float | None = None, estimator: str 
     frequency for 1e-6 (``tests/test_learning.py`` measures the learned-gain
     error against the rate). The error estimate measures it: rows of a
     multiple of four steps carry a twin from every other sample (Simpson at
-    2h, Richardson), other rows without ramps a twin with each panel's error
-    ``−(h⁵/90) f⁗`` removed (from the nearest samples' differences).
+    2h, Richardson), other rows (the noise-robust ones too) a twin with each
+    panel's error ``−(h⁵/90) f⁗`` removed (from the nearest samples'
+    differences).
 
     Returns
     -------

@@ -99,7 +99,8 @@ class LearnedRegulator(Tabular):
         errors: integration error, noise, weak excitation); the drift part
         comes from the change of K when the window is shortened and from the
         next drift order; the discretization part from re-simulating at half
-        the step (simulated data). See the how-to on reading the estimates.
+        the step (simulated data) or from the rows' quadrature twin (recorded
+        data). See the how-to on reading the estimates.
         Not included: errors common to every row (a biased sensor) and the bias
         of noisy regressors.
     iterations, history, rank, condition, k_std_error, relative_residual

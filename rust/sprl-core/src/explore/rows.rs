@@ -53,9 +53,9 @@ pub struct Rows {
     /// gain's change from these rows is the step-doubling estimate of what
     /// the simulator's discretization contributes to its error. Rows from
     /// clean samples: the same rows from every other sample (Simpson's rule
-    /// at twice the step), or, where the rows cannot be halved (an odd number
-    /// of Simpson panels per row, or noise-robust rows without ramps), the
-    /// same rows with each panel's error estimate removed.
+    /// at twice the step), or, where the rows cannot be thinned (an odd number
+    /// of Simpson panels per row; the noise-robust rows), the same rows with
+    /// each panel's error estimate removed.
     pub refined: Option<Box<Rows>>,
     /// `|K(refined) − K|` times this estimates the discretization error:
     /// 16/15 for a twin at half the step, 1/15 for one at twice the step

@@ -24,11 +24,13 @@
 //!   extrapolated with the order q = max(d, 1), one lower). The drift part
 //!   is the larger of the two: they estimate the same bias.
 //!
-//! * **discretization** (simulated data): the gain's first-order change
-//!   when the same episode is simulated at half the step, times 16/15
-//!   (step doubling for fourth-order integration): the simulator's
-//!   integration and quadrature errors are smooth and shared by neighbouring
-//!   rows, so neither the standard errors nor the halving see them.
+//! * **discretization**: the gain's first-order change when the same episode
+//!   is simulated at half the step, times 16/15 (step doubling for
+//!   fourth-order integration); for recorded rows, its change when the samples
+//!   are thinned to every other one (times 1/15), or when each quadrature
+//!   panel is corrected by its error estimate (times 1, where rows cannot be
+//!   thinned): integration and quadrature errors are smooth and shared by
+//!   neighbouring rows, so neither the standard errors nor the halving see them.
 //!
 //! `total = SAFETY · (statistical + drift + discretization)`, and at least the first-order
 //! bound `‖r‖κ/‖Γ‖` of the whole solution capped at [`FLOOR_CAP`] (it covers
@@ -171,9 +173,10 @@ pub struct ErrorEstimate {
     /// learned), and its noise part `√(se_(d+1)² − se²)`.
     pub embedded: f64,
     pub embedded_noise: f64,
-    /// Simulated data: the step-doubling estimate of the simulator's
-    /// discretization error, `16/15 max|K(h/2) − K(h)|/max|K|` (RK4 and the
-    /// exact step's forcing interpolation are fourth order); 0 otherwise.
+    /// The discretization error: for simulated data the step-doubling estimate
+    /// `16/15 max|K(h/2) − K(h)|/max|K|` (RK4 and the exact step's forcing
+    /// interpolation are fourth order); for recorded rows the quadrature's, from
+    /// their twin (`Rows::refined_factor`); 0 without a twin.
     pub discretization: f64,
     /// The largest `|K − K_j| + e_j` over other fits j of the same data that
     /// contradict this one's estimate (`|K − K_j| > e + e_j`), else 0: when
