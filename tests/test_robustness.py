@@ -180,7 +180,11 @@ def test_callback_plants_give_data_or_a_typed_error(kind):
         assert ep is None, kind
     if ep is not None:
         reg = typed_or_result(lambda: sprl.learn_regulator(ep, Q=np.eye(2), R=np.eye(1), options=opts))
-        if reg is not None:
+        if kind in ("ok", "list"):
+            # The plant itself: the ARE gain, within the estimate (measured 6e-15 against 1e-12).
+            K = sprl.lqr([[0, 1], [-1, -0.5]], [[0], [1]], np.eye(2), 1.0)[0]
+            assert reg is not None and np.abs(reg.K - K).max() <= reg.error_estimate.total * np.abs(K).max()
+        elif reg is not None:
             assert np.all(np.isfinite(reg.K))
 
 
