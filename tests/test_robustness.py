@@ -34,12 +34,17 @@ def typed_or_result(call):
             return None
 
 
+def record_plant(n, m, seed):
+    """The recorded plant (A, B), and the random stream its probe is drawn from next."""
+    rng = np.random.default_rng(seed)
+    return -np.eye(n) + 0.3 * np.eye(n, k=1), rng.normal(size=(n, m)), rng
+
+
 @functools.lru_cache(maxsize=64)
 def record(k, n, m, h, seed):
     """A clean record of dx/dt = A x + B u(t) under a smooth multisine u (what rows from samples assume),
     integrated by scipy at rtol 1e-10 and sampled every h."""
-    rng = np.random.default_rng(seed)
-    A, B = -np.eye(n) + 0.3 * np.eye(n, k=1), rng.normal(size=(n, m))
+    A, B, rng = record_plant(n, m, seed)
     freqs, phases = rng.uniform(0.2, 0.2 / h, (m, 5)), rng.uniform(0, 6, (m, 5))
     probe = lambda s: np.sin(np.multiply.outer(s, freqs) + phases).sum(-1)
     t = np.arange(k) * h
@@ -52,8 +57,7 @@ def record(k, n, m, h, seed):
 @functools.lru_cache(maxsize=64)
 def record_gain(n, m, seed):
     """The ARE gain of :func:`record`'s plant with Q = I, R = I (scipy)."""
-    rng = np.random.default_rng(seed)
-    A, B = -np.eye(n) + 0.3 * np.eye(n, k=1), rng.normal(size=(n, m))
+    A, B, _ = record_plant(n, m, seed)
     P = scipy.linalg.solve_continuous_are(A, B, np.eye(n), np.eye(m))
     return B.T @ P
 

@@ -406,23 +406,24 @@ fn corrected_twin(rows: &Rows, x: &[f64], u: &[f64], h: f64, per: usize, ramp: u
     (twin.jxx, twin.jxu, twin.jx, twin.ju) = (i1.xx, i1.xu, i1.x, i1.u);
     (twin.j2xx, twin.j2xu, twin.j2x, twin.j2u) = (i2.xx, i2.xu, i2.x, i2.u);
     if ramp > 0 {
-        // The boundary values are ramp averages `∫_ramp f / (ramp h)`: their panels too, then δxx anew.
-        let nv = vech_len(n);
-        let boundaries: Vec<usize> = (0..=twin.len()).map(|r| half + r * per).collect();
-        let ramp_rule = Rule::new(-(half as isize), simpson(ramp, h), h);
-        let mut ends = integrate((n, m), x, u, &boundaries, &ramp_rule, 1, true)?.swap_remove(0);
-        for (b, &boundary) in boundaries.iter().enumerate() {
+        // The boundary values are ramp averages `∫_ramp f / (ramp h)`: their panels' corrections, added to
+        // them and (differenced) to δxx.
+        let (nv, ends) = (vech_len(n), twin.len() + 1);
+        let mut delta = Fields::zeros((n, m), ends, true)?;
+        for b in 0..ends {
+            let boundary = half + b * per;
             for a in (0..ramp).step_by(2) {
-                correct(std::slice::from_mut(&mut ends), b, boundary - half + a, (1.0, 1.0), boundary);
+                correct(std::slice::from_mut(&mut delta), b, boundary - half + a, (1.0, 1.0), boundary);
             }
         }
-        ends.scale(ramp as f64 * h);
+        delta.scale(ramp as f64 * h);
         for r in 0..twin.len() {
             for e in 0..nv {
-                twin.dxx[r * nv + e] = ends.xx[(r + 1) * nv + e] - ends.xx[r * nv + e];
+                twin.dxx[r * nv + e] += delta.xx[(r + 1) * nv + e] - delta.xx[r * nv + e];
             }
         }
-        (twin.x, twin.u) = (ends.x, ends.u);
+        twin.x.iter_mut().zip(&delta.x).for_each(|(v, d)| *v += d);
+        twin.u.iter_mut().zip(&delta.u).for_each(|(v, d)| *v += d);
     }
     twin.refined = None;
     Ok(twin)
@@ -569,6 +570,20 @@ mod tests {
         (x, u)
     }
 
+    /// The noise-robust rows' weight φ at τ from a row's boundary: rows of `per` steps of `h`, ramps of
+    /// `per − 4` samples centred on the boundaries.
+    fn ramp_weight(tau: f64, h: f64, per: usize) -> f64 {
+        let (r, len) = ((per - 4) as f64 * h / 2.0, per as f64 * h);
+        ((tau + r) / (2.0 * r)).min((len + r - tau) / (2.0 * r)).clamp(0.0, 1.0)
+    }
+
+    /// `∫_a^b f` by the trapezoid rule on 200 000 steps (its error `(dt²/12) f''` is about 1e-12 here).
+    fn fine_integral(a: f64, b: f64, f: impl Fn(f64) -> f64) -> f64 {
+        let steps = 200_000;
+        let dt = (b - a) / steps as f64;
+        (0..=steps).map(|i| f(a + i as f64 * dt) * if i == 0 || i == steps { 0.5 } else { 1.0 }).sum::<f64>() * dt
+    }
+
     #[test]
     fn noise_level_recovers_sigma_of_white_noise() {
         // Deterministic pseudo-noise: a scrambled sequence of N(0, 1) draws by Box–Muller.
@@ -653,16 +668,9 @@ mod tests {
         let (x, u) = signal(k, h);
         let rows = rows_from_samples(0.0, h, (2, 1), &x, &u, per, Estimator::InstrumentalVariables).unwrap();
         let twin = rows.refined.as_deref().expect("ramped rows get a corrected twin");
-        let ramp = per - 4;
-        let (r_half, len) = (ramp as f64 * h / 2.0, per as f64 * h);
-        let phi =
-            |tau: f64| ((tau + r_half) / (2.0 * r_half)).min((len + r_half - tau) / (2.0 * r_half)).clamp(0.0, 1.0);
-        let fine = |f: &dyn Fn(f64) -> f64| {
-            let steps = 200_000;
-            let (a, b) = (-r_half, len + r_half);
-            let dt = (b - a) / steps as f64;
-            (0..=steps).map(|i| f(a + i as f64 * dt) * if i == 0 || i == steps { 0.5 } else { 1.0 }).sum::<f64>() * dt
-        };
+        let (r_half, len) = ((per - 4) as f64 * h / 2.0, per as f64 * h);
+        let phi = |tau: f64| ramp_weight(tau, h, per);
+        let fine = |f: &dyn Fn(f64) -> f64| fine_integral(-r_half, len + r_half, f);
         for r in [0, 7, rows.len() - 1] {
             let tk = rows.t[r];
             let x0 = |t: f64| (1.3 * t).sin() + 0.2;
@@ -683,26 +691,15 @@ mod tests {
         let (x, u) = signal(k, h);
         let rows = rows_from_samples(0.0, h, (2, 1), &x, &u, per, Estimator::InstrumentalVariables).unwrap();
         assert!(rows.instruments.is_some());
-        let ramp = per - 4;
-        let phi = |tau: f64, len: f64| {
-            let r = ramp as f64 * h / 2.0;
-            ((tau + r) / (2.0 * r)).min((len + r - tau) / (2.0 * r)).clamp(0.0, 1.0)
-        };
-        let len = per as f64 * h;
+        let (r_half, len) = ((per - 4) as f64 * h / 2.0, per as f64 * h);
         for r in [0, 5, 40] {
             let tk = rows.t[r];
             // Fine trapezoid quadrature of φ · d(x_0²)/dt.
-            let steps = 200_000;
-            let (a, b) = (-(ramp as f64) * h / 2.0, len + ramp as f64 * h / 2.0);
-            let dt = (b - a) / steps as f64;
-            let f = |tau: f64| {
+            let exact = fine_integral(-r_half, len + r_half, |tau| {
                 let t = tk + tau;
                 let x0 = (1.3 * t).sin() + 0.2;
-                phi(tau, len) * 2.0 * x0 * 1.3 * (1.3 * t).cos()
-            };
-            let exact: f64 =
-                (0..=steps).map(|i| f(a + i as f64 * dt) * if i == 0 || i == steps { 0.5 } else { 1.0 }).sum::<f64>()
-                    * dt;
+                ramp_weight(tau, h, per) * 2.0 * x0 * 1.3 * (1.3 * t).cos()
+            });
             // Simpson on the ramps at h = 1e-3: about h⁴ · f'''' ≈ 1e-12; the fine
             // trapezoid's own error is (dt²/12) f'' ≈ 1e-12.
             assert!((rows.dxx[r * 3] - exact).abs() < 1e-9, "row {r}: {} vs {exact}", rows.dxx[r * 3]);
