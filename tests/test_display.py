@@ -27,3 +27,13 @@ def test_a_learning_result_shows_both_sides_or_the_error():
         sprl.LearningOptions(max_error=1e-6, max_growth=0),
     )
     assert "AccuracyError" in half._repr_markdown_()
+
+
+def test_an_error_estimate_shows_every_part_its_json_has():
+    # The core's class renders through sprl.display: the cells are the JSON parts, so total rebuilds.
+    e = sprl.learn_regulators(sprl.paper_example(epsilon=0.1)).terminal.error_estimate
+    parts = sprl.learning.regulator.estimate_parts(e)
+    md, ht = e._repr_markdown_(), e._repr_html_()
+    assert md.splitlines()[0] == "| total | statistical | drift | discretization | disagreement | limited by |"
+    assert md.splitlines()[2] == "| " + " | ".join(cell(v) for v in parts.values()) + " |"
+    assert ht.startswith("<table>") and all(f"<td>{cell(v)}</td>" in ht for v in parts.values())

@@ -115,6 +115,27 @@ def test_pipeline_lti_both_regulators_match_are(third_order):
     assert res.pair_error["A0"] < 1e-6
 
 
+def test_learned_and_model_regulators_share_one_sign_convention_for_P(third_order):
+    # Issue 27: the learned terminal P was the reversed problem's +P⁺, the model's P_b = -P⁺.
+    # Truth: scipy's ARE of the reversed pair; 1e-6 relative as the gains above.
+    A, B = third_order
+    p = lti(A, B, T=20.0, x0=[1, 0, 0], xT=[0, 0, 1])
+    res = learn_regulators(p)
+    Prev = solve_continuous_are(-A, -B, np.eye(3), np.eye(1))
+    model = terminal_regulator(p)
+    assert rel(model.P, -Prev) < 1e-9
+    assert res.terminal.time_reversed and not res.initial.time_reversed
+    assert rel(res.terminal.P, -Prev) < 1e-6 and res.Pb is res.terminal.P
+    assert rel(res.Pa, initial_regulator(p).P) < 1e-6
+    # K = R⁻¹ B' P with the forward B on both sides, learned as in the model.
+    assert rel(B.T @ res.terminal.P, res.Kb) < 1e-6
+    # A user's own reversed rows learn the same convention; reversing twice is forward again.
+    last = explore(p, LearningOptions(), t1=20.0).select(1000, 2000)
+    assert last.reversed(20.0).time_reversed and not last.reversed(20.0).reversed(20.0).time_reversed
+    reg = learn_regulator(last.reversed(20.0), Q=np.eye(3), R=np.eye(1))
+    assert rel(reg.P, -Prev) < 1e-5
+
+
 @pytest.mark.parametrize("T, target", [(10.0, 1e-3), (100.0, 1e-4), (1000.0, 1e-5)])
 def test_paper_gains_meet_the_issue_targets(T, target):
     # Issue 11's targets at default options. A(τ) = -(1 + 0.2τ) is linear, so the drift

@@ -31,6 +31,11 @@ CAPS = {
         ),
         "GiB",
     ),
+    # 240 states: 29 160 unknowns, so the fewest rows policy iteration can use are 51 GiB whatever the window.
+    "rows for the unknowns <= 4 GiB": (
+        lambda: sprl.explore(sprl.Plant.from_matrices(-np.eye(240), np.ones((240, 1))), t1=1.0, x0=np.ones(240)),
+        "reduce the plant's order",
+    ),
     # 10 000 rows of 200 states: n(n+1)/2 = 20 100 products per row, about 6.5 GB of rows from 32 MB of samples.
     "recorded rows <= 4 GiB": (
         lambda: sprl.rows_from_samples(

@@ -131,7 +131,7 @@ def solve_problem(
         "Ka": one("initial", lambda r: _m(r.K)),
         "Kb": one("terminal", lambda r: _m(r.K)),
         "Pa": one("initial", lambda r: _m(r.P)),
-        "Pb": one("terminal", lambda r: _m(-r.P)),
+        "Pb": one("terminal", lambda r: _m(r.P)),
         "iterations": each(lambda r: r.iterations),
         "rank": each(lambda r: r.rank),
         "initial_gain_source": each(lambda r: r.initial_gain_source),

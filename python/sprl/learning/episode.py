@@ -50,16 +50,19 @@ class Episode:
     measurement-noise standard deviation per state) and ``ls_bias`` (the
     predicted relative bias of plain least squares on them); simulated rows
     report ``integrator`` and ``substeps`` (the step control's choice).
+    ``time_reversed`` is True for rows read backwards in time (:meth:`reversed`): a regulator learned on
+    them reports ``P`` in forward time (:class:`LearnedRegulator`).
     """
 
-    def __init__(self, core: Any, design: ProbeDesign | None = None):
+    def __init__(self, core: Any, design: ProbeDesign | None = None, time_reversed: bool = False):
         self.core = core
         self.design = design
+        self.time_reversed = bool(time_reversed)
 
     @classmethod
-    def _from_core(cls, rows: Any, design: ProbeDesign | None = None) -> Episode:
+    def _from_core(cls, rows: Any, design: ProbeDesign | None = None, time_reversed: bool = False) -> Episode:
         """The one wrapper of the core's rows: their arrays are views read on demand, not copies made here."""
-        return cls(rows, design)
+        return cls(rows, design, time_reversed)
 
     t = _block("t")
     x = _block("x")
@@ -117,12 +120,13 @@ class Episode:
 
     def select(self, start: int, stop: int) -> Episode:
         """Rows ``start:stop``."""
-        return Episode._from_core(self.core.select(int(start), int(stop)), self.design)
+        return Episode._from_core(self.core.select(int(start), int(stop)), self.design, self.time_reversed)
 
     def reversed(self, horizon: float) -> Episode:
         """The rows read backwards in time, β = T - t (data of the reversed pair); T must be a finite
         number at or after the last row's end (else :class:`InvalidArgumentError`)."""
-        return Episode._from_core(self.core.reversed(as_number(horizon, "horizon")), self.design)
+        rows = self.core.reversed(as_number(horizon, "horizon"))
+        return Episode._from_core(rows, self.design, not self.time_reversed)
 
 
 def rows_from_samples(t, x, u, *, interval: float | None = None, estimator: str = "auto") -> Episode:

@@ -11,7 +11,7 @@ import numpy as np
 
 from .. import _core
 from .._arrays import as_matrix
-from ..display import Tabular
+from ..display import Tabular, html, markdown
 from ..errors import InvalidArgumentError
 from ..pycontrol import pair_statespace
 from .episode import Episode
@@ -33,6 +33,14 @@ def estimate_parts(e: ErrorEstimate) -> dict:
         "disagreement": e.disagreement,
         "limited_by": e.limited_by,
     }
+
+
+def estimate_table(e: ErrorEstimate, how: str) -> str:
+    """``ErrorEstimate._repr_markdown_`` / ``_repr_html_`` (``how`` names one): every part of
+    :func:`estimate_parts` in one table row, so a notebook shows what the JSON holds."""
+    parts = estimate_parts(e)
+    header = [k.replace("_", " ") for k in parts]
+    return {"markdown": markdown, "html": html}[how](header, [list(parts.values())])
 
 
 @dataclass(frozen=True)
@@ -88,7 +96,11 @@ class LearnedRegulator(Tabular):
     Attributes
     ----------
     K, P : ndarray, shapes (m, n), (n, n)
-        Learned gain and value matrix of the regulator's own (forward or reversed) time.
+        Learned gain and value matrix in the paper's forward-time convention, as the model's
+        :class:`sprl.Regulator` gives them: ``u = -K x`` and ``K = R⁻¹ B' P`` with the forward
+        ``B``. On forward rows ``P = P_a ⪰ 0``; on rows read backwards in time (``time_reversed``,
+        the terminal regulator) ``P = P_b ⪯ 0``, the negated value matrix ``P⁺ ⪰ 0`` that policy
+        iteration learns for the reversed pair ``(−A(1), −B(1))``. ``K`` is the same in either time.
     error_estimate : ErrorEstimate
         Estimate of ``max|K − K*|/max|K*|`` against the gain that exact data of
         the frozen pair at the window's start (the endpoint) would give:
@@ -118,9 +130,11 @@ class LearnedRegulator(Tabular):
     trials : tuple of WindowTrial
         The windows the automatic window tried (empty for a fixed window).
     A_estimate, B_estimate : (n, n), (n, m)
-        The least-squares frozen pair at the window's start (in the
-        regulator's time), drift-corrected with ``drift``; NaN if the data
-        do not identify it.
+        The least-squares frozen pair at the window's start in the rows'
+        own time (``(−A(1), −B(1))`` for the terminal regulator),
+        drift-corrected with ``drift``; NaN if the data do not identify it.
+    time_reversed : bool
+        Whether the rows were read backwards in time (:meth:`Episode.reversed`).
     gain : {"pi", "ce"}
         Which estimator gave ``K``: policy iteration or certainty
         equivalence (for ``"ce"``, ``condition``, ``k_std_error`` and
@@ -153,6 +167,7 @@ class LearnedRegulator(Tabular):
     gain: str = "pi"
     alternatives: dict = field(default_factory=dict)
     rates: PairRates | None = None
+    time_reversed: bool = False
 
     #: The columns of the notebook table (``_repr_markdown_``, ``_repr_html_``).
     TABLE = ("gain", "K", "estimate", "limited by", "window", "rows", "drift model", "K0")
@@ -259,7 +274,8 @@ def _learn(ep: Episode, Q, R, initial_gain, options: LearningOptions, core_optio
         A_est, B_est = res.pair
     return LearnedRegulator(
         K=pi.K,
-        P=pi.P,
+        # The reversed problem's root P⁺ ⪰ 0 is the paper's P_b = -P⁺ in forward time.
+        P=-pi.P if ep.time_reversed else pi.P,
         error_estimate=res.estimate,
         iterations=pi.iterations,
         history=pi.history,
@@ -278,4 +294,5 @@ def _learn(ep: Episode, Q, R, initial_gain, options: LearningOptions, core_optio
         gain=res.method,
         alternatives=dict(res.alternatives),
         rates=None if res.rates is None else PairRates(*res.rates),
+        time_reversed=ep.time_reversed,
     )

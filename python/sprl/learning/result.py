@@ -20,7 +20,10 @@ class LearningResult(Tabular):
     """Both learned regulators, or one and the typed error of the other.
 
     ``initial`` is learned in forward time; ``terminal`` on the reversed pair,
-    so ``terminal.K`` is K_b and ``Pb = -terminal.P`` is the paper's P_b(1) ⪯ 0.
+    and both report ``K`` and ``P`` in the paper's forward-time convention:
+    ``Ka``/``Pa`` are K_a and P_a(0) ⪰ 0, ``Kb``/``Pb`` (``terminal.K``,
+    ``terminal.P``) are K_b and P_b(1) ⪯ 0, as :func:`sprl.terminal_regulator`
+    gives them from a model.
     A side the data could not support is ``None`` and its error (an
     :class:`ExcitationError`, :class:`AccuracyError`, ... whose message names
     the side) is ``initial_error`` or ``terminal_error``: :attr:`complete` says
@@ -98,7 +101,7 @@ class LearningResult(Tabular):
 
     @property
     def Pb(self) -> np.ndarray:
-        return -self.regulator("terminal").P
+        return self.regulator("terminal").P
 
     def composite_gains(self, order: int = 1) -> CompositeGains:
         """:class:`sprl.CompositeGains` from the learned gains and estimated layers (no model).

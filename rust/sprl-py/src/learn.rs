@@ -205,6 +205,22 @@ impl PyErrorEstimate {
             self.total, self.statistical, self.drift, self.limited_by
         )
     }
+
+    /// A one-row Markdown table of every part (a notebook's display; rendered by ``sprl.display``).
+    fn _repr_markdown_(slf: &Bound<'_, Self>) -> PyResult<String> {
+        table(slf, "markdown")
+    }
+
+    /// A one-row HTML table of every part, as ``_repr_markdown_``.
+    fn _repr_html_(slf: &Bound<'_, Self>) -> PyResult<String> {
+        table(slf, "html")
+    }
+}
+
+/// The Python package renders every result's table: one owner of the parts and of the cells' format.
+fn table(slf: &Bound<'_, PyErrorEstimate>, how: &str) -> PyResult<String> {
+    let render = slf.py().import("sprl.learning.regulator")?.getattr("estimate_table")?;
+    render.call1((slf, how))?.extract()
 }
 
 /// A gain learned from one window, with its error estimate.

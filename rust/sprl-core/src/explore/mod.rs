@@ -169,6 +169,14 @@ pub fn collect(plant: &Plant, exploration: &Exploration, x0: &[f64], sampling: &
     check_vector("x0", x0, n)?;
     check_matrix("K0", &exploration.k0, m, n)?;
     let (sampling, simulated) = step_control(plant, exploration, sampling)?;
+    // No window can help when even as many rows as policy iteration has unknowns do not fit.
+    let unknowns = vech_len(n) + n * m;
+    check_memory_of(
+        rows_bytes(n, m, unknowns) * 2.0,
+        &format!("n = {n} states: policy iteration's {unknowns} unknowns need at least as many rows, which (with their half-step twin)"),
+        "plant",
+        "no window fits; reduce the plant's order",
+    )?;
     check_memory(rows_bytes(n, m, sampling.intervals) * 2.0, "the episode's rows (and their half-step twin)")?;
     let transient = simulated.transient;
     let mut rows = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &sampling, transient))?;
