@@ -94,3 +94,25 @@ def test_records_learn_with_every_choice(plant, sigma):
             err = rel(reg.K, K)
             assert err <= reg.error_estimate.total, (gain, err, reg.error_estimate)
             assert err <= bound, (gain, err)
+
+
+def test_each_estimator_refuses_with_its_own_cause():
+    # Issue 20: gain="ce" on a window too short for any fit reported policy iteration's regressor, and a
+    # policy-iteration gain with no rows beyond its unknowns ("inf") was labelled "misfit" on clean rows.
+    p = sprl.paper_example(epsilon=0.1)
+    refused = {}
+    for gain in GAINS:
+        with pytest.raises(sprl.ExcitationError) as info:
+            sprl.learn_regulators(p, sprl.LearningOptions(window=0.02, gain=gain, max_growth=0))
+        refused[gain] = info.value.regressor
+    assert refused == {"ce": "pair", "pi": "policy iteration", "auto": "policy iteration"}
+    with pytest.raises(sprl.AccuracyError) as info:
+        sprl.learn_regulators(p, sprl.LearningOptions(window=0.03, gain="pi", max_growth=0))
+    assert info.value.estimate.total == np.inf and info.value.estimate.limited_by == "excitation"
+    # Certainty equivalence on those 3 rows cannot fit the next drift order, so its estimate would rest on
+    # the halving alone, which missed (K 2.7e-4 off, estimate 1.2e-5): refused, naming the window. On 4
+    # rows it delivers within its estimate of the ARE gain.
+    with pytest.raises(sprl.InvalidArgumentError, match="longer window"):
+        sprl.learn_regulators(p, sprl.LearningOptions(window=0.03, gain="ce", drift=False, max_growth=0))
+    reg = sprl.learn_regulators(p, sprl.LearningOptions(window=0.04, gain="ce", drift=False, max_growth=0)).initial
+    assert reg.gain == "ce" and rel(reg.K, sprl.initial_regulator(p).K) <= reg.error_estimate.total <= 1e-2

@@ -155,6 +155,16 @@ impl fmt::Display for SprlError {
                  change |P_k - P_(k-1)|/|P_k| = {last_change:.3e} > tol = {tol:.1e}; raise max_iter \
                  or loosen tol"
             ),
+            // A certainty-equivalent fit alone is refused at ALONE_LIMIT whatever max_error is.
+            SprlError::Accuracy { estimate, max_error, window } if *max_error == crate::learn::ALONE_LIMIT => write!(
+                f,
+                "the certainty-equivalent gain's estimated relative error {:.2e} exceeds {max_error:.1e}, the \
+                 reach of its first-order estimate on a window too short for policy iteration (window of \
+                 {window:.4} time units; limited by {}); {}",
+                estimate.total,
+                estimate.limited_by.name(),
+                estimate.limited_by.advice()
+            ),
             SprlError::Accuracy { estimate, max_error, window } => write!(
                 f,
                 "the learned gain's estimated relative error {:.2e} exceeds max_error = {max_error:.1e} \

@@ -313,7 +313,8 @@ pub(crate) fn estimate(
         Limit::Step
     } else if drift_part > statistical && !noise_like {
         Limit::Drift
-    } else if full.condition > EXCITATION_CONDITION {
+    } else if !se.is_finite() || full.condition > EXCITATION_CONDITION {
+        // No rows beyond the unknowns leave no scatter to read: too few rows, as weak excitation gives.
         Limit::Excitation
     } else if noise_free {
         // Rows without measurement noise scatter about the fit only by what the model leaves out.
@@ -458,7 +459,7 @@ fn finish(
     let stats = |r: &PiResult| GainStats { discretization_factor: rows.refined_factor, ..GainStats::from(r) };
     let d = order(opts);
     let pair = window.frozen_pair(d);
-    let ce = certainty(rows, &full.k, q, r, d);
+    let ce = certainty(rows, &full.k, q, r, d).filter(|(_, e)| sees_bias(e));
     let pi = Learned {
         estimate: estimate(
             &stats(&full),
@@ -548,19 +549,34 @@ fn certainty_alone(
     r: &DMatrix<f64>,
     k0: &DMatrix<f64>,
     order: usize,
-) -> Option<Learned> {
+) -> Result<Learned> {
     let window = rows.prefix(size);
-    let (ce, mut estimate) = certainty(&window, k0, q, r, order)?;
+    let (ce, mut estimate) =
+        certainty(&window, k0, q, r, order).ok_or_else(|| certainty_failure(&window, q, r, order))?;
+    if !sees_bias(&estimate) {
+        let needed = (rows.n + rows.m) * (order + 2);
+        return Err(invalid(
+            "window",
+            format!(
+                "certainty equivalence alone: the window's {} rows do not fit the next drift order ({needed} \
+                 unknowns), which its error estimate needs to see the model's bias; use a longer window",
+                window.len()
+            ),
+        ));
+    }
     let longer = (2 * size).min(rows.len());
     if longer > window.len() {
-        let (other, other_estimate) = certainty(&rows.prefix(longer), k0, q, r, order)?;
+        let doubled = rows.prefix(longer);
+        let (other, other_estimate) =
+            certainty(&doubled, k0, q, r, order).ok_or_else(|| certainty_failure(&doubled, q, r, order))?;
         let (d, e_other) = distance(&ce.stats.k, &other.stats.k, other_estimate.total);
         if d > estimate.total + e_other {
             contradicted(&mut estimate, d + e_other);
         }
     }
     if estimate.total.is_nan() || estimate.total > ALONE_LIMIT {
-        return None;
+        let length = Window::new(&window).length();
+        return Err(SprlError::Accuracy { estimate, max_error: ALONE_LIMIT, window: length });
     }
     let rows = &window;
     let (m, n) = k0.shape();
@@ -580,7 +596,44 @@ fn certainty_alone(
         excitation_sv: Vec::new(),
         k_discretization: None,
     };
-    Some(ce_learned(rows, ce, estimate, order, &like))
+    Ok(ce_learned(rows, ce, estimate, order, &like))
+}
+
+/// Whether a certainty-equivalent estimate has the next drift order's comparison. Without it only the
+/// halving sees the model's bias, and on a few rows both halves share it: a 3-row window of the paper
+/// example gave K 2.7e-4 off with an estimate of 1.2e-5. (Policy iteration's next order needs twice its
+/// unknowns, so its estimate makes do with the halving, extrapolated more cautiously.)
+fn sees_bias(estimate: &ErrorEstimate) -> bool {
+    !estimate.embedded.is_nan()
+}
+
+/// Why certainty equivalence could not fit `rows`: the pair's regressor is short
+/// (its rank and the combination never moved), the fitted pair has no stabilizing
+/// root, or no shorter part of the window, which its estimate needs, fits the pair.
+fn certainty_failure(rows: &Rows, q: &DMatrix<f64>, r: &DMatrix<f64>, order: usize) -> SprlError {
+    let (a, b) = match super::policy::estimated_pair(rows, order) {
+        Ok(pair) => pair,
+        Err(e) => return e,
+    };
+    if let Err(SprlError::Assumption { detail, .. }) = crate::riccati::care(&a, &b, q, r) {
+        return SprlError::Divergence {
+            iteration: 0,
+            reason: format!(
+                "certainty equivalence: the window's estimated frozen pair has no stabilizing Riccati root \
+                 ({detail}); excite the plant better or use a longer window"
+            ),
+        };
+    }
+    let (num, den) = PARTNER_FRACTIONS[0];
+    match super::policy::estimated_pair(&rows.prefix(rows.len() * num / den), order) {
+        Err(e) => e,
+        Ok(_) => SprlError::Divergence {
+            iteration: 0,
+            reason: "certainty equivalence: no shorter part of the window fits a pair with a stabilizing root, \
+                     and the gain's error estimate needs one; use a longer window"
+                .into(),
+        },
+    }
 }
 
 /// The certainty-equivalent gain of the window with its estimate, built as
@@ -656,18 +709,15 @@ pub fn fit_windows(
         last = fits.len();
         let window = rows.prefix(size);
         if window.len() < pi_rows {
-            if let Some(ce) = certainty_alone(rows, size, q, r, k0, opts.order) {
-                let length = Window::new(&window).length();
-                let outcome = Ok(ce.estimate);
-                trials.push(Trial {
-                    rows: window.len(),
-                    window: length,
-                    drift: opts.order > 0,
-                    method: Method::CertaintyEquivalence,
-                    outcome,
-                });
-                fits.push(ce);
-            }
+            let ce = certainty_alone(rows, size, q, r, k0, opts.order);
+            trials.push(Trial {
+                rows: window.len(),
+                window: Window::new(&window).length(),
+                drift: opts.order > 0,
+                method: Method::CertaintyEquivalence,
+                outcome: ce.as_ref().map(|l| l.estimate).map_err(Clone::clone),
+            });
+            fits.extend(ce);
             crate::interrupt::poll()?;
             continue;
         }
@@ -693,10 +743,9 @@ pub fn fit_windows(
             Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
             Err(e) => {
                 trials.push(trial(Method::PolicyIteration, Err(e)));
-                if let Some(ce) = certainty_alone(rows, size, q, r, k0, opts.order) {
-                    trials.push(trial(Method::CertaintyEquivalence, Ok(ce.estimate)));
-                    fits.push(ce);
-                }
+                let ce = certainty_alone(rows, size, q, r, k0, opts.order);
+                trials.push(trial(Method::CertaintyEquivalence, ce.as_ref().map(|l| l.estimate).map_err(Clone::clone)));
+                fits.extend(ce);
             }
         }
         crate::interrupt::poll()?;

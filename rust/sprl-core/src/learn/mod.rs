@@ -23,7 +23,7 @@ mod window;
 
 pub use accuracy::{
     accept, auto_sizes, fit_window, fit_windows, learn_window, ErrorEstimate, FitOptions, Learned, Limit, Method,
-    Trial, RANK_NOISE_FACTOR, STATISTICAL_FACTOR,
+    Trial, ALONE_LIMIT, RANK_NOISE_FACTOR, STATISTICAL_FACTOR,
 };
 pub use excitation::{excitation_rank, require_excitation, DEFAULT_RANK_RTOL};
 pub use frozen_pair::frozen_pair;

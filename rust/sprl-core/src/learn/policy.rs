@@ -285,7 +285,7 @@ pub fn learn_regulator(
             }
         }
         if kept == 0 {
-            if let Some(e) = trials[before..].iter().rev().find_map(|t| t.outcome.clone().err()) {
+            if let Some(e) = failure_of(&trials[before..], opts.gain) {
                 failures.push((order, e));
             }
         }
@@ -311,9 +311,14 @@ pub fn learn_regulator(
     }
     let Some(chosen) = choose(&fits, opts) else {
         // Why the chosen estimator could not fit: its last window's failure.
-        let failed = trials.iter().rev().filter(|t| opts.gain.allows(t.method)).find_map(|t| t.outcome.clone().err());
-        return Err(failed
-            .unwrap_or_else(|| invalid("gain", "no fit of the chosen estimator could be made; use gain = 'auto'")));
+        let failed = failure_of(&trials, opts.gain);
+        return Err(failed.unwrap_or_else(|| {
+            invalid(
+                "gain",
+                "no fit of the chosen estimator could be made (certainty equivalence needs a window that fits the \
+                 next drift order, (n + m)(d + 2) unknowns); use a longer window or gain = 'auto'",
+            )
+        }));
     };
     let (rows_used, drift_used) = (fits[chosen].0.rows, fits[chosen].0.drift);
     let alternatives = fits
@@ -328,9 +333,19 @@ pub fn learn_regulator(
     Ok(Learning { best, alternatives, trials, initial_gain, initial_gain_source, rates })
 }
 
+/// Why the `gain` chosen could not be had: the last failure of its own estimator's trials (policy
+/// iteration's for `"auto"`, which a certainty-equivalent fit alone only backs up), else the last of any.
+fn failure_of(trials: &[Trial], gain: GainChoice) -> Option<SprlError> {
+    let own = if gain == GainChoice::Ce { Method::CertaintyEquivalence } else { Method::PolicyIteration };
+    let last = |own_only: bool| {
+        trials.iter().rev().filter(|t| !own_only || t.method == own).find_map(|t| t.outcome.clone().err())
+    };
+    last(true).or_else(|| last(false))
+}
+
 /// The estimated pair of `rows` at `order`, or `RankDeficient` with the
 /// regressor's rank when the data do not identify it.
-fn estimated_pair(rows: &Rows, order: usize) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+pub(super) fn estimated_pair(rows: &Rows, order: usize) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
     Window::new(rows).frozen_pair(order).ok_or_else(|| {
         let (n, m) = (rows.n, rows.m);
         let mut z = Mat::<f64>::from_fn(rows.len(), n + m, |row, c| {
