@@ -8,10 +8,12 @@ core's estimate for the episode's rows and their half-step twin (what ``explore`
 
 ``--recorded SAMPLES ...``: a record instead, an oscillator sampled at 1 kHz with 0.1 % noise (exact
 discretization, a 20-sine input): the peak after ``rows_from_samples`` (the default interval of two samples,
-instrumental variables) and after ``learn_from_recorded`` on it, against the samples' own size.
+instrumental variables) and after ``learn_from_recorded`` on it, against the samples' own size; with
+``--both``, after ``learn_regulators_from_recorded`` (both regulators, the terminal one on the record's
+last half read backwards) instead.
 
 Run:  python benches/memory.py [ROWS ...]     (default 200000 1000000)
-      python benches/memory.py --recorded [SAMPLES ...]     (default 1000000)
+      python benches/memory.py --recorded [--both] [SAMPLES ...]     (default 1000000)
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ print(f"rows {rows:>8}: explore +{explored - base:6.0f} MB (estimate {estimate:5
 
 RECORDED = """
 import resource, sys, numpy as np, scipy.linalg, sprl
-k = int(sys.argv[1])
+k, both = int(sys.argv[1]), sys.argv[2] == "both"
 rss = lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3
 rng = np.random.default_rng(0)
 t = np.arange(k) * 1e-3
@@ -59,22 +61,25 @@ size = (t.nbytes + x.nbytes + u.nbytes) / 1e6
 base = rss()
 ep = sprl.rows_from_samples(t, x, u)
 rows, n_rows, estimator = rss(), ep.rows, ep.estimator
-del ep  # learn_from_recorded makes its own
-sprl.learn_from_recorded(t, x, u, Q=np.eye(2), R=np.eye(1), options=sprl.LearningOptions(max_error=float("inf")))
+del ep  # the learner makes its own
+learn = sprl.learn_regulators_from_recorded if both else sprl.learn_from_recorded
+learn(t, x, u, Q=np.eye(2), R=np.eye(1), options=sprl.LearningOptions(max_error=float("inf")))
 learned = rss()
 print(f"samples {k:>8} ({size:.0f} MB, {n_rows} rows, {estimator}): rows_from_samples +{rows - base:.0f} MB "
-      f"({(rows - base) / size:.1f}x), learn_from_recorded +{learned - base:.0f} MB ({(learned - base) / size:.1f}x)")
+      f"({(rows - base) / size:.1f}x), {learn.__name__} +{learned - base:.0f} MB ({(learned - base) / size:.1f}x)")
 """
 
 
 def main() -> None:
     args = sys.argv[1:]
-    recorded = "--recorded" in args
-    args = [a for a in args if a != "--recorded"]
+    recorded, both = "--recorded" in args, "--both" in args
+    args = [a for a in args if a not in ("--recorded", "--both")]
     sizes = [int(a) for a in args] or ([1_000_000] if recorded else [200_000, 1_000_000])
     for rows in sizes:
         child = RECORDED if recorded else CHILD
-        out = subprocess.run([sys.executable, "-c", child, str(rows)], capture_output=True, text=True)
+        out = subprocess.run(
+            [sys.executable, "-c", child, str(rows), "both" if both else "one"], capture_output=True, text=True
+        )
         print(out.stdout.strip() or out.stderr.strip()[-300:], flush=True)
 
 

@@ -197,6 +197,25 @@ def test_a_reversed_record_needs_a_horizon_at_or_after_its_end(record, horizon):
         sprl.learn_from_recorded(t, x, u, Q=[[1.0]], R=[[1.0]], reverse=True, horizon=horizon)
 
 
+def test_rows_reversed_within_a_span_are_the_first_rows_of_all_reversed(record):
+    # The terminal side reverses only what its windows read (issue 26: a record held once, not twice).
+    t, x, u = record
+    ep = sprl.rows_from_samples(t, x, u)
+    T = float(ep.t[-1])
+    full, tail = ep.reversed(T), ep.reversed(T, within=2.0)
+    k = tail.rows
+    assert 0 < k < full.rows and tail.time_reversed and float(tail.t[-1]) <= 2.0 + 1e-9 < float(full.t[k + 1])
+    for name in ("t", "x", "u", "dxx", "ixx", "ixu", "jxx", "j2xu"):
+        got, want = getattr(tail, name), getattr(full, name)
+        assert got.tobytes() == want[: len(got)].tobytes(), name
+    with pytest.raises(sprl.InvalidArgumentError, match="within"):
+        ep.reversed(T, within=-1.0)
+    # A learner limited to windows of 2 learns the same bits from either.
+    o = sprl.LearningOptions(max_window=2.0)
+    a, b = (sprl.learn_regulator(e, Q=[[1.0]], R=[[1.0]], options=o) for e in (full, tail))
+    assert a.K.tobytes() == b.K.tobytes() and a.error_estimate == b.error_estimate
+
+
 def test_timestamps_in_float32_and_unix_time_are_uniform_to_their_rounding(record):
     t, x, u = record
     want = sprl.learn_regulators_from_recorded(t, x, u, Q=[[1.0]], R=[[1.0]])

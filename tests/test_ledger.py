@@ -5,6 +5,8 @@ import errno
 import fcntl
 import os
 import socket
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -79,6 +81,29 @@ def test_a_full_disk_mid_row_loses_no_run(tmp_path, monkeypatch, reference):
     res = sprl.sweep(f, out=out, inline=True)
     assert res.skipped == 1
     assert without_timings(res.rows) == reference[0]
+    assert (out / "runs.csv").read_bytes().count(b"\n") == 5
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs RLIMIT_FSIZE (POSIX)")
+def test_a_file_size_limit_mid_row_loses_no_run(tmp_path, reference):
+    # The kernel, not a stub, refuses the write: RLIMIT_FSIZE stops runs.csv half-way through its third line,
+    # as a full disk would (a short write, then EFBIG), in a child process of its own.
+    rows, data, _ = reference
+    lines = data.splitlines(keepends=True)
+    limit = len(lines[0]) + len(lines[1]) + len(lines[2]) // 2
+    f, out = study_file(tmp_path), tmp_path / "out"
+    child = (
+        "import resource, signal, sys, sprl\n"
+        "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+        f"resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit}))\n"
+        f"sprl.sweep({str(f)!r}, out={str(out)!r}, inline=True)\n"
+    )
+    run = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, timeout=300)
+    assert run.returncode != 0 and ("short write" in run.stderr or "File too large" in run.stderr), run.stderr
+    assert len((out / "runs.csv").read_bytes()) == limit  # the torn row is on disk
+    res = sprl.sweep(f, out=out, inline=True)
+    assert res.skipped == 1
+    assert without_timings(res.rows) == rows
     assert (out / "runs.csv").read_bytes().count(b"\n") == 5
 
 

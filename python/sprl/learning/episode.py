@@ -122,10 +122,13 @@ class Episode:
         """Rows ``start:stop``."""
         return Episode._from_core(self.core.select(int(start), int(stop)), self.design, self.time_reversed)
 
-    def reversed(self, horizon: float) -> Episode:
+    def reversed(self, horizon: float, *, within: float | None = None) -> Episode:
         """The rows read backwards in time, β = T - t (data of the reversed pair); T must be a finite
-        number at or after the last row's end (else :class:`InvalidArgumentError`)."""
-        rows = self.core.reversed(as_number(horizon, "horizon"))
+        number at or after the last row's end (else :class:`InvalidArgumentError`). With ``within``,
+        only the rows that start within it of T: all a learner limited to windows of ``within`` reads
+        (``max_window``), without a reversed copy of the rest."""
+        within = None if within is None else as_number(within, "within")
+        rows = self.core.reversed(as_number(horizon, "horizon"), within)
         return Episode._from_core(rows, self.design, not self.time_reversed)
 
 

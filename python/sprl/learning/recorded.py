@@ -169,11 +169,15 @@ def learn_regulators_from_recorded(
         raise InvalidArgumentError(f"window = {options.window} is longer than the record ({span:g})")
     half = span / 2 if options.max_window is None else min(span / 2, float(options.max_window))
     core = options.learn_options(max_window=half)
+    # The terminal side reads no row beyond its longest window: only those are reversed (a copy).
+    reach = half if options.window == "auto" else max(half, float(options.window))
     learned, failed = learn_sides(
         {
             "initial": lambda: _learn(ep, Q0, R0, options.initial_gain, options, core),
             # Read backwards from the last boundary (β = t_end - t: only time differences matter to the rows).
-            "terminal": lambda: _learn(ep.reversed(float(ep.t[-1])), Q1, R1, options.terminal_gain, options, core),
+            "terminal": lambda: _learn(
+                ep.reversed(float(ep.t[-1]), within=reach), Q1, R1, options.terminal_gain, options, core
+            ),
         }
     )
     if len(failed) == len(SIDES):

@@ -190,7 +190,7 @@ def _learn_both(plant: Plant, options: LearningOptions, w: float, T: float, x0, 
     def terminal():
         # Read backwards from T: the core counts the window's rows from the reversed start.
         say(f"learning: the terminal regulator from {last.rows} rows (reversed time)")
-        return _learn(last.reversed(T), Q1, R1, options.terminal_gain, options, core)
+        return _learn(last.reversed(T, within=w), Q1, R1, options.terminal_gain, options, core)
 
     learners = {"initial": initial, "terminal": terminal}
     learned, failed = learn_sides({s: learners[s] for s in sides})

@@ -176,9 +176,11 @@ impl PyRows {
         PyRows(self.0.select(start, stop))
     }
 
-    /// The rows read backwards in time, β = T − t: the data of (−A, −B).
-    fn reversed(&self, py: Python<'_>, horizon: f64) -> PyResult<PyRows> {
-        self.0.reversed_checked(horizon).map(PyRows).or_raise(py)
+    /// The rows read backwards in time, β = T − t: the data of (−A, −B); with ``within``, only the rows
+    /// that start within it of T.
+    #[pyo3(signature = (horizon, within=None))]
+    fn reversed(&self, py: Python<'_>, horizon: f64, within: Option<f64>) -> PyResult<PyRows> {
+        self.0.reversed_checked(horizon, within).map(PyRows).or_raise(py)
     }
 
     /// ``"iv"`` for noise-robust rows with instruments, else ``"ls"``.

@@ -305,7 +305,11 @@ impl Rows {
     /// [`Rows::reversed`] for a horizon that ends at or after the last row: finite, and
     /// `T ≥ t_N` (to rounding), else β would be negative or NaN and the window search
     /// would measure lengths from the wrong end.
-    pub fn reversed_checked(&self, horizon: f64) -> Result<Rows> {
+    /// With `within`, only the rows that start within it of T (see [`Rows::reversed_within`]).
+    pub fn reversed_checked(&self, horizon: f64, within: Option<f64>) -> Result<Rows> {
+        if let Some(w) = within.filter(|w| w.is_nan() || *w < 0.0) {
+            return Err(invalid("within", format!("must be a length >= 0 (or None for all the rows), got {w}")));
+        }
         let last = self.t.last().copied().unwrap_or(0.0);
         if !horizon.is_finite() || horizon < last - 1e-9 * last.abs().max(1.0) {
             return Err(invalid(
@@ -316,7 +320,16 @@ impl Rows {
                 ),
             ));
         }
-        Ok(self.reversed(horizon))
+        Ok(within.map_or_else(|| self.reversed(horizon), |w| self.reversed_within(horizon, w)))
+    }
+
+    /// [`Rows::reversed`] of the rows that start within `within` of T, `T − t_k ≤ within` (the tolerance of
+    /// [`crate::learn::rows_within`]): all a learner limited to windows of `within` reads, without copying
+    /// the rest (a record's terminal regulator needs its last half at most).
+    pub fn reversed_within(&self, horizon: f64, within: f64) -> Rows {
+        let tol = 1e-9 * within.abs().max(f64::MIN_POSITIVE);
+        let start = self.t[..self.len()].partition_point(|&t| horizon - t > within + tol);
+        self.reversed_from(horizon, start)
     }
 
     /// The same data read backwards in time, β = T - t. Rows run in reverse
@@ -326,13 +339,20 @@ impl Rows {
     /// `∫ (β - β_k) f = δt_k ∫ f - ∫ (t - t_k) f`, and
     /// `∫ (β - β_k)² f = δt_k² ∫ f - 2 δt_k ∫ (t - t_k) f + ∫ (t - t_k)² f`.
     pub fn reversed(&self, horizon: f64) -> Rows {
+        self.reversed_from(horizon, 0)
+    }
+
+    /// [`Rows::reversed`] of rows `start..` only.
+    fn reversed_from(&self, horizon: f64, start: usize) -> Rows {
         let (n, m) = (self.n, self.m);
         let nv = vech_len(n);
-        let rev_blocks = |v: &[f64], w: usize| -> Vec<f64> { v.chunks_exact(w).rev().flatten().copied().collect() };
+        let start = start.min(self.len());
+        let rev_blocks =
+            |v: &[f64], w: usize| -> Vec<f64> { v[start * w..].chunks_exact(w).rev().flatten().copied().collect() };
         Rows {
             n,
             m,
-            t: self.t.iter().rev().map(|t| horizon - t).collect(),
+            t: self.t[start..].iter().rev().map(|t| horizon - t).collect(),
             origin: 0.0,
             x: rev_blocks(&self.x, n),
             u: rev_blocks(&self.u, m),
@@ -341,40 +361,41 @@ impl Rows {
             ixu: rev_blocks(&self.ixu, n * m),
             ix: rev_blocks(&self.ix, n),
             iu: rev_blocks(&self.iu, m),
-            jxx: self.reversed_weighted(&[&self.ixx, &self.jxx], nv, |dt, [i, j]| dt * i - j),
-            jxu: self.reversed_weighted(&[&self.ixu, &self.jxu], n * m, |dt, [i, j]| dt * i - j),
-            jx: self.reversed_weighted(&[&self.ix, &self.jx], n, |dt, [i, j]| dt * i - j),
-            ju: self.reversed_weighted(&[&self.iu, &self.ju], m, |dt, [i, j]| dt * i - j),
-            j2xx: self.reversed_weighted(&[&self.ixx, &self.jxx, &self.j2xx], nv, second_moment),
-            j2xu: self.reversed_weighted(&[&self.ixu, &self.jxu, &self.j2xu], n * m, second_moment),
-            j2x: self.reversed_weighted(&[&self.ix, &self.jx, &self.j2x], n, second_moment),
-            j2u: self.reversed_weighted(&[&self.iu, &self.ju, &self.j2u], m, second_moment),
+            jxx: self.reversed_weighted(start, &[&self.ixx, &self.jxx], nv, |dt, [i, j]| dt * i - j),
+            jxu: self.reversed_weighted(start, &[&self.ixu, &self.jxu], n * m, |dt, [i, j]| dt * i - j),
+            jx: self.reversed_weighted(start, &[&self.ix, &self.jx], n, |dt, [i, j]| dt * i - j),
+            ju: self.reversed_weighted(start, &[&self.iu, &self.ju], m, |dt, [i, j]| dt * i - j),
+            j2xx: self.reversed_weighted(start, &[&self.ixx, &self.jxx, &self.j2xx], nv, second_moment),
+            j2xu: self.reversed_weighted(start, &[&self.ixu, &self.jxu, &self.j2xu], n * m, second_moment),
+            j2x: self.reversed_weighted(start, &[&self.ix, &self.jx, &self.j2x], n, second_moment),
+            j2u: self.reversed_weighted(start, &[&self.iu, &self.ju, &self.j2u], m, second_moment),
             instruments: self.instruments.as_ref().map(|z| {
                 Box::new(Instruments {
                     ixx: rev_blocks(&z.ixx, nv),
                     ixu: rev_blocks(&z.ixu, n * m),
-                    jxx: self.reversed_weighted(&[&z.ixx, &z.jxx], nv, |dt, [i, j]| dt * i - j),
-                    jxu: self.reversed_weighted(&[&z.ixu, &z.jxu], n * m, |dt, [i, j]| dt * i - j),
-                    j2xx: self.reversed_weighted(&[&z.ixx, &z.jxx, &z.j2xx], nv, second_moment),
-                    j2xu: self.reversed_weighted(&[&z.ixu, &z.jxu, &z.j2xu], n * m, second_moment),
+                    jxx: self.reversed_weighted(start, &[&z.ixx, &z.jxx], nv, |dt, [i, j]| dt * i - j),
+                    jxu: self.reversed_weighted(start, &[&z.ixu, &z.jxu], n * m, |dt, [i, j]| dt * i - j),
+                    j2xx: self.reversed_weighted(start, &[&z.ixx, &z.jxx, &z.j2xx], nv, second_moment),
+                    j2xu: self.reversed_weighted(start, &[&z.ixu, &z.jxu, &z.j2xu], n * m, second_moment),
                 })
             }),
             sampled: self.sampled.clone(),
             simulated: self.simulated.clone(),
-            refined: self.refined.as_ref().map(|r| Box::new(r.reversed(horizon))),
+            refined: self.refined.as_ref().map(|r| Box::new(r.reversed_from(horizon, start))),
             refined_factor: self.refined_factor,
         }
     }
 
-    /// `f(δt_k, [block values of row k])` for each row, in reversed row order.
+    /// `f(δt_k, [block values of row k])` for each row from `start`, in reversed row order.
     fn reversed_weighted<const B: usize>(
         &self,
+        start: usize,
         blocks: &[&Vec<f64>; B],
         w: usize,
         f: impl Fn(f64, [f64; B]) -> f64,
     ) -> Vec<f64> {
-        let mut out = Vec::with_capacity(blocks[0].len());
-        for k in (0..self.len()).rev() {
+        let mut out = Vec::with_capacity(blocks[0].len() - start * w);
+        for k in (start..self.len()).rev() {
             let dt = self.t[k + 1] - self.t[k];
             let rows: [&[f64]; B] = std::array::from_fn(|b| &blocks[b][k * w..(k + 1) * w]);
             out.extend((0..w).map(|e| f(dt, std::array::from_fn(|b| rows[b][e]))));
