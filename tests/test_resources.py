@@ -58,6 +58,12 @@ CAPS = {
         ),
         "budget",
     ),
+    # 1e9 points: an 8 GB time grid before any check, and the process was killed by the OOM killer.
+    "exact-solution points <= 1e6": (lambda: sprl.solve_exact(sprl.paper_example(epsilon=0.1), points=10**9), "points"),
+    "solve_bvp nodes <= 1e6": (
+        lambda: sprl.solve_bvp_reference(sprl.paper_example(epsilon=0.1), max_nodes=10**10),
+        "max_nodes",
+    ),
     "closed-loop points <= 1e6": (
         lambda: sprl.simulate_composite(
             sprl.paper_example(epsilon=0.1), paper_gains(sprl.paper_example(epsilon=0.1)), points=10**7

@@ -39,7 +39,8 @@ def _solve(args) -> int:
     # Imported here, not at the top, so that `sprl --help` starts fast.
     from dataclasses import replace
 
-    from .composite import MAX_POINTS, as_form
+    from .composite import as_form
+    from .exact import MAX_POINTS
     from .problem_file import load_problem
     from .summary import solve_problem
 

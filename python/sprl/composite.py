@@ -50,7 +50,7 @@ from . import _core, plotting
 from ._arrays import as_matrix, as_number
 from .display import Tabular
 from .errors import InvalidArgumentError
-from .exact import ExactSolution
+from .exact import MAX_POINTS, ExactSolution
 from .layers import EndCoefficients, Regulator, initial_regulator, terminal_regulator
 from .problem import Problem
 from .pycontrol import iosystem
@@ -363,10 +363,6 @@ def boundary_split(gains: CompositeGains, horizon: float, x0, xT) -> tuple[np.nd
 def switching_time(gains: CompositeGains, horizon: float, x0, xT) -> float:
     """``t_c`` with ``x_a(t_c) = x_b(t_c)`` (scalar systems only)."""
     return gains.core.switching_time(float(horizon), x0, xT)
-
-
-#: The most samples a closed loop records per segment of equal steps.
-MAX_POINTS = 1_000_000
 
 
 def simulate_composite(

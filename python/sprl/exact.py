@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from . import _core, plotting
+from ._arrays import as_number
 from .errors import ConvergenceError, InvalidArgumentError, NonFiniteError
 from .problem import Problem
 from .riccati import lqr
@@ -117,6 +118,11 @@ def _frozen(problem: Problem):
 METHODS = ("auto", "expm", "rk4", "solve_ivp")
 
 
+#: The most samples a solution or a closed loop records (per segment of equal steps, for a closed loop):
+#: 1e6 points of a 10-state solution are 0.2 GB of x, p and u.
+MAX_POINTS = 1_000_000
+
+
 def solve_exact(
     problem: Problem,
     *,
@@ -166,8 +172,7 @@ def solve_exact(
     >>> ex.x.shape, round(ex.cost, 6), bool(ex.terminal_error < 1e-9)
     ((2001, 1), 1.165539, True)
     """
-    if int(points) < 2:
-        raise InvalidArgumentError(f"points must be >= 2, got {points}")
+    points = as_number(points, "points", low=2, high=MAX_POINTS, integer=True)
     if method not in METHODS:
         raise InvalidArgumentError(f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}")
     if method == "auto":
@@ -175,10 +180,10 @@ def solve_exact(
     if method == "expm":
         if step is not None:
             raise InvalidArgumentError("method='expm' takes no step (it is exact at any time); use method='rk4'")
-        return _solve_expm(problem, points=int(points))
+        return _solve_expm(problem, points=points)
     if method == "rk4":
-        return _solve_rk4(problem, points=int(points), step=step, gains=gains)
-    return _solve_ivp(problem, points=int(points), rtol=rtol, atol=atol, gains=gains)
+        return _solve_rk4(problem, points=points, step=step, gains=gains)
+    return _solve_ivp(problem, points=points, rtol=rtol, atol=atol, gains=gains)
 
 
 def _endpoint_roots(problem: Problem, gains: tuple | None = None) -> tuple[np.ndarray, np.ndarray, tuple]:
@@ -379,11 +384,12 @@ def solve_bvp_reference(
     tol : float
         solve_bvp's relative residual tolerance.
     nodes : int, optional
-        Initial mesh size (default ``max(101, 20 T + 1)`` so the layers are resolved).
+        Initial mesh size (default ``max(101, 20 T + 1)`` so the layers are resolved, at most
+        ``max_nodes``).
     max_nodes : int
-        solve_bvp's node limit; exceeding it is reported as ``status = 1``.
+        solve_bvp's node limit, at most ``MAX_POINTS`` (1e6); exceeding it is reported as ``status = 1``.
     points : int
-        Size of the uniform output grid.
+        Size of the uniform output grid, 2 to ``MAX_POINTS``.
 
     Returns
     -------
@@ -418,7 +424,12 @@ def solve_bvp_reference(
     def bc(ya, yb):
         return np.concatenate([ya[:n] - problem.x0, yb[:n] - problem.xT])
 
-    k = int(nodes) if nodes is not None else int(max(101, 20 * T + 1))
+    max_nodes = as_number(max_nodes, "max_nodes", low=2, high=MAX_POINTS, integer=True)
+    points = as_number(points, "points", low=2, high=MAX_POINTS, integer=True)
+    if nodes is None:
+        k = int(min(max(101, 20 * T + 1), max_nodes))
+    else:
+        k = as_number(nodes, "nodes", low=2, high=max_nodes, integer=True)
     mesh = np.linspace(0.0, T, k)
     s = mesh / T
     guess = np.vstack([(np.outer(problem.x0, 1 - s) + np.outer(problem.xT, s)), np.zeros((n, k))])
@@ -426,7 +437,7 @@ def solve_bvp_reference(
         res = solve_bvp(fun, bc, mesh, guess, tol=tol, max_nodes=max_nodes)
     if not res.success:
         return BVPReference(False, int(res.status), str(res.message), int(res.x.size), None, None, None, None, None)
-    t = np.linspace(0.0, T, int(points))
+    t = np.linspace(0.0, T, points)
     y = res.sol(t)
     x, p = y[:n].T, y[n:].T
     RiBt = np.linalg.solve(R(t / T), np.transpose(B(t / T), (0, 2, 1)))

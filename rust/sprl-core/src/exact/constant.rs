@@ -8,7 +8,7 @@
 //! `u = −R⁻¹B'p` at any time, one matrix exponential per time.
 use super::model::Model;
 use super::ExactTrajectory;
-use crate::error::{check_matrix, invalid, Result};
+use crate::error::{check_matrix, invalid, try_with_capacity, Result};
 use crate::layers::{require_decay, solve_split};
 use crate::problem::LqProblem;
 use crate::riccati::root_residual;
@@ -48,9 +48,9 @@ pub fn solve_constant(
     let (av, bv) = (DVector::from_column_slice(&a), DVector::from_column_slice(&b));
     let mut out = ExactTrajectory {
         t: ts.to_vec(),
-        x: Vec::with_capacity(ts.len() * n),
-        p: Vec::with_capacity(ts.len() * n),
-        u: Vec::with_capacity(ts.len() * m),
+        x: try_with_capacity("the exact solution's states", ts.len() * n)?,
+        p: try_with_capacity("the exact solution's costates", ts.len() * n)?,
+        u: try_with_capacity("the exact solution's inputs", ts.len() * m)?,
         a,
         b,
         cost: 0.0,

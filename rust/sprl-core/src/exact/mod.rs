@@ -24,7 +24,7 @@ mod riccati;
 pub use constant::solve_constant;
 pub use grid::{exact_grid, layer_decay, MAX_EXACT_STEPS, RHO_TAUS};
 
-use crate::error::{check_matrix, invalid, Result, SprlError};
+use crate::error::{check_matrix, invalid, try_with_capacity, Result, SprlError};
 use crate::layers::solve_split;
 use crate::problem::LqProblem;
 use model::Model;
@@ -171,6 +171,14 @@ fn dichotomy_within(
     check_matrix("P_b(0)", pb_start, n, n)?;
     check_grid(grid, problem.horizon(), record_every)?;
     let steps = grid.len() - 1;
+    let recorded: Vec<usize> = (0..=steps).filter(|k| k % record_every == 0 || *k == steps).collect();
+    // Before any pass: both layers' transition and value matrices at every recorded point, then x, p and u.
+    crate::explore::check_memory_of(
+        recorded.len() as f64 * ((4 * n * n + 2 * n + m + 1) * std::mem::size_of::<f64>()) as f64,
+        &format!("the exact solution at {} grid points of {n} states", recorded.len()),
+        "horizon",
+        "use method = 'solve_ivp' (scipy's adaptive steps), a shorter horizon or fewer states",
+    )?;
     let model = Model::new(problem)?;
     // Checkpoint (O(√N n²) memory, every Riccati step taken twice) only when
     // keeping a whole pass (P, its derivative, A - SP and the model at each
@@ -186,7 +194,6 @@ fn dichotomy_within(
     } else {
         (checkpoints(&model, grid, chunks, false, pa_end)?, checkpoints(&model, grid, chunks, true, pb_start)?)
     };
-    let recorded: Vec<usize> = (0..=steps).filter(|k| k % record_every == 0 || *k == steps).collect();
     let (phi_t, fwd) = transition_pass(&model, grid, chunks, &cp_a, true, &recorded)?;
     let (_, bwd) = transition_pass(&model, grid, chunks, &cp_b, false, &recorded)?;
     let (a, b) = solve_split(&phi_t, &bwd.transition[0], &problem.x0, &problem.xt)?;
@@ -209,10 +216,10 @@ fn assemble(
     let (av, bv) = (DMatrix::from_column_slice(n, 1, &a), DMatrix::from_column_slice(n, 1, &b));
     let len = recorded.len();
     let mut out = ExactTrajectory {
-        t: Vec::with_capacity(len),
-        x: Vec::with_capacity(len * n),
-        p: Vec::with_capacity(len * n),
-        u: Vec::with_capacity(len * m),
+        t: try_with_capacity("the exact solution's times", len)?,
+        x: try_with_capacity("the exact solution's states", len * n)?,
+        p: try_with_capacity("the exact solution's costates", len * n)?,
+        u: try_with_capacity("the exact solution's inputs", len * m)?,
         a,
         b,
         cost: 0.0,
@@ -269,5 +276,35 @@ mod tests {
         }
         let last = kept.x.len() - 2;
         assert!((kept.x[last] - 0.5).abs() < 1e-12 && (kept.x[last + 1] - 0.2).abs() < 1e-12);
+    }
+
+    /// A grid whose recorded points would exceed the memory budget is refused before any pass (an
+    /// unchecked table of n × n matrices per point aborts the host, or is killed, when memory runs out).
+    #[test]
+    fn a_grid_beyond_the_memory_budget_is_refused_before_the_work() {
+        let plant = Plant::new(
+            Coefficient::constant(DMatrix::from_row_slice(2, 2, &[-1.0, 0.0, 0.0, -2.0])).unwrap(),
+            Coefficient::constant(DMatrix::from_row_slice(2, 1, &[1.0, 1.0])).unwrap(),
+            1.0,
+        )
+        .unwrap();
+        let (q, r) = (
+            Coefficient::constant(DMatrix::identity(2, 2)).unwrap(),
+            Coefficient::constant(DMatrix::identity(1, 1)).unwrap(),
+        );
+        let problem = LqProblem::new(plant, q, r, vec![1.0, 0.0], vec![0.0, 0.0]).unwrap();
+        // 3e7 points of 2 states: 176 bytes each, 4.9 GiB.
+        let steps = 30_000_000;
+        let grid: Vec<f64> = (0..=steps).map(|k| k as f64 / steps as f64).collect();
+        let pd = DMatrix::identity(2, 2);
+        let start = std::time::Instant::now();
+        match dichotomy_within(&problem, &pd, &(-&pd), &grid, 1, MEMORY_BUDGET) {
+            Err(SprlError::InvalidArgument { what, reason }) => {
+                assert_eq!(what, "horizon");
+                assert!(reason.contains("GiB") && reason.contains("solve_ivp"), "{reason}");
+            }
+            other => panic!("expected a refusal, got {:?}", other.map(|t| t.t.len())),
+        }
+        assert!(start.elapsed().as_secs_f64() < 1.0, "refused only after {:?}", start.elapsed());
     }
 }

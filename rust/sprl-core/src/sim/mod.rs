@@ -21,7 +21,7 @@ pub use controller::{Controller, RunState};
 pub use grid::{closed_loop_grid, default_step, Segment, SimGrid};
 pub use law::{check_call, check_time, ControlLaw, TIME_RTOL};
 
-use crate::error::{Result, SprlError};
+use crate::error::{try_with_capacity, Result, SprlError};
 use crate::linalg::{control_into, dot, matvec};
 use crate::plant::{Dynamic, Rk4, RK4_WEIGHTS, STAGE_TIME};
 use crate::problem::LqProblem;
@@ -83,9 +83,9 @@ pub(crate) fn run_closed_loop(
     let mut cost = 0.0;
     let cap: usize = grid.segments.iter().map(|s| s.steps / s.record_every + 1).sum::<usize>() + 1;
     let mut out = Trajectory {
-        t: Vec::with_capacity(cap),
-        x: Vec::with_capacity(cap * n),
-        u: Vec::with_capacity(cap * m),
+        t: try_with_capacity("the closed loop's times", cap)?,
+        x: try_with_capacity("the closed loop's states", cap * n)?,
+        u: try_with_capacity("the closed loop's inputs", cap * m)?,
         cost: 0.0,
     };
     let mut u_now = vec![0.0; m];
