@@ -136,6 +136,25 @@ def test_learned_and_model_regulators_share_one_sign_convention_for_P(third_orde
     assert rel(reg.P, -Prev) < 1e-5
 
 
+def test_a_divergence_on_noise_free_rows_blames_the_drift_not_noise():
+    # A fast-drifting 7-state plant (as in benches/yield_ltv.py, seed 2): policy iteration diverges because the
+    # weakest directions hide in the fit's residual; on simulated rows without noise that residual is the
+    # drift beyond the model, and the message said "and under noise the noise (excite the plant more)".
+    rng = np.random.default_rng(2)
+    n, m = 7, 1
+    A0 = rng.normal(size=(n, n)) / np.sqrt(n) - np.eye(n)
+    A1 = 0.5 * rng.normal(size=(n, n)) / np.sqrt(n)
+    B = rng.normal(size=(n, m))
+    taus = np.linspace(0, 1, 33)
+    table = {"tau": taus.tolist(), "values": np.array([A0 + 0.3 * np.sin(10 * t) * A1 for t in taus]), "kind": "cubic"}
+    p = Problem.create(table, B, np.eye(n), np.eye(m), horizon=30.0, x0=np.ones(n), xT=np.zeros(n))
+    with pytest.raises(DivergenceError) as info:
+        learn_regulators(p, LearningOptions(max_growth=0))
+    text = str(info.value)
+    assert "directions of the excitation are below" in text and "without measurement noise" in text
+    assert "under noise" not in text
+
+
 @pytest.mark.parametrize("T, target", [(10.0, 1e-3), (100.0, 1e-4), (1000.0, 1e-5)])
 def test_paper_gains_meet_the_issue_targets(T, target):
     # Issue 11's targets at default options. A(τ) = -(1 + 0.2τ) is linear, so the drift

@@ -158,7 +158,13 @@ impl Rows {
             ixu: &z.ixu,
             drift: [None; MAX_DRIFT_ORDER],
         });
-        Regressors { integrals, dxx: &self.dxx, drift: [None; MAX_DRIFT_ORDER], instruments }
+        Regressors {
+            integrals,
+            dxx: &self.dxx,
+            drift: [None; MAX_DRIFT_ORDER],
+            instruments,
+            noise_free: self.noise_free(),
+        }
     }
 
     /// The estimator the rows are made for: "iv" with instruments, else "ls".
@@ -470,6 +476,9 @@ pub struct Regressors<'a> {
     /// The instruments of the noise-robust fit, with their drift blocks to
     /// the same order; `None` for least squares.
     pub instruments: Option<InstrumentBlocks<'a>>,
+    /// The rows carry no measurement noise ([`Rows::noise_free`]; false when not known): their scatter
+    /// about a fit is the model's misfit, which is what a failure then names.
+    pub noise_free: bool,
 }
 
 /// Instrument blocks, borrowed: one per regressor block but δxx.
@@ -501,7 +510,7 @@ impl<'a> Regressors<'a> {
             });
         }
         check_finite("dxx", dxx)?;
-        Ok(Regressors { integrals, dxx, drift: [None; MAX_DRIFT_ORDER], instruments: None })
+        Ok(Regressors { integrals, dxx, drift: [None; MAX_DRIFT_ORDER], instruments: None, noise_free: false })
     }
 
     pub fn n(&self) -> usize {

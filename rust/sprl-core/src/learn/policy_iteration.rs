@@ -422,12 +422,19 @@ fn blame_excitation(
     if hidden == 0 {
         return SprlError::Divergence { iteration, reason };
     }
+    // Noise-free rows scatter only by what the model leaves out: the drift beyond it, not noise.
+    let cause = if data.noise_free {
+        "which on these rows without measurement noise is the plant's drift across the window beyond the \
+         drift model (use a shorter window or a longer horizon)"
+    } else {
+        "which on a drifting plant is the drift across the window (use a shorter window or a longer horizon) \
+         and under noise the noise (excite the plant more)"
+    };
     SprlError::Divergence {
         iteration,
         reason: format!(
             "{reason}; {hidden} of {} directions of the excitation are below {} times the fit's relative \
-             residual {residual:.1e}, which on a drifting plant is the drift across the window (use a shorter \
-             window or a longer horizon) and under noise the noise (excite the plant more)",
+             residual {residual:.1e}, {cause}",
             sv.len(),
             super::RANK_NOISE_FACTOR
         ),
