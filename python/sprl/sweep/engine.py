@@ -154,7 +154,10 @@ def local_cluster(workers: int) -> Any:
             processes=True,
             dashboard_address=":0",
             env=SINGLE_THREAD_ENV,
-            silence_logs=40,
+            # Errors too: a worker whose scheduler closes under it (Ctrl-C, a loaded machine) logs its failed
+            # heartbeat with a traceback; a task's own failure is a row of the table, a lost worker the
+            # client's error.
+            silence_logs=50,
         )
 
 
