@@ -54,6 +54,9 @@ class Episode:
     them reports ``P`` in forward time (:class:`LearnedRegulator`).
     """
 
+    #: The default of an episode pickled before the attribute existed.
+    time_reversed: bool = False
+
     def __init__(self, core: Any, design: ProbeDesign | None = None, time_reversed: bool = False):
         self.core = core
         self.design = design
