@@ -264,3 +264,60 @@ def test_the_weights_are_keywords_everywhere_and_positional_ones_warn():
         sprl.learn_regulator(ep)
     with pytest.raises(sprl.InvalidArgumentError, match="extra positional"):
         sprl.learn_regulator(ep, [[1.0]], R=[[1.0]])
+
+
+P = sprl.paper_example(epsilon=0.1)
+
+# Inputs an adversarial pass found raising raw scipy, numpy or Python errors (or recursing): each now a typed
+# error naming the argument.
+BAD_CALLS = {
+    "expression nested 990 deep": (
+        lambda: sprl.Problem.create(
+            "-(" + "+".join(["tau"] * 990) + ")", 1.0, 1.0, 1.0, horizon=10, x0=[0.5], xT=[0.9]
+        ),
+        sprl.ExpressionError,
+        "nested more than",
+    ),
+    "interval 1e300": (
+        lambda: sprl.rows_from_samples(np.arange(101) * 1e-2, np.ones((101, 1)), np.ones(101), interval=1e300),
+        sprl.InvalidArgumentError,
+        "interval",
+    ),
+    "a table whose spline overflows": (
+        lambda: sprl.Problem.create(
+            {"tau": [0.0, 1.0], "values": [[[-1e308]], [[1e308]]]}, 1.0, 1.0, 1.0, horizon=10, x0=[0.5], xT=[0.9]
+        ),
+        sprl.NonFiniteError,
+        "overflows",
+    ),
+    "atol < 0": (lambda: sprl.solve_exact(P, method="solve_ivp", atol=-1.0), sprl.InvalidArgumentError, "atol"),
+    "rtol a string": (lambda: sprl.solve_exact(P, method="solve_ivp", rtol="a"), sprl.InvalidArgumentError, "rtol"),
+    "rtol NaN": (lambda: sprl.solve_exact(P, method="solve_ivp", rtol=float("nan")), sprl.InvalidArgumentError, "rtol"),
+    "gains of one": (lambda: sprl.solve_exact(P, gains=(1,)), sprl.InvalidArgumentError, "gains"),
+    "replan_every 2**70": (lambda: sprl.Replanned(replan_every=2**70), sprl.InvalidArgumentError, "replan_every"),
+    "compare swapped": (
+        lambda: sprl.compare(sprl.solve_exact(P), sprl.simulate_composite(P, sprl.CompositeGains.from_problem(P))),
+        sprl.InvalidArgumentError,
+        "ClosedLoop and an ExactSolution",
+    ),
+    "compare of two problems": (
+        lambda: sprl.compare(
+            sprl.simulate_composite(P, sprl.CompositeGains.from_problem(P)),
+            sprl.solve_exact(sprl.paper_example(epsilon=0.2)),
+        ),
+        sprl.InvalidArgumentError,
+        "not of the same problem",
+    ),
+    "from_regulators of arrays": (
+        lambda: sprl.CompositeGains.from_regulators(np.eye(1), np.eye(1)),
+        sprl.InvalidArgumentError,
+        "sprl.Regulator",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", BAD_CALLS)
+def test_bad_inputs_found_adversarially_are_typed_errors(case):
+    call, error, words = BAD_CALLS[case]
+    with pytest.raises(error, match=words):
+        call()

@@ -199,3 +199,17 @@ def test_a_default_user_gets_gains_under_noise(plant):
             err = np.abs(reg.K - K).max() / np.abs(K).max()
             assert err <= reg.error_estimate.total <= sprl.LearningOptions().max_error, (sigma, seed, err)
             assert err <= bound, (sigma, seed, err)
+
+
+@pytest.mark.parametrize("sigma", [1e2, 1e4])
+def test_rows_whose_noise_swamps_the_signal_are_refused_not_learned(sigma):
+    # Found by an adversarial pass: at 1e4 times the state a 16-row fit gave K = -1.0 (true 0.414) with an
+    # estimate of 5.7e-3, accepted at the default max_error; the estimate shrank as the noise grew.
+    p = sprl.paper_example(epsilon=0.1)
+    with pytest.raises(sprl.AssumptionError, match="measurement noise.*at least their signal"):
+        sprl.learn_regulators(p, sprl.LearningOptions(measurement_noise=sigma, max_error=np.inf))
+    # The same from a record (x far below its noise), through the recorded path.
+    ep = sprl.explore(p, sprl.LearningOptions(), t1=10.0)
+    x = ep.x + sigma * np.random.default_rng(0).normal(size=ep.x.shape)
+    with pytest.raises(sprl.AssumptionError, match="at least their signal"):
+        sprl.learn_from_recorded(ep.t, x, ep.u, Q=[[1.0]], R=[[1.0]], options=sprl.LearningOptions(max_error=np.inf))

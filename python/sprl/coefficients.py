@@ -64,7 +64,13 @@ def _spline(tau: np.ndarray, values: np.ndarray, name: str, kind: str = "cubic")
     if kind == "cubic":
         from scipy.interpolate import CubicSpline  # on first use: it is most of `import sprl`'s time
 
-        spline = CubicSpline(tau, values, axis=0, bc_type="natural" if tau.size < 4 else "not-a-knot")
+        with np.errstate(over="ignore", invalid="ignore"):
+            try:
+                spline = CubicSpline(tau, values, axis=0, bc_type="natural" if tau.size < 4 else "not-a-knot")
+            except ValueError:  # finite values whose slopes overflow (±1e308 a knot apart)
+                spline = None
+        if spline is None or not np.all(np.isfinite(spline.c)):
+            raise NonFiniteError(f"{name}: the table's cubic spline overflows (values too large for their spacing)")
         return Coefficient.piecewise_cubic(spline.x, spline.c)
     # Piecewise polynomials in the core's layout: c[k, i] multiplies (τ - τ_i)^(3 - k).
     c = np.zeros((4, tau.size - 1) + values.shape[1:])

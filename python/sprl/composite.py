@@ -132,8 +132,9 @@ class Replanned(Form):
     stop_before: float | None = None
 
     def __post_init__(self):
-        if isinstance(self.replan_every, bool) or not isinstance(self.replan_every, int) or self.replan_every < 1:
-            raise InvalidArgumentError(f"replan_every must be an integer >= 1, got {self.replan_every!r}")
+        every = self.replan_every
+        if isinstance(every, bool) or not isinstance(every, int) or not 1 <= every <= 2**62:
+            raise InvalidArgumentError(f"replan_every must be an integer from 1 to 2**62, got {self.replan_every!r}")
 
     def _options(self) -> dict:
         stop = None if self.stop_before is None else float(self.stop_before)
@@ -223,6 +224,14 @@ class CompositeGains:
 
     @classmethod
     def from_regulators(cls, initial: Regulator, terminal: Regulator, *, source: str = "model") -> CompositeGains:
+        """The composite of the model's two :class:`sprl.Regulator` (:func:`sprl.initial_regulator`,
+        :func:`sprl.terminal_regulator`): their gains and forward-time closed loops."""
+        for name, reg in (("initial", initial), ("terminal", terminal)):
+            if not isinstance(reg, Regulator):
+                raise InvalidArgumentError(
+                    f"from_regulators takes two sprl.Regulator (from initial_regulator and terminal_regulator); "
+                    f"the {name} one is {type(reg).__name__}"
+                )
         return cls(initial.K, terminal.K, initial.closed_loop, terminal.closed_loop, source)
 
     @classmethod
@@ -450,6 +459,16 @@ def compare(run: ClosedLoop, exact: ExactSolution) -> Metrics:
     >>> f"{m.relative_cost_gap:.1e}"
     '3.8e-03'
     """
+    if not isinstance(run, ClosedLoop) or not isinstance(exact, ExactSolution):
+        raise InvalidArgumentError(
+            f"compare(run, exact) takes a ClosedLoop and an ExactSolution, got {type(run).__name__} and "
+            f"{type(exact).__name__}"
+        )
+    if run.x.shape[1] != exact.x.shape[1] or not np.isclose(run.t[-1], exact.t[-1], rtol=1e-12, atol=0.0):
+        raise InvalidArgumentError(
+            f"compare: the closed loop ({run.x.shape[1]} states to t = {run.t[-1]:g}) and the exact solution "
+            f"({exact.x.shape[1]} states to T = {exact.t[-1]:g}) are not of the same problem"
+        )
     xs, _, us = exact.at(run.t)
     return Metrics(
         run.cost,

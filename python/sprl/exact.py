@@ -173,6 +173,13 @@ def solve_exact(
     ((2001, 1), 1.165539, True)
     """
     points = as_number(points, "points", low=2, high=MAX_POINTS, integer=True)
+    rtol = as_number(rtol, "rtol", low=0.0, high=1.0, low_open=True)
+    atol = as_number(atol, "atol", low=0.0, low_open=True)
+    if gains is not None and not (isinstance(gains, (tuple, list)) and len(gains) == 2):
+        raise InvalidArgumentError(
+            "gains must be the pair (K_a, K_b) of gain matrices (e.g. (initial_regulator(p).K, "
+            f"terminal_regulator(p).K)), got {type(gains).__name__}"
+        )
     if method not in METHODS:
         raise InvalidArgumentError(f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}")
     if method == "auto":

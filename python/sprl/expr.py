@@ -15,11 +15,15 @@ import numpy as np
 
 from .errors import ExpressionError
 
-__all__ = ["compile_expression", "MAX_EXPRESSION_LENGTH", "MAX_EXPONENT"]
+__all__ = ["compile_expression", "MAX_EXPRESSION_LENGTH", "MAX_EXPONENT", "MAX_DEPTH"]
 
 MAX_EXPRESSION_LENGTH = 10_000
 #: Largest constant exponent accepted; larger ones are refused before evaluation.
 MAX_EXPONENT = 64.0
+
+#: Deepest expression tree accepted: the checks and the evaluation recurse once per level, and a caller's
+#: own stack sits below them (a 990-term sum checked, then raised RecursionError when evaluated).
+MAX_DEPTH = 200
 
 _FUNCTIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "sin": np.sin,
@@ -108,6 +112,16 @@ def _check(source: str, node: ast.AST, variable: str = "tau") -> None:
         raise _fail(source, node, f"{type(node).__name__} is not allowed", variable)
 
 
+def _depth(tree: ast.AST) -> int:
+    """The tree's depth, without recursion (so it is safe on any tree the parser returns)."""
+    deepest, stack = 0, [(tree, 1)]
+    while stack:
+        node, level = stack.pop()
+        deepest = max(deepest, level)
+        stack.extend((child, level + 1) for child in ast.iter_child_nodes(node))
+    return deepest
+
+
 def _evaluate(node: ast.AST, tau: np.ndarray):
     if isinstance(node, ast.Expression):
         return _evaluate(node.body, tau)
@@ -170,6 +184,11 @@ def compile_expression(source: str, *, variable: str = "tau") -> Callable[[np.nd
         raise ExpressionError(f"expression {source[:80]!r} cannot be parsed: {exc}. {_allowed(variable)}") from None
     if variable not in ("tau", "t"):
         raise ExpressionError(f"the expression variable must be 'tau' or 't', got {variable!r}")
+    if _depth(tree) > MAX_DEPTH:
+        raise ExpressionError(
+            f"expression {source[:80]!r} is nested more than {MAX_DEPTH} levels deep (a long chain of + or * "
+            "nests one level per term); simplify it, or use a coefficient table"
+        )
     try:
         _check(source.strip(), tree, variable)
     except RecursionError:

@@ -240,7 +240,8 @@ def rows_from_samples(t, x, u, *, interval: float | None = None, estimator: str 
             f"above the tolerance {tol:.2e} (1e-6 h plus the timestamps' rounding); resample them first"
         )
     if interval is not None:
-        interval = as_number(interval, "interval", low=0.0, low_open=True)
+        # At most the record's span (one row): a longer one would overflow the steps per row.
+        interval = as_number(interval, "interval", low=0.0, low_open=True, high=float(t[-1] - t[0]))
     per = 2 if interval is None else int(round(interval / h))
     if per < 2 or per % 2 or abs(per * h - (interval or 2 * h)) > 1e-6 * h:
         raise InvalidArgumentError(

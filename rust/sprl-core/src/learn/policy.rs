@@ -203,6 +203,7 @@ pub fn learn_regulator(
     opts: &LearnOptions,
 ) -> Result<Learning> {
     opts.validate()?;
+    check_signal(rows)?;
     let max_rows = match opts.window {
         WindowChoice::Fixed(length) => {
             let have = rows_within(rows, length);
@@ -331,6 +332,24 @@ pub fn learn_regulator(
     crate::interrupt::poll()?;
     let rates = super::pair_rates(&data);
     Ok(Learning { best, alternatives, trials, initial_gain, initial_gain_source, rates })
+}
+
+/// Rows whose measurement noise is at least their signal in some product `x_i x_j` (the least-squares bias
+/// predicted from the noise is unbounded, [`crate::explore::SampledBy::ls_bias`]) identify nothing, and no
+/// estimate of them is evidence: at 1e4 times the paper example's state a 16-row fit gave K = −1.0 (true
+/// 0.414) with an estimate of 5.7e-3, each fit's first-order error propagation being blind to it.
+fn check_signal(rows: &Rows) -> Result<()> {
+    let Some(s) = rows.sampled.as_ref().filter(|s| !s.ls_bias.is_finite()) else { return Ok(()) };
+    let sigma = s.noise.iter().copied().fold(0.0f64, f64::max);
+    Err(SprlError::Assumption {
+        what: "measurement noise".into(),
+        detail: format!(
+            "the rows' estimated noise (σ up to {sigma:.3e}) is at least their signal: some product x_i x_j \
+             changes over a row by no more than its noise, so no estimator can identify the plant from them; \
+             excite the plant more (a larger exploration amplitude), use a longer interval, or measure with \
+             less noise"
+        ),
+    })
 }
 
 /// Why the `gain` chosen could not be had: the last failure of its own estimator's trials (policy
