@@ -168,8 +168,8 @@ pub fn collect(plant: &Plant, exploration: &Exploration, x0: &[f64], sampling: &
     let (n, m) = (plant.states(), plant.inputs());
     check_vector("x0", x0, n)?;
     check_matrix("K0", &exploration.k0, m, n)?;
-    let (sampling, simulated) = step_control(plant, exploration, sampling)?;
-    // No window can help when even as many rows as policy iteration has unknowns do not fit.
+    // No window can help when even as many rows as policy iteration has unknowns do not fit; known from
+    // n and m alone, so before the step control's eigenvalues (O(n³): 50 s at n = 5000).
     let unknowns = vech_len(n) + n * m;
     check_memory_of(
         rows_bytes(n, m, unknowns) * 2.0,
@@ -177,6 +177,7 @@ pub fn collect(plant: &Plant, exploration: &Exploration, x0: &[f64], sampling: &
         "plant",
         "no window fits; reduce the plant's order",
     )?;
+    let (sampling, simulated) = step_control(plant, exploration, sampling)?;
     check_memory(rows_bytes(n, m, sampling.intervals) * 2.0, "the episode's rows (and their half-step twin)")?;
     let transient = simulated.transient;
     let mut rows = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &sampling, transient))?;
