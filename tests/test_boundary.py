@@ -308,6 +308,11 @@ BAD_CALLS = {
         sprl.InvalidArgumentError,
         "not of the same problem",
     ),
+    "max_frequency below the default min_frequency": (
+        lambda: sprl.LearningOptions(max_frequency=1e-9),
+        sprl.InvalidArgumentError,
+        "raise max_frequency or lower min_frequency",
+    ),
     "from_regulators of arrays": (
         lambda: sprl.CompositeGains.from_regulators(np.eye(1), np.eye(1)),
         sprl.InvalidArgumentError,

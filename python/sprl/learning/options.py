@@ -215,8 +215,14 @@ class LearningOptions:
             bad("amplitude and max_frequency must be >= 0")
         if self.probe not in PROBES:
             bad(f"probe must be one of {', '.join(map(repr, PROBES))}, got {self.probe!r}")
-        if not (_is_real(self.min_frequency) and 0 < self.min_frequency <= self.max_frequency):
-            bad(f"min_frequency must be a number in (0, max_frequency], got {self.min_frequency!r}")
+        if not (_is_real(self.min_frequency) and self.min_frequency > 0):
+            bad(f"min_frequency must be a number > 0, got {self.min_frequency!r}")
+        if self.min_frequency > self.max_frequency:
+            # Either may be the one to change: the default min_frequency is 0.1 rad/s.
+            bad(
+                f"the probe band is empty: min_frequency = {self.min_frequency:g} exceeds max_frequency = "
+                f"{self.max_frequency:g} rad/s; raise max_frequency or lower min_frequency"
+            )
         if self.gain not in GAINS:
             bad(f"gain must be one of {', '.join(map(repr, GAINS))}, got {self.gain!r}")
         if self.estimator not in ESTIMATORS:
