@@ -213,3 +213,8 @@ def test_rows_whose_noise_swamps_the_signal_are_refused_not_learned(sigma):
     x = ep.x + sigma * np.random.default_rng(0).normal(size=ep.x.shape)
     with pytest.raises(sprl.AssumptionError, match="at least their signal"):
         sprl.learn_from_recorded(ep.t, x, ep.u, Q=[[1.0]], R=[[1.0]], options=sprl.LearningOptions(max_error=np.inf))
+
+    # A state that never moves has no signal and no noise: the rank test names it, not the noise check.
+    dead = np.hstack([ep.x, np.zeros_like(ep.x)])
+    with pytest.raises(sprl.ExcitationError, match=r"never leave x\[1\] = 0"):
+        sprl.learn_from_recorded(ep.t, dead, ep.u, Q=np.eye(2), R=[[1.0]])

@@ -277,7 +277,18 @@ fn errors_in_variables_bias(n: usize, x: &[f64], boundaries: &[usize], sigma: &[
             *p += d * d;
         }
     }
-    noise.iter().zip(&power).map(|(&v, &p)| if p > v { v / (p - v) } else { f64::INFINITY }).fold(0.0, f64::max)
+    // A product without noise has no bias, whatever its power (a state that never moves is the rank
+    // tests' to name, not the noise's).
+    let bias = |(&v, &p): (&f64, &f64)| {
+        if v == 0.0 {
+            0.0
+        } else if p > v {
+            v / (p - v)
+        } else {
+            f64::INFINITY
+        }
+    };
+    noise.iter().zip(&power).map(bias).fold(0.0, f64::max)
 }
 
 /// Rows of `per` sample steps each from `k` uniform samples `x` (k × n) and
