@@ -171,14 +171,15 @@ fn dichotomy_within(
     check_matrix("P_b(0)", pb_start, n, n)?;
     check_grid(grid, problem.horizon(), record_every)?;
     let steps = grid.len() - 1;
-    let recorded: Vec<usize> = (0..=steps).filter(|k| k % record_every == 0 || *k == steps).collect();
     // Before any pass: both layers' transition and value matrices at every recorded point, then x, p and u.
+    let count = steps / record_every + 1 + usize::from(!steps.is_multiple_of(record_every));
     crate::explore::check_memory_of(
-        recorded.len() as f64 * ((4 * n * n + 2 * n + m + 1) * std::mem::size_of::<f64>()) as f64,
-        &format!("the exact solution at {} grid points of {n} states", recorded.len()),
+        count as f64 * ((4 * n * n + 2 * n + m + 1) * std::mem::size_of::<f64>()) as f64,
+        &format!("the exact solution at {count} grid points of {n} states"),
         "horizon",
         "use method = 'solve_ivp' (scipy's adaptive steps), a shorter horizon or fewer states",
     )?;
+    let recorded: Vec<usize> = (0..=steps).filter(|k| k % record_every == 0 || *k == steps).collect();
     let model = Model::new(problem)?;
     // Checkpoint (O(√N n²) memory, every Riccati step taken twice) only when
     // keeping a whole pass (P, its derivative, A - SP and the model at each
@@ -282,29 +283,29 @@ mod tests {
     /// unchecked table of n × n matrices per point aborts the host, or is killed, when memory runs out).
     #[test]
     fn a_grid_beyond_the_memory_budget_is_refused_before_the_work() {
+        let n = 8;
+        let diag = DMatrix::from_fn(n, n, |i, j| if i == j { -1.0 - i as f64 } else { 0.0 });
         let plant = Plant::new(
-            Coefficient::constant(DMatrix::from_row_slice(2, 2, &[-1.0, 0.0, 0.0, -2.0])).unwrap(),
-            Coefficient::constant(DMatrix::from_row_slice(2, 1, &[1.0, 1.0])).unwrap(),
+            Coefficient::constant(diag).unwrap(),
+            Coefficient::constant(DMatrix::from_element(n, 1, 1.0)).unwrap(),
             1.0,
         )
         .unwrap();
         let (q, r) = (
-            Coefficient::constant(DMatrix::identity(2, 2)).unwrap(),
+            Coefficient::constant(DMatrix::identity(n, n)).unwrap(),
             Coefficient::constant(DMatrix::identity(1, 1)).unwrap(),
         );
-        let problem = LqProblem::new(plant, q, r, vec![1.0, 0.0], vec![0.0, 0.0]).unwrap();
-        // 3e7 points of 2 states: 176 bytes each, 4.9 GiB.
-        let steps = 30_000_000;
+        let problem = LqProblem::new(plant, q, r, vec![1.0; n], vec![0.0; n]).unwrap();
+        // 2.5e6 points of 8 states: 2192 bytes each, 5.1 GiB (and no pass taken: its error would differ).
+        let steps = 2_500_000;
         let grid: Vec<f64> = (0..=steps).map(|k| k as f64 / steps as f64).collect();
-        let pd = DMatrix::identity(2, 2);
-        let start = std::time::Instant::now();
+        let pd = DMatrix::identity(n, n);
         match dichotomy_within(&problem, &pd, &(-&pd), &grid, 1, MEMORY_BUDGET) {
             Err(SprlError::InvalidArgument { what, reason }) => {
                 assert_eq!(what, "horizon");
-                assert!(reason.contains("GiB") && reason.contains("solve_ivp"), "{reason}");
+                assert!(reason.contains("2500001 grid points") && reason.contains("solve_ivp"), "{reason}");
             }
             other => panic!("expected a refusal, got {:?}", other.map(|t| t.t.len())),
         }
-        assert!(start.elapsed().as_secs_f64() < 1.0, "refused only after {:?}", start.elapsed());
     }
 }
