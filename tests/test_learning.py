@@ -338,6 +338,23 @@ def test_one_regulator_is_delivered_when_the_other_cannot_be():
     assert full.complete and rel(full.Kb, terminal_regulator(p).K) <= full.terminal.error_estimate.total
 
 
+def test_a_kept_error_does_not_hold_its_episode():
+    # A failed side's error is kept (a partial result; the growth round after it): its traceback's frames
+    # held the episode, 1.2 GB at n = 40 (a second round peaked at 5.9 GB instead of 2.3 GB).
+    import gc
+
+    from sprl import Episode
+
+    res = learn_regulators(drifting_end(), LearningOptions(max_error=1e-6, max_growth=1))
+    assert isinstance(res.terminal_error, AccuracyError)
+    try:
+        learn_regulators(drifting_end(), LearningOptions(max_error=1e-16, max_growth=0))
+    except AccuracyError as exc:
+        kept = exc
+    gc.collect()
+    assert kept is not None and [o for o in gc.get_objects() if isinstance(o, Episode)] == []
+
+
 def test_both_regulators_failing_raises_one_error_naming_both():
     p = drifting_end()
     with pytest.raises(AccuracyError) as info:

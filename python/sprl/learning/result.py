@@ -219,6 +219,10 @@ def learn_sides(learners: dict) -> tuple[dict, dict]:
         except LEARNING_ERRORS as exc:
             if exc.args and isinstance(exc.args[0], str):
                 exc.args = (f"{side} regulator: {exc.args[0]}", *exc.args[1:])
+            # The traceback's frames (and their callers', through f_back) hold the episode, 1.2 GB at n = 40:
+            # a kept error (a partial result, the growth round after) must not pin its data. The message is
+            # the error's content; raising it again gives the new raise's traceback.
+            exc.__traceback__ = None
             failed[side] = exc
     return learned, failed
 
