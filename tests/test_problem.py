@@ -80,3 +80,44 @@ def test_validation_errors():
     # Not stabilizable: an unstable mode the input cannot reach.
     with pytest.raises(AssumptionError, match="stabilizable"):
         Problem.create([[1.0, 0.0], [0.0, -1.0]], [[0.0], [1.0]], np.eye(2), [[1.0]], horizon=5, x0=[1, 1], xT=[0, 0])
+
+
+def _pbh_every_eigenvalue(A, B, rtol=1e-9):
+    """The PBH test at every eigenvalue with Re λ >= 0 (the O(n⁴) form check_stabilizable prunes)."""
+    n = A.shape[0]
+    for lam in np.linalg.eigvals(A):
+        if lam.real >= -rtol * max(1.0, abs(lam)):
+            s = np.linalg.svd(np.hstack([A - lam * np.eye(n), B]), compute_uv=False)
+            if s[-1] <= rtol * max(s[0], 1.0):
+                return complex(lam)
+    return None
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_pruned_pbh_test_decides_as_the_full_one(seed):
+    # A pair with k modes the input cannot move (stable or not, some repeated), hidden by a random rotation;
+    # check_stabilizable tests only the staircase's candidates and must refuse exactly when the full test
+    # does, naming one of the full test's eigenvalues (to the 6 digits it prints).
+    from sprl.riccati import check_stabilizable
+
+    rng = np.random.default_rng(seed)
+    n, m = int(rng.integers(2, 13)), int(rng.integers(1, 4))
+    k = int(rng.integers(0, n))
+    reached = n - k
+    A = np.zeros((n, n))
+    A[:reached, :reached] = rng.standard_normal((reached, reached))
+    A[:reached, reached:] = rng.standard_normal((reached, k))
+    hidden = rng.choice([-2.0, -0.5, 0.0, 0.7, 1.5], size=k)
+    A[reached:, reached:] = np.diag(hidden) + np.triu(rng.standard_normal((k, k)), 1) * (seed % 2)
+    B = np.vstack([rng.standard_normal((reached, m)), np.zeros((k, m))])
+    U = np.linalg.qr(rng.standard_normal((n, n)))[0]
+    A, B = U @ A @ U.T, U @ B
+    refused = _pbh_every_eigenvalue(A, B)
+    if refused is None:
+        check_stabilizable(A, B, "the pair")
+    else:
+        with pytest.raises(AssumptionError, match="not stabilizable") as info:
+            check_stabilizable(A, B, "the pair")
+        named = complex(str(info.value).split("eigenvalue ")[1].split(" cannot")[0])
+        unstable = [lam for lam in np.linalg.eigvals(A) if lam.real >= -1e-9 * max(1.0, abs(lam))]
+        assert min(abs(named - lam) for lam in unstable) <= 1e-5 * max(1.0, abs(named))

@@ -167,7 +167,8 @@ class Problem:
         return hamiltonian(*self.at(tau))
 
     def _check_assumptions(self) -> None:
-        for tau in (0.0, 1.0):
+        # Constant coefficients: one Hamiltonian (its eigenvalues are 3 s of n = 1000's checks).
+        for tau in (0.0,) if self.is_constant else (0.0, 1.0):
             check_hamiltonian(self.hamiltonian(tau), tau)
         A0, B0, _, _ = self.at(0.0)
         A1, B1, _, _ = self.at(1.0)

@@ -185,18 +185,63 @@ def check_hamiltonian(H: np.ndarray, tau: float, *, rtol: float = 1e-9) -> None:
 
 
 def check_stabilizable(A: np.ndarray, B: np.ndarray, what: str, *, rtol: float = 1e-9) -> None:
-    """PBH test: ``rank[A - λI, B] = n`` for every eigenvalue with Re λ >= 0."""
+    """PBH test: ``rank[A - λI, B] = n`` for every eigenvalue with Re λ >= 0.
+
+    An SVD per eigenvalue is O(n⁴) when most are unstable (the terminal pair of a stable plant: 10 s at
+    n = 300), so the test runs only at the eigenvalues that a staircase reduction (orthogonal, O(n³))
+    leaves outside the controllable subspace, with a rank tolerance looser than the test's: those
+    candidates contain every mode the test can refuse, and the test itself is unchanged."""
     n = A.shape[0]
     try:
         eigenvalues = np.linalg.eigvals(A)
     except np.linalg.LinAlgError:
         raise AssumptionError(f"{what}: A cannot be decomposed (its entries overflow); rescale A or B") from None
-    for lam in eigenvalues:
-        if lam.real >= -rtol * max(1.0, abs(lam)):
-            M = np.hstack([A - lam * np.eye(n), B])
-            s = np.linalg.svd(M, compute_uv=False)
-            if s[-1] <= rtol * max(s[0], 1.0):
-                raise AssumptionError(
-                    f"{what} is not stabilizable: the mode at eigenvalue {complex(lam):.6g} cannot be "
-                    "moved by the input. Change B or the coefficients"
-                )
+    unstable = eigenvalues[eigenvalues.real >= -rtol * np.maximum(1.0, np.abs(eigenvalues))]
+    if unstable.size == 0:
+        return
+    block = _uncontrollable_block(A, B, STAIRCASE_RTOL)
+    if block.shape[0] == 0:
+        return
+    # The block's eigenvalues are A's to the size of the couplings the reduction dropped: test A's own
+    # eigenvalues nearest to them.
+    candidates = {int(np.argmin(np.abs(unstable - mu))) for mu in np.linalg.eigvals(block)}
+    for lam in unstable[sorted(candidates)]:
+        M = np.hstack([A - lam * np.eye(n), B])
+        s = np.linalg.svd(M, compute_uv=False)
+        if s[-1] <= rtol * max(s[0], 1.0):
+            raise AssumptionError(
+                f"{what} is not stabilizable: the mode at eigenvalue {complex(lam):.6g} cannot be "
+                "moved by the input. Change B or the coefficients"
+            )
+
+
+#: The staircase's rank tolerance, relative to ``max(‖[A, B]‖_F, 1)``: looser than the PBH test's 1e-9, so
+#: that every mode the test refuses is among its candidates (a weakly moved mode only costs an SVD).
+STAIRCASE_RTOL = 1e-6
+
+
+def _uncontrollable_block(A: np.ndarray, B: np.ndarray, rtol: float) -> np.ndarray:
+    """The trailing block of the staircase form ``U'AU``, ``U'B`` (Van Dooren's reduction with pivoted
+    Householder QR): its eigenvalues are the modes the input does not move, to the couplings below
+    ``rtol · max(‖[A, B]‖_F, 1)`` that the rank decisions dropped; an empty block when (A, B) is controllable."""
+    from scipy.linalg import lapack, qr
+
+    n = A.shape[0]
+    tol = rtol * max(float(np.linalg.norm(np.hstack([A, B]))), 1.0)
+    A = np.array(A, dtype=float, order="F")
+    inputs, k = np.array(B, dtype=float), 0
+    while k < n:
+        (raw, tau), R, _ = qr(inputs, mode="raw", pivoting=True)
+        diag = np.abs(np.diag(R)) if R.size else np.zeros(0)
+        r = int(np.sum(diag > tol))
+        if r == 0:
+            break
+        # Rotate the states k: by Q (rows by Q', columns by Q) with the reflectors, O(n (n - k) r).
+        lwork = 64 * n
+        raw = raw[:, : tau.size]
+        A[k:, :] = lapack.dormqr("L", "T", raw, tau, A[k:, :], lwork)[0]
+        A[:, k:] = lapack.dormqr("R", "N", raw, tau, A[:, k:], lwork)[0]
+        if k + r >= n:
+            return np.zeros((0, 0))
+        inputs, k = A[k + r :, k : k + r], k + r
+    return A[k:, k:]
