@@ -43,6 +43,13 @@ CAPS = {
         ),
         "GiB",
     ),
+    # Each evaluation costs a term per degree, in every RK4 stage: 1e6 terms made a closed loop take 27 s.
+    "polynomial degree <= 1000": (
+        lambda: sprl.Problem.create(
+            {"polynomial": [[[-1.0]]] + [[[1e-9]]] * 1001}, 1.0, 1.0, 1.0, horizon=10.0, x0=[0.5], xT=[0.9]
+        ),
+        "degree 1001",
+    ),
     "closed-loop steps <= 1e8": (
         lambda: sprl.simulate_composite(
             sprl.paper_example(epsilon=0.1), paper_gains(sprl.paper_example(epsilon=0.1)), step=1e-8

@@ -5,7 +5,7 @@ Any of these is accepted wherever sprl takes a coefficient:
 * a constant array (scalar, vector as a column, or matrix);
 * a Python callable ``f(tau) -> array`` (tabulated on :data:`DEFAULT_GRID`);
 * an expression string (see :mod:`sprl.expr`), tabulated on the same grid;
-* ``{"polynomial": [C0, C1, ...]}`` for ``Σ C_k τ^k``, evaluated exactly in Rust;
+* ``{"polynomial": [C0, C1, ...]}`` for ``Σ C_k τ^k`` (degree at most 1000), evaluated exactly in Rust;
 * ``{"tau": [...], "values": [...]}``, a user table.
 
 Callables, expressions and tables are turned into a not-a-knot cubic spline

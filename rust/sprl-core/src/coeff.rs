@@ -22,6 +22,11 @@ pub enum Coefficient {
     },
 }
 
+/// Highest degree of a polynomial coefficient: every evaluation (each RK4 stage) costs a term per degree,
+/// and in monomials on [0, 1] digits are lost to rounding long before (a 1e5-term polynomial made an exact
+/// solve take 5.7 s, a closed loop 27 s at 1e6 terms).
+pub const MAX_POLYNOMIAL_DEGREE: usize = 1000;
+
 impl Coefficient {
     /// A validated polynomial coefficient.
     pub fn polynomial(terms: Vec<DMatrix<f64>>) -> Result<Self> {
@@ -29,6 +34,17 @@ impl Coefficient {
             what: "polynomial coefficient".into(),
             reason: "needs at least one term".into(),
         })?;
+        if terms.len() > MAX_POLYNOMIAL_DEGREE + 1 {
+            return Err(SprlError::InvalidArgument {
+                what: "polynomial coefficient".into(),
+                reason: format!(
+                    "has {} terms (degree {}), beyond the highest degree {MAX_POLYNOMIAL_DEGREE}; use a lower \
+                     degree, or a table {{'tau', 'values'}} of the same function",
+                    terms.len(),
+                    terms.len() - 1
+                ),
+            });
+        }
         let shape = first.shape();
         for (k, t) in terms.iter().enumerate() {
             if t.shape() != shape {
@@ -212,6 +228,19 @@ fn piece(breaks: &[f64], tau: f64) -> (usize, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_polynomial_beyond_the_highest_degree_is_refused() {
+        let term = || DMatrix::from_element(1, 1, 1e-3);
+        assert!(Coefficient::polynomial(vec![term(); MAX_POLYNOMIAL_DEGREE + 1]).is_ok());
+        match Coefficient::polynomial(vec![term(); MAX_POLYNOMIAL_DEGREE + 2]) {
+            Err(SprlError::InvalidArgument { what, reason }) => {
+                assert_eq!(what, "polynomial coefficient");
+                assert!(reason.contains("degree 1001"), "{reason}");
+            }
+            other => panic!("expected InvalidArgument, got {other:?}"),
+        }
+    }
 
     #[test]
     fn polynomial_horner_matches_direct_sum() {
