@@ -51,7 +51,11 @@ def test_core_third_order_gain_matches_are(third_order):
     A, B = third_order
     p = lti(A, B, x0=[0, 0, 0])
     ep = explore(p, LearningOptions(), t1=5.0)
-    res = learn_regulator(ep, Q=np.eye(3), R=np.eye(1), initial_gain=np.zeros((1, 3)))
+    # Policy iteration's own gain and diagnostics (at the default gain = "auto" the windows past the point
+    # where it trails certainty equivalence hopelessly fit CE alone, with the pair's rank).
+    res = learn_regulator(
+        ep, Q=np.eye(3), R=np.eye(1), initial_gain=np.zeros((1, 3)), options=LearningOptions(gain="pi")
+    )
     # Integrals are exact RK4 states: the gain matches the ARE to 1e-7 relative (issue 2).
     assert rel(res.K, are_gain(A, B, np.eye(3), np.eye(1))) < 1e-7
     # Full rank: n(n+1)/2 + mn = 9 unknowns, twice that with the drift model.
@@ -195,7 +199,13 @@ def test_auto_window_reports_its_length_and_trials(third_order):
     other = [t.estimate.total for t in trials if t.estimate is not None and t.drift != reg.drift]
     assert reg.error_estimate.total == min(own)
     assert not other or reg.drift or reg.error_estimate.total < 0.25 * min(other)
-    assert {"pi", "ce"} == set(reg.alternatives) and reg.gain in ("pi", "ce")
+    # Both estimators on the chosen window, unless policy iteration trailed hopelessly (1e4 times the best CE
+    # estimate on an earlier window of its own, its second or later) and the longer windows fitted CE alone.
+    assert reg.gain in reg.alternatives and set(reg.alternatives) <= {"pi", "ce"}
+    if "pi" not in reg.alternatives:
+        pi = [t for t in trials if t.gain == "pi" and t.drift == reg.drift and t.estimate is not None]
+        best_ce = min(t.estimate.total for t in trials if t.gain == "ce" and t.drift == reg.drift)
+        assert len(pi) >= 2 and pi[-1].rows < reg.rows and pi[-1].estimate.total > 1e4 * best_ce
     assert 0 < res.initial.window <= p.horizon / 2
     assert rel(res.Ka, initial_regulator(p).K) < 1e-7
 

@@ -140,8 +140,10 @@ class LearnedRegulator(Tabular):
         equivalence (for ``"ce"``, ``condition``, ``k_std_error`` and
         ``relative_residual`` are the pair regression's).
     alternatives : dict
-        Both estimators' :class:`ErrorEstimate` on the returned window and
-        drift model, ``{"pi": ..., "ce": ...}``.
+        Each estimator's :class:`ErrorEstimate` on the returned window and
+        drift model, ``{"pi": ..., "ce": ...}``; CE's alone on a window where
+        policy iteration was not fitted (too short for it, or after it trailed
+        CE's estimate by ``1e4``: its estimates are then in ``trials``).
     rates : PairRates or None
         The pair and its drift rates at the endpoint with their bounds (the learned second-order
         composite's data); None when no window identifies a quadratic drift model.

@@ -80,7 +80,17 @@ pub struct FitOptions {
     /// The drift order across the window: 0 the frozen model, 1 a linear
     /// drift of A and B (see `regressor.rs`).
     pub order: usize,
+    /// In [`fit_windows`], policy iteration is no longer fitted once, on its second window or later, its
+    /// estimate exceeds this many times the best certainty-equivalent one (infinite: always fitted).
+    pub pi_hopeless: f64,
 }
+
+/// [`FitOptions::pi_hopeless`] when certainty equivalence may stand in: policy iteration's regression is
+/// quadratic in the state (n(n+1)/2 + nm unknowns per drift order, against n + m), so on a long window it is
+/// most of the search (n = 20: 660 columns against 30), and once it trails by this factor the windows left
+/// cannot close the gap. Measured on the windows after PI's second: it gained at most 35× in the three
+/// doublings to 10 000 rows (n = 10), while trailing by 1e5–1e6 there.
+pub const PI_HOPELESS: f64 = 1e4;
 
 /// What limited the accuracy of a learned gain.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -684,9 +694,11 @@ pub fn auto_sizes(min_rows: usize, max_rows: usize) -> Result<Vec<usize>> {
 /// Algorithm 1 grows its data window the same way, but stops at the rank
 /// condition). A window's halving partner is the previous one when the
 /// sizes double. Windows of fewer than `pi_rows` rows, too few for policy
-/// iteration's estimate, are fitted by certainty equivalence alone. After
-/// each window, `settled` is shown its fits; when it answers true, no longer
-/// window is fitted. Returns every fit and every trial (with its failure).
+/// iteration's estimate, are fitted by certainty equivalence alone, and so are
+/// the windows after policy iteration trails hopelessly
+/// ([`FitOptions::pi_hopeless`]). After
+/// each window, `settled` is shown the previous window's fits and its own;
+/// when it answers true, no longer window is fitted. Returns every fit and every trial (with its failure).
 #[allow(clippy::too_many_arguments)]
 pub fn fit_windows(
     rows: &Rows,
@@ -696,19 +708,28 @@ pub fn fit_windows(
     opts: &FitOptions,
     sizes: &[usize],
     pi_rows: usize,
-    settled: &mut dyn FnMut(&[Learned]) -> bool,
+    settled: &mut dyn FnMut(&[Learned], &[Learned]) -> bool,
 ) -> Result<(Vec<Learned>, Vec<Trial>)> {
     let mut previous: Option<(usize, Result<PiResult>)> = None;
     let (mut fits, mut trials): (Vec<Learned>, Vec<Trial>) = (Vec::new(), Vec::new());
-    // Where the previous window's fits start.
-    let mut last = 0;
+    // Where the last window's fits start, and the one's before it.
+    let (mut before, mut last) = (0, 0);
+    // Policy iteration's windows fitted, its latest estimate, and the best certainty-equivalent one.
+    let (mut pi_windows, mut pi_latest, mut ce_best) = (0usize, f64::INFINITY, f64::INFINITY);
     for &size in sizes {
-        if fits.len() > last && settled(&fits[last..]) {
+        if fits.len() > last && settled(&fits[before..last], &fits[last..]) {
             break;
         }
-        last = fits.len();
+        for l in &fits[last..] {
+            match l.method {
+                Method::PolicyIteration => (pi_windows, pi_latest) = (pi_windows + 1, l.estimate.total),
+                Method::CertaintyEquivalence => ce_best = ce_best.min(l.estimate.total),
+            }
+        }
+        (before, last) = (last, fits.len());
         let window = rows.prefix(size);
-        if window.len() < pi_rows {
+        let hopeless = pi_windows >= 2 && pi_latest > opts.pi_hopeless * ce_best;
+        if window.len() < pi_rows || hopeless {
             let ce = certainty_alone(rows, size, q, r, k0, opts.order);
             trials.push(Trial {
                 rows: window.len(),

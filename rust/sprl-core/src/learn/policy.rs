@@ -27,7 +27,8 @@
 //!   the smallest estimate; with `Drift::Auto` the drift model unless the
 //!   frozen one's estimate is below [`FROZEN_PREFERENCE`] of it.
 use super::accuracy::{
-    accept, auto_sizes, contradicted, distance, fit_windows, FitOptions, Learned, Method, Trial, ROUNDING_FLOOR,
+    accept, auto_sizes, contradicted, distance, fit_windows, FitOptions, Learned, Method, Trial, PI_HOPELESS,
+    ROUNDING_FLOOR,
 };
 use super::excitation::rank_of;
 use super::normalize_columns;
@@ -234,7 +235,9 @@ pub fn learn_regulator(
             // The frozen model could not be chosen (`choose`): skip its windows (issue 21).
             continue;
         }
-        let fit = FitOptions { pi: opts.pi, order };
+        // Certainty equivalence may stand in for a hopeless policy iteration unless PI's gain is asked for.
+        let pi_hopeless = if opts.gain == GainChoice::Pi { f64::INFINITY } else { PI_HOPELESS };
+        let fit = FitOptions { pi: opts.pi, order, pi_hopeless };
         // Policy iteration's doubling windows from the shortest its unknowns fit in (row_margin rows each,
         // in each half), and below it the windows certainty equivalence alone can fit ((n + m)(d + 2)
         // unknowns for its next-order comparison): short windows suit a drifting plant.
@@ -263,7 +266,7 @@ pub fn learn_regulator(
             }
         };
         let noisy = data.instruments.is_some();
-        let mut settles = |latest: &[Learned]| settled(&fits, latest, opts, noisy);
+        let mut settles = |before: &[Learned], latest: &[Learned]| settled(&fits, before, latest, opts, noisy);
         let (found, tried) = fit_windows(&data, q, r, &k_start, &fit, &sizes, pi_rows, &mut settles)?;
         let before = trials.len();
         trials.extend(tried);
@@ -558,27 +561,63 @@ fn raise(learned: &mut Learned, arbiters: &[Arbiter], noisy: bool) {
 }
 
 /// Whether a window's fits `latest` settle the choice within their drift
-/// model, so that no longer window need be fitted (issue 21): one of them, of
-/// an allowed method, stable and checked as [`reconcile`] will check it, has
-/// an estimate at [`ROUNDING_FLOOR`] within `max_error`. No estimate is below
-/// the floor, a tie goes to the shorter window (`choose`), and a longer window
-/// never enters its checks: those compare fits of one window, or a frozen fit
-/// with the drift model's, which are all in `fits` (fitted first).
-fn settled(fits: &[Fit], latest: &[Learned], opts: &LearnOptions, noisy: bool) -> bool {
+/// model, so that no longer window need be fitted (issue 21): the best of
+/// them of an allowed method, stable and checked as [`reconcile`] will check
+/// it, is within `max_error` and either
+///
+/// * at [`ROUNDING_FLOOR`]: no estimate is below it, a tie goes to the shorter
+///   window (`choose`), and a longer window never enters its checks (those
+///   compare fits of one window, or a frozen fit with the drift model's, which
+///   are all in `fits`, fitted first), so the choice is the full search's; or
+/// * at its own floor, at most [`FLOOR_SETTLE`], and the floor has stopped falling (issue 24): its
+///   scatter, comparisons and step parts are under [`FLOOR_SHARE`] of its
+///   estimate, which is then the first-order bound (the fit's relative
+///   residual times its condition) that a longer window does not average
+///   down, and the previous window's estimate of the same method was under
+///   [`FLOOR_STALL`] times it (the best of an allowed method there too). A
+///   longer window could lower that bound only by
+///   its residual and conditioning; at n = 10 the windows past such a stall
+///   (2720 rows to 10 000) took two thirds of the search for an estimate of
+///   2.5e-12 instead of 3.3e-12, the true errors 1e-14 in both.
+///
+/// `before` is the previous window's fits (empty for the first).
+fn settled(fits: &[Fit], before: &[Learned], latest: &[Learned], opts: &LearnOptions, noisy: bool) -> bool {
     let floor = ROUNDING_FLOOR.min(opts.max_error);
-    let candidate = |l: &Learned| opts.gain.allows(l.method) && l.estimate.total <= floor;
-    if !latest.iter().any(candidate) {
+    let allowed = |l: &Learned| opts.gain.allows(l.method);
+    let stable: Vec<&Learned> = latest.iter().filter(|l| check_stable(l).is_ok()).collect();
+    if !stable.iter().any(|l| allowed(l) && l.estimate.total <= opts.max_error) {
         return false; // a check only raises an estimate
     }
-    let stable: Vec<&Learned> = latest.iter().filter(|l| check_stable(l).is_ok()).collect();
     let arbiters: Vec<Arbiter> =
         fits.iter().map(|(l, _, _)| Arbiter::of(l)).chain(stable.iter().map(|l| Arbiter::of(l))).collect();
-    stable.iter().filter(|l| candidate(l)).any(|l| {
-        let mut checked = (*l).clone();
-        raise(&mut checked, &arbiters, noisy);
-        checked.estimate.total <= floor
-    })
+    // The window's best checked estimate of an allowed method, the one `choose` would weigh.
+    let best = stable
+        .iter()
+        .filter(|l| allowed(l))
+        .map(|l| {
+            let mut checked = (*l).clone();
+            raise(&mut checked, &arbiters, noisy);
+            checked.estimate
+        })
+        .min_by(|a, b| a.total.total_cmp(&b.total));
+    let Some(e) = best else { return false };
+    let previous = before.iter().filter(|l| allowed(l)).map(|l| l.estimate.total).fold(f64::INFINITY, f64::min);
+    let at_floor = e.statistical + e.drift + e.discretization + e.disagreement <= FLOOR_SHARE * e.total;
+    e.total <= floor || (e.total <= FLOOR_SETTLE.min(opts.max_error) && at_floor && previous < FLOOR_STALL * e.total)
 }
+
+/// The largest estimate a stalled floor settles the search at ([`settled`]): the first-order bound reaches
+/// [`super::accuracy::FLOOR_CAP`], and above this a longer window's better conditioning still paid (a stop
+/// at any floor-bound estimate made the clean suite's worst estimate 590 times its truth, against 240).
+pub const FLOOR_SETTLE: f64 = 100.0 * ROUNDING_FLOOR;
+
+/// The share of an estimate below which its scatter, comparison and step parts leave it at its floor
+/// ([`settled`]).
+pub const FLOOR_SHARE: f64 = 0.25;
+
+/// How much a window's floor-bound estimate must have fallen from the previous window's for the search to
+/// go on ([`settled`]).
+pub const FLOOR_STALL: f64 = 2.0;
 
 /// Whether the drift model's fits already settle the choice against the frozen
 /// model that `Drift::Auto` fits next: a frozen fit is chosen only with an
