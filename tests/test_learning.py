@@ -200,12 +200,13 @@ def test_auto_window_reports_its_length_and_trials(third_order):
     assert reg.error_estimate.total == min(own)
     assert not other or reg.drift or reg.error_estimate.total < 0.25 * min(other)
     # Both estimators on the chosen window, unless policy iteration trailed hopelessly (1e4 times the best CE
-    # estimate on an earlier window of its own, its second or later) and the longer windows fitted CE alone.
+    # estimate on an earlier window of its own, 1e7 on its first) and the longer windows fitted CE alone.
     assert reg.gain in reg.alternatives and set(reg.alternatives) <= {"pi", "ce"}
     if "pi" not in reg.alternatives:
         pi = [t for t in trials if t.gain == "pi" and t.drift == reg.drift and t.estimate is not None]
         best_ce = min(t.estimate.total for t in trials if t.gain == "ce" and t.drift == reg.drift)
-        assert len(pi) >= 2 and pi[-1].rows < reg.rows and pi[-1].estimate.total > 1e4 * best_ce
+        assert pi and pi[-1].rows < reg.rows
+        assert pi[-1].estimate.total > (1e4 if len(pi) >= 2 else 1e7) * best_ce
     assert 0 < res.initial.window <= p.horizon / 2
     assert rel(res.Ka, initial_regulator(p).K) < 1e-7
 

@@ -143,7 +143,8 @@ class LearnedRegulator(Tabular):
         Each estimator's :class:`ErrorEstimate` on the returned window and
         drift model, ``{"pi": ..., "ce": ...}``; CE's alone on a window where
         policy iteration was not fitted (too short for it, or after it trailed
-        CE's estimate by ``1e4``: its estimates are then in ``trials``).
+        CE's estimate by ``1e4``, ``1e7`` on its first window: its estimates
+        are then in ``trials``).
     rates : PairRates or None
         The pair and its drift rates at the endpoint with their bounds (the learned second-order
         composite's data); None when no window identifies a quadratic drift model.

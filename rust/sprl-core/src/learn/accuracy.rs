@@ -81,9 +81,15 @@ pub struct FitOptions {
     /// drift of A and B (see `regressor.rs`).
     pub order: usize,
     /// In [`fit_windows`], policy iteration is no longer fitted once, on its second window or later, its
-    /// estimate exceeds this many times the best certainty-equivalent one (infinite: always fitted).
+    /// estimate exceeds this many times the best certainty-equivalent one, or on its first
+    /// [`PI_FIRST_GAIN`] times that (infinite: always fitted).
     pub pi_hopeless: f64,
 }
+
+/// How much more policy iteration must trail on its first window (where it is barely identified) than on
+/// later ones to be hopeless: there it gained up to 1 860× in one doubling (n = 3) and 2.5e4× over the
+/// three left (n = 10), while trailing by 1e7–5e8 (n = 5–20).
+pub const PI_FIRST_GAIN: f64 = 1e3;
 
 /// [`FitOptions::pi_hopeless`] when certainty equivalence may stand in: policy iteration's regression is
 /// quadratic in the state (n(n+1)/2 + nm unknowns per drift order, against n + m), so on a long window it is
@@ -728,7 +734,8 @@ pub fn fit_windows(
         }
         (before, last) = (last, fits.len());
         let window = rows.prefix(size);
-        let hopeless = pi_windows >= 2 && pi_latest > opts.pi_hopeless * ce_best;
+        let needed = if pi_windows >= 2 { opts.pi_hopeless } else { PI_FIRST_GAIN * opts.pi_hopeless };
+        let hopeless = pi_windows >= 1 && pi_latest > needed * ce_best;
         if window.len() < pi_rows || hopeless {
             let ce = certainty_alone(rows, size, q, r, k0, opts.order);
             trials.push(Trial {
