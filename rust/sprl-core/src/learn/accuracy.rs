@@ -627,18 +627,14 @@ fn sees_bias(estimate: &ErrorEstimate) -> bool {
 /// (its rank and the combination never moved), the fitted pair has no stabilizing
 /// root, or no shorter part of the window, which its estimate needs, fits the pair.
 fn certainty_failure(rows: &Rows, q: &DMatrix<f64>, r: &DMatrix<f64>, order: usize) -> SprlError {
-    let (a, b) = match super::policy::estimated_pair(rows, order) {
-        Ok(pair) => pair,
-        Err(e) => return e,
-    };
-    if let Err(SprlError::Assumption { detail, .. }) = crate::riccati::care(&a, &b, q, r) {
-        return SprlError::Divergence {
-            iteration: 0,
-            reason: format!(
-                "certainty equivalence: the window's estimated frozen pair has no stabilizing Riccati root \
-                 ({detail}); excite the plant better or use a longer window"
-            ),
-        };
+    let root = super::policy::pair_root(rows, q, r, order, |detail| {
+        format!(
+            "certainty equivalence: the window's estimated frozen pair has no stabilizing Riccati root \
+             ({detail}); excite the plant better or use a longer window"
+        )
+    });
+    if let Err(e @ (SprlError::RankDeficient { .. } | SprlError::Divergence { .. })) = root {
+        return e;
     }
     let (num, den) = PARTNER_FRACTIONS[0];
     match super::policy::estimated_pair(&rows.prefix(rows.len() * num / den), order) {

@@ -437,18 +437,31 @@ fn derive_gain(rows: &Rows, sizes: &[usize], q: &DMatrix<f64>, r: &DMatrix<f64>,
 fn derive_gain_from(rows: &Rows, q: &DMatrix<f64>, r: &DMatrix<f64>, order: usize) -> Result<DMatrix<f64>> {
     // Only the pair's regressor [∫x, ∫u] must have full rank here: policy iteration's quadratic one is
     // tested by its own fit, and certainty equivalence may deliver where it falls short.
+    pair_root(rows, q, r, order, |detail| {
+        format!(
+            "no stabilizing K0 could be derived from the data's estimated frozen pair ({detail}); pass one \
+             (initial_gain, or terminal_gain for the terminal regulator)"
+        )
+    })
+    .map(|root| root.k)
+}
+
+/// The stabilizing Riccati root of `rows`' estimated pair at drift `order`, or why there is none: the
+/// pair's regressor short of rank ([`estimated_pair`]'s `RankDeficient`), or no stabilizing root, a
+/// `Divergence` at iteration 0 whose reason `advise` words from the Riccati solver's detail (each caller
+/// says what to change in its own terms).
+pub(super) fn pair_root(
+    rows: &Rows,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    order: usize,
+    advise: impl FnOnce(&str) -> String,
+) -> Result<crate::riccati::Care> {
     let (a, b) = estimated_pair(rows, order)?;
-    match care(&a, &b, q, r) {
-        Ok(root) => Ok(root.k),
-        Err(SprlError::Assumption { detail, .. }) => Err(SprlError::Divergence {
-            iteration: 0,
-            reason: format!(
-                "no stabilizing K0 could be derived from the data's estimated frozen pair ({detail}); pass one \
-                 (initial_gain, or terminal_gain for the terminal regulator)"
-            ),
-        }),
-        Err(e) => Err(e),
-    }
+    care(&a, &b, q, r).map_err(|e| match e {
+        SprlError::Assumption { detail, .. } => SprlError::Divergence { iteration: 0, reason: advise(&detail) },
+        e => e,
+    })
 }
 
 /// A given K0 must stabilize the data's estimated pair: policy iteration
