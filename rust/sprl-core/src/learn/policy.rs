@@ -582,16 +582,16 @@ fn raise(learned: &mut Learned, arbiters: &[Arbiter], noisy: bool) {
 ///   window (`choose`), and a longer window never enters its checks (those
 ///   compare fits of one window, or a frozen fit with the drift model's, which
 ///   are all in `fits`, fitted first), so the choice is the full search's; or
-/// * at its own floor, at most [`FLOOR_SETTLE`], and the floor has stopped falling (issue 24): its
-///   scatter, comparisons and step parts are under [`FLOOR_SHARE`] of its
-///   estimate, which is then the first-order bound (the fit's relative
-///   residual times its condition) that a longer window does not average
-///   down, and the previous window's estimate of the same method was under
-///   [`FLOOR_STALL`] times it (the best of an allowed method there too). A
-///   longer window could lower that bound only by
-///   its residual and conditioning; at n = 10 the windows past such a stall
-///   (2720 rows to 10 000) took two thirds of the search for an estimate of
-///   2.5e-12 instead of 3.3e-12, the true errors 1e-14 in both.
+/// * at its own floor, at most [`FLOOR_SETTLE`], and the floor has stopped
+///   falling (issue 24): its scatter, comparison and step parts are under
+///   [`FLOOR_SHARE`] of it, so that it is the first-order bound (the fit's
+///   relative residual times its condition) which longer windows do not
+///   average down, and the previous window's best estimate (of an allowed
+///   method) was under [`FLOOR_STALL`] times it. A longer window could lower
+///   that bound only through its residual and conditioning: at n = 10 the
+///   windows past such a stall (2720 rows to 10 000) took two thirds of the
+///   search for an estimate of 2.5e-12 instead of 3.3e-12, the true errors
+///   1e-14 in both.
 ///
 /// `before` is the previous window's fits (empty for the first).
 fn settled(fits: &[Fit], before: &[Learned], latest: &[Learned], opts: &LearnOptions, noisy: bool) -> bool {
