@@ -698,9 +698,9 @@ pub fn auto_sizes(min_rows: usize, max_rows: usize) -> Result<Vec<usize>> {
 /// sizes double. Windows of fewer than `pi_rows` rows, too few for policy
 /// iteration's estimate, are fitted by certainty equivalence alone, and so are
 /// the windows after policy iteration trails hopelessly
-/// ([`FitOptions::pi_hopeless`]). After
-/// each window, `settled` is shown the previous window's fits and its own;
-/// when it answers true, no longer window is fitted. Returns every fit and every trial (with its failure).
+/// ([`FitOptions::pi_hopeless`]). After each window, `settled` is shown the
+/// previous window's fits and its own; when it answers true, no longer window
+/// is fitted. Returns every fit and every trial (with its failure).
 #[allow(clippy::too_many_arguments)]
 pub fn fit_windows(
     rows: &Rows,
