@@ -10,7 +10,7 @@ eigenvalues on the imaginary axis, and a pair is stabilizable (PBH test).
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solve_continuous_are
+from scipy.linalg import lapack, qr, solve_continuous_are
 
 from . import _core
 from ._arrays import as_matrix, statespace_matrices
@@ -224,8 +224,6 @@ def _uncontrollable_block(A: np.ndarray, B: np.ndarray, rtol: float) -> np.ndarr
     """The trailing block of the staircase form ``U'AU``, ``U'B`` (Van Dooren's reduction with pivoted
     Householder QR): its eigenvalues are the modes the input does not move, to the couplings below
     ``rtol · max(‖[A, B]‖_F, 1)`` that the rank decisions dropped; an empty block when (A, B) is controllable."""
-    from scipy.linalg import lapack, qr
-
     n = A.shape[0]
     tol = rtol * max(float(np.linalg.norm(np.hstack([A, B]))), 1.0)
     A = np.array(A, dtype=float, order="F")
