@@ -65,6 +65,11 @@ CAPS = {
         ),
         "budget",
     ),
+    # A Python-level reference: T = 1e4 took 5.9 s, so T = 1e6 about 10 minutes.
+    "solve_ivp reference steps <= 6e4": (
+        lambda: sprl.solve_exact(sprl.paper_example(horizon=1e6), method="solve_ivp"),
+        "method='rk4'",
+    ),
     # 1e9 points: an 8 GB time grid before any check, and the process was killed by the OOM killer.
     "exact-solution points <= 1e6": (lambda: sprl.solve_exact(sprl.paper_example(epsilon=0.1), points=10**9), "points"),
     "solve_bvp nodes <= 1e6": (
@@ -109,7 +114,8 @@ def test_the_replanned_tables_have_a_budget():
 
 def test_an_allocation_failure_is_a_memory_error_not_an_abort():
     # Under an address-space limit the episode's buffers cannot all be allocated: Rust's default would
-    # abort the process (SIGABRT); the core's checked allocations raise OutOfMemoryError (a MemoryError).
+    # abort the process (SIGABRT); the core checks the episode's bytes against what the limit leaves
+    # (sprl-core's memory::headroom) and raises OutOfMemoryError (a MemoryError) naming both.
     import subprocess
     import sys
 
@@ -121,10 +127,113 @@ try:
     sprl.explore(sprl.paper_example(horizon=1000.0), sprl.LearningOptions(interval=1e-4, substeps=1), t1=1000.0)
     print("allocated")
 except sprl.OutOfMemoryError as exc:
-    print("raised", isinstance(exc, MemoryError), exc.bytes > 0, "GB buffer" in str(exc))
+    print("raised", isinstance(exc, MemoryError), exc.bytes > exc.available, "machine has" in str(exc))
 """
     if not Path("/proc/self/status").exists():
         pytest.skip("needs Linux's /proc")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-500:]
     assert out.stdout.split() == ["raised", "True", "True", "True"]
+
+
+LEARNING_PEAK_CHILD = """
+import json, re, resource, sys
+import numpy as np
+import sprl
+n, rows, window, noise = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], float(sys.argv[4])
+m = n // 4 + 1
+rng = np.random.default_rng(100 + n)
+A = rng.normal(size=(n, n)) / np.sqrt(n) - 1.5 * np.eye(n)
+B = rng.normal(size=(n, m))
+Q, R = np.eye(n), np.eye(m)
+T = rows * 0.01
+p = sprl.Problem.create(A, B, Q, R, horizon=4 * T, x0=np.ones(n), xT=np.zeros(n))
+o = sprl.LearningOptions(window="auto" if window == "auto" else T, max_window=T, max_error=float("inf"),
+                         measurement_noise=noise)
+ep = sprl.explore(p, o, t1=T)
+status = lambda key: int(re.search(key + r":\\s+(\\d+) kB", open("/proc/self/status").read()).group(1)) * 1024
+held = status("VmRSS")
+open("/proc/self/clear_refs", "w").write("5")  # VmHWM := VmRSS: the peak from here on is learning's
+sprl.learn_regulator(ep, Q=Q, R=R, options=o)
+peak = status("VmHWM") - held
+vm = status("VmSize")
+resource.setrlimit(resource.RLIMIT_AS, (vm + (64 << 20), resource.RLIM_INFINITY))
+try:
+    sprl.learn_regulator(ep, Q=Q, R=R, options=o)
+    budget = available = None
+except sprl.OutOfMemoryError as exc:
+    budget, available = exc.bytes, exc.available
+# Room for the budget and the reserve it keeps back: learning must then fit (an abort fails the test).
+resource.setrlimit(resource.RLIMIT_AS, (vm + budget + (288 << 20), resource.RLIM_INFINITY))
+sprl.learn_regulator(ep, Q=Q, R=R, options=o)
+print(json.dumps(dict(peak=peak, budget=budget, available=available)))
+"""
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        # n, rows, window, measurement noise: the fixed window, the auto search (its prefixes and their
+        # halves), instruments under noise (the largest peak measured, 0.70 of the budget), n = 1 and 20.
+        (5, 8000, "fixed", 0.0),
+        (2, 50000, "auto", 0.0),
+        (1, 100000, "auto", 1e-3),
+        (10, 8000, "auto", 1e-3),
+        (20, 4000, "auto", 0.0),
+    ],
+    ids=lambda c: "-".join(map(str, c)),
+)
+def test_learning_peak_memory_is_within_its_budget(case):
+    # The budget learning checks before its work (sprl-core's LEARNING_PEAK times the window's bytes) is
+    # measured against the process's real peak above the rows it holds (VmHWM after resetting it): the
+    # budget must cover the peak (the episode budget of wave 2 was 3.4 times below it) and stay within 6
+    # times of it (measured 1.4-4.2 times), so that it refuses only what could not fit. Under an
+    # address-space limit below the budget learning raises OutOfMemoryError before the work; with room for
+    # the budget it completes, where an allocation beyond the budget would abort the child.
+    import json
+    import subprocess
+    import sys
+
+    if not Path("/proc/self/clear_refs").exists():
+        pytest.skip("needs Linux's /proc")
+    args = [sys.executable, "-c", LEARNING_PEAK_CHILD, *map(str, case)]
+    out = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-800:]
+    got = json.loads(out.stdout)
+    assert got["budget"] is not None, "learning was not refused under a limit below its budget"
+    assert got["available"] < got["budget"]
+    assert got["peak"] <= got["budget"] <= 6 * got["peak"], got
+
+
+PIPELINE_UNDER_LIMIT_CHILD = """
+import re, resource, sys
+import numpy as np
+import sprl
+n, extra = 10, int(sys.argv[1]) << 20
+rng = np.random.default_rng(110)
+A = rng.normal(size=(n, n)) / np.sqrt(n) - 1.5 * np.eye(n)
+B = rng.normal(size=(n, 3))
+p = sprl.Problem.create(A, B, np.eye(n), np.eye(3), horizon=200.0, x0=np.ones(n), xT=np.zeros(n))
+vm = int(re.search(r"VmSize:\\s+(\\d+) kB", open("/proc/self/status").read()).group(1)) * 1024
+resource.setrlimit(resource.RLIMIT_AS, (vm + extra, resource.RLIM_INFINITY))
+try:
+    print("learned", sprl.learn_regulators(p).complete)
+except sprl.OutOfMemoryError as exc:
+    print("refused", exc.bytes > exc.available)
+"""
+
+
+@pytest.mark.parametrize("extra_mib", [300, 450, 600, 750, 1000])
+def test_learning_both_regulators_under_an_address_space_limit_refuses_or_learns(extra_mib):
+    # Exploration, the terminal side's reversed rows and each side's learning check their bytes against
+    # what the limit leaves before the work: at every limit (measured: refused up to 600 MiB above the
+    # interpreter, learned from 620) the call returns or raises OutOfMemoryError, never aborts.
+    import subprocess
+    import sys
+
+    if not Path("/proc/self/status").exists():
+        pytest.skip("needs Linux's /proc")
+    args = [sys.executable, "-c", PIPELINE_UNDER_LIMIT_CHILD, str(extra_mib)]
+    out = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-800:]
+    assert out.stdout.split() in (["learned", "True"], ["refused", "True"]), out.stdout

@@ -158,10 +158,13 @@ class AccuracyError(SprlError):
 
 
 class OutOfMemoryError(SprlError, MemoryError):
-    """A buffer the computation needs could not be allocated (also a :class:`MemoryError`); ``bytes``
-    says how large it was."""
+    """A buffer the computation needs could not be allocated, or would not fit in what the machine has
+    left (also a :class:`MemoryError`). ``bytes`` says how large it was; ``available``, when the
+    computation was refused before it started, how many bytes the machine had left for it (its
+    available memory or the process's address-space limit, less a reserve), else None."""
 
     bytes: int
+    available: int | None = None
 
 
 class InternalError(SprlError):

@@ -117,6 +117,11 @@ def _frozen(problem: Problem):
 #: The exact solver's methods.
 METHODS = ("auto", "expm", "rk4", "solve_ivp")
 
+#: Most steps of the core's RK4 grid for which ``method="solve_ivp"`` is run: its integration is
+#: Python-level, about 0.17 ms per grid step for n = 1 (T = 1e4: 35 061 steps, 5.9 s), so this is about
+#: 10 s; beyond it the core's ``method="rk4"`` solves the same dichotomy.
+SOLVE_IVP_MAX_STEPS = 60_000
+
 
 #: The most samples a solution or a closed loop records (per segment of equal steps, for a closed loop):
 #: 1e6 points of a 10-state solution are 0.2 GB of x, p and u.
@@ -154,7 +159,8 @@ def solve_exact(
         below e^-36; cubic Hermite interpolation between steps using the exact
         derivatives.
         ``"solve_ivp"``: the same dichotomy with :func:`scipy.integrate.solve_ivp`
-        (DOP853, ``rtol``/``atol``), an independent implementation.
+        (DOP853, ``rtol``/``atol``), an independent implementation; refused beyond
+        :data:`SOLVE_IVP_MAX_STEPS` steps of the ``"rk4"`` grid (about 10 s).
     step : float, optional
         A uniform RK4 step instead of the default grid (``"rk4"`` and ``"auto"``).
     gains : (K_a, K_b), optional
@@ -331,7 +337,15 @@ def _solve_ivp(
     n = problem.states
     T = problem.horizon
     at = _frozen(problem)
-    Pa_T, Pb_0, _ = _endpoint_roots(problem, gains)
+    Pa_T, Pb_0, (Ka, Kb) = _endpoint_roots(problem, gains)
+    # Its cost before the work: the core's grid resolves the same layers.
+    steps = problem.core.exact_grid(Ka, Kb).size - 1
+    if steps > SOLVE_IVP_MAX_STEPS:
+        raise InvalidArgumentError(
+            f"method='solve_ivp' would integrate the layers in Python over about {steps} steps (the core's grid), "
+            f"beyond its budget of {SOLVE_IVP_MAX_STEPS:.0e} (about 10 s); use method='rk4' (the core's solver of "
+            "the same dichotomy) or a shorter horizon"
+        )
     nn = n * n
 
     def riccati(t, y):

@@ -38,8 +38,9 @@ pub enum SprlError {
     Accuracy { estimate: crate::learn::ErrorEstimate, max_error: f64, window: f64 },
     /// The host asked to stop (Ctrl-C), see [`crate::interrupt`].
     Interrupted,
-    /// A buffer could not be allocated (an allocation failure would abort the process).
-    OutOfMemory { what: String, bytes: usize },
+    /// A buffer could not be allocated (an allocation failure would abort the process), or, with
+    /// `available`, would not fit in what the machine has left ([`crate::memory::headroom`]).
+    OutOfMemory { what: String, bytes: usize, available: Option<usize> },
 }
 
 /// Which regression a `RankDeficient` error is about.
@@ -101,11 +102,18 @@ impl fmt::Display for SprlError {
             SprlError::InvalidArgument { what, reason } => write!(f, "{what}: {reason}"),
             SprlError::Assumption { what, detail } => write!(f, "{what}: {detail}"),
             SprlError::Interrupted => write!(f, "interrupted"),
-            SprlError::OutOfMemory { what, bytes } => write!(
+            SprlError::OutOfMemory { what, bytes, available: None } => write!(
                 f,
                 "out of memory: a {:.3} GB buffer for {what} could not be allocated; use fewer rows (a shorter \
                  window or a longer interval) or a machine with more memory",
                 *bytes as f64 / 1e9
+            ),
+            SprlError::OutOfMemory { what, bytes, available: Some(room) } => write!(
+                f,
+                "out of memory: {what} would take {:.3} GB, and the machine has {:.3} GB left for it (its \
+                 available memory or this process's address-space limit, less a reserve)",
+                *bytes as f64 / 1e9,
+                *room as f64 / 1e9
             ),
             SprlError::NotPositiveDefinite { what, detail } => write!(
                 f,
@@ -244,7 +252,10 @@ pub fn try_zeros(what: &str, len: usize) -> Result<Vec<f64>> {
 /// An empty buffer with room for `len` values for `what`, or [`SprlError::OutOfMemory`].
 pub fn try_with_capacity(what: &str, len: usize) -> Result<Vec<f64>> {
     let mut v = Vec::new();
-    v.try_reserve_exact(len)
-        .map_err(|_| SprlError::OutOfMemory { what: what.to_string(), bytes: len.saturating_mul(8) })?;
+    v.try_reserve_exact(len).map_err(|_| SprlError::OutOfMemory {
+        what: what.to_string(),
+        bytes: len.saturating_mul(8),
+        available: None,
+    })?;
     Ok(v)
 }

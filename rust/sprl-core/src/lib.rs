@@ -12,6 +12,7 @@
 //! * [`second_order`]: the layers' first corrections, for the O(ε²) composite;
 //! * [`sim`]: closed-loop runs of the composite controllers;
 //! * [`linalg`]: small dense kernels and the vech layout;
+//! * [`memory`]: what the machine has left, checked before large buffers;
 //! * [`simd`]: clearing the vector-register state faer's kernels leave behind.
 pub mod coeff;
 pub mod error;
@@ -21,6 +22,7 @@ pub mod interrupt;
 pub mod layers;
 pub mod learn;
 pub mod linalg;
+pub mod memory;
 pub mod plant;
 pub mod problem;
 pub mod riccati;

@@ -88,7 +88,10 @@ pub(crate) fn to_py(py: Python<'_>, err: SprlError) -> PyErr {
                 exc.setattr("rtol", *rtol)?;
             }
             SprlError::Divergence { iteration, .. } => exc.setattr("iteration", *iteration)?,
-            SprlError::OutOfMemory { bytes, .. } => exc.setattr("bytes", *bytes)?,
+            SprlError::OutOfMemory { bytes, available, .. } => {
+                exc.setattr("bytes", *bytes)?;
+                exc.setattr("available", *available)?;
+            }
             SprlError::NoConvergence { iterations, last_change, tol } => {
                 exc.setattr("iterations", *iterations)?;
                 exc.setattr("last_change", *last_change)?;

@@ -28,7 +28,8 @@ pub(crate) fn check_memory(bytes: f64, what: &str) -> Result<()> {
     check_memory_of(bytes, what, "window", "use a shorter window or a longer interval")
 }
 
-/// [`check_memory`] naming the `argument` to change and how (`advice`).
+/// [`check_memory`] naming the `argument` to change and how (`advice`); within the budget, the bytes must
+/// also fit in what the machine has left ([`crate::memory::check_headroom`]).
 pub(crate) fn check_memory_of(bytes: f64, what: &str, argument: &str, advice: &str) -> Result<()> {
     if bytes > MAX_MEMORY {
         return Err(invalid(
@@ -40,7 +41,7 @@ pub(crate) fn check_memory_of(bytes: f64, what: &str, argument: &str, advice: &s
             ),
         ));
     }
-    Ok(())
+    crate::memory::check_headroom(bytes, what, &format!("{advice}, or free memory"))
 }
 
 /// Most sinusoids per input channel.

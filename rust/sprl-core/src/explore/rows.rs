@@ -146,6 +146,24 @@ impl Rows {
         self.t.len().saturating_sub(1)
     }
 
+    /// Bytes of the rows' data: every block, the instruments and the refined twin.
+    pub fn bytes(&self) -> f64 {
+        let blocks = [
+            &self.t, &self.x, &self.u, &self.dxx, &self.ixx, &self.ixu, &self.ix, &self.iu, &self.jxx, &self.jxu,
+            &self.jx, &self.ju, &self.j2xx, &self.j2xu, &self.j2x, &self.j2u,
+        ];
+        let mut values: usize = blocks.iter().map(|b| b.len()).sum();
+        if let Some(z) = &self.instruments {
+            values += [&z.ixx, &z.ixu, &z.jxx, &z.jxu, &z.j2xx, &z.j2xu].iter().map(|b| b.len()).sum::<usize>();
+        }
+        values as f64 * 8.0 + self.refined.as_ref().map_or(0.0, |r| r.bytes())
+    }
+
+    /// [`Rows::bytes`] of the first `rows` rows (each row's share of the whole).
+    pub fn bytes_of(&self, rows: usize) -> f64 {
+        self.bytes() * rows.min(self.len()) as f64 / self.len().max(1) as f64
+    }
+
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -326,16 +344,26 @@ impl Rows {
                 ),
             ));
         }
-        Ok(within.map_or_else(|| self.reversed(horizon), |w| self.reversed_within(horizon, w)))
+        let start = within.map_or(0, |w| self.within_start(horizon, w));
+        crate::memory::check_headroom(
+            self.bytes_of(self.len() - start),
+            "the rows read backwards",
+            "use a shorter max_window or a longer interval",
+        )?;
+        Ok(self.reversed_from(horizon, start))
     }
 
     /// [`Rows::reversed`] of the rows that start within `within` of T, `T − t_k ≤ within` (the tolerance of
     /// [`crate::learn::rows_within`]): all a learner limited to windows of `within` reads, without copying
     /// the rest (a record's terminal regulator needs its last half at most).
     pub fn reversed_within(&self, horizon: f64, within: f64) -> Rows {
+        self.reversed_from(horizon, self.within_start(horizon, within))
+    }
+
+    /// The first row that starts within `within` of T.
+    fn within_start(&self, horizon: f64, within: f64) -> usize {
         let tol = 1e-9 * within.abs().max(f64::MIN_POSITIVE);
-        let start = self.t[..self.len()].partition_point(|&t| horizon - t > within + tol);
-        self.reversed_from(horizon, start)
+        self.t[..self.len()].partition_point(|&t| horizon - t > within + tol)
     }
 
     /// The same data read backwards in time, β = T - t. Rows run in reverse

@@ -549,7 +549,7 @@ pub(crate) fn contradicted(e: &mut ErrorEstimate, bound: f64) {
 
 /// Certainty equivalence alone on a window where policy iteration could not
 /// be learned (too few rows for its quadratic unknowns, or rows it cannot fit):
-/// the pair regression needs only `(n + m)(d + 1)` of them.
+/// the pair regression needs only `(n + m)(d + 1)` of them. `window` is the prefix of `rows` fitted.
 ///
 /// With no policy-iteration sibling to check it, it is confirmed by the CE gain of
 /// the window twice as long (when the data have it): a difference beyond both
@@ -560,15 +560,15 @@ pub(crate) fn contradicted(e: &mut ErrorEstimate, bound: f64) {
 /// most [`ALONE_LIMIT`], the reach of its first-order propagation.
 fn certainty_alone(
     rows: &Rows,
-    size: usize,
+    window: &Rows,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
     k0: &DMatrix<f64>,
     order: usize,
 ) -> Result<Learned> {
-    let window = rows.prefix(size);
+    let size = window.len();
     let (ce, mut estimate) =
-        certainty(&window, k0, q, r, order).ok_or_else(|| certainty_failure(&window, q, r, order))?;
+        certainty(window, k0, q, r, order).ok_or_else(|| certainty_failure(window, q, r, order))?;
     if !sees_bias(&estimate) {
         let needed = (rows.n + rows.m) * (order + 2);
         return Err(invalid(
@@ -591,10 +591,10 @@ fn certainty_alone(
         }
     }
     if estimate.total.is_nan() || estimate.total > ALONE_LIMIT {
-        let length = Window::new(&window).length();
+        let length = Window::new(window).length();
         return Err(SprlError::Accuracy { estimate, max_error: ALONE_LIMIT, window: length });
     }
-    let rows = &window;
+    let rows = window;
     let (m, n) = k0.shape();
     let like = PiResult {
         k: ce.stats.k.clone(),
@@ -733,7 +733,7 @@ pub fn fit_windows(
         let needed = if pi_windows >= 2 { opts.pi_hopeless } else { PI_FIRST_GAIN * opts.pi_hopeless };
         let hopeless = pi_windows >= 1 && pi_latest > needed * ce_best;
         if window.len() < pi_rows || hopeless {
-            let ce = certainty_alone(rows, size, q, r, k0, opts.order);
+            let ce = certainty_alone(rows, &window, q, r, k0, opts.order);
             trials.push(Trial {
                 rows: window.len(),
                 window: Window::new(&window).length(),
@@ -767,7 +767,7 @@ pub fn fit_windows(
             Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
             Err(e) => {
                 trials.push(trial(Method::PolicyIteration, Err(e)));
-                let ce = certainty_alone(rows, size, q, r, k0, opts.order);
+                let ce = certainty_alone(rows, &window, q, r, k0, opts.order);
                 trials.push(trial(Method::CertaintyEquivalence, ce.as_ref().map(|l| l.estimate).map_err(Clone::clone)));
                 fits.extend(ce);
             }

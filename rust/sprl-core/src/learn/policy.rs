@@ -184,6 +184,13 @@ pub struct Learning {
 /// A candidate fit, the first policy of its model and where that came from.
 type Fit = (Learned, DMatrix<f64>, GainSource);
 
+/// Learning's own peak memory beyond the rows it is given, in bytes of its longest window's rows
+/// ([`Rows::bytes`], the twin included): the windows' prefixes and halves (certainty equivalence alone on
+/// a window of half the rows holds it, its doubled window and that one's half: twice the rows), their
+/// drift blocks and policy iteration's regressor. Measured up to 2.2 (n = 30, the auto window), and
+/// against the process's peak by `tests/test_resources.py`.
+pub const LEARNING_PEAK: f64 = 3.0;
+
 /// The number of rows whose end lies within `length` of the rows' origin
 /// (the endpoint): the one rule for "rows in a window" (the rows' own times,
 /// so a record whose length is one row short is not rounded up).
@@ -226,6 +233,14 @@ pub fn learn_regulator(
         }
         WindowChoice::Auto { max } => max.map_or(rows.len(), |w| rows_within(rows, w).min(rows.len())),
     };
+    // What learning holds beyond the rows it is given, before any of it is made: the window's copy (when
+    // shorter than the rows) and its own peak.
+    let copy = if max_rows < rows.len() { 1.0 } else { 0.0 };
+    crate::memory::check_headroom(
+        (copy + LEARNING_PEAK) * rows.bytes_of(max_rows),
+        "learning from these rows",
+        "use a shorter max_window or a longer interval, or free memory",
+    )?;
     let data = rows.prefix(max_rows);
     let (n, m) = (rows.n, rows.m);
     let (mut fits, mut trials): (Vec<Fit>, Vec<Trial>) = (Vec::new(), Vec::new());
