@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import sprl
+from sprl.pipeline import run_problem
 from sprl.problem_file import load_problem
 
 
@@ -24,6 +25,11 @@ CAPS = {
             sprl.paper_example(horizon=1000.0), sprl.LearningOptions(interval=1e-3, substeps=200_000), t1=1000.0
         ),
         "1e8",
+    ),
+    # 5e6 rows of 10 steps: 45 s of simulation, then 110 s of learning on 1e7 rows (both windows).
+    "episode simulation <= 30 s": (
+        lambda: sprl.explore(sprl.paper_example(horizon=10.0), sprl.LearningOptions(interval=1e-6), t1=5.0),
+        "budget of 30 s",
     ),
     "episode data <= 4 GiB": (
         lambda: sprl.explore(
@@ -110,6 +116,18 @@ def test_the_replanned_tables_have_a_budget():
     )
     with pytest.raises(sprl.InvalidArgumentError, match="MiB"):
         sprl.simulate_composite(p, paper_gains(p), form="replanned", step=1e-3)
+
+
+def test_the_replanned_tables_budget_is_checked_before_the_run_does_its_work():
+    # sprl solve on a problem whose replanned tables cannot fit refused only after the exact solve and the
+    # learning (n = 100, T = 50: after 290 s); the budget now comes with the closed loop's grid.
+    p = sprl.Problem.create(
+        np.diag([-1e-3, -2.0]), np.eye(2), np.eye(2), np.eye(2) * 1e6, horizon=1e5, x0=[1.0, 1.0], xT=[0.0, 0.0]
+    )
+    start = time.perf_counter()
+    with pytest.raises(sprl.InvalidArgumentError, match="MiB"):
+        run_problem(p, composites={"model": ("model", "replanned")})
+    assert time.perf_counter() - start < 1.0
 
 
 def test_an_allocation_failure_is_a_memory_error_not_an_abort():

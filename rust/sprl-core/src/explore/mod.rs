@@ -44,6 +44,38 @@ pub(crate) fn check_memory_of(bytes: f64, what: &str, argument: &str, advice: &s
     crate::memory::check_headroom(bytes, what, &format!("{advice}, or free memory"))
 }
 
+/// An episode's simulation cost per step and integral, with its half-step twin: about 55 ns, and a step
+/// costs about [`STEP_OVERHEAD`] integrals more (measured for n = 1 to 60 at one substep per row: 0.72 µs
+/// per step at n = 1, 157 µs at n = 60).
+const WORK_SECONDS: f64 = 55e-9;
+
+/// A step's cost beyond its integrals, in integrals (the RK4 stages, the probe, the feedback).
+const STEP_OVERHEAD: f64 = 10.0;
+
+/// Most seconds of simulation ([`WORK_SECONDS`]) one episode may take, estimated before it runs.
+pub const MAX_EXPLORATION_SECONDS: f64 = 30.0;
+
+/// Refuses an episode whose simulation, counted in steps times the integrals each carries (with its
+/// twin), would take beyond [`MAX_EXPLORATION_SECONDS`]: a 1 µs interval over a 5 s window is 1e8 steps
+/// and took 45 s, then the learning on its 1e7 rows another 110 s.
+fn check_work(n: usize, m: usize, sampling: &Sampling) -> Result<()> {
+    let integrals = (vech_len(n) + n * m + n + m) as f64;
+    let steps = sampling.intervals as f64 * sampling.substeps as f64;
+    let seconds = steps * (integrals + STEP_OVERHEAD) * WORK_SECONDS;
+    if seconds > MAX_EXPLORATION_SECONDS {
+        return Err(invalid(
+            "interval",
+            format!(
+                "{} intervals of {} steps, each step carrying {integrals} integrals (and the episode's half-step \
+                 twin), is about {seconds:.0} s of simulation, beyond the budget of {MAX_EXPLORATION_SECONDS:.0} s; \
+                 use a longer interval, fewer substeps or a shorter window",
+                sampling.intervals, sampling.substeps
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Most sinusoids per input channel.
 pub const MAX_SINES: usize = 100_000;
 
@@ -180,6 +212,7 @@ pub fn collect(plant: &Plant, exploration: &Exploration, x0: &[f64], sampling: &
     )?;
     let (sampling, simulated) = step_control(plant, exploration, sampling)?;
     check_memory(rows_bytes(n, m, sampling.intervals) * 2.0, "the episode's rows (and their half-step twin)")?;
+    check_work(n, m, &sampling)?;
     let transient = simulated.transient;
     let mut rows = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &sampling, transient))?;
     // The same episode at half the step, for the step-doubling error estimate.

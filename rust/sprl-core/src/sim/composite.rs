@@ -85,7 +85,13 @@ pub fn composite_grid(
         Form::Switching => vec![crate::layers::switching_time(gains, problem.horizon(), &problem.x0, &problem.xt)?],
         _ => Vec::new(),
     };
-    super::closed_loop_grid(problem, gains, step, points, &breaks)
+    let grid = super::closed_loop_grid(problem, gains, step, points, &breaks)?;
+    if matches!(form, Form::Replanned { .. }) {
+        // The tables' budget with the grid, so a study is refused before its other work.
+        let reach = crate::layers::decay_time(&(-&gains.mb), f64::INFINITY);
+        super::tables::ReplanTables::first(gains, &HalfSteps::new(&grid), reach)?;
+    }
+    Ok(grid)
 }
 
 /// Runs the composite controller `gains` in `form` on the plant of `problem`

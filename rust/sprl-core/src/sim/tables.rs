@@ -188,7 +188,9 @@ pub(crate) struct ReplanTables {
 }
 
 impl ReplanTables {
-    pub(crate) fn new(gains: &CompositeGains, half: &HalfSteps, xt: &[f64], reach: f64) -> Result<Self> {
+    /// The first half point the tables hold (a step start), refused when their bytes exceed
+    /// [`REPLAN_BUDGET`]; also checked with the grid, before any closed loop runs.
+    pub(crate) fn first(gains: &CompositeGains, half: &HalfSteps, reach: f64) -> Result<usize> {
         let (m, n) = gains.ka.shape();
         let mut first = half.first_within(reach);
         first += first % 2; // a step start
@@ -205,6 +207,13 @@ impl ReplanTables {
                 ),
             ));
         }
+        Ok(first)
+    }
+
+    pub(crate) fn new(gains: &CompositeGains, half: &HalfSteps, xt: &[f64], reach: f64) -> Result<Self> {
+        let (m, n) = gains.ka.shape();
+        let first = Self::first(gains, half, reach)?;
+        let count = half.last - first + 1;
         let back_b = half.transitions(&(-&gains.mb));
         let back_a = half.transitions(&gains.ma);
         let diff = &gains.ka - &gains.kb;
