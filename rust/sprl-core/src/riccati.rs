@@ -55,56 +55,71 @@ impl Lyapunov {
     /// X with `F'X + XF = C`; `None` when F has eigenvalues λ_i + λ_j = 0
     /// (the operator is singular).
     pub fn solve(&self, c: &DMatrix<f64>) -> Option<DMatrix<f64>> {
-        let (u, t) = (&self.u, &self.t);
-        let ct = u.transpose() * c * u;
+        let u = &self.u;
+        let y = self.solve_schur(&(u.transpose() * c * u))?;
+        let x = u * y * u.transpose();
+        Some(if is_symmetric(c) { 0.5 * (&x + x.transpose()) } else { x })
+    }
+
+    /// The orthogonal factor U of `F = U T U'`: [`Lyapunov::solve_schur`] works in its basis.
+    pub fn schur_basis(&self) -> &DMatrix<f64> {
+        &self.u
+    }
+
+    /// Y with `T'Y + YT = C̃` in the Schur basis (`X = U Y U'` for `C = U C̃ U'`), for callers that
+    /// transform cheaper than by two products (a low-rank C).
+    pub fn solve_schur(&self, ct: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+        let t = &self.t;
         let n = t.nrows();
         let mut y = DMatrix::<f64>::zeros(n, n);
+        // Y's rows as its transpose's columns: both sums below then run over contiguous memory.
+        let mut yt = DMatrix::<f64>::zeros(n, n);
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
         // T'Y + YT = C̃, block (i, j): T_ii' Y_ij + Y_ij T_jj = C̃_ij − Σ_{k<i} T_ki' Y_kj − Σ_{l<j} Y_il T_lj.
         for &(i0, pi) in &self.blocks {
             for &(j0, pj) in &self.blocks {
-                let mut rhs = ct.view((i0, j0), (pi, pj)).clone_owned();
+                let mut rhs = DMatrix::<f64>::zeros(pi, pj);
                 for r in 0..pi {
                     for s in 0..pj {
-                        let mut acc = 0.0;
-                        for k in 0..i0 {
-                            acc += t[(k, i0 + r)] * y[(k, j0 + s)];
-                        }
-                        for l in 0..j0 {
-                            acc += y[(i0 + r, l)] * t[(l, j0 + s)];
-                        }
-                        rhs[(r, s)] -= acc;
+                        let (i, j) = (i0 + r, j0 + s);
+                        let down = dot(&t.as_slice()[i * n..i * n + i0], &y.as_slice()[j * n..j * n + i0]);
+                        let across = dot(&yt.as_slice()[i * n..i * n + j0], &t.as_slice()[j * n..j * n + j0]);
+                        rhs[(r, s)] = ct[(i, j)] - down - across;
                     }
                 }
-                let tii = t.view((i0, i0), (pi, pi));
-                let tjj = t.view((j0, j0), (pj, pj));
-                // vec(T_ii' Y + Y T_jj) = (I ⊗ T_ii' + T_jj' ⊗ I) vec(Y), column-major.
-                let size = pi * pj;
-                let mut big = DMatrix::<f64>::zeros(size, size);
-                for s in 0..pj {
-                    for r in 0..pi {
-                        let row = s * pi + r;
-                        for r2 in 0..pi {
-                            big[(row, s * pi + r2)] += tii[(r2, r)];
-                        }
-                        for s2 in 0..pj {
-                            big[(row, s2 * pi + r)] += tjj[(s2, s)];
+                let sol = if pi == 1 && pj == 1 {
+                    DVector::from_element(1, rhs[(0, 0)] / (t[(i0, i0)] + t[(j0, j0)]))
+                } else {
+                    let tii = t.view((i0, i0), (pi, pi));
+                    let tjj = t.view((j0, j0), (pj, pj));
+                    // vec(T_ii' Y + Y T_jj) = (I ⊗ T_ii' + T_jj' ⊗ I) vec(Y), column-major.
+                    let size = pi * pj;
+                    let mut big = DMatrix::<f64>::zeros(size, size);
+                    for s in 0..pj {
+                        for r in 0..pi {
+                            let row = s * pi + r;
+                            for r2 in 0..pi {
+                                big[(row, s * pi + r2)] += tii[(r2, r)];
+                            }
+                            for s2 in 0..pj {
+                                big[(row, s2 * pi + r)] += tjj[(s2, s)];
+                            }
                         }
                     }
-                }
-                let v = DVector::from_column_slice(rhs.as_slice());
-                let sol = big.lu().solve(&v)?;
+                    big.lu().solve(&DVector::from_column_slice(rhs.as_slice()))?
+                };
                 if !sol.iter().all(|x| x.is_finite()) {
                     return None;
                 }
                 for s in 0..pj {
                     for r in 0..pi {
                         y[(i0 + r, j0 + s)] = sol[s * pi + r];
+                        yt[(j0 + s, i0 + r)] = sol[s * pi + r];
                     }
                 }
             }
         }
-        let x = u * y * u.transpose();
-        Some(if is_symmetric(c) { 0.5 * (&x + x.transpose()) } else { x })
+        Some(y)
     }
 }
 

@@ -132,6 +132,11 @@ fn solve(
 /// `g_a = B R⁻ᵀ e_a`. A unit `A_ic` has `C = e_c p_i' + p_i e_c'` (p_i = P e_i);
 /// a unit `B_ij` has `dF = −e_i k_j'` (k_j' row j of K), so
 /// `C = −(k_j p_i' + p_i k_j')`, plus the direct term `R⁻¹_aj P_ib`.
+///
+/// Both read Y only through `S = P (Y + Y')` (P is symmetric): `∂K_ab/∂A_ic = −S_ic` and
+/// `∂K_ab/∂B_ij = R⁻¹_aj P_ib + (S k_j)_i`, and `Z = Y + Y'` solves the same equation with
+/// `G + G'`, whose image in the Schur basis `F' = U T U'` is the rank-2 `ĝ û' + û ĝ'` (`ĝ = U'g_a`,
+/// `û = U'e_b`): per entry one triangular solve and `S = (P U) Z̃ U'`, two products.
 fn gain_jacobian(
     a: &DMatrix<f64>,
     b: &DMatrix<f64>,
@@ -143,26 +148,29 @@ fn gain_jacobian(
     let f = a - b * k;
     // F Y + Y F' = G is the Lyapunov operator of F'.
     let adjoint = Lyapunov::new(&f.transpose())?;
+    let u = adjoint.schur_basis();
+    let pu = p * u;
     let rinv = r.clone().try_inverse()?;
-    let g = b * rinv.transpose(); // column a is g_a
+    let g_hat = u.transpose() * (b * rinv.transpose()); // column a is U'g_a
     let mut out = Vec::with_capacity(m * n);
+    let mut rhs = DMatrix::<f64>::zeros(n, n);
     for ka in 0..m {
         for kb in 0..n {
-            let mut rhs = DMatrix::<f64>::zeros(n, n);
-            rhs.column_mut(kb).copy_from(&g.column(ka));
-            let y = adjoint.solve(&rhs)?;
-            let (yp, py) = (&y * p, p * &y);
-            let sym = p * (&y + y.transpose()); // P (Y + Y')
-            let mut mm = DMatrix::<f64>::zeros(n, n + m);
-            for i in 0..n {
-                for c in 0..n {
-                    mm[(i, c)] = -(yp[(c, i)] + py[(i, c)]);
+            // Row b of U is U'e_b.
+            let (gh, uh) = (g_hat.column(ka), u.row(kb));
+            for j in 0..n {
+                for i in 0..n {
+                    rhs[(i, j)] = gh[i] * uh[j] + uh[i] * gh[j];
                 }
             }
+            let z = adjoint.solve_schur(&rhs)?;
+            let s = &pu * z * u.transpose();
+            let mut mm = DMatrix::<f64>::zeros(n, n + m);
+            mm.columns_mut(0, n).copy_from(&(-&s));
+            let moved = &s * k.transpose(); // column j: S k_j
             for j in 0..m {
-                let moved = &sym * k.row(j).transpose(); // (P (Y + Y') k_j)_i over i
                 for i in 0..n {
-                    mm[(i, n + j)] = rinv[(ka, j)] * p[(i, kb)] + moved[i];
+                    mm[(i, n + j)] = rinv[(ka, j)] * p[(i, kb)] + moved[(i, j)];
                 }
             }
             out.push(mm);
