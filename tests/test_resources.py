@@ -31,6 +31,13 @@ CAPS = {
         lambda: sprl.explore(sprl.paper_example(horizon=10.0), sprl.LearningOptions(interval=1e-6), t1=5.0),
         "budget of 30 s",
     ),
+    # The same through simulated samples (measurement noise): 30 s before the budget.
+    "episode simulation <= 30 s, sampled": (
+        lambda: sprl.explore(
+            sprl.paper_example(horizon=10.0), sprl.LearningOptions(interval=1e-6, measurement_noise=1e-3), t1=5.0
+        ),
+        "budget of 30 s",
+    ),
     "episode data <= 4 GiB": (
         lambda: sprl.explore(
             sprl.paper_example(horizon=1000.0), sprl.LearningOptions(interval=1e-5, substeps=1), t1=1000.0

@@ -487,6 +487,8 @@ pub fn collect_samples(
     let (sampling, _) = step_control(plant, exploration, sampling)?;
     let samples = (sampling.intervals * sampling.substeps + 1) as f64;
     check_memory(samples * (1 + n + m) as f64 * 8.0, "the episode's samples")?;
+    // The samples' steps, then their rows (the same integrals, by quadrature): about an episode's cost.
+    check_work(n, m, &sampling)?;
     with_dims!(n, m, |d| samples_with(d, plant, exploration, x0, &sampling))
 }
 

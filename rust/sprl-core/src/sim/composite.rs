@@ -88,10 +88,14 @@ pub fn composite_grid(
     let grid = super::closed_loop_grid(problem, gains, step, points, &breaks)?;
     if matches!(form, Form::Replanned { .. }) {
         // The tables' budget with the grid, so a study is refused before its other work.
-        let reach = crate::layers::decay_time(&(-&gains.mb), f64::INFINITY);
-        super::tables::ReplanTables::first(gains, &HalfSteps::new(&grid), reach)?;
+        ReplanTables::first(gains, &HalfSteps::new(&grid), replan_reach(gains))?;
     }
     Ok(grid)
+}
+
+/// How long before T the re-planned form's tables reach: until the terminal layer decays to rounding.
+fn replan_reach(gains: &CompositeGains) -> f64 {
+    crate::layers::decay_time(&(-&gains.mb), f64::INFINITY)
 }
 
 /// Runs the composite controller `gains` in `form` on the plant of `problem`
@@ -130,8 +134,7 @@ pub fn simulate_composite(
         }
         Form::Replanned { every, stop_before } => {
             check_replanned(every, stop_before)?;
-            let reach = crate::layers::decay_time(&(-&gains.mb), f64::INFINITY);
-            let tables = ReplanTables::new(gains, &half, xt, reach)?;
+            let tables = ReplanTables::new(gains, &half, xt, replan_reach(gains))?;
             let last_h = grid.segments.last().map_or(0.0, |s| s.h);
             let stop = stop_before.unwrap_or_else(|| default_stop(tables.gains.clone(), last_h));
             let law = ControlLaw::with_stop(gains, form, horizon, x0, xt, stop)?;
