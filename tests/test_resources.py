@@ -26,17 +26,18 @@ CAPS = {
         ),
         "1e8",
     ),
-    # 5e6 rows of 10 steps: 45 s of simulation, then 110 s of learning on 1e7 rows (both windows).
-    "episode simulation <= 30 s": (
-        lambda: sprl.explore(sprl.paper_example(horizon=10.0), sprl.LearningOptions(interval=1e-6), t1=5.0),
-        "budget of 30 s",
+    # 1e7 rows of 10 steps (sprl solve on the paper example with interval = 1e-6): 45 s of simulation,
+    # then 110 s of learning.
+    "episode simulation <= 60 s": (
+        lambda: sprl.explore(sprl.paper_example(horizon=10.0), sprl.LearningOptions(interval=1e-6), t1=10.0),
+        "budget of 60 s",
     ),
-    # The same through simulated samples (measurement noise): 30 s before the budget.
-    "episode simulation <= 30 s, sampled": (
+    # The same through simulated samples (measurement noise): half of it ran 30 s.
+    "episode simulation <= 60 s, sampled": (
         lambda: sprl.explore(
-            sprl.paper_example(horizon=10.0), sprl.LearningOptions(interval=1e-6, measurement_noise=1e-3), t1=5.0
+            sprl.paper_example(horizon=10.0), sprl.LearningOptions(interval=1e-6, measurement_noise=1e-3), t1=10.0
         ),
-        "budget of 30 s",
+        "budget of 60 s",
     ),
     "episode data <= 4 GiB": (
         lambda: sprl.explore(
@@ -178,7 +179,11 @@ o = sprl.LearningOptions(window="auto" if window == "auto" else T, max_window=T,
 ep = sprl.explore(p, o, t1=T)
 status = lambda key: int(re.search(key + r":\\s+(\\d+) kB", open("/proc/self/status").read()).group(1)) * 1024
 held = status("VmRSS")
-open("/proc/self/clear_refs", "w").write("5")  # VmHWM := VmRSS: the peak from here on is learning's
+try:
+    open("/proc/self/clear_refs", "w").write("5")  # VmHWM := VmRSS: the peak from here on is learning's
+except OSError:
+    print("null")  # a sandbox without it: the peak cannot be measured
+    sys.exit(0)
 sprl.learn_regulator(ep, Q=Q, R=R, options=o)
 peak = status("VmHWM") - held
 vm = status("VmSize")
@@ -188,6 +193,9 @@ try:
     budget = available = None
 except sprl.OutOfMemoryError as exc:
     budget, available = exc.bytes, exc.available
+if budget is None:
+    print(json.dumps(dict(peak=peak, budget=None, available=None)))
+    sys.exit(0)
 # Room for the budget and the reserve it keeps back: learning must then fit (an abort fails the test).
 resource.setrlimit(resource.RLIMIT_AS, (vm + budget + (288 << 20), resource.RLIM_INFINITY))
 sprl.learn_regulator(ep, Q=Q, R=R, options=o)
@@ -212,7 +220,8 @@ def test_learning_peak_memory_is_within_its_budget(case):
     # The budget learning checks before its work (sprl-core's LEARNING_PEAK times the window's bytes) is
     # measured against the process's real peak above the rows it holds (VmHWM after resetting it): the
     # budget must cover the peak (the episode budget of wave 2 was 3.4 times below it) and stay within 6
-    # times of it (measured 1.4-4.2 times), so that it refuses only what could not fit. Under an
+    # times of it (measured 1.55-2.7 times on these cases, 5.0 on a fixed noisy window of 16 000 rows), so
+    # that it refuses only what could not fit. Under an
     # address-space limit below the budget learning raises OutOfMemoryError before the work; with room for
     # the budget it completes, where an allocation beyond the budget would abort the child.
     import json
@@ -225,6 +234,8 @@ def test_learning_peak_memory_is_within_its_budget(case):
     out = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-800:]
     got = json.loads(out.stdout)
+    if got is None:
+        pytest.skip("/proc/self/clear_refs cannot be written here")
     assert got["budget"] is not None, "learning was not refused under a limit below its budget"
     assert got["available"] < got["budget"]
     assert got["peak"] <= got["budget"] <= 6 * got["peak"], got

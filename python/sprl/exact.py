@@ -339,10 +339,13 @@ def _solve_ivp(
     at = _frozen(problem)
     Pa_T, Pb_0, (Ka, Kb) = _endpoint_roots(problem, gains)
     # Its cost before the work: the core's grid resolves the same layers.
-    steps = problem.core.exact_grid(Ka, Kb).size - 1
+    try:
+        steps = problem.core.exact_grid(Ka, Kb).size - 1
+    except InvalidArgumentError:
+        steps = float("inf")  # beyond the core's own step budget
     if steps > SOLVE_IVP_MAX_STEPS:
         raise InvalidArgumentError(
-            f"method='solve_ivp' would integrate the layers in Python over about {steps} steps (the core's grid), "
+            f"method='solve_ivp' would integrate the layers in Python over about {steps:.3g} steps (the core's grid), "
             f"beyond its budget of {SOLVE_IVP_MAX_STEPS:.0e} (about 10 s); use method='rk4' (the core's solver of "
             "the same dichotomy) or a shorter horizon"
         )

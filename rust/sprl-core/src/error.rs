@@ -40,7 +40,8 @@ pub enum SprlError {
     Interrupted,
     /// A buffer could not be allocated (an allocation failure would abort the process), or, with
     /// `available`, would not fit in what the machine has left ([`crate::memory::headroom`]).
-    OutOfMemory { what: String, bytes: usize, available: Option<usize> },
+    /// `advice` says what to change.
+    OutOfMemory { what: String, bytes: usize, available: Option<usize>, advice: String },
 }
 
 /// Which regression a `RankDeficient` error is about.
@@ -102,16 +103,15 @@ impl fmt::Display for SprlError {
             SprlError::InvalidArgument { what, reason } => write!(f, "{what}: {reason}"),
             SprlError::Assumption { what, detail } => write!(f, "{what}: {detail}"),
             SprlError::Interrupted => write!(f, "interrupted"),
-            SprlError::OutOfMemory { what, bytes, available: None } => write!(
+            SprlError::OutOfMemory { what, bytes, available: None, advice } => write!(
                 f,
-                "out of memory: a {:.3} GB buffer for {what} could not be allocated; use fewer rows (a shorter \
-                 window or a longer interval) or a machine with more memory",
+                "out of memory: a {:.3} GB buffer for {what} could not be allocated; {advice}",
                 *bytes as f64 / 1e9
             ),
-            SprlError::OutOfMemory { what, bytes, available: Some(room) } => write!(
+            SprlError::OutOfMemory { what, bytes, available: Some(room), advice } => write!(
                 f,
-                "out of memory: {what} would take {:.3} GB, and the machine has {:.3} GB left for it (its \
-                 available memory or this process's address-space limit, less a reserve)",
+                "out of memory: {what} would take {:.3} GB, and the machine has {:.3} GB left for it (its available \
+                 memory, a cgroup's limit or this process's address-space limit, less a reserve); {advice}",
                 *bytes as f64 / 1e9,
                 *room as f64 / 1e9
             ),
@@ -256,6 +256,7 @@ pub fn try_with_capacity(what: &str, len: usize) -> Result<Vec<f64>> {
         what: what.to_string(),
         bytes: len.saturating_mul(8),
         available: None,
+        advice: "use fewer rows (a shorter window or a longer interval) or a machine with more memory".into(),
     })?;
     Ok(v)
 }

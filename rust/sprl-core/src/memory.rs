@@ -3,8 +3,8 @@
 //! computation that cannot fit is refused with [`SprlError::OutOfMemory`]
 //! instead. The headroom is the least of the address-space limit
 //! (`RLIMIT_AS`) less the process's mapped size, the memory the kernel
-//! reports available (with free swap), and a cgroup's limit less its use,
-//! each less [`RESERVE`]. Read from `/proc` and `/sys` on Linux; elsewhere
+//! reports available (with free swap), and each memory cgroup limit on the
+//! process's path less its use (v2 or v1), less [`RESERVE`]. Read from `/proc` and `/sys` on Linux; elsewhere
 //! unknown, and nothing is refused here.
 use crate::error::{Result, SprlError};
 
@@ -43,10 +43,41 @@ pub fn headroom() -> Option<f64> {
     let available = meminfo.as_deref().and_then(|t| field(t, "MemAvailable:", 1024.0));
     let swap = meminfo.as_deref().and_then(|t| field(t, "SwapFree:", 1024.0)).unwrap_or(0.0);
     least(available.map(|a| a + swap));
-    // A cgroup v2 limit ("max" does not parse) less what the group uses.
-    let cgroup = |f: &str| read(&format!("/sys/fs/cgroup/{f}")).and_then(|t| t.trim().parse::<f64>().ok());
-    least(cgroup("memory.max").zip(cgroup("memory.current")).map(|(l, c)| l - c));
+    least(cgroup_room(&read));
     room.map(|r| (r - RESERVE).max(0.0))
+}
+
+/// Room under the memory cgroup limits of this process (v2, or v1's memory controller) at every level of
+/// its path: each limit less its usage, without the inactive file cache the kernel reclaims first. No
+/// limit ("max", or v1's huge default) is no bound.
+fn cgroup_room(read: &impl Fn(&str) -> Option<String>) -> Option<f64> {
+    let mut room: Option<f64> = None;
+    for line in read("/proc/self/cgroup")?.lines() {
+        let mut parts = line.splitn(3, ':');
+        let (Some(_), Some(controllers), Some(path)) = (parts.next(), parts.next(), parts.next()) else { continue };
+        let (base, limit, usage, cache) = if controllers.is_empty() {
+            ("/sys/fs/cgroup", "memory.max", "memory.current", "inactive_file ")
+        } else if controllers.split(',').any(|c| c == "memory") {
+            ("/sys/fs/cgroup/memory", "memory.limit_in_bytes", "memory.usage_in_bytes", "total_inactive_file ")
+        } else {
+            continue;
+        };
+        let mut dir = path.trim_end_matches('/').to_string();
+        loop {
+            let at = |file: &str| read(&format!("{base}{dir}/{file}"));
+            let number = |file: &str| at(file).and_then(|t| t.trim().parse::<f64>().ok());
+            if let (Some(l), Some(u)) = (number(limit), number(usage)) {
+                let reclaimable = at("memory.stat").and_then(|t| field(&t, cache, 1.0)).unwrap_or(0.0);
+                let r = l - (u - reclaimable).max(0.0);
+                room = Some(room.map_or(r, |x: f64| x.min(r)));
+            }
+            match dir.rfind('/') {
+                Some(i) => dir.truncate(i),
+                None => break,
+            }
+        }
+    }
+    room
 }
 
 /// Refuses `bytes` for `what` when the machine has less left ([`headroom`]);
@@ -57,9 +88,10 @@ pub fn check_headroom(bytes: f64, what: &str, advice: &str) -> Result<()> {
     }
     match headroom() {
         Some(room) if bytes > room => Err(SprlError::OutOfMemory {
-            what: format!("{what} ({advice})"),
+            what: what.to_string(),
             bytes: bytes.min(usize::MAX as f64) as usize,
             available: Some(room as usize),
+            advice: advice.to_string(),
         }),
         _ => Ok(()),
     }
@@ -68,6 +100,48 @@ pub fn check_headroom(bytes: f64, what: &str, advice: &str) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A failed allocation (here an impossible one) is the typed error without a headroom.
+    #[test]
+    fn an_allocation_failure_is_out_of_memory_without_a_headroom() {
+        match crate::error::try_zeros("a test buffer", usize::MAX / 4) {
+            Err(SprlError::OutOfMemory { available: None, ref advice, .. }) => assert!(advice.contains("fewer rows")),
+            other => panic!("expected OutOfMemory, got {:?}", other.map(|v| v.len())),
+        }
+    }
+
+    /// A v2 limit two levels up binds, the file cache counts as free, and "max" is no limit.
+    #[test]
+    fn cgroup_limits_bind_along_the_path() {
+        let files = |path: &str| -> Option<String> {
+            Some(
+                match path {
+                    "/proc/self/cgroup" => "0::/a/b\n",
+                    "/sys/fs/cgroup/a/b/memory.max" => "max\n",
+                    "/sys/fs/cgroup/a/b/memory.current" => "100\n",
+                    "/sys/fs/cgroup/a/memory.max" => "1000\n",
+                    "/sys/fs/cgroup/a/memory.current" => "900\n",
+                    "/sys/fs/cgroup/a/memory.stat" => "anon 500\ninactive_file 300\n",
+                    _ => return None,
+                }
+                .to_string(),
+            )
+        };
+        assert_eq!(cgroup_room(&files), Some(1000.0 - 600.0));
+        let v1 = |path: &str| -> Option<String> {
+            Some(
+                match path {
+                    "/proc/self/cgroup" => "4:memory:/job\n0::/\n",
+                    "/sys/fs/cgroup/memory/job/memory.limit_in_bytes" => "2048",
+                    "/sys/fs/cgroup/memory/job/memory.usage_in_bytes" => "1024",
+                    _ => return None,
+                }
+                .to_string(),
+            )
+        };
+        assert_eq!(cgroup_room(&v1), Some(1024.0));
+        assert_eq!(cgroup_room(&|_: &str| None), None);
+    }
 
     #[test]
     fn fields_parse_from_proc_text() {

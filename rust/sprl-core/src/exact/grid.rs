@@ -103,8 +103,7 @@ pub fn exact_grid(problem: &LqProblem, mu: f64, step: Option<f64>) -> Result<Vec
             format!(
                 "needs about {fine:.2e} RK4 steps (step {h:.2e} for the Hamiltonian's spectral radius {rho:.3e} \
                  over T = {horizon}), beyond its budget of {MAX_EXACT_STEPS:.0e} (about 30 s): the horizon is too \
-                 long or the problem too stiff for it; shorten the horizon, rescale the problem, or use \
-                 method='solve_ivp'"
+                 long or the problem too stiff for it; shorten the horizon or rescale the problem"
             ),
         ));
     }

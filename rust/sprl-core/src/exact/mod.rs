@@ -177,7 +177,7 @@ fn dichotomy_within(
         count as f64 * ((4 * n * n + 2 * n + m + 1) * std::mem::size_of::<f64>()) as f64,
         &format!("the exact solution at {count} grid points of {n} states"),
         "horizon",
-        "use method = 'solve_ivp' (scipy's adaptive steps), a shorter horizon or fewer states",
+        "use a shorter horizon or fewer states (with constant coefficients, method = 'expm' records no grid)",
     )?;
     let recorded: Vec<usize> = (0..=steps).filter(|k| k % record_every == 0 || *k == steps).collect();
     let model = Model::new(problem)?;
@@ -303,7 +303,7 @@ mod tests {
         match dichotomy_within(&problem, &pd, &(-&pd), &grid, 1, MEMORY_BUDGET) {
             Err(SprlError::InvalidArgument { what, reason }) => {
                 assert_eq!(what, "horizon");
-                assert!(reason.contains("2500001 grid points") && reason.contains("solve_ivp"), "{reason}");
+                assert!(reason.contains("2500001 grid points") && reason.contains("fewer states"), "{reason}");
             }
             other => panic!("expected a refusal, got {:?}", other.map(|t| t.t.len())),
         }

@@ -31,6 +31,12 @@ pub(crate) fn check_memory(bytes: f64, what: &str) -> Result<()> {
 /// [`check_memory`] naming the `argument` to change and how (`advice`); within the budget, the bytes must
 /// also fit in what the machine has left ([`crate::memory::check_headroom`]).
 pub(crate) fn check_memory_of(bytes: f64, what: &str, argument: &str, advice: &str) -> Result<()> {
+    check_budget_of(bytes, what, argument, advice)?;
+    crate::memory::check_headroom(bytes, what, &format!("{advice}, or free memory"))
+}
+
+/// [`check_memory_of`]'s budget alone, before the machine's headroom.
+fn check_budget_of(bytes: f64, what: &str, argument: &str, advice: &str) -> Result<()> {
     if bytes > MAX_MEMORY {
         return Err(invalid(
             argument,
@@ -41,6 +47,15 @@ pub(crate) fn check_memory_of(bytes: f64, what: &str, argument: &str, advice: &s
             ),
         ));
     }
+    Ok(())
+}
+
+/// An episode's checks before it is simulated, in the order that names the cause a user can change:
+/// the data budget, the simulation's cost, then what the machine has left for `bytes`.
+fn check_episode(n: usize, m: usize, sampling: &Sampling, bytes: f64, what: &str) -> Result<()> {
+    let (argument, advice) = ("window", "use a shorter window or a longer interval");
+    check_budget_of(bytes, what, argument, advice)?;
+    check_work(n, m, sampling)?;
     crate::memory::check_headroom(bytes, what, &format!("{advice}, or free memory"))
 }
 
@@ -52,8 +67,9 @@ const WORK_SECONDS: f64 = 55e-9;
 /// A step's cost beyond its integrals, in integrals (the RK4 stages, the probe, the feedback).
 const STEP_OVERHEAD: f64 = 10.0;
 
-/// Most seconds of simulation ([`WORK_SECONDS`]) one episode may take, estimated before it runs.
-pub const MAX_EXPLORATION_SECONDS: f64 = 30.0;
+/// Most seconds of simulation ([`WORK_SECONDS`]) one episode may take, estimated before it runs: an
+/// n = 60, m = 16 plant explored over T = 200 at the defaults is about 32 s (measured 31 s).
+pub const MAX_EXPLORATION_SECONDS: f64 = 60.0;
 
 /// Refuses an episode whose simulation, counted in steps times the integrals each carries (with its
 /// twin), would take beyond [`MAX_EXPLORATION_SECONDS`]: a 1 µs interval over a 5 s window is 1e8 steps
@@ -211,8 +227,13 @@ pub fn collect(plant: &Plant, exploration: &Exploration, x0: &[f64], sampling: &
         "no window fits; reduce the plant's order",
     )?;
     let (sampling, simulated) = step_control(plant, exploration, sampling)?;
-    check_memory(rows_bytes(n, m, sampling.intervals) * 2.0, "the episode's rows (and their half-step twin)")?;
-    check_work(n, m, &sampling)?;
+    check_episode(
+        n,
+        m,
+        &sampling,
+        rows_bytes(n, m, sampling.intervals) * 2.0,
+        "the episode's rows and their half-step twin",
+    )?;
     let transient = simulated.transient;
     let mut rows = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &sampling, transient))?;
     // The same episode at half the step, for the step-doubling error estimate.
@@ -486,9 +507,8 @@ pub fn collect_samples(
     check_matrix("K0", &exploration.k0, m, n)?;
     let (sampling, _) = step_control(plant, exploration, sampling)?;
     let samples = (sampling.intervals * sampling.substeps + 1) as f64;
-    check_memory(samples * (1 + n + m) as f64 * 8.0, "the episode's samples")?;
     // The samples' steps, then their rows (the same integrals, by quadrature): about an episode's cost.
-    check_work(n, m, &sampling)?;
+    check_episode(n, m, &sampling, samples * (1 + n + m) as f64 * 8.0, "the episode's samples")?;
     with_dims!(n, m, |d| samples_with(d, plant, exploration, x0, &sampling))
 }
 
