@@ -558,6 +558,10 @@ pub(crate) fn contradicted(e: &mut ErrorEstimate, bound: f64) {
 /// same direction as its half, gave K 101 % off with an estimate of 9.9e-3; its
 /// doubled window's estimate was above 0.1). Kept only when its estimate is then at
 /// most [`ALONE_LIMIT`], the reach of its first-order propagation.
+///
+/// `known` is the window's certainty fit when the previous window computed it as its doubled one; `next`
+/// receives this window's doubled fit, keyed by its rows, for the next window (the sizes double).
+#[allow(clippy::too_many_arguments)]
 fn certainty_alone(
     rows: &Rows,
     window: &Rows,
@@ -565,10 +569,14 @@ fn certainty_alone(
     r: &DMatrix<f64>,
     k0: &DMatrix<f64>,
     order: usize,
+    known: Option<Certain>,
+    next: &mut Option<(usize, Certain)>,
 ) -> Result<Learned> {
     let size = window.len();
-    let (ce, mut estimate) =
-        certainty(window, k0, q, r, order).ok_or_else(|| certainty_failure(window, q, r, order))?;
+    let (ce, mut estimate) = match known {
+        Some(fit) => fit,
+        None => certainty(window, k0, q, r, order).ok_or_else(|| certainty_failure(window, q, r, order))?,
+    };
     if !sees_bias(&estimate) {
         let needed = (rows.n + rows.m) * (order + 2);
         return Err(invalid(
@@ -589,6 +597,7 @@ fn certainty_alone(
         if d > estimate.total + e_other {
             contradicted(&mut estimate, d + e_other);
         }
+        *next = Some((doubled.len(), (other, other_estimate)));
     }
     if estimate.total.is_nan() || estimate.total > ALONE_LIMIT {
         let length = Window::new(window).length();
@@ -614,6 +623,9 @@ fn certainty_alone(
     };
     Ok(ce_learned(rows, ce, estimate, order, &like))
 }
+
+/// A window's certainty-equivalent fit and its estimate, as [`certainty`] returns them.
+type Certain = (super::certainty::CertaintyEquivalent, ErrorEstimate);
 
 /// Whether a certainty-equivalent estimate has the next drift order's comparison. Without it only the
 /// halving sees the model's bias, and on a few rows both halves share it: a 3-row window of the paper
@@ -713,6 +725,8 @@ pub fn fit_windows(
     settled: &mut dyn FnMut(&[Learned], &[Learned]) -> bool,
 ) -> Result<(Vec<Learned>, Vec<Trial>)> {
     let mut previous: Option<(usize, Result<PiResult>)> = None;
+    // Certainty equivalence alone fits each window's doubled window, the next window when the sizes double.
+    let mut doubled: Option<(usize, Certain)> = None;
     let (mut fits, mut trials): (Vec<Learned>, Vec<Trial>) = (Vec::new(), Vec::new());
     // Where the last window's fits start, and the one's before it.
     let (mut before, mut last) = (0, 0);
@@ -733,7 +747,10 @@ pub fn fit_windows(
         let needed = if pi_windows >= 2 { opts.pi_hopeless } else { PI_FIRST_GAIN * opts.pi_hopeless };
         let hopeless = pi_windows >= 1 && pi_latest > needed * ce_best;
         if window.len() < pi_rows || hopeless {
-            let ce = certainty_alone(rows, &window, q, r, k0, opts.order);
+            let ce = {
+                let known = doubled.take().filter(|(rows, _)| *rows == window.len()).map(|(_, fit)| fit);
+                certainty_alone(rows, &window, q, r, k0, opts.order, known, &mut doubled)
+            };
             trials.push(Trial {
                 rows: window.len(),
                 window: Window::new(&window).length(),
@@ -767,7 +784,10 @@ pub fn fit_windows(
             Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
             Err(e) => {
                 trials.push(trial(Method::PolicyIteration, Err(e)));
-                let ce = certainty_alone(rows, &window, q, r, k0, opts.order);
+                let ce = {
+                    let known = doubled.take().filter(|(rows, _)| *rows == window.len()).map(|(_, fit)| fit);
+                    certainty_alone(rows, &window, q, r, k0, opts.order, known, &mut doubled)
+                };
                 trials.push(trial(Method::CertaintyEquivalence, ce.as_ref().map(|l| l.estimate).map_err(Clone::clone)));
                 fits.extend(ce);
             }
