@@ -32,6 +32,11 @@ pub(crate) fn check_memory(bytes: f64, what: &str) -> Result<()> {
 /// also fit in what the machine has left ([`crate::memory::check_headroom`]).
 pub(crate) fn check_memory_of(bytes: f64, what: &str, argument: &str, advice: &str) -> Result<()> {
     check_budget_of(bytes, what, argument, advice)?;
+    check_machine(bytes, what, advice)
+}
+
+/// The machine's headroom for a budgeted buffer, with the budget's advice.
+fn check_machine(bytes: f64, what: &str, advice: &str) -> Result<()> {
     crate::memory::check_headroom(bytes, what, &format!("{advice}, or free memory"))
 }
 
@@ -56,7 +61,7 @@ fn check_episode(n: usize, m: usize, sampling: &Sampling, bytes: f64, what: &str
     let (argument, advice) = ("window", "use a shorter window or a longer interval");
     check_budget_of(bytes, what, argument, advice)?;
     check_work(n, m, sampling)?;
-    crate::memory::check_headroom(bytes, what, &format!("{advice}, or free memory"))
+    check_machine(bytes, what, advice)
 }
 
 /// An episode's simulation cost per step and integral, with its half-step twin: about 55 ns, and a step

@@ -329,7 +329,7 @@ impl Rows {
     /// [`Rows::reversed`] for a horizon that ends at or after the last row: finite, and
     /// `T ≥ t_N` (to rounding), else β would be negative or NaN and the window search
     /// would measure lengths from the wrong end.
-    /// With `within`, only the rows that start within it of T (see [`Rows::reversed_within`]).
+    /// With `within`, only the rows that start within it of T ([`Rows::within_start`]).
     pub fn reversed_checked(&self, horizon: f64, within: Option<f64>) -> Result<Rows> {
         if let Some(w) = within.filter(|w| w.is_nan() || *w < 0.0) {
             return Err(invalid("within", format!("must be a length >= 0 (or None for all the rows), got {w}")));
@@ -348,19 +348,14 @@ impl Rows {
         crate::memory::check_headroom(
             self.bytes_of(self.len() - start),
             "the rows read backwards",
-            "use a shorter max_window or a longer interval",
+            "use a shorter max_window or a longer interval, or free memory",
         )?;
         Ok(self.reversed_from(horizon, start))
     }
 
-    /// [`Rows::reversed`] of the rows that start within `within` of T, `T − t_k ≤ within` (the tolerance of
-    /// [`crate::learn::rows_within`]): all a learner limited to windows of `within` reads, without copying
-    /// the rest (a record's terminal regulator needs its last half at most).
-    pub fn reversed_within(&self, horizon: f64, within: f64) -> Rows {
-        self.reversed_from(horizon, self.within_start(horizon, within))
-    }
-
-    /// The first row that starts within `within` of T.
+    /// The first row that starts within `within` of T, `T − t_k ≤ within` (the tolerance of
+    /// [`crate::learn::rows_within`]): all a learner limited to windows of `within` reads, so the rest is
+    /// not copied (a record's terminal regulator needs its last half at most).
     fn within_start(&self, horizon: f64, within: f64) -> usize {
         let tol = 1e-9 * within.abs().max(f64::MIN_POSITIVE);
         self.t[..self.len()].partition_point(|&t| horizon - t > within + tol)

@@ -559,8 +559,8 @@ pub(crate) fn contradicted(e: &mut ErrorEstimate, bound: f64) {
 /// doubled window's estimate was above 0.1). Kept only when its estimate is then at
 /// most [`ALONE_LIMIT`], the reach of its first-order propagation.
 ///
-/// `known` is the window's certainty fit when the previous window computed it as its doubled one; `next`
-/// receives this window's doubled fit, keyed by its rows, for the next window (the sizes double).
+/// `doubled` holds the previous window's doubled fit, keyed by its rows: the window's own when the sizes
+/// double; it is left holding this window's doubled fit for the next.
 #[allow(clippy::too_many_arguments)]
 fn certainty_alone(
     rows: &Rows,
@@ -569,10 +569,10 @@ fn certainty_alone(
     r: &DMatrix<f64>,
     k0: &DMatrix<f64>,
     order: usize,
-    known: Option<Certain>,
-    next: &mut Option<(usize, Certain)>,
+    doubled: &mut Option<(usize, Certain)>,
 ) -> Result<Learned> {
     let size = window.len();
+    let known = doubled.take().filter(|(rows, _)| *rows == size).map(|(_, fit)| fit);
     let (ce, mut estimate) = match known {
         Some(fit) => fit,
         None => certainty(window, k0, q, r, order).ok_or_else(|| certainty_failure(window, q, r, order))?,
@@ -590,14 +590,14 @@ fn certainty_alone(
     }
     let longer = (2 * size).min(rows.len());
     if longer > window.len() {
-        let doubled = rows.prefix(longer);
+        let longer_rows = rows.prefix(longer);
         let (other, other_estimate) =
-            certainty(&doubled, k0, q, r, order).ok_or_else(|| certainty_failure(&doubled, q, r, order))?;
+            certainty(&longer_rows, k0, q, r, order).ok_or_else(|| certainty_failure(&longer_rows, q, r, order))?;
         let (d, e_other) = distance(&ce.stats.k, &other.stats.k, other_estimate.total);
         if d > estimate.total + e_other {
             contradicted(&mut estimate, d + e_other);
         }
-        *next = Some((doubled.len(), (other, other_estimate)));
+        *doubled = Some((longer_rows.len(), (other, other_estimate)));
     }
     if estimate.total.is_nan() || estimate.total > ALONE_LIMIT {
         let length = Window::new(window).length();
@@ -747,10 +747,7 @@ pub fn fit_windows(
         let needed = if pi_windows >= 2 { opts.pi_hopeless } else { PI_FIRST_GAIN * opts.pi_hopeless };
         let hopeless = pi_windows >= 1 && pi_latest > needed * ce_best;
         if window.len() < pi_rows || hopeless {
-            let ce = {
-                let known = doubled.take().filter(|(rows, _)| *rows == window.len()).map(|(_, fit)| fit);
-                certainty_alone(rows, &window, q, r, k0, opts.order, known, &mut doubled)
-            };
+            let ce = certainty_alone(rows, &window, q, r, k0, opts.order, &mut doubled);
             trials.push(Trial {
                 rows: window.len(),
                 window: Window::new(&window).length(),
@@ -784,10 +781,7 @@ pub fn fit_windows(
             Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
             Err(e) => {
                 trials.push(trial(Method::PolicyIteration, Err(e)));
-                let ce = {
-                    let known = doubled.take().filter(|(rows, _)| *rows == window.len()).map(|(_, fit)| fit);
-                    certainty_alone(rows, &window, q, r, k0, opts.order, known, &mut doubled)
-                };
+                let ce = certainty_alone(rows, &window, q, r, k0, opts.order, &mut doubled);
                 trials.push(trial(Method::CertaintyEquivalence, ce.as_ref().map(|l| l.estimate).map_err(Clone::clone)));
                 fits.extend(ce);
             }
