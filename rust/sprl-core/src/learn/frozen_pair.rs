@@ -81,10 +81,22 @@ impl<'a> Layout<'a> {
         Layout { blocks, starts, cols: acc }
     }
 
-    fn entry(&self, r: usize, c: usize) -> f64 {
-        let j = self.starts.iter().rposition(|&s| s <= c).expect("a block starts at 0");
-        let (data, w) = self.blocks[j];
-        data[r * w + (c - self.starts[j])]
+    /// Row `r` of Z into `out` (`cols` long), block by block.
+    fn row_into(&self, r: usize, out: &mut [f64]) {
+        for (&(data, w), &s) in self.blocks.iter().zip(&self.starts) {
+            out[s..s + w].copy_from_slice(&data[r * w..(r + 1) * w]);
+        }
+    }
+
+    /// Writes `Z[r, c]` through `put`, block by block (Z is N × cols).
+    fn for_each(&self, nr: usize, mut put: impl FnMut(usize, usize, f64)) {
+        for (&(data, w), &s) in self.blocks.iter().zip(&self.starts) {
+            for c in 0..w {
+                for r in 0..nr {
+                    put(r, s + c, data[r * w + c]);
+                }
+            }
+        }
     }
 
     /// The coefficients (n × cols) split per block.
@@ -115,7 +127,8 @@ impl<'a> ScaledFit<'a> {
         if nr < cols {
             return None;
         }
-        let mut z = Mat::<f64>::from_fn(nr, cols, |r, c| layout.entry(r, c));
+        let mut z = Mat::<f64>::zeros(nr, cols);
+        layout.for_each(nr, |r, c, v| z[(r, c)] = v);
         let scales = normalize_columns(&mut z);
         let dx = Mat::<f64>::from_fn(nr, n, |r, i| x[(r + 1) * n + i] - x[r * n + i]);
         let qr = z.col_piv_qr();
@@ -157,11 +170,12 @@ pub(crate) fn regress_lean(n: usize, x: &[f64], blocks: &[(&[f64], usize)]) -> O
     let gram_inverse = fit.triangle.gram_inverse(&fit.scales)?;
     let condition = fit.triangle.condition();
     let (mut sigma, mut e2, mut d2) = (DMatrix::<f64>::zeros(n, n), 0.0, 0.0);
-    let mut e = vec![0.0; n];
+    let (mut e, mut z) = (vec![0.0; n], vec![0.0; cols]);
     for row in 0..nr {
+        fit.layout.row_into(row, &mut z);
         for (i, ei) in e.iter_mut().enumerate() {
             let d = fit.dx[(row, i)];
-            *ei = d - (0..cols).map(|c| coef[(i, c)] * fit.layout.entry(row, c)).sum::<f64>();
+            *ei = d - (0..cols).map(|c| coef[(i, c)] * z[c]).sum::<f64>();
             d2 += d * d;
         }
         for a in 0..n {
@@ -187,7 +201,6 @@ pub(crate) fn regress_lean(n: usize, x: &[f64], blocks: &[(&[f64], usize)]) -> O
 pub(crate) fn regress(n: usize, x: &[f64], blocks: &[(&[f64], usize)], batches: usize) -> Option<Regression> {
     let fit = ScaledFit::new(n, x, blocks)?;
     let (cols, nr, coef, scales, dx) = (fit.layout.cols, fit.dx.nrows(), &fit.coef, &fit.scales, &fit.dx);
-    let entry = |r: usize, c: usize| fit.layout.entry(r, c);
     let coefficients = fit.layout.split(coef);
     if batches == 0 {
         let empty = DMatrix::zeros(0, 0);
@@ -203,7 +216,8 @@ pub(crate) fn regress(n: usize, x: &[f64], blocks: &[(&[f64], usize)], batches: 
         });
     }
     // Residuals E (N × n) and (Z'Z)⁻¹ of the raw regressors.
-    let zraw = DMatrix::from_fn(nr, cols, entry);
+    let mut zraw = DMatrix::<f64>::zeros(nr, cols);
+    fit.layout.for_each(nr, |r, c, v| zraw[(r, c)] = v);
     let dxm = DMatrix::from_fn(nr, n, |r, i| dx[(r, i)]);
     let resid = &dxm - &zraw * coef.transpose();
     let gram_inverse = fit.triangle.gram_inverse(scales)?;

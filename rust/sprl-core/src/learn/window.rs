@@ -12,8 +12,10 @@ use std::cell::OnceCell;
 /// window's length, needs none).
 pub struct Window<'a> {
     pub rows: &'a Rows,
-    /// Per order j - 1: Sxx_j, Sxu_j, Sx_j, Su_j.
-    blocks: [OnceCell<[Vec<f64>; 4]>; MAX_DRIFT_ORDER],
+    /// Per order j - 1: Sxx_j, Sxu_j (policy iteration's), apart from Sx_j, Su_j (the pair
+    /// regression's, an (n + m) / (n(n+1)/2 + nm) share of the work that certainty equivalence needs alone).
+    quadratic_blocks: [OnceCell<[Vec<f64>; 2]>; MAX_DRIFT_ORDER],
+    pair_drift_blocks: [OnceCell<[Vec<f64>; 2]>; MAX_DRIFT_ORDER],
     /// The instruments' Sxx_j, Sxu_j, when the rows carry instruments.
     instrument_blocks: [OnceCell<[Vec<f64>; 2]>; MAX_DRIFT_ORDER],
 }
@@ -45,19 +47,33 @@ impl<'a> Window<'a> {
     /// endpoint's even when the first row starts after it):
     /// `S1_k = J_k + c_k I_k` and `S2_k = J2_k + 2 c_k J_k + c_k² I_k`.
     pub fn new(rows: &'a Rows) -> Self {
-        Window { rows, blocks: Default::default(), instrument_blocks: Default::default() }
+        Window {
+            rows,
+            quadratic_blocks: Default::default(),
+            pair_drift_blocks: Default::default(),
+            instrument_blocks: Default::default(),
+        }
     }
 
-    /// Order `j + 1`'s drift blocks of the rows.
-    fn block(&self, j: usize) -> &[Vec<f64>; 4] {
-        self.blocks[j].get_or_init(|| {
+    /// Order `j + 1`'s drift blocks of the quadratic regressor, Sxx and Sxu.
+    fn quadratic_block(&self, j: usize) -> &[Vec<f64>; 2] {
+        self.quadratic_blocks[j].get_or_init(|| {
             let (rows, order) = (self.rows, j + 1);
             let (n, m, nv) = (rows.n, rows.m, crate::linalg::vech_len(rows.n));
             [
                 shift(rows, [&rows.ixx, &rows.jxx, &rows.j2xx], nv, order),
                 shift(rows, [&rows.ixu, &rows.jxu, &rows.j2xu], n * m, order),
-                shift(rows, [&rows.ix, &rows.jx, &rows.j2x], n, order),
-                shift(rows, [&rows.iu, &rows.ju, &rows.j2u], m, order),
+            ]
+        })
+    }
+
+    /// Order `j + 1`'s drift blocks of the pair regressor, Sx and Su.
+    fn pair_drift_block(&self, j: usize) -> &[Vec<f64>; 2] {
+        self.pair_drift_blocks[j].get_or_init(|| {
+            let (rows, order) = (self.rows, j + 1);
+            [
+                shift(rows, [&rows.ix, &rows.jx, &rows.j2x], rows.n, order),
+                shift(rows, [&rows.iu, &rows.ju, &rows.j2u], rows.m, order),
             ]
         })
     }
@@ -81,7 +97,7 @@ impl<'a> Window<'a> {
     pub fn regressors(&self, order: usize) -> crate::explore::Regressors<'_> {
         let mut r = self.rows.regressors();
         for j in 0..order.min(MAX_DRIFT_ORDER) {
-            let b = self.block(j);
+            let b = self.quadratic_block(j);
             r.drift[j] = Some(DriftBlocks { sxx: &b[0], sxu: &b[1] });
             if let (Some(z), Some(zb)) = (r.instruments.as_mut(), self.instrument_block(j)) {
                 z.drift[j] = Some(DriftBlocks { sxx: &zb[0], sxu: &zb[1] });
@@ -108,8 +124,8 @@ impl<'a> Window<'a> {
         let (n, m, r) = (self.rows.n, self.rows.m, self.rows);
         let mut blocks = vec![(&r.ix[..], n), (&r.iu[..], m)];
         for j in 0..order.min(MAX_DRIFT_ORDER) {
-            let b = self.block(j);
-            blocks.extend([(&b[2][..], n), (&b[3][..], m)]);
+            let b = self.pair_drift_block(j);
+            blocks.extend([(&b[0][..], n), (&b[1][..], m)]);
         }
         blocks
     }
