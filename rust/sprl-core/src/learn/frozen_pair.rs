@@ -1,5 +1,5 @@
 //! The frozen pair `(A, B)` that best explains a window's rows.
-use super::{normalize_columns, pivot_range, Triangle};
+use super::{normalize_leading_columns, pivot_range, thin_r, Triangle};
 use crate::error::{check_finite, check_len, invalid, Result};
 use faer::linalg::solvers::SolveLstsq;
 use faer::Mat;
@@ -127,17 +127,27 @@ impl<'a> ScaledFit<'a> {
         if nr < cols {
             return None;
         }
-        let mut z = Mat::<f64>::zeros(nr, cols);
-        layout.for_each(nr, |r, c, v| z[(r, c)] = v);
-        let scales = normalize_columns(&mut z);
         let dx = Mat::<f64>::from_fn(nr, n, |r, i| x[(r + 1) * n + i] - x[r * n + i]);
-        let qr = z.col_piv_qr();
+        // [Z ΔX] by one blocked Householder QR (its first `cols` columns' factors do not depend on ΔX):
+        // Z = Q R₁ and Qᵀ ΔX's top, then the pivoted QR of the small R₁. R₁'s columns have Z's norms, so
+        // its pivots and rank decision are Z's, without a pivoted QR of the tall Z (at 10 000 rows
+        // a fifth of learning's time, n = 20).
+        let mut aug = Mat::<f64>::zeros(nr, cols + n);
+        layout.for_each(nr, |r, c, v| aug[(r, c)] = v);
+        let scales = normalize_leading_columns(&mut aug, cols);
+        for i in 0..n {
+            for r in 0..nr {
+                aug[(r, cols + i)] = dx[(r, i)];
+            }
+        }
+        let top = thin_r(aug);
+        let qr = top.get(..cols, ..cols).to_owned().col_piv_qr();
         let (dmax, dmin) = pivot_range((0..cols).map(|i| qr.R()[(i, i)]));
         if !(dmax > 0.0 && dmin > nr.max(cols) as f64 * f64::EPSILON * dmax) {
             crate::simd::clear_upper_state();
             return None;
         }
-        let sol = qr.solve_lstsq(&dx); // cols × n: row c is the coefficient of column c
+        let sol = qr.solve_lstsq(top.get(..cols, cols..)); // cols × n: row c is the coefficient of column c
         let triangle = Triangle::of(&qr, cols);
         crate::simd::clear_upper_state();
         let coef = DMatrix::from_fn(n, cols, |i, c| sol[(c, i)] / scales[c]);

@@ -40,7 +40,13 @@ use nalgebra::DMatrix;
 
 /// Scales each column to unit 2-norm and returns the scales (zero columns keep scale 1).
 pub(crate) fn normalize_columns(a: &mut Mat<f64>) -> Vec<f64> {
-    let mut scales = vec![1.0; a.ncols()];
+    let cols = a.ncols();
+    normalize_leading_columns(a, cols)
+}
+
+/// [`normalize_columns`] of the first `cols` columns only.
+pub(crate) fn normalize_leading_columns(a: &mut Mat<f64>, cols: usize) -> Vec<f64> {
+    let mut scales = vec![1.0; cols];
     for (c, scale) in scales.iter_mut().enumerate() {
         let norm = (0..a.nrows()).map(|r| a[(r, c)] * a[(r, c)]).sum::<f64>().sqrt();
         if norm > 0.0 && norm.is_finite() {
