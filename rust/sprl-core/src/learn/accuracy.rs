@@ -318,8 +318,7 @@ pub(crate) fn estimate(
     // window too short for policy iteration, is now caught by its doubled window, `certainty_alone`.)
     let embedded_part = if embedded.is_nan() { 0.0 } else { embedded };
     let drift_part = (halving / (1.0 - fraction.powi(q as i32))).max(embedded_part);
-    let discretization =
-        full.discretization.as_ref().map_or(0.0, |d| full.discretization_factor * d.abs().max() / scale);
+    let discretization = discretization_of(full);
     // The comparisons' differences are what noise alone would give (within twice their noise): then noise,
     // not drift, is what limits the gain (the advice for drift, a shorter window, would make it worse).
     // (A difference's noise is at least this fit's own standard error: the estimates of se are themselves noisy.)
@@ -338,9 +337,7 @@ pub(crate) fn estimate(
     } else {
         Limit::Noise
     };
-    let bound = full.relative_residual * full.condition;
-    let floor = if bound.is_nan() { ROUNDING_FLOOR } else { bound.clamp(ROUNDING_FLOOR, FLOOR_CAP) };
-    let total = (SAFETY * (statistical + drift_part + discretization)).max(floor);
+    let total = (SAFETY * (statistical + drift_part + discretization)).max(floor_of(full));
     ErrorEstimate {
         total,
         statistical: SAFETY * statistical,
@@ -354,6 +351,28 @@ pub(crate) fn estimate(
         disagreement: 0.0,
         limited_by,
     }
+}
+
+/// The step-doubling part of `full`'s estimate, unscaled by [`SAFETY`].
+fn discretization_of(full: &GainStats) -> f64 {
+    full.discretization.as_ref().map_or(0.0, |d| full.discretization_factor * d.abs().max() / relative(&full.k))
+}
+
+/// The first-order bound `‖r‖κ/‖Γ‖` of `full` as its estimate's floor.
+fn floor_of(full: &GainStats) -> f64 {
+    let bound = full.relative_residual * full.condition;
+    if bound.is_nan() {
+        ROUNDING_FLOOR
+    } else {
+        bound.clamp(ROUNDING_FLOOR, FLOOR_CAP)
+    }
+}
+
+/// What [`estimate`] of `full` is at least, whatever its partner and next-order fits: its own standard
+/// error and step-doubling parts, and its floor (the comparisons only add, and a check only raises).
+fn estimate_at_least(full: &GainStats) -> f64 {
+    let statistical = STATISTICAL_FACTOR * full.std / relative(&full.k);
+    (SAFETY * (statistical + discretization_of(full))).max(floor_of(full))
 }
 
 /// The drift order of the fits.
@@ -730,8 +749,10 @@ pub fn fit_windows(
     let (mut fits, mut trials): (Vec<Learned>, Vec<Trial>) = (Vec::new(), Vec::new());
     // Where the last window's fits start, and the one's before it.
     let (mut before, mut last) = (0, 0);
-    // Policy iteration's windows fitted, its latest estimate, and the best certainty-equivalent one.
+    // Policy iteration's windows fitted, its latest estimate, and the best certainty-equivalent one; and
+    // whether PI's own fit on a window already trailed hopelessly.
     let (mut pi_windows, mut pi_latest, mut ce_best) = (0usize, f64::INFINITY, f64::INFINITY);
+    let mut pi_dropped = false;
     for &size in sizes {
         if fits.len() > last && settled(&fits[before..last], &fits[last..]) {
             break;
@@ -745,8 +766,21 @@ pub fn fit_windows(
         (before, last) = (last, fits.len());
         let window = rows.prefix(size);
         let needed = if pi_windows >= 2 { opts.pi_hopeless } else { PI_FIRST_GAIN * opts.pi_hopeless };
-        let hopeless = pi_windows >= 1 && pi_latest > needed * ce_best;
-        if window.len() < pi_rows || hopeless {
+        let hopeless = pi_dropped || (pi_windows >= 1 && pi_latest > needed * ce_best);
+        let mut current = (window.len() >= pi_rows && !hopeless).then(|| solve(&window, q, r, k0, opts));
+        if matches!(current, Some(Err(SprlError::Interrupted))) {
+            return Err(SprlError::Interrupted);
+        }
+        // PI's own fit on the window trails hopelessly already: its estimate, to which the partner and
+        // next-order fits only add, is at least that fit's part, so neither is made (at n = 20, 5 280 rows,
+        // the next order's 990 unknowns were 1.5 s of a 4.7 s search) and the window is CE's alone.
+        if let Some(Ok(full)) = &current {
+            let stats = GainStats { discretization_factor: window.refined_factor, ..GainStats::from(full) };
+            if estimate_at_least(&stats) > needed * ce_best {
+                (pi_dropped, current) = (true, None);
+            }
+        }
+        let Some(current) = current else {
             let ce = certainty_alone(rows, &window, q, r, k0, opts.order, &mut doubled);
             trials.push(Trial {
                 rows: window.len(),
@@ -758,11 +792,7 @@ pub fn fit_windows(
             fits.extend(ce);
             crate::interrupt::poll()?;
             continue;
-        }
-        let current = solve(&window, q, r, k0, opts);
-        if matches!(current, Err(SprlError::Interrupted)) {
-            return Err(SprlError::Interrupted);
-        }
+        };
         // The previous window is this one's half when the sizes double.
         let known = previous.take().filter(|(s, _)| *s == size / 2).map(|(_, res)| res);
         let length = Window::new(&window).length();
