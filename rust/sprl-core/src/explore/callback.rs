@@ -13,76 +13,6 @@ use crate::plant::RK4_WEIGHTS;
 /// The right-hand side `f(t, x, u, dx)`: writes dx/dt into `dx`.
 pub type Dynamics<'f> = dyn FnMut(f64, &[f64], &[f64], &mut [f64]) -> Result<()> + 'f;
 
-/// The twelve running integrals of one row: `[∫, ∫τ, ∫τ²]` of vech xx', x⊗u, x, u.
-struct Accumulator {
-    n: usize,
-    m: usize,
-    nv: usize,
-    /// For each moment p: vech xx' (nv), x⊗u (nm), x (n), u (m).
-    sums: [Vec<f64>; 3],
-}
-
-impl Accumulator {
-    fn new(n: usize, m: usize) -> Self {
-        let nv = vech_len(n);
-        let width = nv + n * m + n + m;
-        Accumulator { n, m, nv, sums: std::array::from_fn(|_| vec![0.0; width]) }
-    }
-
-    fn reset(&mut self) {
-        self.sums.iter_mut().for_each(|s| s.iter_mut().for_each(|v| *v = 0.0));
-    }
-
-    /// Adds `w · (products at x, u)` weighted by `1, τ, τ²`.
-    fn add(&mut self, x: &[f64], u: &[f64], w: f64, tau: f64) {
-        let (n, m, nv) = (self.n, self.m, self.nv);
-        for (p, sum) in self.sums.iter_mut().enumerate() {
-            let wp = w * tau.powi(p as i32);
-            let mut idx = 0;
-            for a in 0..n {
-                for b in a..n {
-                    sum[idx] += wp * x[a] * x[b];
-                    idx += 1;
-                }
-            }
-            for a in 0..n {
-                for c in 0..m {
-                    sum[nv + a * m + c] += wp * x[a] * u[c];
-                }
-            }
-            for a in 0..n {
-                sum[nv + n * m + a] += wp * x[a];
-            }
-            for c in 0..m {
-                sum[nv + n * m + n + c] += wp * u[c];
-            }
-        }
-    }
-
-    /// Appends this row's integrals to `out`.
-    fn store(&self, out: &mut Rows) {
-        let (n, m, nv) = (self.n, self.m, self.nv);
-        let (ox, ou) = (nv + n * m, nv + n * m + n);
-        let [i0, i1, i2] = &self.sums;
-        for (dst, src, from, len) in [
-            (&mut out.ixx, i0, 0, nv),
-            (&mut out.ixu, i0, nv, n * m),
-            (&mut out.ix, i0, ox, n),
-            (&mut out.iu, i0, ou, m),
-            (&mut out.jxx, i1, 0, nv),
-            (&mut out.jxu, i1, nv, n * m),
-            (&mut out.jx, i1, ox, n),
-            (&mut out.ju, i1, ou, m),
-            (&mut out.j2xx, i2, 0, nv),
-            (&mut out.j2xu, i2, nv, n * m),
-            (&mut out.j2x, i2, ox, n),
-            (&mut out.j2u, i2, ou, m),
-        ] {
-            dst.extend_from_slice(&src[from..from + len]);
-        }
-    }
-}
-
 /// Simulates one exploration episode of the plant `f` (n states, m inputs)
 /// from `x0` and records `sampling.intervals` rows, like
 /// [`super::collect`]. The step is `sampling.substeps` per interval as
@@ -142,7 +72,7 @@ pub fn collect_function(
     let mut x = x0.to_vec();
     let (mut xs, mut us) = (vec![0.0; n], vec![0.0; m]);
     let mut k: [Vec<f64>; 4] = std::array::from_fn(|_| vec![0.0; n]);
-    let mut acc = Accumulator::new(n, m);
+    let mut acc = super::moments::RowMoments::new(n, m);
     let stage_f = |f: &mut Dynamics<'_>, t: f64, xs: &[f64], v: &[f64], us: &mut [f64], dx: &mut [f64]| {
         control_into(k0, m, n, xs, v, us);
         f(t, xs, us, dx)?;
@@ -162,7 +92,6 @@ pub fn collect_function(
         if row == rows {
             break;
         }
-        acc.reset();
         for i in 0..s {
             let t = tk + i as f64 * h;
             let v = |c: usize| &e[(2 * i + c) * m..(2 * i + c + 1) * m];
@@ -178,13 +107,14 @@ pub fn collect_function(
                 }
                 let time = [0, 1, 1, 2][stage];
                 stage_f(f, t + offset * h, &xs, v(time), &mut us, &mut k[stage])?;
-                acc.add(&xs, &us, RK4_WEIGHTS[stage] * h, (i as f64 + STAGE_OFFSET[stage]) * h);
+                acc.push(&xs, &us, RK4_WEIGHTS[stage] * h, (i as f64 + STAGE_OFFSET[stage]) * h);
             }
             for a in 0..n {
                 x[a] += h / 6.0 * (k[0][a] + 2.0 * (k[1][a] + k[2][a]) + k[3][a]);
             }
         }
-        acc.store(&mut out);
+        acc.finish();
+        acc.append_to(&mut out);
         if !x.iter().all(|v| v.is_finite()) {
             return Err(SprlError::NonFinite {
                 what: format!(

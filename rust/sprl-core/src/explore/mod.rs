@@ -3,6 +3,7 @@
 //! needs. The integrals are augmented RK4 states, not after-the-fact quadrature.
 mod bytes;
 mod callback;
+mod moments;
 mod multisine;
 mod rows;
 mod samples;
@@ -395,6 +396,8 @@ fn collect_with<D: Dims>(
     let (mut ixx, mut ixu, mut ix, mut iu) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
     let (mut jxx, mut jxu, mut jx, mut ju) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
     let (mut kxx, mut kxu, mut kx, mut ku) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
+    // Beyond the compile-time sizes, a row's moments are matrix products over its points.
+    let mut moments = (!D::FIXED).then(|| moments::RowMoments::new(n, m));
 
     for k in 0..=rows {
         crate::interrupt::poll_every(k, POLL_ROWS)?;
@@ -423,6 +426,10 @@ fn collect_with<D: Dims>(
                 let w = weight * step_h;
                 // The stage's time since the row's start, and its square.
                 let local = since_row + STAGE_OFFSET[stage] * step_h;
+                if let Some(moments) = moments.as_mut() {
+                    moments.push(xs, us, w, local);
+                    continue;
+                }
                 let local2 = local * local;
                 let mut idx = 0;
                 for a in 0..n {
@@ -474,18 +481,31 @@ fn collect_with<D: Dims>(
             rk.step(plant, t, h, x.as_mut(), v);
             add(&rk, h, i as f64 * h);
         }
-        out.ixx[k * nv..(k + 1) * nv].copy_from_slice(ixx);
-        out.ixu[k * n * m..(k + 1) * n * m].copy_from_slice(ixu);
-        out.ix[k * n..(k + 1) * n].copy_from_slice(ix);
-        out.iu[k * m..(k + 1) * m].copy_from_slice(iu);
-        out.jxx[k * nv..(k + 1) * nv].copy_from_slice(jxx);
-        out.jxu[k * n * m..(k + 1) * n * m].copy_from_slice(jxu);
-        out.jx[k * n..(k + 1) * n].copy_from_slice(jx);
-        out.ju[k * m..(k + 1) * m].copy_from_slice(ju);
-        out.j2xx[k * nv..(k + 1) * nv].copy_from_slice(kxx);
-        out.j2xu[k * n * m..(k + 1) * n * m].copy_from_slice(kxu);
-        out.j2x[k * n..(k + 1) * n].copy_from_slice(kx);
-        out.j2u[k * m..(k + 1) * m].copy_from_slice(ku);
+        let widths = [nv, n * m, n, m];
+        fn split(sum: &[f64], nv: usize, nm: usize, n: usize) -> [&[f64]; 4] {
+            let (xx, rest) = sum.split_at(nv);
+            let (xu, rest) = rest.split_at(nm);
+            let (x, u) = rest.split_at(n);
+            [xx, xu, x, u]
+        }
+        let sources: [[&[f64]; 4]; 3] = match moments.as_mut() {
+            Some(moments) => {
+                moments.finish();
+                let [s0, s1, s2] = &moments.sums;
+                [s0, s1, s2].map(|sum| split(sum, nv, n * m, n))
+            }
+            None => [[&*ixx, &*ixu, &*ix, &*iu], [&*jxx, &*jxu, &*jx, &*ju], [&*kxx, &*kxu, &*kx, &*ku]],
+        };
+        let blocks = [
+            [&mut out.ixx, &mut out.ixu, &mut out.ix, &mut out.iu],
+            [&mut out.jxx, &mut out.jxu, &mut out.jx, &mut out.ju],
+            [&mut out.j2xx, &mut out.j2xu, &mut out.j2x, &mut out.j2u],
+        ];
+        for (source, block) in sources.into_iter().zip(blocks) {
+            for ((src, dst), width) in source.into_iter().zip(block).zip(widths) {
+                dst[k * width..(k + 1) * width].copy_from_slice(src);
+            }
+        }
         if !x.as_ref().iter().all(|v| v.is_finite()) {
             return Err(blow_up(plant, exploration, tk + sampling.interval, h));
         }

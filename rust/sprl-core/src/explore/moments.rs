@@ -1,0 +1,178 @@
+//! A data row's weighted moments of its quadrature points `z_p = (x_p, u_p)`:
+//! `Σ_p w_p s_p^j (x⊗x, x⊗u, x, u)` for j = 0, 1, 2, with `w_p` the point's
+//! quadrature weight and `s_p` its time since the row's start, by matrix
+//! products over chunks of points. Point by point, each product is a
+//! level-1 update of every integral; a chunk's products are one faer
+//! matrix product, `[w z, w s z, w s² z] · [z, 1]ᵀ` (at n = 20 several times
+//! faster, with faer's run-time SIMD).
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
+/// Points per matrix product: a row's RK4 stages at the default 10 substeps (40) and its half-step twin's
+/// (80) in one, and bounded memory at any substep count.
+const CHUNK: usize = 256;
+
+/// A row's moments, accumulated point by point ([`RowMoments::push`]) and read after
+/// [`RowMoments::finish`] from `sums`.
+pub(crate) struct RowMoments {
+    n: usize,
+    m: usize,
+    points: usize,
+    /// Whether `product` holds a flushed chunk of this row.
+    started: bool,
+    /// Column p (3(n + m) long): `[w z_p, w s z_p, w s² z_p]`.
+    weighted: Vec<f64>,
+    /// Column p (n + m + 1 long): `[z_p, 1]`.
+    plain: Vec<f64>,
+    /// `weighted · plainᵀ`, 3(n + m) × (n + m + 1), column-major.
+    product: Vec<f64>,
+    /// Per power j of s: vech(Σ x x') (n(n+1)/2), Σ x u' (n·m, entry a·m + c), Σ x (n), Σ u (m).
+    pub sums: [Vec<f64>; 3],
+}
+
+impl RowMoments {
+    pub(crate) fn new(n: usize, m: usize) -> Self {
+        let d = n + m;
+        let width = crate::linalg::vech_len(n) + n * m + n + m;
+        RowMoments {
+            n,
+            m,
+            points: 0,
+            started: false,
+            weighted: vec![0.0; 3 * d * CHUNK],
+            plain: vec![0.0; (d + 1) * CHUNK],
+            product: vec![0.0; 3 * d * (d + 1)],
+            sums: [vec![0.0; width], vec![0.0; width], vec![0.0; width]],
+        }
+    }
+
+    /// Adds the point `(x, u)` with weight `w` at time `s` since the row's start.
+    #[inline]
+    pub(crate) fn push(&mut self, x: &[f64], u: &[f64], w: f64, s: f64) {
+        if self.points == CHUNK {
+            self.flush();
+        }
+        let (n, m) = (self.n, self.m);
+        let d = n + m;
+        let p = self.points;
+        let plain = &mut self.plain[p * (d + 1)..(p + 1) * (d + 1)];
+        plain[..n].copy_from_slice(&x[..n]);
+        plain[n..d].copy_from_slice(&u[..m]);
+        plain[d] = 1.0;
+        let weighted = &mut self.weighted[p * 3 * d..(p + 1) * 3 * d];
+        for (j, c) in [w, w * s, w * s * s].into_iter().enumerate() {
+            for (out, z) in weighted[j * d..(j + 1) * d].iter_mut().zip(&plain[..d]) {
+                *out = c * z;
+            }
+        }
+        self.points += 1;
+    }
+
+    /// The pending points' product, added to the row's.
+    fn flush(&mut self) {
+        if self.points == 0 {
+            return;
+        }
+        let d = self.n + self.m;
+        let p = self.points;
+        let lhs = MatRef::from_column_major_slice(&self.weighted[..3 * d * p], 3 * d, p);
+        let rhs = MatRef::from_column_major_slice(&self.plain[..(d + 1) * p], d + 1, p).transpose();
+        let dst = MatMut::from_column_major_slice_mut(&mut self.product, 3 * d, d + 1);
+        let accum = if self.started { Accum::Add } else { Accum::Replace };
+        matmul(dst, accum, lhs, rhs, 1.0, Par::Seq);
+        // faer's AVX-512 kernels leave dirty upper register halves for the SSE code after them.
+        crate::simd::clear_upper_state();
+        (self.started, self.points) = (true, 0);
+    }
+
+    /// Completes the row: `sums` holds its moments, and the next point starts a new row.
+    pub(crate) fn finish(&mut self) {
+        self.flush();
+        let (n, m) = (self.n, self.m);
+        let d = n + m;
+        let rows = 3 * d;
+        let nv = crate::linalg::vech_len(n);
+        for (j, sum) in self.sums.iter_mut().enumerate() {
+            let at = |r: usize, c: usize| if self.started { self.product[c * rows + j * d + r] } else { 0.0 };
+            let mut idx = 0;
+            for a in 0..n {
+                for b in a..n {
+                    sum[idx] = at(a, b);
+                    idx += 1;
+                }
+                for c in 0..m {
+                    sum[nv + a * m + c] = at(a, n + c);
+                }
+                sum[nv + n * m + a] = at(a, d);
+            }
+            for c in 0..m {
+                sum[nv + n * m + n + c] = at(n + c, d);
+            }
+        }
+        self.started = false;
+    }
+
+    /// Appends the finished row's moments to `out`'s twelve integral blocks.
+    pub(crate) fn append_to(&self, out: &mut super::Rows) {
+        let (n, m) = (self.n, self.m);
+        let widths = [crate::linalg::vech_len(n), n * m, n, m];
+        let blocks = [
+            [&mut out.ixx, &mut out.ixu, &mut out.ix, &mut out.iu],
+            [&mut out.jxx, &mut out.jxu, &mut out.jx, &mut out.ju],
+            [&mut out.j2xx, &mut out.j2xu, &mut out.j2x, &mut out.j2u],
+        ];
+        for (sum, block) in self.sums.iter().zip(blocks) {
+            let mut from = 0;
+            for (dst, width) in block.into_iter().zip(widths) {
+                dst.extend_from_slice(&sum[from..from + width]);
+                from += width;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The moments are the point-by-point sums (to rounding), across chunk boundaries.
+    #[test]
+    fn moments_are_the_pointwise_sums() {
+        let (n, m) = (4usize, 2usize);
+        let nv = crate::linalg::vech_len(n);
+        let mut mo = RowMoments::new(n, m);
+        for points in [1usize, 7, CHUNK, CHUNK + 3, 3 * CHUNK] {
+            let mut want = [vec![0.0; mo.sums[0].len()], vec![0.0; mo.sums[0].len()], vec![0.0; mo.sums[0].len()]];
+            for p in 0..points {
+                let x: Vec<f64> = (0..n).map(|i| ((p * 7 + i * 3) as f64 * 0.37).sin()).collect();
+                let u: Vec<f64> = (0..m).map(|c| ((p * 5 + c) as f64 * 0.91).cos()).collect();
+                let (w, s) = (0.1 + (p % 3) as f64 * 0.05, p as f64 * 0.01);
+                mo.push(&x, &u, w, s);
+                for (j, want) in want.iter_mut().enumerate() {
+                    let c = w * s.powi(j as i32);
+                    let mut idx = 0;
+                    for a in 0..n {
+                        for b in a..n {
+                            want[idx] += c * x[a] * x[b];
+                            idx += 1;
+                        }
+                        for k in 0..m {
+                            want[nv + a * m + k] += c * x[a] * u[k];
+                        }
+                        want[nv + n * m + a] += c * x[a];
+                    }
+                    for k in 0..m {
+                        want[nv + n * m + n + k] += c * u[k];
+                    }
+                }
+            }
+            mo.finish();
+            for (got, want) in mo.sums.iter().zip(&want) {
+                let scale = want.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+                for (g, w) in got.iter().zip(want) {
+                    assert!((g - w).abs() <= 1e-13 * scale, "{points} points: {g} vs {w}");
+                }
+            }
+        }
+    }
+}
