@@ -67,14 +67,16 @@ fn check_episode(n: usize, m: usize, sampling: &Sampling, bytes: f64, what: &str
 
 /// An episode's simulation cost per step and integral, with its half-step twin: about 55 ns, and a step
 /// costs about [`STEP_OVERHEAD`] integrals more (measured for n = 1 to 60 at one substep per row: 0.72 µs
-/// per step at n = 1, 157 µs at n = 60).
+/// per step at n = 1, 157 µs at n = 60). An upper estimate at the default ten substeps, where beyond the
+/// compile-time sizes a row's moments are matrix products ([`moments`]): 15–26 ns at n = 5 to 60.
 const WORK_SECONDS: f64 = 55e-9;
 
 /// A step's cost beyond its integrals, in integrals (the RK4 stages, the probe, the feedback).
 const STEP_OVERHEAD: f64 = 10.0;
 
 /// Most seconds of simulation ([`WORK_SECONDS`]) one episode may take, estimated before it runs: an
-/// n = 60, m = 16 plant explored over T = 200 at the defaults is about 32 s (measured 31 s).
+/// n = 60, m = 16 plant explored over T = 200 at the defaults is estimated at 32 s (measured 31 s, and
+/// 11 s since its rows' moments are matrix products).
 pub const MAX_EXPLORATION_SECONDS: f64 = 60.0;
 
 /// Refuses an episode whose simulation, counted in steps times the integrals each carries (with its
@@ -397,7 +399,7 @@ fn collect_with<D: Dims>(
     let (mut jxx, mut jxu, mut jx, mut ju) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
     let (mut kxx, mut kxu, mut kx, mut ku) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
     // Beyond the compile-time sizes, a row's moments are matrix products over its points.
-    let mut moments = (!D::FIXED).then(|| moments::RowMoments::new(n, m));
+    let mut moments = (!D::FIXED).then(|| moments::RowMoments::new(n, m, 4 * s));
 
     for k in 0..=rows {
         crate::interrupt::poll_every(k, POLL_ROWS)?;

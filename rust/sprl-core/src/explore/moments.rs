@@ -3,8 +3,8 @@
 //! quadrature weight and `s_p` its time since the row's start, by matrix
 //! products over chunks of points. Point by point, each product is a
 //! level-1 update of every integral; a chunk's products are one faer
-//! matrix product, `[w z, w s z, w s² z] · [z, 1]ᵀ` (at n = 20 several times
-//! faster, with faer's run-time SIMD).
+//! matrix product, `[w z, w s z, w s² z] · [z, 1]ᵀ`, with faer's run-time
+//! SIMD (an n = 20 episode at the defaults 1.9× faster).
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
@@ -12,13 +12,20 @@ use faer::{Accum, MatMut, MatRef, Par};
 /// (80) in one, and bounded memory at any substep count.
 const CHUNK: usize = 256;
 
+/// Fewest points per row summed by matrix products: below it a product's set-up costs more than it saves
+/// (n = 60, one substep per row: 4 points, 332 µs a step by products, 179 µs one by one; at the default
+/// 40 points, 56 µs against 78 µs).
+const MIN_PRODUCT_POINTS: usize = 16;
+
 /// A row's moments, accumulated point by point ([`RowMoments::push`]) and read after
 /// [`RowMoments::finish`] from `sums`.
 pub(crate) struct RowMoments {
     n: usize,
     m: usize,
+    /// Whether the points are summed by matrix products (else one by one, into `sums`).
+    products: bool,
     points: usize,
-    /// Whether `product` holds a flushed chunk of this row.
+    /// Whether `product` holds a flushed chunk of this row (one by one: whether `sums` holds this row's).
     started: bool,
     /// Column p (3(n + m) long): `[w z_p, w s z_p, w s² z_p]`.
     weighted: Vec<f64>,
@@ -31,17 +38,21 @@ pub(crate) struct RowMoments {
 }
 
 impl RowMoments {
-    pub(crate) fn new(n: usize, m: usize) -> Self {
+    /// Moments of rows of `points_per_row` points (a hint: any number may be pushed).
+    pub(crate) fn new(n: usize, m: usize, points_per_row: usize) -> Self {
         let d = n + m;
         let width = crate::linalg::vech_len(n) + n * m + n + m;
+        let products = points_per_row >= MIN_PRODUCT_POINTS;
+        let (chunk, square) = if products { (CHUNK, 3 * d * (d + 1)) } else { (0, 0) };
         RowMoments {
             n,
             m,
+            products,
             points: 0,
             started: false,
-            weighted: vec![0.0; 3 * d * CHUNK],
-            plain: vec![0.0; (d + 1) * CHUNK],
-            product: vec![0.0; 3 * d * (d + 1)],
+            weighted: vec![0.0; 3 * d * chunk],
+            plain: vec![0.0; (d + 1) * chunk],
+            product: vec![0.0; square],
             sums: [vec![0.0; width], vec![0.0; width], vec![0.0; width]],
         }
     }
@@ -49,6 +60,14 @@ impl RowMoments {
     /// Adds the point `(x, u)` with weight `w` at time `s` since the row's start.
     #[inline]
     pub(crate) fn push(&mut self, x: &[f64], u: &[f64], w: f64, s: f64) {
+        if !self.products {
+            if !self.started {
+                self.sums.iter_mut().for_each(|sum| sum.fill(0.0));
+                self.started = true;
+            }
+            self.add(x, u, w, s);
+            return;
+        }
         if self.points == CHUNK {
             self.flush();
         }
@@ -66,6 +85,29 @@ impl RowMoments {
             }
         }
         self.points += 1;
+    }
+
+    /// One point's update of every sum (few points per row: a matrix product would cost more to set up).
+    fn add(&mut self, x: &[f64], u: &[f64], w: f64, s: f64) {
+        let (n, m) = (self.n, self.m);
+        let nv = crate::linalg::vech_len(n);
+        for (sum, c) in self.sums.iter_mut().zip([w, w * s, w * s * s]) {
+            let mut idx = 0;
+            for a in 0..n {
+                let ca = c * x[a];
+                for &xb in &x[a..n] {
+                    sum[idx] += ca * xb;
+                    idx += 1;
+                }
+                for (out, &uc) in sum[nv + a * m..nv + (a + 1) * m].iter_mut().zip(&u[..m]) {
+                    *out += ca * uc;
+                }
+                sum[nv + n * m + a] += ca;
+            }
+            for (out, &uc) in sum[nv + n * m + n..].iter_mut().zip(&u[..m]) {
+                *out += c * uc;
+            }
+        }
     }
 
     /// The pending points' product, added to the row's.
@@ -87,6 +129,13 @@ impl RowMoments {
 
     /// Completes the row: `sums` holds its moments, and the next point starts a new row.
     pub(crate) fn finish(&mut self) {
+        if !self.products {
+            if !self.started {
+                self.sums.iter_mut().for_each(|sum| sum.fill(0.0));
+            }
+            self.started = false;
+            return;
+        }
         self.flush();
         let (n, m) = (self.n, self.m);
         let d = n + m;
@@ -140,8 +189,8 @@ mod tests {
     fn moments_are_the_pointwise_sums() {
         let (n, m) = (4usize, 2usize);
         let nv = crate::linalg::vech_len(n);
-        let mut mo = RowMoments::new(n, m);
-        for points in [1usize, 7, CHUNK, CHUNK + 3, 3 * CHUNK] {
+        for (points, per_row) in [1usize, 7, CHUNK, CHUNK + 3, 3 * CHUNK].into_iter().flat_map(|p| [(p, 1), (p, 40)]) {
+            let mut mo = RowMoments::new(n, m, per_row);
             let mut want = [vec![0.0; mo.sums[0].len()], vec![0.0; mo.sums[0].len()], vec![0.0; mo.sums[0].len()]];
             for p in 0..points {
                 let x: Vec<f64> = (0..n).map(|i| ((p * 7 + i * 3) as f64 * 0.37).sin()).collect();

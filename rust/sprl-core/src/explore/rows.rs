@@ -329,7 +329,7 @@ impl Rows {
     /// [`Rows::reversed`] for a horizon that ends at or after the last row: finite, and
     /// `T ≥ t_N` (to rounding), else β would be negative or NaN and the window search
     /// would measure lengths from the wrong end.
-    /// With `within`, only the rows that start within it of T ([`Rows::within_start`]).
+    /// With `within`, only the rows that start within it of T (`Rows::within_start`).
     pub fn reversed_checked(&self, horizon: f64, within: Option<f64>) -> Result<Rows> {
         if let Some(w) = within.filter(|w| w.is_nan() || *w < 0.0) {
             return Err(invalid("within", format!("must be a length >= 0 (or None for all the rows), got {w}")));
