@@ -74,7 +74,7 @@ const WORK_SECONDS: f64 = 55e-9;
 /// A step's cost beyond its integrals, in integrals (the RK4 stages, the probe, the feedback).
 const STEP_OVERHEAD: f64 = 10.0;
 
-/// Most seconds of simulation ([`WORK_SECONDS`]) one episode may take, estimated before it runs: an
+/// Most seconds of simulation (`WORK_SECONDS`) one episode may take, estimated before it runs: an
 /// n = 60, m = 16 plant explored over T = 200 at the defaults is estimated at 32 s (measured 31 s, and
 /// 11 s since its rows' moments are matrix products).
 pub const MAX_EXPLORATION_SECONDS: f64 = 60.0;
