@@ -370,7 +370,7 @@ fn the_drift_model_learns_the_endpoint_gain_of_a_drifting_plant() {
     assert!(e1 < 1e-8, "drift model error {e1:e}");
     assert_eq!(drift.rank, 4);
     // The estimate covers the truth, and the gate refuses a max_error below it.
-    let fit = FitOptions { pi: PiOptions::default(), order: 1, pi_hopeless: f64::INFINITY };
+    let fit = FitOptions { pi: PiOptions::default(), order: 1, pi_hopeless: f64::INFINITY, pi_bar: f64::INFINITY };
     let learned = learn_window(&rows, &id, &id, &DMatrix::zeros(1, 1), &fit).unwrap();
     let err = (learned.pi.k[(0, 0)] - truth).abs() / truth;
     assert!(err <= learned.estimate.total && learned.estimate.total < 1e-6, "{err:e} vs {:?}", learned.estimate);

@@ -84,7 +84,16 @@ pub struct FitOptions {
     /// estimate exceeds this many times the best certainty-equivalent one, or on its first
     /// [`PI_FIRST_GAIN`] times that (infinite: always fitted).
     pub pi_hopeless: f64,
+    /// An estimate policy iteration must beat to be chosen besides these windows' CE fits (the frozen
+    /// model's under `Drift::Auto`: [`super::FROZEN_PREFERENCE`] times the drift model's best); infinite
+    /// when there is none.
+    pub pi_bar: f64,
 }
+
+/// On the last window (no longer one to gain on), policy iteration whose own fit's part of its estimate
+/// exceeds this many times the best CE estimate cannot be chosen: the margin is for the checks, which
+/// may raise that CE estimate.
+pub const PI_LAST_MARGIN: f64 = 10.0;
 
 /// How much more policy iteration must trail on its first window (where it is barely identified) than on
 /// later ones to be hopeless: there it gained up to 1 860× in one doubling (n = 3) and 2.5e4× over the
@@ -751,9 +760,9 @@ pub fn fit_windows(
     let (mut before, mut last) = (0, 0);
     // Policy iteration's windows fitted, its latest estimate, and the best certainty-equivalent one; and
     // whether PI's own fit on a window already trailed hopelessly.
-    let (mut pi_windows, mut pi_latest, mut ce_best) = (0usize, f64::INFINITY, f64::INFINITY);
+    let (mut pi_windows, mut pi_latest, mut ce_best) = (0usize, f64::INFINITY, opts.pi_bar);
     let mut pi_dropped = false;
-    for &size in sizes {
+    for (i, &size) in sizes.iter().enumerate() {
         if fits.len() > last && settled(&fits[before..last], &fits[last..]) {
             break;
         }
@@ -774,8 +783,11 @@ pub fn fit_windows(
         // PI's own fit on the window trails hopelessly already: its estimate, to which the partner and
         // next-order fits only add, is at least that fit's part, so neither is made (at n = 20, 5 280 rows,
         // the next order's 990 unknowns were 1.5 s of a 4.7 s search) and the window is CE's alone.
+        // On the last window it cannot be chosen unless that part is within PI_LAST_MARGIN of CE's best.
+        let last_window = i + 1 == sizes.len() && opts.pi_hopeless.is_finite();
         if let Some(Ok(full)) = &current {
             let stats = GainStats { discretization_factor: window.refined_factor, ..GainStats::from(full) };
+            let needed = if last_window { needed.min(PI_LAST_MARGIN) } else { needed };
             if estimate_at_least(&stats) > needed * ce_best {
                 (pi_dropped, current) = (true, None);
             }

@@ -252,7 +252,15 @@ pub fn learn_regulator(
         }
         // Certainty equivalence may stand in for a hopeless policy iteration unless PI's gain is asked for.
         let pi_hopeless = if opts.gain == GainChoice::Pi { f64::INFINITY } else { PI_HOPELESS };
-        let fit = FitOptions { pi: opts.pi, order, pi_hopeless };
+        // A frozen fit is chosen only below FROZEN_PREFERENCE of the drift model's best (`choose`).
+        let drift_best = fits
+            .iter()
+            .filter(|(l, _, _)| l.drift && opts.gain.allows(l.method) && l.estimate.total <= opts.max_error)
+            .map(|(l, _, _)| l.estimate.total)
+            .fold(f64::INFINITY, f64::min);
+        let pi_bar =
+            if order == 0 && opts.drift == Drift::Auto { FROZEN_PREFERENCE * drift_best } else { f64::INFINITY };
+        let fit = FitOptions { pi: opts.pi, order, pi_hopeless, pi_bar };
         // Policy iteration's doubling windows from the shortest its unknowns fit in (row_margin rows each,
         // in each half), and below it the windows certainty equivalence alone can fit ((n + m)(d + 2)
         // unknowns for its next-order comparison): short windows suit a drifting plant.
@@ -261,11 +269,15 @@ pub fn learn_regulator(
             WindowChoice::Auto { .. } => {
                 let pi_rows = (2.0 * opts.row_margin * (unknowns(n, m) * (1 + order)) as f64).ceil() as usize;
                 let ce_rows = (2.0 * opts.row_margin * ((n + m) * (2 + order)) as f64).ceil() as usize;
+                // Data too short for PI's row margin (n = 50: 15 400 rows for its 3 850 unknowns, against
+                // 10 000) leave it barely identified, at the cost of a minute's fit: CE alone, unless PI is
+                // asked for.
+                let margin_met = pi_rows <= max_rows || opts.gain == GainChoice::Pi;
                 let pi_rows = pi_rows.min(max_rows).max(2);
                 let mut sizes: Vec<usize> =
                     std::iter::successors(Some(ce_rows.max(2)), |s| Some(s * 2)).take_while(|&s| s < pi_rows).collect();
                 sizes.extend(auto_sizes(pi_rows, max_rows.max(2))?);
-                (sizes, pi_rows)
+                (sizes, if margin_met { pi_rows } else { usize::MAX })
             }
         };
         let start = match k0 {
