@@ -29,7 +29,7 @@ import numpy as np
 CHILD = r"""
 import json, resource, sys, time
 import numpy as np
-from scipy.linalg import solve_continuous_are
+from scipy.linalg import solve_continuous_are, solve_continuous_lyapunov
 import sprl
 n, path = int(sys.argv[1]), sys.argv[2]
 m = n // 4 + 1
@@ -37,7 +37,17 @@ rng = np.random.default_rng(100 + n)
 A = rng.normal(size=(n, n)) / np.sqrt(n) - 1.5 * np.eye(n)
 B = rng.normal(size=(n, m))
 Q, R = np.eye(n), np.eye(m)
-K_true = np.linalg.solve(R, B.T @ solve_continuous_are(A, B, Q, R))
+def are_gain(a, b):
+    # scipy's root, polished by three Newton (Kleinman) steps: for the reversed pair at n = 30 scipy's own
+    # residual was 7e-6 and its gain 6e-11 off the polished one, above the learned gain's error.
+    P = solve_continuous_are(a, b, Q, R)
+    for _ in range(3):
+        K = np.linalg.solve(R, b.T @ P)
+        F = a - b @ K
+        P = solve_continuous_lyapunov(F.T, -(Q + K.T @ R @ K))
+        P = (P + P.T) / 2
+    return np.linalg.solve(R, b.T @ P)
+K_true = are_gain(A, B)
 rss = lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3
 base = rss()
 t0 = time.perf_counter()
@@ -45,7 +55,7 @@ if path == "defaults":
     p = sprl.Problem.create(A, B, Q, R, horizon=200.0, x0=np.ones(n), xT=np.zeros(n))
     res = sprl.learn_regulators(p)
     # The terminal regulator of a time-invariant plant is the reversed problem's: the ARE of (-A, -B).
-    K_b = -np.linalg.solve(R, B.T @ solve_continuous_are(-A, -B, Q, R))
+    K_b = are_gain(-A, -B)
     regs = [(res.regulator("initial"), K_true), (res.regulator("terminal"), K_b)]
 else:
     p = sprl.Problem.create(A, B, Q, R, horizon=1000.0, x0=np.ones(n), xT=np.zeros(n))

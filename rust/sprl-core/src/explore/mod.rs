@@ -351,6 +351,40 @@ fn collect_with<D: Dims>(
     sampling: &Sampling,
     transient: Transient,
 ) -> Result<Rows> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if !D::FIXED && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports the feature the clone is compiled for.
+            return unsafe { collect_with_avx2(d, plant, exploration, x0, sampling, transient) };
+        }
+    }
+    collect_rows(d, plant, exploration, x0, sampling, transient)
+}
+
+/// [`collect_rows`] compiled 4-wide, for the run-time sizes (the RK4 stages' products over n² and n·m
+/// entries). Without FMA contraction (Rust never contracts) it rounds exactly like the portable build.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn collect_with_avx2<D: Dims>(
+    d: D,
+    plant: &Plant,
+    exploration: &Exploration,
+    x0: &[f64],
+    sampling: &Sampling,
+    transient: Transient,
+) -> Result<Rows> {
+    collect_rows(d, plant, exploration, x0, sampling, transient)
+}
+
+#[inline(always)]
+fn collect_rows<D: Dims>(
+    d: D,
+    plant: &Plant,
+    exploration: &Exploration,
+    x0: &[f64],
+    sampling: &Sampling,
+    transient: Transient,
+) -> Result<Rows> {
     let (n, m) = (d.n(), d.m());
     let nv = vech_len(n);
     let rows = sampling.intervals;
