@@ -697,15 +697,19 @@ fn certainty(
     r: &DMatrix<f64>,
     order: usize,
 ) -> Option<(super::certainty::CertaintyEquivalent, ErrorEstimate)> {
-    use super::certainty::certainty_equivalent;
-    let ce = certainty_equivalent(rows, q, r, k_start, order)?;
+    use super::certainty::{certainty_equivalent, certainty_equivalent_on};
+    // The fit and its next order's comparison share one factorization of the window (and of its refined
+    // twin's).
+    let window = Window::nested(rows, order + 1);
+    let refined = rows.refined.as_deref().map(|fine| Window::nested(fine, order + 1));
+    let ce = certainty_equivalent_on(&window, refined.as_ref(), q, r, k_start, order)?;
     // Its own shorter window: the pair regression has fewer unknowns than policy
     // iteration, so it often fits the half that policy iteration cannot.
     let (fraction, ce_half) = PARTNER_FRACTIONS.iter().find_map(|&(num, den)| {
         let size = rows.len() * num / den;
         certainty_equivalent(&rows.prefix(size), q, r, &ce.stats.k, order).map(|h| (size as f64 / rows.len() as f64, h))
     })?;
-    let ce_higher = certainty_equivalent(rows, q, r, &ce.stats.k, order + 1);
+    let ce_higher = certainty_equivalent_on(&window, refined.as_ref(), q, r, &ce.stats.k, order + 1);
     let est =
         estimate(&ce.stats, &ce_half.stats, fraction, ce_higher.as_ref().map(|h| &h.stats), order, rows.noise_free());
     Some((ce, est))

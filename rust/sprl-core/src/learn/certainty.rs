@@ -43,25 +43,40 @@ pub(crate) fn certainty_equivalent(
     k_start: &DMatrix<f64>,
     order: usize,
 ) -> Option<CertaintyEquivalent> {
-    let mut ce = solve(rows, q, r, k_start, order, true)?;
-    if let Some(refined) = rows.refined.as_deref() {
+    let refined = rows.refined.as_deref().map(Window::new);
+    certainty_equivalent_on(&Window::new(rows), refined.as_ref(), q, r, k_start, order)
+}
+
+/// [`certainty_equivalent`] on `window` and the window of its refined rows (windows whose pair
+/// regressions share a factorization across drift orders, [`Window::nested`]).
+pub(crate) fn certainty_equivalent_on(
+    window: &Window<'_>,
+    refined: Option<&Window<'_>>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    k_start: &DMatrix<f64>,
+    order: usize,
+) -> Option<CertaintyEquivalent> {
+    let mut ce = solve(window, q, r, k_start, order, true)?;
+    if let Some(refined) = refined {
         let fine = solve(refined, q, r, &ce.stats.k, order, false);
         ce.stats.discretization = fine.map(|f| &f.stats.k - &ce.stats.k);
-        ce.stats.discretization_factor = rows.refined_factor;
+        ce.stats.discretization_factor = window.rows.refined_factor;
     }
     Some(ce)
 }
 
 fn solve(
-    rows: &Rows,
+    window: &Window<'_>,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
     k_start: &DMatrix<f64>,
     order: usize,
     errors: bool,
 ) -> Option<CertaintyEquivalent> {
+    let rows = window.rows;
     let (n, m) = (rows.n, rows.m);
-    let reg = Window::new(rows).pair_regression(order, if errors { BATCHES } else { 0 })?;
+    let reg = window.pair_regression(order, if errors { BATCHES } else { 0 })?;
     let (a, b) = (&reg.coefficients[0], &reg.coefficients[1]);
     let (k, p) = kleinman(a, b, q, r, k_start, 30).or_else(|| care(a, b, q, r).ok().map(|c| (c.k, c.p)))?;
     if !k.iter().chain(p.iter()).all(|v| v.is_finite()) {

@@ -106,21 +106,21 @@ impl<'a> Layout<'a> {
     }
 }
 
-/// The least squares of `ΔX = Z Cᵀ` by one column-pivoted faer QR `Z Π = Q R`
-/// of the column-scaled regressor, `None` when it is numerically rank
-/// deficient (pivot ratio at or below max(N, p)·ε).
-struct ScaledFit<'a> {
-    layout: Layout<'a>,
-    /// The column scales of Z, and ΔX (N × n).
+/// The blocked Householder QR of the column-scaled `[Z ΔX]`, its top rows: `R₁` and `Qᵀ ΔX`. A QR's
+/// first columns do not depend on the later ones, so the least squares of any leading blocks of Z is
+/// read from it: the fits of drift orders 0..=d share the factorization of order d's blocks.
+pub(crate) struct PairFactor {
+    /// Z's columns, their scales, and ΔX (N × n).
+    cols: usize,
     scales: Vec<f64>,
     dx: Mat<f64>,
-    /// The raw coefficients (n × p) and the QR's triangle.
-    coef: DMatrix<f64>,
-    triangle: Triangle,
+    /// The top `min(N, cols + n)` rows of the factored `[Z ΔX]`.
+    top: Mat<f64>,
 }
 
-impl<'a> ScaledFit<'a> {
-    fn new(n: usize, x: &[f64], blocks: &'a [(&'a [f64], usize)]) -> Option<Self> {
+impl PairFactor {
+    /// `None` when the rows are fewer than Z's columns.
+    pub(crate) fn new(n: usize, x: &[f64], blocks: &[(&[f64], usize)]) -> Option<Self> {
         let layout = Layout::new(blocks);
         let cols = layout.cols;
         let nr = x.len() / n - 1;
@@ -128,10 +128,9 @@ impl<'a> ScaledFit<'a> {
             return None;
         }
         let dx = Mat::<f64>::from_fn(nr, n, |r, i| x[(r + 1) * n + i] - x[r * n + i]);
-        // [Z ΔX] by one blocked Householder QR (its first `cols` columns' factors do not depend on ΔX):
-        // Z = Q R₁ and Qᵀ ΔX's top, then the pivoted QR of the small R₁. R₁'s columns have Z's norms, so
-        // its pivots and rank decision are Z's, without a pivoted QR of the tall Z (at 10 000 rows
-        // a fifth of learning's time, n = 20).
+        // One blocked Householder QR, then (per fit) the pivoted QR of the small R₁: R₁'s columns have
+        // Z's norms, so its pivots and rank decision are Z's, without a pivoted QR of the tall Z (at 10 000
+        // rows a fifth of learning's time, n = 20).
         let mut aug = Mat::<f64>::zeros(nr, cols + n);
         layout.for_each(nr, |r, c, v| aug[(r, c)] = v);
         let scales = normalize_leading_columns(&mut aug, cols);
@@ -140,18 +139,54 @@ impl<'a> ScaledFit<'a> {
                 aug[(r, cols + i)] = dx[(r, i)];
             }
         }
-        let top = thin_r(aug);
-        let qr = top.get(..cols, ..cols).to_owned().col_piv_qr();
+        Some(PairFactor { cols, scales, dx, top: thin_r(aug) })
+    }
+}
+
+/// The least squares of `ΔX = Z Cᵀ` for the leading blocks of a [`PairFactor`], by the column-pivoted
+/// QR `R₁ Π = Q₂ R` of its triangle; `None` when Z is numerically rank deficient (pivot ratio at or below
+/// max(N, p)·ε).
+struct ScaledFit<'a> {
+    layout: Layout<'a>,
+    factor: std::borrow::Cow<'a, PairFactor>,
+    /// The raw coefficients (n × p) and the QR's triangle.
+    coef: DMatrix<f64>,
+    triangle: Triangle,
+}
+
+impl Clone for PairFactor {
+    fn clone(&self) -> Self {
+        PairFactor { cols: self.cols, scales: self.scales.clone(), dx: self.dx.clone(), top: self.top.clone() }
+    }
+}
+
+impl<'a> ScaledFit<'a> {
+    fn new(n: usize, x: &[f64], blocks: &'a [(&'a [f64], usize)]) -> Option<Self> {
+        let factor = PairFactor::new(n, x, blocks)?;
+        Self::of(std::borrow::Cow::Owned(factor), blocks)
+    }
+
+    /// The fit of `blocks`, the leading blocks of `factor`'s.
+    fn of(factor: std::borrow::Cow<'a, PairFactor>, blocks: &'a [(&'a [f64], usize)]) -> Option<Self> {
+        let layout = Layout::new(blocks);
+        let (cols, n, nr) = (layout.cols, factor.dx.ncols(), factor.dx.nrows());
+        assert!(cols <= factor.cols, "the blocks lead the factor's");
+        let qr = factor.top.get(..cols, ..cols).to_owned().col_piv_qr();
         let (dmax, dmin) = pivot_range((0..cols).map(|i| qr.R()[(i, i)]));
         if !(dmax > 0.0 && dmin > nr.max(cols) as f64 * f64::EPSILON * dmax) {
             crate::simd::clear_upper_state();
             return None;
         }
-        let sol = qr.solve_lstsq(top.get(..cols, cols..)); // cols × n: row c is the coefficient of column c
+        // cols × n: row c is the coefficient of column c.
+        let sol = qr.solve_lstsq(factor.top.get(..cols, factor.cols..factor.cols + n));
         let triangle = Triangle::of(&qr, cols);
         crate::simd::clear_upper_state();
-        let coef = DMatrix::from_fn(n, cols, |i, c| sol[(c, i)] / scales[c]);
-        Some(ScaledFit { layout, scales, dx, coef, triangle })
+        let coef = DMatrix::from_fn(n, cols, |i, c| sol[(c, i)] / factor.scales[c]);
+        Some(ScaledFit { layout, factor, coef, triangle })
+    }
+
+    fn scales(&self) -> &[f64] {
+        &self.factor.scales[..self.layout.cols]
     }
 }
 
@@ -175,16 +210,25 @@ pub(crate) struct LeanRegression {
 /// `Z Π = Q R` of the column-scaled regressor, κ from R's singular values
 /// (Z's), and the residuals accumulated row by row.
 pub(crate) fn regress_lean(n: usize, x: &[f64], blocks: &[(&[f64], usize)]) -> Option<LeanRegression> {
-    let fit = ScaledFit::new(n, x, blocks)?;
-    let (cols, nr, coef) = (fit.layout.cols, fit.dx.nrows(), &fit.coef);
-    let gram_inverse = fit.triangle.gram_inverse(&fit.scales)?;
+    lean_of(ScaledFit::new(n, x, blocks)?)
+}
+
+/// [`regress_lean`] of the leading `blocks` of `factor`.
+pub(crate) fn regress_lean_with(factor: &PairFactor, blocks: &[(&[f64], usize)]) -> Option<LeanRegression> {
+    lean_of(ScaledFit::of(std::borrow::Cow::Borrowed(factor), blocks)?)
+}
+
+fn lean_of(fit: ScaledFit<'_>) -> Option<LeanRegression> {
+    let n = fit.factor.dx.ncols();
+    let (cols, nr, coef) = (fit.layout.cols, fit.factor.dx.nrows(), &fit.coef);
+    let gram_inverse = fit.triangle.gram_inverse(fit.scales())?;
     let condition = fit.triangle.condition();
     let (mut sigma, mut e2, mut d2) = (DMatrix::<f64>::zeros(n, n), 0.0, 0.0);
     let (mut e, mut z) = (vec![0.0; n], vec![0.0; cols]);
     for row in 0..nr {
         fit.layout.row_into(row, &mut z);
         for (i, ei) in e.iter_mut().enumerate() {
-            let d = fit.dx[(row, i)];
+            let d = fit.factor.dx[(row, i)];
             *ei = d - (0..cols).map(|c| coef[(i, c)] * z[c]).sum::<f64>();
             d2 += d * d;
         }
@@ -209,8 +253,18 @@ pub(crate) fn regress_lean(n: usize, x: &[f64], blocks: &[(&[f64], usize)]) -> O
 /// coefficients' batch-means errors over `batches` contiguous batches (none
 /// when 0).
 pub(crate) fn regress(n: usize, x: &[f64], blocks: &[(&[f64], usize)], batches: usize) -> Option<Regression> {
-    let fit = ScaledFit::new(n, x, blocks)?;
-    let (cols, nr, coef, scales, dx) = (fit.layout.cols, fit.dx.nrows(), &fit.coef, &fit.scales, &fit.dx);
+    regression_of(ScaledFit::new(n, x, blocks)?, batches)
+}
+
+/// [`regress`] of the leading `blocks` of `factor`.
+pub(crate) fn regress_with(factor: &PairFactor, blocks: &[(&[f64], usize)], batches: usize) -> Option<Regression> {
+    regression_of(ScaledFit::of(std::borrow::Cow::Borrowed(factor), blocks)?, batches)
+}
+
+fn regression_of(fit: ScaledFit<'_>, batches: usize) -> Option<Regression> {
+    let n = fit.factor.dx.ncols();
+    let (cols, nr, coef, scales, dx) =
+        (fit.layout.cols, fit.factor.dx.nrows(), &fit.coef, fit.scales(), &fit.factor.dx);
     let coefficients = fit.layout.split(coef);
     if batches == 0 {
         let empty = DMatrix::zeros(0, 0);
@@ -293,5 +347,40 @@ mod lean_tests {
         assert!(rel(&lean.sigma, &full.sigma) < 1e-9);
         assert!((lean.relative_residual / full.relative_residual - 1.0).abs() < 1e-9);
         assert!((lean.condition / full.condition - 1.0).abs() < 1e-8);
+    }
+
+    /// A fit of leading blocks read from a wider factorization is the fit of those blocks alone (to
+    /// rounding): coefficients, (Z'Z)⁻¹, residual covariance, batch errors, residual and condition.
+    #[test]
+    fn a_shared_factor_fits_its_leading_blocks() {
+        let (n, nr) = (2usize, 400usize);
+        let mut state = 777u64;
+        let mut rand = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let a: Vec<f64> = (0..nr * 3).map(|_| rand()).collect();
+        let b: Vec<f64> = (0..nr * 2).map(|k| rand() * if k % 2 == 0 { 30.0 } else { 1.0 }).collect();
+        let c: Vec<f64> = (0..nr * 3).map(|_| rand() * 1e-2).collect();
+        let x: Vec<f64> = (0..(nr + 1) * n).map(|_| rand()).collect();
+        let wide: [(&[f64], usize); 3] = [(&a, 3), (&b, 2), (&c, 3)];
+        let factor = PairFactor::new(n, &x, &wide).unwrap();
+        let rel = |p: &DMatrix<f64>, q: &DMatrix<f64>| (p - q).abs().max() / q.abs().max();
+        for lead in 1..=3 {
+            let alone = regress(n, &x, &wide[..lead], 4).unwrap();
+            let shared = regress_with(&factor, &wide[..lead], 4).unwrap();
+            for (p, q) in shared.coefficients.iter().zip(&alone.coefficients) {
+                assert!(rel(p, q) < 1e-12, "{lead} blocks: {}", rel(p, q));
+            }
+            assert!(rel(&shared.gram_inverse, &alone.gram_inverse) < 1e-10);
+            assert!(rel(&shared.sigma, &alone.sigma) < 1e-10);
+            for (p, q) in shared.batch_errors.iter().zip(&alone.batch_errors) {
+                assert!(rel(p, q) < 1e-10);
+            }
+            assert!((shared.relative_residual / alone.relative_residual - 1.0).abs() < 1e-10);
+            assert!((shared.condition / alone.condition - 1.0).abs() < 1e-10);
+            let lean = regress_lean_with(&factor, &wide[..lead]).unwrap();
+            assert!(rel(&lean.coefficients[0], &alone.coefficients[0]) < 1e-12);
+        }
     }
 }

@@ -54,7 +54,8 @@ pub fn pair_rates(rows: &Rows) -> Option<PairRates> {
 
 fn on_window(rows: &Rows) -> Option<PairRates> {
     let (n, m) = (rows.n, rows.m);
-    let w = Window::new(rows);
+    // The linear drift's fit and the quadratic's comparison share one factorization.
+    let w = Window::nested(rows, 2);
     let linear = w.pair_regression_lean(1)?;
     let quadratic = w.pair_regression(2, 0)?;
     let c = &linear.coefficients;

@@ -2,7 +2,9 @@
 //! initial regulator, reversed for the terminal one) that start at the
 //! endpoint whose regulator is wanted, with the drift blocks measured from
 //! that start.
-use super::frozen_pair::{regress, regress_increments, Regression};
+use super::frozen_pair::{
+    regress, regress_increments, regress_lean, regress_lean_with, regress_with, PairFactor, Regression,
+};
 use crate::explore::{DriftBlocks, Rows, MAX_DRIFT_ORDER};
 use nalgebra::DMatrix;
 use std::cell::OnceCell;
@@ -18,6 +20,9 @@ pub struct Window<'a> {
     pair_drift_blocks: [OnceCell<[Vec<f64>; 2]>; MAX_DRIFT_ORDER],
     /// The instruments' Sxx_j, Sxu_j, when the rows carry instruments.
     instrument_blocks: [OnceCell<[Vec<f64>; 2]>; MAX_DRIFT_ORDER],
+    /// The pair regressions' shared factorization, of drift order `pair_top` (`None`: too few rows).
+    pair_factor: OnceCell<Option<PairFactor>>,
+    pair_top: usize,
 }
 
 /// `S1_k = J_k + c_k I_k` (`order` 1) or `S2_k = J2_k + 2 c_k J_k + c_k² I_k` (2) per row of width `w`,
@@ -52,7 +57,26 @@ impl<'a> Window<'a> {
             quadratic_blocks: Default::default(),
             pair_drift_blocks: Default::default(),
             instrument_blocks: Default::default(),
+            pair_factor: OnceCell::new(),
+            pair_top: 0,
         }
+    }
+
+    /// A window whose pair regressions of drift orders up to `top` share one factorization (a fit and
+    /// its next order's comparison).
+    pub fn nested(rows: &'a Rows, top: usize) -> Self {
+        Window { pair_top: top.min(MAX_DRIFT_ORDER), ..Window::new(rows) }
+    }
+
+    /// The shared factorization, when it covers drift order `order`.
+    fn factor_for(&self, order: usize) -> Option<&PairFactor> {
+        if order > self.pair_top {
+            return None;
+        }
+        let factor = self
+            .pair_factor
+            .get_or_init(|| PairFactor::new(self.rows.n, &self.rows.x, &self.pair_blocks(self.pair_top)));
+        factor.as_ref()
     }
 
     /// Order `j + 1`'s drift blocks of the quadratic regressor, Sxx and Sxu.
@@ -133,12 +157,20 @@ impl<'a> Window<'a> {
     /// The pair regression at `order` with its i.i.d. error model only, in
     /// O(p²) memory beyond the rows (the drift rates').
     pub(crate) fn pair_regression_lean(&self, order: usize) -> Option<super::frozen_pair::LeanRegression> {
-        super::frozen_pair::regress_lean(self.rows.n, &self.rows.x, &self.pair_blocks(order))
+        let blocks = self.pair_blocks(order);
+        match self.factor_for(order) {
+            Some(factor) => regress_lean_with(factor, &blocks),
+            None => regress_lean(self.rows.n, &self.rows.x, &blocks),
+        }
     }
 
     /// The pair regression at `order` with its error model (residual
     /// covariance, `(Z'Z)⁻¹`, batch-means errors over `batches` batches).
     pub(crate) fn pair_regression(&self, order: usize, batches: usize) -> Option<Regression> {
-        regress(self.rows.n, &self.rows.x, &self.pair_blocks(order), batches)
+        let blocks = self.pair_blocks(order);
+        match self.factor_for(order) {
+            Some(factor) => regress_with(factor, &blocks, batches),
+            None => regress(self.rows.n, &self.rows.x, &blocks, batches),
+        }
     }
 }
