@@ -89,11 +89,16 @@ impl<'a> Layout<'a> {
     }
 
     /// Writes `Z[r, c]` through `put`, block by block (Z is N × cols).
-    fn for_each(&self, nr: usize, mut put: impl FnMut(usize, usize, f64)) {
+    fn for_each(&self, nr: usize, put: impl FnMut(usize, usize, f64)) {
+        self.for_each_of(0..nr, put)
+    }
+
+    /// [`Layout::for_each`] of rows `range`, `put` given the row less `range.start`.
+    fn for_each_of(&self, range: std::ops::Range<usize>, mut put: impl FnMut(usize, usize, f64)) {
         for (&(data, w), &s) in self.blocks.iter().zip(&self.starts) {
             for c in 0..w {
-                for r in 0..nr {
-                    put(r, s + c, data[r * w + c]);
+                for r in range.clone() {
+                    put(r - range.start, s + c, data[r * w + c]);
                 }
             }
         }
@@ -140,6 +145,70 @@ impl PairFactor {
             }
         }
         Some(PairFactor { cols, scales, dx, top: thin_r(aug) })
+    }
+}
+
+/// The factorization of `[Z ΔX]` over a growing prefix of the rows: each [`GrowingFactor::extend`]
+/// factors the last triangle stacked on the new rows only, so every row is factored once (the drift
+/// rates' doubling windows had factored each row twice). Unscaled: Householder QR is backward stable
+/// column by column, and the column scaling `D` of a fit only scales its triangle, `QR(Z D) = Q (R D)`.
+pub(crate) struct GrowingFactor {
+    rows: usize,
+    top: Option<Mat<f64>>,
+}
+
+impl GrowingFactor {
+    pub(crate) fn new() -> Self {
+        GrowingFactor { rows: 0, top: None }
+    }
+
+    /// The [`PairFactor`] of the first `upto` rows of `blocks` (all the rows' blocks, N × w_j), `x`
+    /// their states; `None` while the rows are fewer than the columns.
+    pub(crate) fn extend(
+        &mut self,
+        n: usize,
+        x: &[f64],
+        blocks: &[(&[f64], usize)],
+        upto: usize,
+    ) -> Option<PairFactor> {
+        let layout = Layout::new(blocks);
+        let cols = layout.cols;
+        if upto < cols || upto < self.rows {
+            return None;
+        }
+        let delta = |r: usize, i: usize| x[(r + 1) * n + i] - x[r * n + i];
+        let held = self.top.as_ref().map_or(0, |t| t.nrows());
+        let mut aug = Mat::<f64>::zeros(held + upto - self.rows, cols + n);
+        if let Some(top) = &self.top {
+            aug.get_mut(..held, ..).copy_from(top);
+        }
+        layout.for_each_of(self.rows..upto, |r, c, v| aug[(held + r, c)] = v);
+        for i in 0..n {
+            for r in self.rows..upto {
+                aug[(held + r - self.rows, cols + i)] = delta(r, i);
+            }
+        }
+        let top = thin_r(aug);
+        // Z's column norms are its triangle's.
+        let scales: Vec<f64> = (0..cols)
+            .map(|c| {
+                let norm = (0..=c.min(top.nrows() - 1)).map(|i| top[(i, c)] * top[(i, c)]).sum::<f64>().sqrt();
+                if norm > 0.0 && norm.is_finite() {
+                    norm
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        let mut scaled = top.clone();
+        for (c, &scale) in scales.iter().enumerate() {
+            for i in 0..scaled.nrows() {
+                scaled[(i, c)] /= scale;
+            }
+        }
+        (self.rows, self.top) = (upto, Some(top));
+        let dx = Mat::<f64>::from_fn(upto, n, delta);
+        Some(PairFactor { cols, scales, dx, top: scaled })
     }
 }
 
@@ -209,6 +278,7 @@ pub(crate) struct LeanRegression {
 /// which need no batch means): `(Z'Z)⁻¹ = Π R⁻¹R⁻ᵀ Πᵀ` from the pivoted QR
 /// `Z Π = Q R` of the column-scaled regressor, κ from R's singular values
 /// (Z's), and the residuals accumulated row by row.
+#[cfg(test)]
 pub(crate) fn regress_lean(n: usize, x: &[f64], blocks: &[(&[f64], usize)]) -> Option<LeanRegression> {
     lean_of(ScaledFit::new(n, x, blocks)?)
 }
@@ -381,6 +451,20 @@ mod lean_tests {
             assert!((shared.condition / alone.condition - 1.0).abs() < 1e-10);
             let lean = regress_lean_with(&factor, &wide[..lead]).unwrap();
             assert!(rel(&lean.coefficients[0], &alone.coefficients[0]) < 1e-12);
+        }
+        // A growing factorization's prefixes are the prefixes' own fits (to rounding).
+        let mut growing = GrowingFactor::new();
+        assert!(growing.extend(n, &x, &wide, 5).is_none(), "fewer rows than columns");
+        for upto in [40usize, 100, 250, 400] {
+            let factor = growing.extend(n, &x, &wide, upto).unwrap();
+            let prefix: Vec<(&[f64], usize)> = wide.iter().map(|&(d, w)| (&d[..upto * w], w)).collect();
+            let alone = regress(n, &x[..(upto + 1) * n], &prefix, 4).unwrap();
+            let grown = regress_with(&factor, &prefix, 4).unwrap();
+            for (p, q) in grown.coefficients.iter().zip(&alone.coefficients) {
+                assert!(rel(p, q) < 1e-11, "{upto} rows: {}", rel(p, q));
+            }
+            assert!(rel(&grown.sigma, &alone.sigma) < 1e-10);
+            assert!((grown.condition / alone.condition - 1.0).abs() < 1e-10);
         }
     }
 }

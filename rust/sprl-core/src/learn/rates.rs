@@ -15,6 +15,7 @@
 //! variance falls like w⁻³, their bias grows like w), so the window is chosen
 //! for them: the doubling prefixes of the rows, the one with the smallest bound.
 use super::accuracy::{SAFETY, STATISTICAL_FACTOR};
+use super::frozen_pair::{regress_lean_with, regress_with, GrowingFactor, PairFactor};
 use super::window::Window;
 use crate::explore::Rows;
 use nalgebra::DMatrix;
@@ -49,15 +50,30 @@ pub fn pair_rates(rows: &Rows) -> Option<PairRates> {
         .take_while(|&s| s < rows.len())
         .chain(std::iter::once(rows.len()))
         .filter(|&s| s >= shortest);
-    sizes.filter_map(|size| on_window(&rows.prefix(size))).min_by(|x, y| x.rate_error.total_cmp(&y.rate_error))
+    // A prefix's blocks are the leading rows of all the rows' (the drift blocks are measured from the
+    // origin), and each prefix's factorization extends the last one's.
+    let window = Window::new(rows);
+    let blocks = window.pair_blocks(2);
+    let mut growing = GrowingFactor::new();
+    sizes
+        .filter_map(|size| {
+            let factor = growing.extend(n, &rows.x, &blocks, size)?;
+            on_window(rows, size, &factor, &blocks)
+        })
+        .min_by(|x, y| x.rate_error.total_cmp(&y.rate_error))
 }
 
-fn on_window(rows: &Rows) -> Option<PairRates> {
+/// The pair and rates of the first `size` rows, from their factorization.
+fn on_window(rows: &Rows, size: usize, factor: &PairFactor, blocks: &[(&[f64], usize)]) -> Option<PairRates> {
     let (n, m) = (rows.n, rows.m);
-    // The linear drift's fit and the quadratic's comparison share one factorization.
-    let w = Window::nested(rows, 2);
-    let linear = w.pair_regression_lean(1)?;
-    let quadratic = w.pair_regression(2, 0)?;
+    let leading = |order: usize| -> Vec<(&[f64], usize)> {
+        blocks[..2 * (order + 1)].iter().map(|&(data, w)| (&data[..size * w], w)).collect()
+    };
+    let (linear_blocks, quadratic_blocks) = (leading(1), leading(2));
+    // The linear drift's fit and the quadratic's comparison share the factorization.
+    let linear = regress_lean_with(factor, &linear_blocks)?;
+    let quadratic = regress_with(factor, &quadratic_blocks, 0)?;
+    let length = rows.t[size] - rows.origin;
     let c = &linear.coefficients;
     // Standard errors of the coefficients in columns [lo, hi): sqrt(Σ_ii (Z'Z)⁻¹_cc).
     let se = |lo: usize, hi: usize| {
@@ -73,13 +89,13 @@ fn on_window(rows: &Rows) -> Option<PairRates> {
     let (p, r) = (n + m, 2 * (n + m));
     let out = PairRates {
         pair_error: bound(se(0, p), moved(0).max(moved(1)), rounding),
-        rate_error: bound(se(p, r), moved(2).max(moved(3)), rounding / w.length().max(f64::MIN_POSITIVE)),
+        rate_error: bound(se(p, r), moved(2).max(moved(3)), rounding / length.max(f64::MIN_POSITIVE)),
         a: c[0].clone(),
         b: c[1].clone(),
         a_rate: c[2].clone(),
         b_rate: c[3].clone(),
-        rows: rows.len(),
-        window: w.length(),
+        rows: size,
+        window: length,
     };
     let finite = [&out.a, &out.b, &out.a_rate, &out.b_rate].iter().all(|x| x.iter().all(|v| v.is_finite()));
     (finite && out.rate_error.is_finite() && out.pair_error.is_finite()).then_some(out)

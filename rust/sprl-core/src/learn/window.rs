@@ -2,9 +2,7 @@
 //! initial regulator, reversed for the terminal one) that start at the
 //! endpoint whose regulator is wanted, with the drift blocks measured from
 //! that start.
-use super::frozen_pair::{
-    regress, regress_increments, regress_lean, regress_lean_with, regress_with, PairFactor, Regression,
-};
+use super::frozen_pair::{regress, regress_increments, regress_with, PairFactor, Regression};
 use crate::explore::{DriftBlocks, Rows, MAX_DRIFT_ORDER};
 use nalgebra::DMatrix;
 use std::cell::OnceCell;
@@ -144,7 +142,7 @@ impl<'a> Window<'a> {
     }
 
     /// The pair regression's blocks `[∫x, ∫u, (∫s^j x, ∫s^j u)_j]`.
-    fn pair_blocks(&self, order: usize) -> Vec<(&[f64], usize)> {
+    pub(crate) fn pair_blocks(&self, order: usize) -> Vec<(&[f64], usize)> {
         let (n, m, r) = (self.rows.n, self.rows.m, self.rows);
         let mut blocks = vec![(&r.ix[..], n), (&r.iu[..], m)];
         for j in 0..order.min(MAX_DRIFT_ORDER) {
@@ -152,16 +150,6 @@ impl<'a> Window<'a> {
             blocks.extend([(&b[0][..], n), (&b[1][..], m)]);
         }
         blocks
-    }
-
-    /// The pair regression at `order` with its i.i.d. error model only, in
-    /// O(p²) memory beyond the rows (the drift rates').
-    pub(crate) fn pair_regression_lean(&self, order: usize) -> Option<super::frozen_pair::LeanRegression> {
-        let blocks = self.pair_blocks(order);
-        match self.factor_for(order) {
-            Some(factor) => regress_lean_with(factor, &blocks),
-            None => regress_lean(self.rows.n, &self.rows.x, &blocks),
-        }
     }
 
     /// The pair regression at `order` with its error model (residual
