@@ -61,6 +61,33 @@ impl Lyapunov {
         Some(if is_symmetric(c) { 0.5 * (&x + x.transpose()) } else { x })
     }
 
+    /// The largest real part of F's eigenvalues, from its Schur form's diagonal blocks (a 2 × 2
+    /// block's pair has half its trace as real part, when complex); NaN when T is not finite.
+    pub fn max_real_part(&self) -> f64 {
+        let t = &self.t;
+        let mut re = f64::NEG_INFINITY;
+        for &(i, size) in &self.blocks {
+            let part = if size == 1 {
+                t[(i, i)]
+            } else {
+                let (a, b, c, d) = (t[(i, i)], t[(i, i + 1)], t[(i + 1, i)], t[(i + 1, i + 1)]);
+                let (half, det) = (0.5 * (a + d), a * d - b * c);
+                let disc = half * half - det;
+                // A 2 × 2 block with real eigenvalues (not standardized): the larger.
+                if disc >= 0.0 {
+                    half + disc.sqrt()
+                } else {
+                    half
+                }
+            };
+            if part.is_nan() {
+                return f64::NAN;
+            }
+            re = re.max(part);
+        }
+        re
+    }
+
     /// The orthogonal factor U of `F = U T U'`: [`Lyapunov::solve_schur`] works in its basis.
     pub fn schur_basis(&self) -> &DMatrix<f64> {
         &self.u
@@ -209,12 +236,14 @@ pub fn kleinman(
     let mut p_prev: Option<DMatrix<f64>> = None;
     for _ in 0..iterations.max(1) {
         let f = a - b * &k;
-        let re = max_real_part(&f);
+        // The Lyapunov operator's Schur form has F's eigenvalues: one decomposition per step, not two.
+        let operator = Lyapunov::new(&f)?;
+        let re = operator.max_real_part();
         if re.is_nan() || re >= 0.0 {
             return None;
         }
         let m = q + k.transpose() * r * &k;
-        let p = lyapunov(&f, &m)?;
+        let p = operator.solve(&(-m))?;
         k = &rinv_bt * &p;
         let done = p_prev.as_ref().is_some_and(|prev| (&p - prev).norm() <= 1e-14 * p.norm());
         p_prev = Some(p);
@@ -393,6 +422,19 @@ mod tests {
             let x = lyapunov(&f, &m).unwrap();
             let res = f.transpose() * &x + &x * &f + &m;
             assert!(res.norm() < 1e-12 * (1.0 + m.norm()), "n = {n}: residual {}", res.norm());
+        }
+    }
+
+    /// The Schur form's largest real part is the eigensolver's, with complex pairs and real spectra.
+    #[test]
+    fn schur_max_real_part_is_the_eigensolvers() {
+        for (n, seed) in [(1, 1), (2, 7), (3, 3), (6, 4), (9, 5), (12, 6)] {
+            for shift in [-2.0, 0.0, 0.3] {
+                let f = random(n, seed) + shift * DMatrix::identity(n, n);
+                let schur = Lyapunov::new(&f).unwrap().max_real_part();
+                let eig = max_real_part(&f);
+                assert!((schur - eig).abs() <= 1e-12 * (1.0 + eig.abs()), "n = {n}: {schur} vs {eig}");
+            }
         }
     }
 
