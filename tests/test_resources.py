@@ -208,8 +208,11 @@ print(json.dumps(dict(peak=peak, budget=budget, available=available)))
     [
         # n, rows, window, measurement noise: the fixed window, the auto search (its prefixes and their
         # halves), instruments under noise (the largest peak measured, 0.70 of the budget), n = 1 and 20.
+        # The long auto search is a noisy one: on clean data the search stops at its floor after a few
+        # windows (n = 2, 50 000 rows: a peak of 5 MB against a budget of 74 MB), which says nothing of
+        # the longest window the budget must cover.
         (5, 8000, "fixed", 0.0),
-        (2, 50000, "auto", 0.0),
+        (2, 50000, "auto", 1e-3),
         (1, 100000, "auto", 1e-3),
         (10, 8000, "auto", 1e-3),
         (20, 4000, "auto", 0.0),
@@ -220,7 +223,7 @@ def test_learning_peak_memory_is_within_its_budget(case):
     # The budget learning checks before its work (sprl-core's LEARNING_PEAK times the window's bytes) is
     # measured against the process's real peak above the rows it holds (VmHWM after resetting it): the
     # budget must cover the peak (the episode budget of wave 2 was 3.4 times below it) and stay within 6
-    # times of it (measured 1.55-2.7 times on these cases, 5.0 on a fixed noisy window of 16 000 rows), so
+    # times of it (measured 2.2-3.9 times on these cases, 5.0 on a fixed noisy window of 16 000 rows), so
     # that it refuses only what could not fit. Under an
     # address-space limit below the budget learning raises OutOfMemoryError before the work; with room for
     # the budget it completes, where an allocation beyond the budget would abort the child.
