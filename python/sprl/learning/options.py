@@ -131,7 +131,12 @@ class LearningOptions:
         regression is linear in the state, so its condition number is about
         the square root of policy iteration's). ``"auto"`` (default): the one
         with the smaller error estimate. Both are computed either way, and
-        each checks the other (see :class:`ErrorEstimate`'s ``disagreement``).
+        each checks the other (see :class:`ErrorEstimate`'s ``disagreement``),
+        except that with ``"auto"`` and ``"ce"`` policy iteration is not fitted
+        where it cannot be chosen. That covers windows where it trails the CE
+        estimate hopelessly, and data too short for its ``row_margin``. In
+        those cases CE is checked against its doubled window instead (the
+        docs' method page, "PI or CE?").
     measurement_noise : float or array (n,), optional
         Simulation studies: white Gaussian noise of this standard deviation
         (per state, in the state's units) added to the recorded states at
