@@ -449,11 +449,14 @@ fn collect_rows<D: Dims>(
         let (ixx, ixu, ix, iu) = (&mut ixx.as_mut()[..nv], ixu.as_mut(), ix.as_mut(), iu.as_mut());
         let (jxx, jxu, jx, ju) = (&mut jxx.as_mut()[..nv], jxu.as_mut(), jx.as_mut(), ju.as_mut());
         let (kxx, kxu, kx, ku) = (&mut kxx.as_mut()[..nv], kxu.as_mut(), kx.as_mut(), ku.as_mut());
-        for buf in [
-            &mut *ixx, &mut *ixu, &mut *ix, &mut *iu, &mut *jxx, &mut *jxu, &mut *jx, &mut *ju, &mut *kxx, &mut *kxu,
-            &mut *kx, &mut *ku,
-        ] {
-            buf.iter_mut().for_each(|v| *v = 0.0);
+        // The per-point sums (the row's moments are `moments`' when it is there).
+        if moments.is_none() {
+            for buf in [
+                &mut *ixx, &mut *ixu, &mut *ix, &mut *iu, &mut *jxx, &mut *jxu, &mut *jx, &mut *ju, &mut *kxx,
+                &mut *kxu, &mut *kx, &mut *ku,
+            ] {
+                buf.iter_mut().for_each(|v| *v = 0.0);
+            }
         }
         // Adds one step's stages (RK4 weights: Simpson for the exact step) to the row.
         let mut add = |rk: &Rk4<D>, step_h: f64, since_row: f64| {
@@ -517,28 +520,15 @@ fn collect_rows<D: Dims>(
             rk.step(plant, t, h, x.as_mut(), v);
             add(&rk, h, i as f64 * h);
         }
-        let widths = [nv, n * m, n, m];
-        fn split(sum: &[f64], nv: usize, nm: usize, n: usize) -> [&[f64]; 4] {
-            let (xx, rest) = sum.split_at(nv);
-            let (xu, rest) = rest.split_at(nm);
-            let (x, u) = rest.split_at(n);
-            [xx, xu, x, u]
-        }
         let sources: [[&[f64]; 4]; 3] = match moments.as_mut() {
             Some(moments) => {
                 moments.finish();
-                let [s0, s1, s2] = &moments.sums;
-                [s0, s1, s2].map(|sum| split(sum, nv, n * m, n))
+                moments.parts()
             }
             None => [[&*ixx, &*ixu, &*ix, &*iu], [&*jxx, &*jxu, &*jx, &*ju], [&*kxx, &*kxu, &*kx, &*ku]],
         };
-        let blocks = [
-            [&mut out.ixx, &mut out.ixu, &mut out.ix, &mut out.iu],
-            [&mut out.jxx, &mut out.jxu, &mut out.jx, &mut out.ju],
-            [&mut out.j2xx, &mut out.j2xu, &mut out.j2x, &mut out.j2u],
-        ];
-        for (source, block) in sources.into_iter().zip(blocks) {
-            for ((src, dst), width) in source.into_iter().zip(block).zip(widths) {
+        for (source, blocks) in sources.into_iter().zip(out.integral_blocks_mut()) {
+            for ((src, dst), width) in source.into_iter().zip(blocks).zip([nv, n * m, n, m]) {
                 dst[k * width..(k + 1) * width].copy_from_slice(src);
             }
         }

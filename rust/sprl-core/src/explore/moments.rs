@@ -161,20 +161,23 @@ impl RowMoments {
         self.started = false;
     }
 
+    /// The finished row's moments per power of s, each split as `sums` is laid out: vech xx', x⊗u, x, u.
+    pub(crate) fn parts(&self) -> [[&[f64]; 4]; 3] {
+        let (n, m) = (self.n, self.m);
+        let nv = crate::linalg::vech_len(n);
+        self.sums.each_ref().map(|sum| {
+            let (xx, rest) = sum.split_at(nv);
+            let (xu, rest) = rest.split_at(n * m);
+            let (x, u) = rest.split_at(n);
+            [xx, xu, x, u]
+        })
+    }
+
     /// Appends the finished row's moments to `out`'s twelve integral blocks.
     pub(crate) fn append_to(&self, out: &mut super::Rows) {
-        let (n, m) = (self.n, self.m);
-        let widths = [crate::linalg::vech_len(n), n * m, n, m];
-        let blocks = [
-            [&mut out.ixx, &mut out.ixu, &mut out.ix, &mut out.iu],
-            [&mut out.jxx, &mut out.jxu, &mut out.jx, &mut out.ju],
-            [&mut out.j2xx, &mut out.j2xu, &mut out.j2x, &mut out.j2u],
-        ];
-        for (sum, block) in self.sums.iter().zip(blocks) {
-            let mut from = 0;
-            for (dst, width) in block.into_iter().zip(widths) {
-                dst.extend_from_slice(&sum[from..from + width]);
-                from += width;
+        for (part, blocks) in self.parts().into_iter().zip(out.integral_blocks_mut()) {
+            for (src, dst) in part.into_iter().zip(blocks) {
+                dst.extend_from_slice(src);
             }
         }
     }

@@ -142,6 +142,16 @@ pub struct RowIntegrals {
 }
 
 impl Rows {
+    /// The twelve integral blocks, per power j of the time since the row's start (∫, ∫s, ∫s²): vech xx',
+    /// x⊗u, x, u.
+    pub(crate) fn integral_blocks_mut(&mut self) -> [[&mut Vec<f64>; 4]; 3] {
+        [
+            [&mut self.ixx, &mut self.ixu, &mut self.ix, &mut self.iu],
+            [&mut self.jxx, &mut self.jxu, &mut self.jx, &mut self.ju],
+            [&mut self.j2xx, &mut self.j2xu, &mut self.j2x, &mut self.j2u],
+        ]
+    }
+
     pub fn len(&self) -> usize {
         self.t.len().saturating_sub(1)
     }

@@ -114,6 +114,7 @@ impl<'a> Layout<'a> {
 /// The blocked Householder QR of the column-scaled `[Z ΔX]`, its top rows: `R₁` and `Qᵀ ΔX`. A QR's
 /// first columns do not depend on the later ones, so the least squares of any leading blocks of Z is
 /// read from it: the fits of drift orders 0..=d share the factorization of order d's blocks.
+#[derive(Clone)]
 pub(crate) struct PairFactor {
     /// Z's columns, their scales, and ΔX (N × n).
     cols: usize,
@@ -132,20 +133,41 @@ impl PairFactor {
         if nr < cols {
             return None;
         }
-        let dx = Mat::<f64>::from_fn(nr, n, |r, i| x[(r + 1) * n + i] - x[r * n + i]);
         // One blocked Householder QR, then (per fit) the pivoted QR of the small R₁: R₁'s columns have
         // Z's norms, so its pivots and rank decision are Z's, without a pivoted QR of the tall Z (at 10 000
         // rows a fifth of learning's time, n = 20).
-        let mut aug = Mat::<f64>::zeros(nr, cols + n);
-        layout.for_each(nr, |r, c, v| aug[(r, c)] = v);
+        let mut aug = stacked(&layout, n, x, 0..nr, None);
         let scales = normalize_leading_columns(&mut aug, cols);
-        for i in 0..n {
-            for r in 0..nr {
-                aug[(r, cols + i)] = dx[(r, i)];
-            }
-        }
-        Some(PairFactor { cols, scales, dx, top: thin_r(aug) })
+        Some(PairFactor { cols, scales, dx: increments(n, x, nr), top: thin_r(aug) })
     }
+}
+
+/// `x(t_{k+1}) − x(t_k)` of the first `rows` rows (rows × n).
+fn increments(n: usize, x: &[f64], rows: usize) -> Mat<f64> {
+    Mat::<f64>::from_fn(rows, n, |r, i| x[(r + 1) * n + i] - x[r * n + i])
+}
+
+/// `[Z ΔX]` of rows `range`, below the rows of `head` when given.
+fn stacked(
+    layout: &Layout<'_>,
+    n: usize,
+    x: &[f64],
+    range: std::ops::Range<usize>,
+    head: Option<&Mat<f64>>,
+) -> Mat<f64> {
+    let cols = layout.cols;
+    let held = head.map_or(0, |h| h.nrows());
+    let mut aug = Mat::<f64>::zeros(held + range.len(), cols + n);
+    if let Some(head) = head {
+        aug.get_mut(..held, ..).copy_from(head);
+    }
+    layout.for_each_of(range.clone(), |r, c, v| aug[(held + r, c)] = v);
+    for i in 0..n {
+        for r in range.clone() {
+            aug[(held + r - range.start, cols + i)] = x[(r + 1) * n + i] - x[r * n + i];
+        }
+    }
+    aug
 }
 
 /// The factorization of `[Z ΔX]` over a growing prefix of the rows: each [`GrowingFactor::extend`]
@@ -176,19 +198,7 @@ impl GrowingFactor {
         if upto < cols || upto < self.rows {
             return None;
         }
-        let delta = |r: usize, i: usize| x[(r + 1) * n + i] - x[r * n + i];
-        let held = self.top.as_ref().map_or(0, |t| t.nrows());
-        let mut aug = Mat::<f64>::zeros(held + upto - self.rows, cols + n);
-        if let Some(top) = &self.top {
-            aug.get_mut(..held, ..).copy_from(top);
-        }
-        layout.for_each_of(self.rows..upto, |r, c, v| aug[(held + r, c)] = v);
-        for i in 0..n {
-            for r in self.rows..upto {
-                aug[(held + r - self.rows, cols + i)] = delta(r, i);
-            }
-        }
-        let top = thin_r(aug);
+        let top = thin_r(stacked(&layout, n, x, self.rows..upto, self.top.as_ref()));
         // Z's column norms are its triangle's.
         let scales: Vec<f64> = (0..cols)
             .map(|c| {
@@ -207,8 +217,7 @@ impl GrowingFactor {
             }
         }
         (self.rows, self.top) = (upto, Some(top));
-        let dx = Mat::<f64>::from_fn(upto, n, delta);
-        Some(PairFactor { cols, scales, dx, top: scaled })
+        Some(PairFactor { cols, scales, dx: increments(n, x, upto), top: scaled })
     }
 }
 
@@ -221,12 +230,6 @@ struct ScaledFit<'a> {
     /// The raw coefficients (n × p) and the QR's triangle.
     coef: DMatrix<f64>,
     triangle: Triangle,
-}
-
-impl Clone for PairFactor {
-    fn clone(&self) -> Self {
-        PairFactor { cols: self.cols, scales: self.scales.clone(), dx: self.dx.clone(), top: self.top.clone() }
-    }
 }
 
 impl<'a> ScaledFit<'a> {
