@@ -401,3 +401,38 @@ fn the_policy_checks_stability_and_returns_the_certainty_equivalent_gain() {
         assert!(err <= learned.estimate.total && err < 1e-7, "{gain:?}: {err:e} vs {:?}", learned.estimate);
     }
 }
+
+/// A pair prefix holds exactly the pair's part of the full prefix (so a certainty-equivalent fit on it is
+/// the full prefix's, bit for bit), carries its refined twin's pair part, and refuses policy iteration's
+/// regressors rather than handing it short blocks.
+#[test]
+fn a_pair_prefix_is_the_prefix_pair_part_and_refuses_policy_iteration() {
+    let a = DMatrix::from_row_slice(2, 2, &[-1.0, 0.5, 0.2, -2.0]);
+    let b = DMatrix::from_row_slice(2, 1, &[1.0, 0.3]);
+    let plant = constant_plant(a, b);
+    let exp = exploration(1, 2, 8, 1.0, DMatrix::zeros(1, 2), 5);
+    let mut rows = collect(&plant, &exp, &[1.0, -0.5], &Sampling::over(0.0, 4.0, 0.02, 20).unwrap()).unwrap();
+    rows.refined = Some(Box::new(rows.clone()));
+    let (full, pair) = (rows.prefix(150), rows.pair_prefix(150));
+    for (what, p, q) in [
+        ("t", &pair.t, &full.t),
+        ("x", &pair.x, &full.x),
+        ("u", &pair.u, &full.u),
+        ("ix", &pair.ix, &full.ix),
+        ("iu", &pair.iu, &full.iu),
+        ("jx", &pair.jx, &full.jx),
+        ("ju", &pair.ju, &full.ju),
+        ("j2x", &pair.j2x, &full.j2x),
+        ("j2u", &pair.j2u, &full.j2u),
+    ] {
+        assert_eq!(p, q, "{what}");
+    }
+    assert_eq!((pair.len(), pair.origin, pair.refined_factor), (150, full.origin, full.refined_factor));
+    assert!(pair.ixx.is_empty() && pair.dxx.is_empty() && pair.instruments.is_none());
+    let twin = pair.refined.as_ref().expect("the twin's pair part");
+    assert_eq!((twin.len(), &twin.ix), (150, &full.refined.as_ref().unwrap().ix));
+    // All the rows: borrowed, nothing dropped.
+    assert!(matches!(rows.pair_prefix(rows.len()), std::borrow::Cow::Borrowed(_)));
+    let refused = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| pair.regressors().dxx.len()));
+    assert!(refused.is_err(), "policy iteration's regressors from a pair prefix");
+}

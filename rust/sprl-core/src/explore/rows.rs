@@ -180,6 +180,10 @@ impl Rows {
 
     /// The regressor blocks, borrowed.
     pub fn regressors(&self) -> Regressors<'_> {
+        assert!(
+            self.dxx.len() == self.len() * vech_len(self.n),
+            "policy iteration's regressors asked of rows without them (a pair prefix)"
+        );
         let integrals = Integrals { n: self.n, m: self.m, ixx: &self.ixx, ixu: &self.ixu };
         let instruments = self.instruments.as_ref().map(|z| InstrumentBlocks {
             ixx: &z.ixx,
@@ -284,6 +288,46 @@ impl Rows {
         } else {
             std::borrow::Cow::Owned(self.select(0, stop))
         }
+    }
+
+    /// The first `stop` rows with only what the pair regression reads (the times, states and inputs, the
+    /// ∫x and ∫u moments, the sampling, and the refined twin's same): the quadratic integrals and the
+    /// instruments are left empty, so policy iteration cannot be fitted on them ([`Rows::regressors`]
+    /// checks). At n = 20 a row's pair part is 4 % of it, and certainty equivalence's window search made
+    /// a copy per window, its half and its doubled window.
+    pub fn pair_prefix(&self, stop: usize) -> std::borrow::Cow<'_, Rows> {
+        if stop >= self.len() {
+            return std::borrow::Cow::Borrowed(self);
+        }
+        let (n, m, stop) = (self.n, self.m, stop);
+        let cut = |v: &[f64], w: usize| v[..stop * w].to_vec();
+        let cut1 = |v: &[f64], w: usize| v[..(stop + 1) * w].to_vec();
+        std::borrow::Cow::Owned(Rows {
+            n,
+            m,
+            t: cut1(&self.t, 1),
+            origin: self.origin,
+            x: cut1(&self.x, n),
+            u: cut1(&self.u, m),
+            dxx: Vec::new(),
+            ixx: Vec::new(),
+            ixu: Vec::new(),
+            ix: cut(&self.ix, n),
+            iu: cut(&self.iu, m),
+            jxx: Vec::new(),
+            jxu: Vec::new(),
+            jx: cut(&self.jx, n),
+            ju: cut(&self.ju, m),
+            j2xx: Vec::new(),
+            j2xu: Vec::new(),
+            j2x: cut(&self.j2x, n),
+            j2u: cut(&self.j2u, m),
+            instruments: None,
+            sampled: self.sampled.clone(),
+            simulated: self.simulated.clone(),
+            refined: self.refined.as_ref().map(|r| Box::new(r.pair_prefix(stop).into_owned())),
+            refined_factor: self.refined_factor,
+        })
     }
 
     /// Rows `start..stop` (their boundary times and states `start..=stop`).

@@ -618,7 +618,7 @@ fn certainty_alone(
     }
     let longer = (2 * size).min(rows.len());
     if longer > window.len() {
-        let longer_rows = rows.prefix(longer);
+        let longer_rows = rows.pair_prefix(longer);
         let (other, other_estimate) =
             certainty(&longer_rows, k0, q, r, order).ok_or_else(|| certainty_failure(&longer_rows, q, r, order))?;
         let (d, e_other) = distance(&ce.stats.k, &other.stats.k, other_estimate.total);
@@ -677,7 +677,7 @@ fn certainty_failure(rows: &Rows, q: &DMatrix<f64>, r: &DMatrix<f64>, order: usi
         return e;
     }
     let (num, den) = PARTNER_FRACTIONS[0];
-    match super::policy::estimated_pair(&rows.prefix(rows.len() * num / den), order) {
+    match super::policy::estimated_pair(&rows.pair_prefix(rows.len() * num / den), order) {
         Err(e) => e,
         Ok(_) => SprlError::Divergence {
             iteration: 0,
@@ -707,7 +707,8 @@ fn certainty(
     // iteration, so it often fits the half that policy iteration cannot.
     let (fraction, ce_half) = PARTNER_FRACTIONS.iter().find_map(|&(num, den)| {
         let size = rows.len() * num / den;
-        certainty_equivalent(&rows.prefix(size), q, r, &ce.stats.k, order).map(|h| (size as f64 / rows.len() as f64, h))
+        certainty_equivalent(&rows.pair_prefix(size), q, r, &ce.stats.k, order)
+            .map(|h| (size as f64 / rows.len() as f64, h))
     })?;
     let ce_higher = certainty_equivalent_on(&window, refined.as_ref(), q, r, &ce.stats.k, order + 1);
     let est =
@@ -777,10 +778,12 @@ pub fn fit_windows(
             }
         }
         (before, last) = (last, fits.len());
-        let window = rows.prefix(size);
         let needed = if pi_windows >= 2 { opts.pi_hopeless } else { PI_FIRST_GAIN * opts.pi_hopeless };
         let hopeless = pi_dropped || (pi_windows >= 1 && pi_latest > needed * ce_best);
-        let mut current = (window.len() >= pi_rows && !hopeless).then(|| solve(&window, q, r, k0, opts));
+        let fits_pi = size.min(rows.len()) >= pi_rows && !hopeless;
+        // A window certainty equivalence alone fits needs only the pair's part of the rows.
+        let window = if fits_pi { rows.prefix(size) } else { rows.pair_prefix(size) };
+        let mut current = fits_pi.then(|| solve(&window, q, r, k0, opts));
         if matches!(current, Some(Err(SprlError::Interrupted))) {
             return Err(SprlError::Interrupted);
         }
