@@ -430,8 +430,14 @@ impl Rows {
         let (n, m) = (self.n, self.m);
         let nv = vech_len(n);
         let start = start.min(self.len());
-        let rev_blocks =
-            |v: &[f64], w: usize| -> Vec<f64> { v[start * w..].chunks_exact(w).rev().flatten().copied().collect() };
+        // Row by row with a sized buffer (a flattened iterator grew its vector element by element).
+        let rev_blocks = |v: &[f64], w: usize| -> Vec<f64> {
+            let mut out = Vec::with_capacity(v.len() - start * w);
+            for row in v[start * w..].chunks_exact(w.max(1)).rev() {
+                out.extend_from_slice(row);
+            }
+            out
+        };
         Rows {
             n,
             m,
@@ -439,7 +445,7 @@ impl Rows {
             origin: 0.0,
             x: rev_blocks(&self.x, n),
             u: rev_blocks(&self.u, m),
-            dxx: rev_blocks(&self.dxx, nv).into_iter().map(|v| -v).collect(),
+            dxx: self.reversed_weighted(start, &[&self.dxx], nv, |_, [d]| -d),
             ixx: rev_blocks(&self.ixx, nv),
             ixu: rev_blocks(&self.ixu, n * m),
             ix: rev_blocks(&self.ix, n),

@@ -269,6 +269,7 @@ const EXCITATION_CONDITION: f64 = 1e6;
 
 /// What an error estimate reads of one gain fit (policy iteration or
 /// certainty equivalence).
+#[derive(Clone)]
 pub(crate) struct GainStats {
     pub k: DMatrix<f64>,
     /// The largest standard error of K's entries, i.i.d. or batch means.
@@ -503,7 +504,7 @@ fn finish(
     let stats = |r: &PiResult| GainStats { discretization_factor: rows.refined_factor, ..GainStats::from(r) };
     let d = order(opts);
     let pair = window.frozen_pair(d);
-    let ce = certainty(rows, &full.k, q, r, d).filter(|(_, e)| sees_bias(e));
+    let ce = certainty(rows, &full.k, q, r, d, None).filter(|(_, e)| sees_bias(e));
     let pi = Learned {
         estimate: estimate(
             &stats(&full),
@@ -603,7 +604,7 @@ fn certainty_alone(
     let known = doubled.take().filter(|(rows, _)| *rows == size).map(|(_, fit)| fit);
     let (ce, mut estimate) = match known {
         Some(fit) => fit,
-        None => certainty(window, k0, q, r, order).ok_or_else(|| certainty_failure(window, q, r, order))?,
+        None => certainty(window, k0, q, r, order, None).ok_or_else(|| certainty_failure(window, q, r, order))?,
     };
     if !sees_bias(&estimate) {
         let needed = (rows.n + rows.m) * (order + 2);
@@ -619,8 +620,8 @@ fn certainty_alone(
     let longer = (2 * size).min(rows.len());
     if longer > window.len() {
         let longer_rows = rows.pair_prefix(longer);
-        let (other, other_estimate) =
-            certainty(&longer_rows, k0, q, r, order).ok_or_else(|| certainty_failure(&longer_rows, q, r, order))?;
+        let (other, other_estimate) = certainty(&longer_rows, k0, q, r, order, Some((size, &ce.stats)))
+            .ok_or_else(|| certainty_failure(&longer_rows, q, r, order))?;
         let (d, e_other) = distance(&ce.stats.k, &other.stats.k, other_estimate.total);
         if d > estimate.total + e_other {
             contradicted(&mut estimate, d + e_other);
@@ -690,12 +691,14 @@ fn certainty_failure(rows: &Rows, q: &DMatrix<f64>, r: &DMatrix<f64>, order: usi
 
 /// The certainty-equivalent gain of the window with its estimate, built as
 /// policy iteration's: a shorter part of the window and the next drift order.
+/// `half` is the CE fit of the window's first half (its rows and stats) when it is at hand.
 fn certainty(
     rows: &Rows,
     k_start: &DMatrix<f64>,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
     order: usize,
+    half: Option<(usize, &GainStats)>,
 ) -> Option<(super::certainty::CertaintyEquivalent, ErrorEstimate)> {
     use super::certainty::{certainty_equivalent, certainty_equivalent_on};
     // The fit and its next order's comparison share one factorization of the window (and of its refined
@@ -704,15 +707,19 @@ fn certainty(
     let refined = rows.refined.as_deref().map(|fine| Window::nested(fine, order + 1));
     let ce = certainty_equivalent_on(&window, refined.as_ref(), q, r, k_start, order)?;
     // Its own shorter window: the pair regression has fewer unknowns than policy
-    // iteration, so it often fits the half that policy iteration cannot.
-    let (fraction, ce_half) = PARTNER_FRACTIONS.iter().find_map(|&(num, den)| {
-        let size = rows.len() * num / den;
-        certainty_equivalent(&rows.pair_prefix(size), q, r, &ce.stats.k, order)
-            .map(|h| (size as f64 / rows.len() as f64, h))
+    // iteration, so it often fits the half that policy iteration cannot. A half already fitted (the
+    // window before a doubled one) is not fitted again.
+    let (num, den) = PARTNER_FRACTIONS[0];
+    let known = half.filter(|(size, _)| *size == rows.len() * num / den).map(|(size, h)| (size, h.clone()));
+    let (size, ce_half) = known.or_else(|| {
+        PARTNER_FRACTIONS.iter().find_map(|&(num, den)| {
+            let size = rows.len() * num / den;
+            certainty_equivalent(&rows.pair_prefix(size), q, r, &ce.stats.k, order).map(|h| (size, h.stats))
+        })
     })?;
+    let fraction = size as f64 / rows.len() as f64;
     let ce_higher = certainty_equivalent_on(&window, refined.as_ref(), q, r, &ce.stats.k, order + 1);
-    let est =
-        estimate(&ce.stats, &ce_half.stats, fraction, ce_higher.as_ref().map(|h| &h.stats), order, rows.noise_free());
+    let est = estimate(&ce.stats, &ce_half, fraction, ce_higher.as_ref().map(|h| &h.stats), order, rows.noise_free());
     Some((ce, est))
 }
 

@@ -161,10 +161,19 @@ impl Triangle {
 
     /// `(Z'Z)⁻¹` of the raw regressor, `diag(1/c) Π R⁻¹R⁻ᵀ Πᵀ diag(1/c)` for the column
     /// scales c (never by inverting Z'Z, which squares the condition); `None` if R is singular.
+    /// R⁻¹ by faer's blocked triangular inverse (nalgebra's column-by-column back substitution was a
+    /// tenth of learning at n = 20, where policy iteration has 660 unknowns).
     pub(crate) fn gram_inverse(&self, scales: &[f64]) -> Option<DMatrix<f64>> {
         let p = self.r.ncols();
-        let rinv = self.r.solve_upper_triangular(&DMatrix::identity(p, p))?;
+        if (0..p).any(|i| self.r[(i, i)] == 0.0) {
+            return None;
+        }
+        let r = Mat::<f64>::from_fn(p, p, |i, j| self.r[(i, j)]);
+        let mut rinv = Mat::<f64>::zeros(p, p);
+        let par = faer::get_global_parallelism();
+        faer::linalg::triangular_inverse::invert_upper_triangular(rinv.as_mut(), r.as_ref(), par);
         let g = &rinv * rinv.transpose();
+        crate::simd::clear_upper_state();
         let f = &self.forward;
         let mut out = DMatrix::zeros(p, p);
         for i in 0..p {
@@ -191,6 +200,33 @@ impl Triangle {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `(Z'Z)⁻¹` from the pivoted triangle and the column scales is the inverse of the raw Gram matrix
+    /// (inverted directly: Z is well conditioned here), and a singular triangle has none.
+    #[test]
+    fn gram_inverse_is_the_raw_grams_inverse() {
+        let (rows, cols) = (300usize, 7usize);
+        let mut state = 99u64;
+        let mut rand = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let z = DMatrix::from_fn(rows, cols, |_, j| rand() * 10f64.powi(j as i32 - 3));
+        let mut scaled = Mat::<f64>::from_fn(rows, cols, |i, j| z[(i, j)]);
+        let scales = normalize_columns(&mut scaled);
+        let triangle = Triangle::of(&scaled.col_piv_qr(), cols);
+        let got = triangle.gram_inverse(&scales).unwrap();
+        let want = (z.transpose() * &z).try_inverse().unwrap();
+        // Z's scaled condition is ~10, so both routes agree to a few hundred ε of the entries' scale.
+        let worst = (0..cols)
+            .flat_map(|i| (0..cols).map(move |j| (i, j)))
+            .map(|(i, j)| (got[(i, j)] - want[(i, j)]).abs() / (want[(i, i)] * want[(j, j)]).sqrt())
+            .fold(0.0f64, f64::max);
+        assert!(worst < 1e-12, "{worst}");
+        let mut singular = triangle;
+        singular.r[(cols - 1, cols - 1)] = 0.0;
+        assert!(singular.gram_inverse(&scales).is_none());
+    }
 
     /// The in-place factors are faer's `Mat::qr` factors bit for bit, tall and wide (the learned gains'
     /// rounding, and so their bit-for-bit reproducibility, must not depend on which is used).
