@@ -409,3 +409,39 @@ def test_learning_reports_its_phases_to_a_progress_callback():
         f"learning: the initial regulator from {rows} rows",
         f"learning: the terminal regulator from {rows} rows (reversed time)",
     ]
+
+
+def test_where_pi_cannot_be_fitted_the_pipeline_explores_the_pairs_moments_alone(monkeypatch):
+    # n = 6, m = 2, T = 5: each side's window has 250 rows, and policy iteration's shortest window (132 rows
+    # frozen, 264 with a drift) needs twice its rows, so neither side fits PI and the episode carries the
+    # pair's moments only (at n = 50, 290 MB against 4.7 GB). The gains are those of the full episode.
+    rng = np.random.default_rng(8)
+    n, m = 6, 2
+    A = rng.normal(size=(n, n)) / np.sqrt(n) - 1.5 * np.eye(n)
+    B = rng.normal(size=(n, m))
+    p = lti(A, B, T=5.0)
+    opts = LearningOptions(max_error=np.inf)
+    core = opts.learn_options(max_window=2.5)
+    assert not core.fits_policy_iteration(n, m, 263) and core.fits_policy_iteration(n, m, 264)
+    asked = []
+    collect = Plant._collect
+
+    def spy(self, *args, pair_only=False, **kw):
+        asked.append(pair_only)
+        return collect(self, *args, pair_only=pair_only, **kw)
+
+    monkeypatch.setattr(Plant, "_collect", spy)
+    res = learn_regulators(p, opts)
+    assert asked == [True]
+    monkeypatch.setattr(Plant, "_collect", collect)
+    full = explore(p, opts)
+    for reg, ep, K in (
+        (res.initial, full, are_gain(A, B, np.eye(n), np.eye(m))),
+        (res.terminal, full.reversed(5.0, within=2.5), are_gain(-A, -B, np.eye(n), np.eye(m))),
+    ):
+        by_hand = learn_regulator(ep, Q=np.eye(n), R=np.eye(m), options=dataclasses.replace(opts, max_window=2.5))
+        assert all(t.gain == "ce" for t in by_hand.trials)
+        # The pair's moments summed point by point, not by a matrix product: equal to rounding.
+        assert rel(reg.K, by_hand.K) < 1e-12
+        assert reg.error_estimate.total == pytest.approx(by_hand.error_estimate.total, rel=0.5)
+        assert rel(reg.K, K) <= reg.error_estimate.total

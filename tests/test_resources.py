@@ -166,7 +166,7 @@ LEARNING_PEAK_CHILD = """
 import json, re, resource, sys
 import numpy as np
 import sprl
-n, rows, window, noise = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], float(sys.argv[4])
+n, rows, window, noise, gain = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], float(sys.argv[4]), sys.argv[5]
 m = n // 4 + 1
 rng = np.random.default_rng(100 + n)
 A = rng.normal(size=(n, n)) / np.sqrt(n) - 1.5 * np.eye(n)
@@ -175,7 +175,7 @@ Q, R = np.eye(n), np.eye(m)
 T = rows * 0.01
 p = sprl.Problem.create(A, B, Q, R, horizon=4 * T, x0=np.ones(n), xT=np.zeros(n))
 o = sprl.LearningOptions(window="auto" if window == "auto" else T, max_window=T, max_error=float("inf"),
-                         measurement_noise=noise)
+                         measurement_noise=noise, gain=gain)
 ep = sprl.explore(p, o, t1=T)
 status = lambda key: int(re.search(key + r":\\s+(\\d+) kB", open("/proc/self/status").read()).group(1)) * 1024
 held = status("VmRSS")
@@ -206,16 +206,18 @@ print(json.dumps(dict(peak=peak, budget=budget, available=available)))
 @pytest.mark.parametrize(
     "case",
     [
-        # n, rows, window, measurement noise: the fixed window, the auto search (its prefixes and their
-        # halves), instruments under noise (the largest peak measured, 0.70 of the budget), n = 1 and 20.
-        # The long auto search is a noisy one: on clean data the search stops at its floor after a few
+        # n, rows, window, measurement noise, gain: the fixed window, the auto search (its prefixes and
+        # their halves), instruments under noise (the largest peak measured, 0.70 of the budget), n = 1 and
+        # 20. The long auto search is a noisy one: on clean data the search stops at its floor after a few
         # windows (n = 2, 50 000 rows: a peak of 5 MB against a budget of 74 MB), which says nothing of
-        # the longest window the budget must cover.
-        (5, 8000, "fixed", 0.0),
-        (2, 50000, "auto", 1e-3),
-        (1, 100000, "auto", 1e-3),
-        (10, 8000, "auto", 1e-3),
-        (20, 4000, "auto", 0.0),
+        # the longest window the budget must cover. At n = 20 that is PI's gain, fitted on every window:
+        # with "auto" it trails hopelessly on its first, and the windows CE alone fits copy only the pair's
+        # part of the rows (a peak of 18 MB against the 250 MB PI's windows could take).
+        (5, 8000, "fixed", 0.0, "auto"),
+        (2, 50000, "auto", 1e-3, "auto"),
+        (1, 100000, "auto", 1e-3, "auto"),
+        (10, 8000, "auto", 1e-3, "auto"),
+        (20, 4000, "auto", 0.0, "pi"),
     ],
     ids=lambda c: "-".join(map(str, c)),
 )

@@ -173,6 +173,7 @@ class LearnOptions:
     def row_margin(self) -> float: ...
     @property
     def gain(self) -> Literal["pi", "ce", "auto"]: ...
+    def fits_policy_iteration(self, n: int, m: int, max_rows: int) -> bool: ...
 
 @final
 class ExactTrajectory:
@@ -283,6 +284,7 @@ class Plant:
         frequencies: _ArrayLike,
         phases: _ArrayLike,
         amplitude: _ArrayLike,
+        pair_only: bool = False,
     ) -> Rows: ...
     def collect_samples(
         self,

@@ -168,12 +168,13 @@ class Plant:
                 "Plant.from_matrices(A, B, horizon=T)"
             )
 
-    def _collect(self, x0, t0: float, t1: float, **kw):
-        """One episode's rows in the core (see :func:`sprl.explore`)."""
+    def _collect(self, x0, t0: float, t1: float, *, pair_only: bool = False, **kw):
+        """One episode's rows in the core (see :func:`sprl.explore`); ``pair_only``: the pair regression's
+        moments alone (a black-box plant's rows carry every moment)."""
         self._check_span(t0, t1)
         if self.kind == "function":
             return _core.collect_function(self.function, self.states, self.inputs, x0, t0, t1, **kw)
-        return self.core.collect(x0, t0, t1, **kw)
+        return self.core.collect(x0, t0, t1, pair_only=pair_only, **kw)
 
     def _collect_samples(self, x0, t0: float, t1: float, **kw):
         if self.kind == "function":

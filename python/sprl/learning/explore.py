@@ -61,6 +61,14 @@ def explore(
     >>> ep.rows, ep.design.sines, ep.ixx.shape
     (1000, 100, (1000, 1))
     """
+    return _explore(source, options, t0=t0, t1=t1, x0=x0)
+
+
+def _explore(
+    source: Problem | Plant, options: LearningOptions, *, t0: float, t1: float | None, x0, pair_only: bool = False
+) -> Episode:
+    """:func:`explore`; with ``pair_only``, rows of the pair regression's moments alone (for learning where
+    policy iteration cannot be fitted, ``LearnOptions.fits_policy_iteration``)."""
     options = as_options(options)
     plant = _as_plant(source)
     n, m = plant.states, plant.inputs
@@ -76,7 +84,7 @@ def explore(
         else _gain(options.exploration_gain, m, n, "exploration_gain")
     )
     design = _design(plant, options, float(t0), t1, x0, ke) if options.probe == "auto" else _fixed_design(options)
-    return Episode(_run(plant, options, float(t0), t1, x0, ke, design).core, design)
+    return Episode(_run(plant, options, float(t0), t1, x0, ke, design, pair_only=pair_only).core, design)
 
 
 def _as_plant(source: Problem | Plant) -> Plant:
@@ -91,7 +99,15 @@ def _as_plant(source: Problem | Plant) -> Plant:
 
 
 def _run(
-    plant: Plant, options: LearningOptions, t0: float, t1: float, start, ke: np.ndarray, design: ProbeDesign
+    plant: Plant,
+    options: LearningOptions,
+    t0: float,
+    t1: float,
+    start,
+    ke: np.ndarray,
+    design: ProbeDesign,
+    *,
+    pair_only: bool = False,
 ) -> Episode:
     n, m = plant.states, plant.inputs
     freqs, phases, amp = design.signal(m)
@@ -104,7 +120,7 @@ def _run(
         amplitude=amp,
     )
     if options.measurement_noise is None or not np.any(np.asarray(options.measurement_noise) > 0):
-        return Episode._from_core(plant._collect(start, t0, t1, **kw))
+        return Episode._from_core(plant._collect(start, t0, t1, pair_only=pair_only, **kw))
     noise = np.broadcast_to(np.asarray(options.measurement_noise, float), (n,))
     t, x, u = plant._collect_samples(start, t0, t1, **kw)
     # Seeded by the exploration's seed and the episode's start (two episodes, two streams).

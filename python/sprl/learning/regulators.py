@@ -13,7 +13,7 @@ from ..errors import AccuracyError, DivergenceError, ExcitationError, InvalidArg
 from ..layers import EndCoefficients
 from ..plant import Plant
 from ..problem import Problem
-from .explore import _as_plant, explore
+from .explore import _as_plant, _explore
 from .options import DEFAULT_MAX_WINDOW, LearningOptions, as_options
 from .regulator import _learn
 from .result import SIDES, LearningResult, both_failed, learn_sides
@@ -174,14 +174,18 @@ def _learn_both(plant: Plant, options: LearningOptions, w: float, T: float, x0, 
     the regulators and the data's errors by side, and each side's probe design. ``say`` gets a line per
     phase."""
     Q0, R0, Q1, R1 = weights
+    core = options.learn_options(max_window=w)
+    # Where policy iteration cannot be fitted on a window of w (the core's rule, given at most this many
+    # rows), the episodes carry the pair's moments alone: at n = 50, 3 % of the full rows' memory.
+    most_rows = int(w / float(options.interval) * (1 + 1e-9)) + 1
+    pair_only = not core.fits_policy_iteration(plant.states, plant.inputs, most_rows)
     if 2 * w < T * (1 - 1e-9):
         say(f"learning: exploring the windows [0, {w:g}] and [{T - w:g}, {T:g}]")
-        first = explore(plant, options, t1=w, x0=x0) if "initial" in sides else None
-        last = explore(plant, options, t0=T - w, t1=T, x0=x0) if "terminal" in sides else None
+        first = _explore(plant, options, t0=0.0, t1=w, x0=x0, pair_only=pair_only) if "initial" in sides else None
+        last = _explore(plant, options, t0=T - w, t1=T, x0=x0, pair_only=pair_only) if "terminal" in sides else None
     else:
         say(f"learning: exploring the whole horizon [0, {T:g}]")
-        first = last = explore(plant, options, t1=T, x0=x0)
-    core = options.learn_options(max_window=w)
+        first = last = _explore(plant, options, t0=0.0, t1=T, x0=x0, pair_only=pair_only)
 
     def initial():
         say(f"learning: the initial regulator from {first.rows} rows")

@@ -436,3 +436,46 @@ fn a_pair_prefix_is_the_prefix_pair_part_and_refuses_policy_iteration() {
     let refused = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| pair.regressors().dxx.len()));
     assert!(refused.is_err(), "policy iteration's regressors from a pair prefix");
 }
+
+/// Where policy iteration cannot be fitted (`fits_policy_iteration`), an episode of the pair's moments
+/// alone learns what the full episode does: its pair blocks are the full ones' (to the rounding of a
+/// pointwise sum against a matrix product), the learned gain and estimate match, and a request for PI's
+/// gain is refused with a typed error, not a panic.
+#[test]
+fn pair_moments_alone_learn_what_the_full_rows_do_where_pi_is_not_fitted() {
+    use sprl_core::explore::{collect_moments, Moments};
+    use sprl_core::learn::fits_policy_iteration;
+    let (n, m) = (6usize, 2usize);
+    let mut rng = Lcg(11);
+    let a = DMatrix::from_fn(n, n, |i, j| (rng.next() - 0.5) / (n as f64).sqrt() - if i == j { 1.5 } else { 0.0 });
+    let b = DMatrix::from_fn(n, m, |_, _| rng.next() - 0.5);
+    let plant = constant_plant(a.clone(), b.clone());
+    let exp = exploration(m, n, 40, 1.0, DMatrix::zeros(m, n), 3);
+    let opts = LearnOptions { max_error: f64::INFINITY, ..LearnOptions::default() };
+    // PI's first frozen window is 132 rows (33 unknowns, 2 rows each in each half): it needs twice that.
+    assert!(!fits_policy_iteration(n, m, 263, &opts) && fits_policy_iteration(n, m, 264, &opts));
+    let sampling = Sampling::over(0.0, 2.5, 0.01, 10).unwrap();
+    let x0 = vec![1.0; n];
+    let full = collect(&plant, &exp, &x0, &sampling).unwrap();
+    let pair = collect_moments(&plant, &exp, &x0, &sampling, Moments::Pair).unwrap();
+    assert!(full.has_quadratic() && !pair.has_quadratic() && pair.ixx.is_empty() && pair.dxx.is_empty());
+    assert_eq!((&pair.t, &pair.x, &pair.u), (&full.t, &full.x, &full.u));
+    for (what, p, f) in [("ix", &pair.ix, &full.ix), ("iu", &pair.iu, &full.iu), ("jx", &pair.jx, &full.jx)] {
+        let scale = f.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+        let diff = p.iter().zip(f).fold(0.0f64, |s, (p, f)| s.max((p - f).abs()));
+        // 40 points a row summed in another order: a few ε of the block's scale.
+        assert!(p.len() == f.len() && diff <= 1e-14 * scale, "{what}: {diff:e} of {scale:e}");
+    }
+    let q = DMatrix::identity(n, n);
+    let r = DMatrix::identity(m, m);
+    let from_full = learn_regulator(&full, &q, &r, None, &opts).unwrap();
+    let from_pair = learn_regulator(&pair, &q, &r, None, &opts).unwrap();
+    assert!(from_full.trials.iter().all(|t| t.method == Method::CertaintyEquivalence), "PI is not fitted here");
+    let (kf, kp) = (&from_full.best.pi.k, &from_pair.best.pi.k);
+    assert!(rel(kp, kf) < 1e-12, "{:e}", rel(kp, kf));
+    let (ef, ep) = (from_full.best.estimate.total, from_pair.best.estimate.total);
+    let truth = sprl_core::riccati::care(&a, &b, &q, &r).unwrap().k;
+    assert!(rel(kp, &truth) <= ep && (ep / ef - 1.0).abs() < 0.5, "{ep:e} vs {ef:e}");
+    let refused = learn_regulator(&pair, &q, &r, None, &LearnOptions { gain: GainChoice::Pi, ..opts });
+    assert!(matches!(refused, Err(SprlError::InvalidArgument { .. })), "{refused:?}");
+}

@@ -3,6 +3,7 @@
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyTuple, PyType};
+use sprl_core::explore::Moments;
 use sprl_core::{Exploration, Plant, Rows, Sampling, SprlError};
 
 use crate::coefficient::PyCoefficient;
@@ -20,11 +21,14 @@ type SampleArrays = (Py<PyArray1<f64>>, Py<PyArray2<f64>>, Py<PyArray2<f64>>);
 pub(crate) struct PyRows(pub(crate) Rows);
 
 impl PyRows {
+    /// A block's width: zero for the quadratic ones of rows that carry the pair's moments alone.
     fn width(&self, which: &str) -> usize {
         let (n, m) = (self.0.n, self.0.m);
+        let quadratic = self.0.has_quadratic();
         match which {
-            "nv" => sprl_core::vech_len(n),
-            "nm" => n * m,
+            "nv" if quadratic => sprl_core::vech_len(n),
+            "nm" if quadratic => n * m,
+            "nv" | "nm" => 0,
             "n" => n,
             _ => m,
         }
@@ -133,20 +137,20 @@ impl PyRows {
     fn blocks<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
         let r = &self.0;
         let (n, m, nr) = (r.n, r.m, r.len());
-        let nv = sprl_core::vech_len(n);
+        let (nv, nm) = (self.width("nv"), self.width("nm"));
         let d = pyo3::types::PyDict::new(py);
         for (name, v, w) in [
             ("dxx", &r.dxx, nv),
             ("ixx", &r.ixx, nv),
-            ("ixu", &r.ixu, n * m),
+            ("ixu", &r.ixu, nm),
             ("ix", &r.ix, n),
             ("iu", &r.iu, m),
             ("jxx", &r.jxx, nv),
-            ("jxu", &r.jxu, n * m),
+            ("jxu", &r.jxu, nm),
             ("jx", &r.jx, n),
             ("ju", &r.ju, m),
             ("j2xx", &r.j2xx, nv),
-            ("j2xu", &r.j2xu, n * m),
+            ("j2xu", &r.j2xu, nm),
             ("j2x", &r.j2x, n),
             ("j2u", &r.j2u, m),
         ] {
@@ -305,8 +309,9 @@ impl PyPlant {
         Ok((py.get_type::<PyPlant>(), args))
     }
 
-    /// One exploration episode under ``u = -K0 x + e(t)`` from ``x0`` over ``[t0, t1]``.
-    #[pyo3(signature = (x0, t0, t1, *, interval, substeps, k0, frequencies, phases, amplitude))]
+    /// One exploration episode under ``u = -K0 x + e(t)`` from ``x0`` over ``[t0, t1]``; with
+    /// ``pair_only``, rows of the pair regression's moments alone (for certainty equivalence).
+    #[pyo3(signature = (x0, t0, t1, *, interval, substeps, k0, frequencies, phases, amplitude, pair_only=false))]
     #[allow(clippy::too_many_arguments)]
     fn collect(
         &self,
@@ -320,11 +325,13 @@ impl PyPlant {
         frequencies: &Bound<'_, PyAny>,
         phases: &Bound<'_, PyAny>,
         amplitude: &Bound<'_, PyAny>,
+        pair_only: bool,
     ) -> PyResult<PyRows> {
         let x0 = vector(py, x0, "x0")?;
         let exploration = exploration_from(py, k0, frequencies, phases, amplitude)?;
         let sampling = Sampling::over(t0, t1, interval, count(substeps)).or_raise(py)?;
-        Ok(PyRows(run(py, || sprl_core::collect(&self.0, &exploration, &x0, &sampling))?))
+        let moments = if pair_only { Moments::Pair } else { Moments::All };
+        Ok(PyRows(run(py, || sprl_core::explore::collect_moments(&self.0, &exploration, &x0, &sampling, moments))?))
     }
 
     /// The states and behaviour inputs of an exploration episode at every

@@ -141,6 +141,12 @@ impl PyLearnOptions {
         }
     }
 
+    /// Whether learning with these options from at most ``max_rows`` rows of an n-state, m-input plant may
+    /// fit policy iteration (so that the rows must carry its quadratic moments).
+    fn fits_policy_iteration(&self, n: usize, m: usize, max_rows: usize) -> bool {
+        sprl_core::learn::fits_policy_iteration(n, m, max_rows, &self.0)
+    }
+
     fn __repr__(&self) -> String {
         format!("{:?}", self.0)
     }

@@ -72,7 +72,7 @@ pub fn collect_function(
     let mut x = x0.to_vec();
     let (mut xs, mut us) = (vec![0.0; n], vec![0.0; m]);
     let mut k: [Vec<f64>; 4] = std::array::from_fn(|_| vec![0.0; n]);
-    let mut acc = super::moments::RowMoments::new(n, m, 4 * sampling.substeps);
+    let mut acc = super::moments::RowMoments::new(n, m, 4 * sampling.substeps, true);
     let stage_f = |f: &mut Dynamics<'_>, t: f64, xs: &[f64], v: &[f64], us: &mut [f64], dx: &mut [f64]| {
         control_into(k0, m, n, xs, v, us);
         f(t, xs, us, dx)?;

@@ -20,8 +20,34 @@ pub const MAX_MEMORY: f64 = 4.0 * 1024.0 * 1024.0 * 1024.0;
 
 /// Bytes of `rows` data rows of n states and m inputs.
 pub(crate) fn rows_bytes(n: usize, m: usize, rows: usize) -> f64 {
-    let nv = vech_len(n);
-    (rows as f64) * (4 * nv + 3 * n * m + 4 * n + 4 * m + 1) as f64 * 8.0
+    rows_bytes_of(n, m, rows, Moments::All)
+}
+
+/// [`rows_bytes`] of rows that carry `moments`.
+pub(crate) fn rows_bytes_of(n: usize, m: usize, rows: usize, moments: Moments) -> f64 {
+    let (nv, nm) = moments.quadratic_widths(n, m);
+    (rows as f64) * (4 * nv + 3 * nm + 4 * n + 4 * m + 1) as f64 * 8.0
+}
+
+/// Which moments an episode's rows carry.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Moments {
+    /// Every product policy iteration needs (x⊗x, δ(x⊗x), x⊗u) and the pair's (x, u).
+    All,
+    /// The pair regression's alone (∫x, ∫u and their drift moments): rows certainty equivalence learns
+    /// from when policy iteration cannot be fitted ([`crate::learn::fits_policy_iteration`]). At n = 50
+    /// a row's quadratic products are 97 % of it: 2.3 GB of an episode and its twin.
+    Pair,
+}
+
+impl Moments {
+    /// The widths of a row's vech(x x') and x⊗u blocks: zero when the rows carry the pair's alone.
+    pub fn quadratic_widths(self, n: usize, m: usize) -> (usize, usize) {
+        match self {
+            Moments::All => (vech_len(n), n * m),
+            Moments::Pair => (0, 0),
+        }
+    }
 }
 
 /// Refuses `bytes` beyond [`MAX_MEMORY`] before allocating them.
@@ -222,15 +248,34 @@ impl Sampling {
 /// The step is controlled (see [`step_control`]): `sampling.substeps` is a
 /// minimum.
 pub fn collect(plant: &Plant, exploration: &Exploration, x0: &[f64], sampling: &Sampling) -> Result<Rows> {
+    collect_moments(plant, exploration, x0, sampling, Moments::All)
+}
+
+/// [`collect`] with rows that carry `moments` (the pair's alone: rows for certainty equivalence).
+pub fn collect_moments(
+    plant: &Plant,
+    exploration: &Exploration,
+    x0: &[f64],
+    sampling: &Sampling,
+    moments: Moments,
+) -> Result<Rows> {
     let (n, m) = (plant.states(), plant.inputs());
     check_vector("x0", x0, n)?;
     check_matrix("K0", &exploration.k0, m, n)?;
     // No window can help when even as many rows as policy iteration has unknowns do not fit; known from
-    // n and m alone, so before the step control's eigenvalues (O(n³): 50 s at n = 5000).
-    let unknowns = vech_len(n) + n * m;
+    // n and m alone, so before the step control's eigenvalues (O(n³): 50 s at n = 5000). Rows of the
+    // pair's moments need as many as the pair's unknowns (n + m) and its next order's comparison.
+    let (nv, nm) = moments.quadratic_widths(n, m);
+    let (unknowns, whose) = if moments == Moments::All {
+        (nv + nm, "policy iteration's")
+    } else {
+        (3 * (n + m), "certainty equivalence's")
+    };
     check_memory_of(
-        rows_bytes(n, m, unknowns) * 2.0,
-        &format!("n = {n} states: policy iteration's {unknowns} unknowns need at least as many rows, which (with their half-step twin)"),
+        rows_bytes_of(n, m, unknowns, moments) * 2.0,
+        &format!(
+            "n = {n} states: {whose} {unknowns} unknowns need at least as many rows, which (with their half-step twin)"
+        ),
         "plant",
         "no window fits; reduce the plant's order",
     )?;
@@ -239,15 +284,15 @@ pub fn collect(plant: &Plant, exploration: &Exploration, x0: &[f64], sampling: &
         n,
         m,
         &sampling,
-        rows_bytes(n, m, sampling.intervals) * 2.0,
+        rows_bytes_of(n, m, sampling.intervals, moments) * 2.0,
         "the episode's rows and their half-step twin",
     )?;
     let transient = simulated.transient;
-    let mut rows = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &sampling, transient))?;
+    let mut rows = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &sampling, transient, moments))?;
     // The same episode at half the step, for the step-doubling error estimate.
     let fine = Sampling { substeps: 2 * sampling.substeps, ..sampling };
     let fine_transient = Transient { fine: 2 * transient.fine, ..transient };
-    let refined = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &fine, fine_transient))?;
+    let refined = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &fine, fine_transient, moments))?;
     rows.simulated = Some(simulated);
     rows.refined = Some(Box::new(refined));
     Ok(rows)
@@ -350,15 +395,16 @@ fn collect_with<D: Dims>(
     x0: &[f64],
     sampling: &Sampling,
     transient: Transient,
+    moments: Moments,
 ) -> Result<Rows> {
     #[cfg(target_arch = "x86_64")]
     {
         if !D::FIXED && std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports the feature the clone is compiled for.
-            return unsafe { collect_with_avx2(d, plant, exploration, x0, sampling, transient) };
+            return unsafe { collect_with_avx2(d, plant, exploration, x0, sampling, transient, moments) };
         }
     }
-    collect_rows(d, plant, exploration, x0, sampling, transient)
+    collect_rows(d, plant, exploration, x0, sampling, transient, moments)
 }
 
 /// [`collect_rows`] compiled 4-wide, for the run-time sizes (the RK4 stages' products over n² and n·m
@@ -372,8 +418,9 @@ unsafe fn collect_with_avx2<D: Dims>(
     x0: &[f64],
     sampling: &Sampling,
     transient: Transient,
+    moments: Moments,
 ) -> Result<Rows> {
-    collect_rows(d, plant, exploration, x0, sampling, transient)
+    collect_rows(d, plant, exploration, x0, sampling, transient, moments)
 }
 
 #[inline(always)]
@@ -384,9 +431,13 @@ fn collect_rows<D: Dims>(
     x0: &[f64],
     sampling: &Sampling,
     transient: Transient,
+    moments_kept: Moments,
 ) -> Result<Rows> {
     let (n, m) = (d.n(), d.m());
     let nv = vech_len(n);
+    // The widths of the quadratic blocks kept (none for the pair's moments alone).
+    let (qv, qm) = moments_kept.quadratic_widths(n, m);
+    let quadratic = moments_kept == Moments::All;
     let rows = sampling.intervals;
     let s = sampling.substeps;
     let h = sampling.interval / s as f64;
@@ -400,17 +451,17 @@ fn collect_rows<D: Dims>(
         origin: sampling.t0,
         x: try_with_capacity("the episode's rows", (rows + 1) * n)?,
         u: try_with_capacity("the episode's rows", (rows + 1) * m)?,
-        dxx: block(nv)?,
-        ixx: block(nv)?,
-        ixu: block(n * m)?,
+        dxx: block(qv)?,
+        ixx: block(qv)?,
+        ixu: block(qm)?,
         ix: block(n)?,
         iu: block(m)?,
-        jxx: block(nv)?,
-        jxu: block(n * m)?,
+        jxx: block(qv)?,
+        jxu: block(qm)?,
         jx: block(n)?,
         ju: block(m)?,
-        j2xx: block(nv)?,
-        j2xu: block(n * m)?,
+        j2xx: block(qv)?,
+        j2xu: block(qm)?,
         j2x: block(n)?,
         j2u: block(m)?,
         instruments: None,
@@ -433,7 +484,7 @@ fn collect_rows<D: Dims>(
     let (mut jxx, mut jxu, mut jx, mut ju) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
     let (mut kxx, mut kxu, mut kx, mut ku) = (d.zeros_nn(), d.zeros_nm(), d.zeros_n(), d.zeros_m());
     // Beyond the compile-time sizes, a row's moments are matrix products over its points.
-    let mut moments = (!D::FIXED).then(|| moments::RowMoments::new(n, m, 4 * s));
+    let mut moments = (!D::FIXED).then(|| moments::RowMoments::new(n, m, 4 * s, quadratic));
 
     for k in 0..=rows {
         crate::interrupt::poll_every(k, POLL_ROWS)?;
@@ -528,15 +579,15 @@ fn collect_rows<D: Dims>(
             None => [[&*ixx, &*ixu, &*ix, &*iu], [&*jxx, &*jxu, &*jx, &*ju], [&*kxx, &*kxu, &*kx, &*ku]],
         };
         for (source, blocks) in sources.into_iter().zip(out.integral_blocks_mut()) {
-            for ((src, dst), width) in source.into_iter().zip(blocks).zip([nv, n * m, n, m]) {
-                dst[k * width..(k + 1) * width].copy_from_slice(src);
+            for ((src, dst), width) in source.into_iter().zip(blocks).zip([qv, qm, n, m]) {
+                dst[k * width..(k + 1) * width].copy_from_slice(&src[..width]);
             }
         }
         if !x.as_ref().iter().all(|v| v.is_finite()) {
             return Err(blow_up(plant, exploration, tk + sampling.interval, h));
         }
     }
-    for k in 0..rows {
+    for k in (0..rows).filter(|_| quadratic) {
         let (x0k, x1k) = (&out.x[k * n..(k + 1) * n], &out.x[(k + 1) * n..(k + 2) * n]);
         fill_dxx(n, x0k, x1k, &mut out.dxx[k * nv..(k + 1) * nv]);
     }
@@ -664,8 +715,10 @@ mod tests {
             [Coefficient::constant(a0.clone()).unwrap(), Coefficient::polynomial(vec![a0.clone(), a1.clone()]).unwrap()]
         {
             let plant = Plant::new(a, Coefficient::constant(b.clone()).unwrap(), 3.0).unwrap();
-            let fixed = collect_with(Fixed::<3, 2>, &plant, &exp, &x0, &sampling, Transient::NONE).unwrap();
-            let dynamic = collect_with(Dynamic { n, m }, &plant, &exp, &x0, &sampling, Transient::NONE).unwrap();
+            let fixed =
+                collect_with(Fixed::<3, 2>, &plant, &exp, &x0, &sampling, Transient::NONE, Moments::All).unwrap();
+            let dynamic =
+                collect_with(Dynamic { n, m }, &plant, &exp, &x0, &sampling, Transient::NONE, Moments::All).unwrap();
             for (what, f, d) in [
                 ("x", &fixed.x, &dynamic.x),
                 ("ixx", &fixed.ixx, &dynamic.ixx),

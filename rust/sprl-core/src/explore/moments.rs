@@ -24,6 +24,8 @@ pub(crate) struct RowMoments {
     m: usize,
     /// Whether the points are summed by matrix products (else one by one, into `sums`).
     products: bool,
+    /// Whether the quadratic moments are summed (else the pair's alone, one by one).
+    quadratic: bool,
     points: usize,
     /// Whether `product` holds a flushed chunk of this row (one by one: whether `sums` holds this row's).
     started: bool,
@@ -38,16 +40,19 @@ pub(crate) struct RowMoments {
 }
 
 impl RowMoments {
-    /// Moments of rows of `points_per_row` points (a hint: any number may be pushed).
-    pub(crate) fn new(n: usize, m: usize, points_per_row: usize) -> Self {
+    /// Moments of rows of `points_per_row` points (a hint: any number may be pushed); with `quadratic`
+    /// false, only Σ x and Σ u (the quadratic parts of `sums` stay zero).
+    pub(crate) fn new(n: usize, m: usize, points_per_row: usize, quadratic: bool) -> Self {
         let d = n + m;
         let width = crate::linalg::vech_len(n) + n * m + n + m;
-        let products = points_per_row >= MIN_PRODUCT_POINTS;
+        // The pair's moments alone are a level-1 update per point: no product to amortize.
+        let products = quadratic && points_per_row >= MIN_PRODUCT_POINTS;
         let (chunk, square) = if products { (CHUNK, 3 * d * (d + 1)) } else { (0, 0) };
         RowMoments {
             n,
             m,
             products,
+            quadratic,
             points: 0,
             started: false,
             weighted: vec![0.0; 3 * d * chunk],
@@ -92,6 +97,12 @@ impl RowMoments {
         let (n, m) = (self.n, self.m);
         let nv = crate::linalg::vech_len(n);
         for (sum, c) in self.sums.iter_mut().zip([w, w * s, w * s * s]) {
+            if !self.quadratic {
+                let (xs, us) = sum[nv + n * m..].split_at_mut(n);
+                xs.iter_mut().zip(&x[..n]).for_each(|(out, &xa)| *out += c * xa);
+                us.iter_mut().zip(&u[..m]).for_each(|(out, &uc)| *out += c * uc);
+                continue;
+            }
             let mut idx = 0;
             for a in 0..n {
                 let ca = c * x[a];
@@ -187,13 +198,15 @@ impl RowMoments {
 mod tests {
     use super::*;
 
-    /// The moments are the point-by-point sums (to rounding), across chunk boundaries.
+    /// The moments are the point-by-point sums (to rounding), across chunk boundaries; without the
+    /// quadratic ones, the pair's are the same sums and the quadratic parts stay zero.
     #[test]
     fn moments_are_the_pointwise_sums() {
         let (n, m) = (4usize, 2usize);
         let nv = crate::linalg::vech_len(n);
-        for (points, per_row) in [1usize, 7, CHUNK, CHUNK + 3, 3 * CHUNK].into_iter().flat_map(|p| [(p, 1), (p, 40)]) {
-            let mut mo = RowMoments::new(n, m, per_row);
+        let cases = [1usize, 7, CHUNK, CHUNK + 3, 3 * CHUNK].into_iter().flat_map(|p| [(p, 1), (p, 40)]);
+        for ((points, per_row), quadratic) in cases.flat_map(|c| [(c, true), (c, false)]) {
+            let mut mo = RowMoments::new(n, m, per_row, quadratic);
             let mut want = [vec![0.0; mo.sums[0].len()], vec![0.0; mo.sums[0].len()], vec![0.0; mo.sums[0].len()]];
             for p in 0..points {
                 let x: Vec<f64> = (0..n).map(|i| ((p * 7 + i * 3) as f64 * 0.37).sin()).collect();
@@ -221,8 +234,9 @@ mod tests {
             mo.finish();
             for (got, want) in mo.sums.iter().zip(&want) {
                 let scale = want.iter().fold(0.0f64, |s, v| s.max(v.abs()));
-                for (g, w) in got.iter().zip(want) {
-                    assert!((g - w).abs() <= 1e-13 * scale, "{points} points: {g} vs {w}");
+                for (e, (g, w)) in got.iter().zip(want).enumerate() {
+                    let w = if quadratic || e >= nv + n * m { *w } else { 0.0 };
+                    assert!((g - w).abs() <= 1e-13 * scale, "{points} points, quadratic {quadratic}: {g} vs {w}");
                 }
             }
         }

@@ -174,16 +174,35 @@ impl Rows {
         self.bytes() * rows.min(self.len()) as f64 / self.len().max(1) as f64
     }
 
+    /// The bytes of the first `rows` rows' pair part ([`Rows::pair_prefix`]'s), the twin's included.
+    pub fn pair_bytes_of(&self, rows: usize) -> f64 {
+        let rows = rows.min(self.len());
+        let per_row = 1 + 4 * (self.n + self.m);
+        (rows * per_row) as f64 * 8.0 + self.refined.as_ref().map_or(0.0, |r| r.pair_bytes_of(rows))
+    }
+
+    /// Whether the rows carry policy iteration's quadratic moments (not only the pair's: a
+    /// [`Rows::pair_prefix`], or an episode of [`crate::explore::Moments::Pair`]).
+    pub fn has_quadratic(&self) -> bool {
+        self.dxx.len() == self.len() * vech_len(self.n) && self.ixu.len() == self.len() * self.n * self.m
+    }
+
+    /// The widths of the rows' vech(x x') and x⊗u blocks (zero when they carry the pair's moments alone).
+    fn quadratic_widths(&self) -> (usize, usize) {
+        if self.has_quadratic() {
+            (vech_len(self.n), self.n * self.m)
+        } else {
+            (0, 0)
+        }
+    }
+
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
 
     /// The regressor blocks, borrowed.
     pub fn regressors(&self) -> Regressors<'_> {
-        assert!(
-            self.dxx.len() == self.len() * vech_len(self.n),
-            "policy iteration's regressors asked of rows without them (a pair prefix)"
-        );
+        assert!(self.has_quadratic(), "policy iteration's regressors asked of rows without them (the pair's alone)");
         let integrals = Integrals { n: self.n, m: self.m, ixx: &self.ixx, ixu: &self.ixu };
         let instruments = self.instruments.as_ref().map(|z| InstrumentBlocks {
             ixx: &z.ixx,
@@ -332,7 +351,8 @@ impl Rows {
 
     /// Rows `start..stop` (their boundary times and states `start..=stop`).
     pub fn select(&self, start: usize, stop: usize) -> Rows {
-        let (n, m, nv) = (self.n, self.m, vech_len(self.n));
+        let (n, m) = (self.n, self.m);
+        let (nv, nm) = self.quadratic_widths();
         let (start, stop) = (start.min(self.len()), stop.min(self.len()).max(start.min(self.len())));
         let cut = |v: &[f64], w: usize| v[start * w..stop * w].to_vec();
         let cut1 = |v: &[f64], w: usize| v[start * w..(stop + 1) * w].to_vec();
@@ -345,15 +365,15 @@ impl Rows {
             u: cut1(&self.u, m),
             dxx: cut(&self.dxx, nv),
             ixx: cut(&self.ixx, nv),
-            ixu: cut(&self.ixu, n * m),
+            ixu: cut(&self.ixu, nm),
             ix: cut(&self.ix, n),
             iu: cut(&self.iu, m),
             jxx: cut(&self.jxx, nv),
-            jxu: cut(&self.jxu, n * m),
+            jxu: cut(&self.jxu, nm),
             jx: cut(&self.jx, n),
             ju: cut(&self.ju, m),
             j2xx: cut(&self.j2xx, nv),
-            j2xu: cut(&self.j2xu, n * m),
+            j2xu: cut(&self.j2xu, nm),
             j2x: cut(&self.j2x, n),
             j2u: cut(&self.j2u, m),
             instruments: self.instruments.as_ref().map(|z| {
@@ -428,7 +448,7 @@ impl Rows {
     /// [`Rows::reversed`] of rows `start..` only.
     fn reversed_from(&self, horizon: f64, start: usize) -> Rows {
         let (n, m) = (self.n, self.m);
-        let nv = vech_len(n);
+        let (nv, nm) = self.quadratic_widths();
         let start = start.min(self.len());
         // Row by row with a sized buffer (a flattened iterator grew its vector element by element).
         let rev_blocks = |v: &[f64], w: usize| -> Vec<f64> {
@@ -447,15 +467,15 @@ impl Rows {
             u: rev_blocks(&self.u, m),
             dxx: self.reversed_weighted(start, &[&self.dxx], nv, |_, [d]| -d),
             ixx: rev_blocks(&self.ixx, nv),
-            ixu: rev_blocks(&self.ixu, n * m),
+            ixu: rev_blocks(&self.ixu, nm),
             ix: rev_blocks(&self.ix, n),
             iu: rev_blocks(&self.iu, m),
             jxx: self.reversed_weighted(start, &[&self.ixx, &self.jxx], nv, |dt, [i, j]| dt * i - j),
-            jxu: self.reversed_weighted(start, &[&self.ixu, &self.jxu], n * m, |dt, [i, j]| dt * i - j),
+            jxu: self.reversed_weighted(start, &[&self.ixu, &self.jxu], nm, |dt, [i, j]| dt * i - j),
             jx: self.reversed_weighted(start, &[&self.ix, &self.jx], n, |dt, [i, j]| dt * i - j),
             ju: self.reversed_weighted(start, &[&self.iu, &self.ju], m, |dt, [i, j]| dt * i - j),
             j2xx: self.reversed_weighted(start, &[&self.ixx, &self.jxx, &self.j2xx], nv, second_moment),
-            j2xu: self.reversed_weighted(start, &[&self.ixu, &self.jxu, &self.j2xu], n * m, second_moment),
+            j2xu: self.reversed_weighted(start, &[&self.ixu, &self.jxu, &self.j2xu], nm, second_moment),
             j2x: self.reversed_weighted(start, &[&self.ix, &self.jx, &self.j2x], n, second_moment),
             j2u: self.reversed_weighted(start, &[&self.iu, &self.ju, &self.j2u], m, second_moment),
             instruments: self.instruments.as_ref().map(|z| {

@@ -28,8 +28,8 @@ pub use accuracy::{
 pub use excitation::{excitation_rank, require_excitation, DEFAULT_RANK_RTOL};
 pub use frozen_pair::frozen_pair;
 pub use policy::{
-    learn_regulator, rows_within, Drift, GainChoice, GainSource, LearnOptions, Learning, WindowChoice,
-    DEFAULT_MAX_ERROR, FROZEN_PREFERENCE,
+    fits_policy_iteration, learn_regulator, rows_within, Drift, GainChoice, GainSource, LearnOptions, Learning,
+    WindowChoice, DEFAULT_MAX_ERROR, FROZEN_PREFERENCE,
 };
 pub use policy_iteration::{policy_iteration, PiOptions, PiResult};
 pub use rates::{pair_rates, PairRates};

@@ -234,15 +234,30 @@ pub fn learn_regulator(
         WindowChoice::Auto { max } => max.map_or(rows.len(), |w| rows_within(rows, w).min(rows.len())),
     };
     // What learning holds beyond the rows it is given, before any of it is made: the window's copy (when
-    // shorter than the rows) and its own peak.
-    let copy = if max_rows < rows.len() { 1.0 } else { 0.0 };
+    // shorter than the rows) and its own peak, of the pair's part alone where PI is not fitted (CE's
+    // windows copy that part only).
+    let copy = if max_rows < rows.len() { rows.bytes_of(max_rows) } else { 0.0 };
+    let windows = if rows.has_quadratic() && fits_policy_iteration(rows.n, rows.m, max_rows, opts) {
+        rows.bytes_of(max_rows)
+    } else {
+        rows.pair_bytes_of(max_rows)
+    };
     crate::memory::check_headroom(
-        (copy + LEARNING_PEAK) * rows.bytes_of(max_rows),
+        copy + LEARNING_PEAK * windows,
         "learning from these rows",
         "use a shorter max_window or a longer interval, or free memory",
     )?;
     let data = rows.prefix(max_rows);
     let (n, m) = (rows.n, rows.m);
+    let quadratic = rows.has_quadratic();
+    if !quadratic && opts.gain == GainChoice::Pi {
+        return Err(invalid(
+            "gain",
+            "these rows carry the pair's moments alone (an episode explored for certainty equivalence, where \
+             policy iteration cannot be fitted), so gain = 'pi' cannot be learned from them; explore with \
+             sprl.explore and learn with gain = 'pi'",
+        ));
+    }
     let (mut fits, mut trials): (Vec<Fit>, Vec<Trial>) = (Vec::new(), Vec::new());
     let mut failures: Vec<(usize, SprlError)> = Vec::new();
     for &order in opts.drift.orders() {
@@ -264,20 +279,19 @@ pub fn learn_regulator(
         // Policy iteration's doubling windows from the shortest its unknowns fit in (row_margin rows each,
         // in each half), and below it the windows certainty equivalence alone can fit ((n + m)(d + 2)
         // unknowns for its next-order comparison): short windows suit a drifting plant.
+        // Rows of the pair's moments alone (an episode explored for CE alone) fit no PI.
+        let pi_fits = |first: usize| if quadratic { first } else { usize::MAX };
         let (sizes, pi_rows) = match opts.window {
-            WindowChoice::Fixed(_) => (vec![max_rows], 0),
+            WindowChoice::Fixed(_) => (vec![max_rows], pi_fits(0)),
             WindowChoice::Auto { .. } => {
-                let pi_rows = (2.0 * opts.row_margin * (unknowns(n, m) * (1 + order)) as f64).ceil() as usize;
                 let ce_rows = (2.0 * opts.row_margin * ((n + m) * (2 + order)) as f64).ceil() as usize;
-                // Data too short for PI's row margin (n = 50: 15 400 rows for its 3 850 unknowns, against
-                // 10 000) leave it barely identified, at the cost of a minute's fit: CE alone, unless PI is
-                // asked for.
-                let margin_met = pi_rows <= max_rows || opts.gain == GainChoice::Pi;
-                let pi_rows = pi_rows.min(max_rows).max(2);
+                let first = pi_first_window(n, m, order, opts);
+                let pi_rows = first.min(max_rows).max(2);
                 let mut sizes: Vec<usize> =
                     std::iter::successors(Some(ce_rows.max(2)), |s| Some(s * 2)).take_while(|&s| s < pi_rows).collect();
                 sizes.extend(auto_sizes(pi_rows, max_rows.max(2))?);
-                (sizes, if margin_met { pi_rows } else { usize::MAX })
+                let fitted = pi_fitted(first, max_rows, opts);
+                (sizes, if fitted { pi_fits(pi_rows) } else { usize::MAX })
             }
         };
         let start = match k0 {
@@ -362,6 +376,36 @@ pub fn learn_regulator(
     crate::interrupt::poll()?;
     let rates = super::pair_rates(&data);
     Ok(Learning { best, alternatives, trials, initial_gain, initial_gain_source, rates })
+}
+
+/// The shortest window policy iteration is fitted on at drift `order` in the automatic search: `row_margin`
+/// rows per unknown in each half.
+fn pi_first_window(n: usize, m: usize, order: usize, opts: &LearnOptions) -> usize {
+    (2.0 * opts.row_margin * (unknowns(n, m) * (1 + order)) as f64).ceil() as usize
+}
+
+/// Whether the automatic search fits policy iteration, whose first window is `first` rows, on `max_rows`.
+/// Data too short for PI's row margin (n = 50: 15 400 rows for its 3 850 unknowns, against 10 000) leave
+/// it barely identified, at the cost of a minute's fit: CE alone, unless PI is asked for. So do data
+/// without one doubling beyond the margin: on its first window PI trailed CE by 1e7–5e8 (n = 5–20) and
+/// gained at most 1 860× in a doubling ([`super::accuracy::PI_FIRST_GAIN`]), so with no window twice the
+/// first it cannot be chosen (n = 50, frozen: 7 700 rows for 1 925 unknowns, of 10 000, was 45 s of a
+/// 61 s run, and diverged).
+fn pi_fitted(first: usize, max_rows: usize, opts: &LearnOptions) -> bool {
+    2 * first <= max_rows || opts.gain == GainChoice::Pi
+}
+
+/// Whether learning with `opts` from at most `max_rows` rows of an n-state, m-input plant may fit policy
+/// iteration, so that the rows must carry its quadratic moments: where it cannot, an episode of the
+/// pair's moments alone ([`crate::explore::Moments::Pair`]) learns the same (n = 50: 2.3 GB of rows
+/// not made).
+pub fn fits_policy_iteration(n: usize, m: usize, max_rows: usize, opts: &LearnOptions) -> bool {
+    match opts.window {
+        WindowChoice::Fixed(_) => true,
+        WindowChoice::Auto { .. } => {
+            opts.drift.orders().iter().any(|&order| pi_fitted(pi_first_window(n, m, order, opts), max_rows, opts))
+        }
+    }
 }
 
 /// Rows whose measurement noise is at least their signal in some product `x_i x_j` (the least-squares bias
@@ -449,7 +493,7 @@ fn derive_gain(rows: &Rows, sizes: &[usize], q: &DMatrix<f64>, r: &DMatrix<f64>,
     // pair is a smear of the plant over its span, which need not be stabilizable.
     let mut first = None;
     for &size in std::iter::once(&rows.len()).chain(sizes.iter().rev().filter(|&&s| s < rows.len())) {
-        match derive_gain_from(&rows.prefix(size), q, r, order) {
+        match derive_gain_from(&rows.pair_prefix(size), q, r, order) {
             Ok(k) => return Ok(k),
             Err(SprlError::Interrupted) => return Err(SprlError::Interrupted),
             Err(e) => {
