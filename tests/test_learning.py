@@ -445,3 +445,12 @@ def test_where_pi_cannot_be_fitted_the_pipeline_explores_the_pairs_moments_alone
         assert rel(reg.K, by_hand.K) < 1e-12
         assert reg.error_estimate.total == pytest.approx(by_hand.error_estimate.total, rel=0.5)
         assert rel(reg.K, K) <= reg.error_estimate.total
+
+
+def test_a_window_of_more_rows_than_an_index_holds_is_a_typed_error():
+    # The pipeline sizes the episode's moments from the window's rows before exploring: 1e26 rows are
+    # the sampling's to refuse (InvalidArgumentError), not an OverflowError of the size's conversion.
+    A = np.array([[-1.0, 0.2, 0], [0, -2.0, 0.1], [0.3, 0, -1.5]])
+    p = lti(A, np.array([[1.0], [0.5], [0.2]]), T=1e25)
+    with pytest.raises(InvalidArgumentError, match="intervals is too many"):
+        learn_regulators(p, LearningOptions(max_window=1e24))

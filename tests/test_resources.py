@@ -212,7 +212,11 @@ print(json.dumps(dict(peak=peak, budget=budget, available=available)))
         # windows (n = 2, 50 000 rows: a peak of 5 MB against a budget of 74 MB), which says nothing of
         # the longest window the budget must cover. At n = 20 that is PI's gain, fitted on every window:
         # with "auto" it trails hopelessly on its first, and the windows CE alone fits copy only the pair's
-        # part of the rows (a peak of 18 MB against the 250 MB PI's windows could take).
+        # part of the rows (a peak of 18 MB against the 250 MB PI's windows could take). At n = 30 on 4 000
+        # rows PI cannot be fitted (its first window, 2 820 rows, has no doubling), and the budget is of the
+        # pair's part and its regressions alone (peak 30 MB, budget 57 MB; 1.03 times a budget without the
+        # regressions).
+        (30, 4000, "auto", 0.0, "auto"),
         (5, 8000, "fixed", 0.0, "auto"),
         (2, 50000, "auto", 1e-3, "auto"),
         (1, 100000, "auto", 1e-3, "auto"),

@@ -177,7 +177,8 @@ def _learn_both(plant: Plant, options: LearningOptions, w: float, T: float, x0, 
     core = options.learn_options(max_window=w)
     # Where policy iteration cannot be fitted on a window of w (the core's rule, given at most this many
     # rows), the episodes carry the pair's moments alone: at n = 50, 3 % of the full rows' memory.
-    most_rows = int(w / float(options.interval) * (1 + 1e-9)) + 1
+    # (capped: a window of more rows than an index holds is the sampling's to refuse, with its own error)
+    most_rows = int(min(w / float(options.interval) * (1 + 1e-9), 2.0**62)) + 1
     pair_only = not core.fits_policy_iteration(plant.states, plant.inputs, most_rows)
     if 2 * w < T * (1 - 1e-9):
         say(f"learning: exploring the windows [0, {w:g}] and [{T - w:g}, {T:g}]")

@@ -35,20 +35,22 @@ impl Rows {
     }
 
     /// The per-row blocks with their widths (for the shape check).
+    /// Rows of the pair's moments alone have zero-width quadratic blocks.
     fn blocks(&self) -> [(&'static str, &Vec<f64>, usize); 16] {
-        let (n, m, nv) = (self.n, self.m, vech_len(self.n));
+        let (n, m) = (self.n, self.m);
+        let (nv, nm) = self.quadratic_widths();
         [
             ("dxx", &self.dxx, nv),
             ("ixx", &self.ixx, nv),
-            ("ixu", &self.ixu, n * m),
+            ("ixu", &self.ixu, nm),
             ("ix", &self.ix, n),
             ("iu", &self.iu, m),
             ("jxx", &self.jxx, nv),
-            ("jxu", &self.jxu, n * m),
+            ("jxu", &self.jxu, nm),
             ("jx", &self.jx, n),
             ("ju", &self.ju, m),
             ("j2xx", &self.j2xx, nv),
-            ("j2xu", &self.j2xu, n * m),
+            ("j2xu", &self.j2xu, nm),
             ("j2x", &self.j2x, n),
             ("j2u", &self.j2u, m),
             ("x", &self.x, n),
@@ -228,6 +230,9 @@ fn check_shapes(rows: &Rows) -> Result<()> {
         }
     }
     if let Some(i) = &rows.instruments {
+        if !rows.has_quadratic() {
+            return Err(invalid("rows bytes", "instruments on rows without the quadratic moments"));
+        }
         let (nv, nm) = (vech_len(rows.n), rows.n * rows.m);
         for (v, width) in [(&i.ixx, nv), (&i.ixu, nm), (&i.jxx, nv), (&i.jxu, nm), (&i.j2xx, nv), (&i.j2xu, nm)] {
             if v.len() != count * width {
@@ -292,5 +297,13 @@ mod tests {
         let mut longer = bytes.clone();
         longer.push(0);
         assert!(Rows::from_bytes(&longer).is_err());
+        // Rows of the pair's moments alone come back too; a half-emptied quadratic part is refused.
+        let mut pair = rows(5, 2, 1).pair_prefix(4).into_owned();
+        pair.refined = Some(Box::new(rows(5, 2, 1).pair_prefix(4).into_owned()));
+        assert!(!pair.has_quadratic());
+        assert_eq!(Rows::from_bytes(&pair.to_bytes()).unwrap(), pair);
+        let mut torn = rows(5, 2, 1);
+        torn.dxx.clear();
+        assert!(Rows::from_bytes(&torn.to_bytes()).is_err());
     }
 }

@@ -188,7 +188,7 @@ impl Rows {
     }
 
     /// The widths of the rows' vech(x x') and x⊗u blocks (zero when they carry the pair's moments alone).
-    fn quadratic_widths(&self) -> (usize, usize) {
+    pub(crate) fn quadratic_widths(&self) -> (usize, usize) {
         if self.has_quadratic() {
             (vech_len(self.n), self.n * self.m)
         } else {
