@@ -185,10 +185,11 @@ pub struct Learning {
 type Fit = (Learned, DMatrix<f64>, GainSource);
 
 /// Learning's own peak memory beyond the rows it is given, in bytes of its longest window's rows
-/// ([`Rows::bytes`], the twin included): the windows' prefixes and halves (certainty equivalence alone on
-/// a window of half the rows holds it, its doubled window and that one's half: twice the rows), their
-/// drift blocks and policy iteration's regressor. Measured up to 2.2 (n = 30, the auto window), and
-/// against the process's peak by `tests/test_resources.py`.
+/// ([`Rows::bytes`], the twin included) where policy iteration may be fitted: PI's windows and partners,
+/// their drift blocks and PI's regressor (CE's windows copy the pair's part alone). Measured up to 2.2
+/// (n = 30, the auto window), and against the process's peak by `tests/test_resources.py`. Where PI is
+/// not fitted, in bytes of the window's pair part and its regressions' `[Z ΔX]` (a peak of 0.52 of the
+/// budget at n = 30, 4 000 rows).
 pub const LEARNING_PEAK: f64 = 3.0;
 
 /// The number of rows whose end lies within `length` of the rows' origin
