@@ -269,7 +269,7 @@ pub fn collect_moments(
     let (unknowns, whose) = if moments == Moments::All {
         (nv + nm, "policy iteration's")
     } else {
-        (3 * (n + m), "certainty equivalence's")
+        ((MAX_DRIFT_ORDER + 1) * (n + m), "certainty equivalence's")
     };
     check_memory_of(
         rows_bytes_of(n, m, unknowns, moments) * 2.0,
@@ -587,9 +587,11 @@ fn collect_rows<D: Dims>(
             return Err(blow_up(plant, exploration, tk + sampling.interval, h));
         }
     }
-    for k in (0..rows).filter(|_| quadratic) {
-        let (x0k, x1k) = (&out.x[k * n..(k + 1) * n], &out.x[(k + 1) * n..(k + 2) * n]);
-        fill_dxx(n, x0k, x1k, &mut out.dxx[k * nv..(k + 1) * nv]);
+    if quadratic {
+        for k in 0..rows {
+            let (x0k, x1k) = (&out.x[k * n..(k + 1) * n], &out.x[(k + 1) * n..(k + 2) * n]);
+            fill_dxx(n, x0k, x1k, &mut out.dxx[k * nv..(k + 1) * nv]);
+        }
     }
     Ok(out)
 }

@@ -177,8 +177,8 @@ impl Rows {
     /// The bytes of the first `rows` rows' pair part ([`Rows::pair_prefix`]'s), the twin's included.
     pub fn pair_bytes_of(&self, rows: usize) -> f64 {
         let rows = rows.min(self.len());
-        let per_row = 1 + 4 * (self.n + self.m);
-        (rows * per_row) as f64 * 8.0 + self.refined.as_ref().map_or(0.0, |r| r.pair_bytes_of(rows))
+        let own = super::rows_bytes_of(self.n, self.m, rows, super::Moments::Pair);
+        own + self.refined.as_ref().map_or(0.0, |r| r.pair_bytes_of(rows))
     }
 
     /// Whether the rows carry policy iteration's quadratic moments (not only the pair's: a

@@ -391,11 +391,7 @@ mod lean_tests {
     #[test]
     fn lean_regression_matches_the_full_one() {
         let (n, nr) = (2usize, 300usize);
-        let mut state = 12345u64;
-        let mut rand = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rand = crate::learn::uniform(12345);
         let a: Vec<f64> = (0..nr * 3).map(|k| rand() * if k % 3 == 2 { 1e-3 } else { 1.0 }).collect();
         let b: Vec<f64> = (0..nr * 2).map(|k| rand() * if k % 2 == 0 { 50.0 } else { 1.0 }).collect();
         let x: Vec<f64> = (0..(nr + 1) * n).map(|_| rand()).collect();
@@ -427,11 +423,7 @@ mod lean_tests {
     #[test]
     fn a_shared_factor_fits_its_leading_blocks() {
         let (n, nr) = (2usize, 400usize);
-        let mut state = 777u64;
-        let mut rand = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rand = crate::learn::uniform(777);
         let a: Vec<f64> = (0..nr * 3).map(|_| rand()).collect();
         let b: Vec<f64> = (0..nr * 2).map(|k| rand() * if k % 2 == 0 { 30.0 } else { 1.0 }).collect();
         let c: Vec<f64> = (0..nr * 3).map(|_| rand() * 1e-2).collect();

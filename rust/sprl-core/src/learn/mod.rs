@@ -197,6 +197,16 @@ impl Triangle {
     }
 }
 
+/// Seeded uniform numbers in [-0.5, 0.5) for the learning modules' tests (a 64-bit LCG: no rand crate).
+#[cfg(test)]
+pub(crate) fn uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed;
+    move || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -206,11 +216,7 @@ mod tests {
     #[test]
     fn gram_inverse_is_the_raw_grams_inverse() {
         let (rows, cols) = (300usize, 7usize);
-        let mut state = 99u64;
-        let mut rand = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rand = uniform(99);
         let z = DMatrix::from_fn(rows, cols, |_, j| rand() * 10f64.powi(j as i32 - 3));
         let mut scaled = Mat::<f64>::from_fn(rows, cols, |i, j| z[(i, j)]);
         let scales = normalize_columns(&mut scaled);

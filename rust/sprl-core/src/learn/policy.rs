@@ -244,7 +244,8 @@ pub fn learn_regulator(
         // With the pair regressions' [Z ΔX] of the next drift order, the window's and its twin's: at
         // n = 30 they are as large as the rows' pair part, and the peak was 1.03 times a budget without them.
         let (n, m) = (rows.n, rows.m);
-        rows.pair_bytes_of(max_rows) + (2 * max_rows.min(rows.len()) * (3 * (n + m) + n)) as f64 * 8.0
+        let cols = (crate::explore::MAX_DRIFT_ORDER + 1) * (n + m) + n;
+        rows.pair_bytes_of(max_rows) + (2 * max_rows.min(rows.len()) * cols) as f64 * 8.0
     };
     crate::memory::check_headroom(
         copy + LEARNING_PEAK * windows,
