@@ -13,8 +13,9 @@ def two_state(T):
 
 @pytest.mark.parametrize(
     "make, T",
-    [(lambda T: paper_example(horizon=T), T) for T in (1.0, 5.0, 20.0, 100.0)]
-    + [(two_state, T) for T in (2.0, 10.0, 40.0)],
+    # 100, 200 and 1000 are long enough for the layered grid (graded layers, the middle on the frozen roots).
+    [(lambda T: paper_example(horizon=T), T) for T in (1.0, 5.0, 20.0, 100.0, 1000.0)]
+    + [(two_state, T) for T in (2.0, 10.0, 40.0, 200.0)],
 )
 def test_dichotomy_agrees_with_solve_bvp(make, T):
     prob = make(T)
@@ -77,10 +78,12 @@ def test_closed_form_agrees_with_solve_bvp_and_rk4(T, seed):
     prob = constant_plant(T, seed)
     assert prob.is_constant
     ex = solve_exact(prob)  # "auto": the closed form
-    ref = solve_bvp_reference(prob, tol=1e-10)
+    # solve_bvp at tol 1e-9: at 1e-10 its mesh runs away on seed 1, T = 0.5 (costate 1.7e4) on some
+    # machines (191 297 nodes in 82 s, scipy 1.17 on an AMD EPYC); at 1e-9 it meets the closed form to
+    # 1e-11 in x and 2e-9 in p on all six cases. The closed form is exact to rounding.
+    ref = solve_bvp_reference(prob, tol=1e-9)
     assert ref.success, ref.message
     xr, pr = ref.at(ex.t)
-    # solve_bvp runs at tol 1e-10 (as in the time-varying test above); the closed form is exact to rounding.
     assert np.abs(ex.x - xr).max() < 1e-8 and np.abs(ex.p - pr).max() < 1e-8
     assert ex.cost == pytest.approx(ref.cost, rel=1e-8)
     assert ex.terminal_error < 1e-12 and np.abs(ex.x[0] - prob.x0).max() < 1e-12

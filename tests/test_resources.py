@@ -72,9 +72,17 @@ CAPS = {
     ),
     "exact-solver steps <= 4e6": (
         lambda: sprl.solve_exact(
-            # Time-varying: constant coefficients take the closed form, which has no steps to count.
+            # Time-varying (constant coefficients take the closed form, which has no steps to count), with a
+            # slow layer (36/μ, μ ≈ 0.14) longer than the horizon, so no middle the frozen roots could carry,
+            # and a -1e6 mode that sets the step (1.8e-8 over T = 100).
             sprl.Problem.create(
-                lambda t: [[-1e6 * (1 + 0.1 * t)]], [[1.0]], [[1.0]], [[1.0]], horizon=1e4, x0=[1.0], xT=[0.0]
+                lambda t: [[-1e6 * (1 + 0.1 * t), 0.0], [0.0, -0.1]],
+                [[1.0], [0.1]],
+                np.eye(2),
+                [[1.0]],
+                horizon=100.0,
+                x0=[1.0, 1.0],
+                xT=[0.0, 0.0],
             )
         ),
         "budget",

@@ -27,7 +27,6 @@ from . import _core, plotting
 from ._arrays import as_number
 from .errors import ConvergenceError, InvalidArgumentError, NonFiniteError
 from .problem import Problem
-from .riccati import lqr
 
 __all__ = ["ExactSolution", "BVPReference", "solve_exact", "solve_bvp_reference"]
 
@@ -152,20 +151,23 @@ def solve_exact(
         e^{F_b (t - T)} x_b(T)`` with ``F = A - S P`` at the two ARE roots, which the
         Riccati solutions never leave; its cost does not depend on T, and
         :meth:`ExactSolution.at` is exact at any time.
-        ``"rk4"``: RK4 in the Rust core with step
-        ``min(0.02/ρ, T/1000)`` in the boundary layers, where ρ is the largest
-        ``|eig(M_H)|`` over 65 points of τ (global error ≈ (ρh)⁴/120 ≈ 1e-9), and
-        ``0.5/ρ`` in the middle of long horizons once the layers have decayed
-        below e^-36; cubic Hermite interpolation between steps using the exact
-        derivatives.
+        ``"rk4"``: RK4 in the Rust core with step ``h = min(0.02/ρ, T/1000)``
+        at each end, where ρ is the largest ``|eig(M_H)|`` over 65 points of τ
+        (global error ≈ (ρh)⁴/120 ≈ 1e-9), growing into each boundary layer as
+        the layer decays, up to ``0.5/ρ``; on horizons long enough for both
+        layers to decay below e^-36, the middle is carried by the frozen ARE
+        roots on steps growing to T/128, so the cost does not grow with T
+        (the method page). Cubic Hermite interpolation between steps using the
+        exact derivatives.
         ``"solve_ivp"``: the same dichotomy with :func:`scipy.integrate.solve_ivp`
         (DOP853, ``rtol``/``atol``), an independent implementation; refused beyond
         :data:`SOLVE_IVP_MAX_STEPS` steps of the ``"rk4"`` grid (about 10 s).
     step : float, optional
         A uniform RK4 step instead of the default grid (``"rk4"`` and ``"auto"``).
     gains : (K_a, K_b), optional
-        The boundary-layer gains when already solved (:func:`sprl.initial_regulator`,
-        :func:`sprl.terminal_regulator`): the solver then solves two Riccati equations, not four.
+        Gains that size the boundary layers (``"rk4"`` and ``"solve_ivp"``) in place of the
+        solver's own ARE gains at the two ends, e.g. :func:`sprl.initial_regulator`'s and
+        :func:`sprl.terminal_regulator`'s.
 
     Returns
     -------
@@ -201,17 +203,12 @@ def solve_exact(
 
 def _endpoint_roots(problem: Problem, gains: tuple | None = None) -> tuple[np.ndarray, np.ndarray, tuple]:
     """``P_a(T)`` (stabilizing root at τ = 1), ``P_b(0)`` (anti-stabilizing root at τ = 0)
-    and the layer gains ``(K_a, K_b)``: ``gains`` when the regulators are already solved, so that
-    no Riccati equation is solved twice; for constant coefficients two roots serve all four."""
-    A0, B0, Q0, R0 = problem.at(0.0)
-    if problem.is_constant:
-        Ka, Pa = lqr(A0, B0, Q0, R0)[:2]
-        Kb, Pb_reversed = lqr(-A0, -B0, Q0, R0)[:2]
-        return Pa, -Pb_reversed, (Ka, Kb)
-    A1, B1, Q1, R1 = problem.at(1.0)
-    Pa_T = lqr(A1, B1, Q1, R1)[1]
-    Pb_0 = -lqr(-A0, -B0, Q0, R0)[1]
-    Ka, Kb = gains if gains is not None else (lqr(A0, B0, Q0, R0)[0], lqr(-A1, -B1, Q1, R1)[0])
+    and the layer gains ``(K_a, K_b)``, by the core's checked ARE solver (microseconds at small
+    n, where scipy's four checked solves were most of a call); ``gains``, when given, size the
+    layers in place of the core's own."""
+    Pa_T, Pb_0, Ka, Kb = problem.core.endpoint_roots()
+    if gains is not None:
+        Ka, Kb = gains
     return Pa_T, Pb_0, (Ka, Kb)
 
 
@@ -254,8 +251,10 @@ class _HermiteDense:
 
 def _solve_rk4(problem: Problem, *, points: int, step: float | None, gains: tuple | None = None) -> ExactSolution:
     Pa_T, Pb_0, (Ka, Kb) = _endpoint_roots(problem, gains)
-    grid = problem.core.exact_grid(Ka, Kb, step=step)
-    d = problem.core.solve_dichotomy(Pa_T, Pb_0, grid, 1)
+    if step is None:
+        d = problem.core.solve_layered(Pa_T, Pb_0, Ka, Kb, 1)
+    else:
+        d = problem.core.solve_dichotomy(Pa_T, Pb_0, problem.core.exact_grid(Ka, Kb, step=step), 1)
     dense = _HermiteDense(problem, d.t, d.x, d.p)
     t = np.linspace(0.0, problem.horizon, points)
     x, p, u = dense(t)

@@ -32,7 +32,10 @@ pub mod simd;
 
 pub use coeff::Coefficient;
 pub use error::{Regressor, Result, SprlError};
-pub use exact::{exact_grid, layer_decay, solve_constant, solve_dichotomy, ExactTrajectory};
+pub use exact::{
+    endpoint_roots, exact_grid, layer_decay, solve_constant, solve_dichotomy, solve_layered, EndpointRoots,
+    ExactTrajectory,
+};
 pub use explore::{
     collect, collect_function, collect_function_refined, collect_samples, noise_level, rows_from_samples, DriftBlocks,
     Dynamics, Estimator, Exploration, Integrals, Regressors, RowIntegrals, Rows, Sampling,

@@ -6,7 +6,7 @@ use sprl_core::{LqProblem, Plant};
 
 use crate::coefficient::PyCoefficient;
 use crate::controller::{form_from, PyCompositeGains};
-use crate::convert::{count, mat, np1, np2, vector};
+use crate::convert::{count, mat, np1, np2, npm, vector};
 use crate::errors::run;
 use crate::explore::PyPlant;
 
@@ -135,6 +135,39 @@ impl PyLqProblem {
         let (pa, pb) = (mat(py, pa_end, "pa_end")?, mat(py, pb_start, "pb_start")?);
         let grid = vector(py, grid, "grid")?;
         let res = run(py, || sprl_core::solve_dichotomy(&self.0, &pa, &pb, &grid, count(record_every)))?;
+        Ok(self.exact_trajectory(py, res))
+    }
+
+    /// ``(P_a(T), P_b(0), K_a, K_b)``: the dichotomy's end values and the layer
+    /// gains, by the core's checked ARE solver.
+    #[allow(clippy::type_complexity)]
+    fn endpoint_roots(
+        &self,
+        py: Python<'_>,
+    ) -> PyResult<(Py<PyArray2<f64>>, Py<PyArray2<f64>>, Py<PyArray2<f64>>, Py<PyArray2<f64>>)> {
+        let r = run(py, || sprl_core::endpoint_roots(&self.0))?;
+        Ok((npm(py, &r.pa_end), npm(py, &r.pb_start), npm(py, &r.ka), npm(py, &r.kb)))
+    }
+
+    /// The exact optimum on the core's own grid from ``P_a(T)`` and ``P_b(0)``:
+    /// on long horizons the middle is carried by the frozen ARE roots, so its
+    /// cost does not grow with T; the layer gains ``K_a``, ``K_b`` size the layers.
+    fn solve_layered(
+        &self,
+        py: Python<'_>,
+        pa_end: &Bound<'_, PyAny>,
+        pb_start: &Bound<'_, PyAny>,
+        ka: &Bound<'_, PyAny>,
+        kb: &Bound<'_, PyAny>,
+        record_every: i64,
+    ) -> PyResult<PyExactTrajectory> {
+        let roots = sprl_core::EndpointRoots {
+            pa_end: mat(py, pa_end, "pa_end")?,
+            pb_start: mat(py, pb_start, "pb_start")?,
+            ka: mat(py, ka, "ka")?,
+            kb: mat(py, kb, "kb")?,
+        };
+        let res = run(py, || sprl_core::solve_layered(&self.0, &roots, count(record_every)))?;
         Ok(self.exact_trajectory(py, res))
     }
 

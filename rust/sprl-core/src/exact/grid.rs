@@ -24,7 +24,7 @@ pub const MAX_EXACT_STEPS: f64 = 4e6;
 pub const RHO_TAUS: usize = 65;
 
 /// `h ρ` inside the boundary layers.
-const FINE_STEP: f64 = 0.02;
+pub(super) const FINE_STEP: f64 = 0.02;
 
 /// `h ρ` between the layers (RK4 is stable to 2.78).
 const COARSE_STEP: f64 = 0.5;
@@ -41,12 +41,20 @@ pub fn layer_decay(problem: &LqProblem, ka: &DMatrix<f64>, kb: &DMatrix<f64>) ->
     Ok((-fast_a).min(-fast_b))
 }
 
+/// The points of τ at which the step control (and the long-horizon middle's
+/// roots) look at a problem: one when it is constant, [`RHO_TAUS`] otherwise.
+pub(super) fn rho_taus(constant: bool) -> Vec<f64> {
+    if constant {
+        vec![0.0]
+    } else {
+        (0..RHO_TAUS).map(|k| k as f64 / (RHO_TAUS - 1) as f64).collect()
+    }
+}
+
 /// The largest `|eig(M_H)|` over the horizon, `M_H = [[A, −S], [−Q, −A']]`.
 fn hamiltonian_radius(model: &Model<'_>, horizon: f64) -> Result<f64> {
-    let taus: Vec<f64> =
-        if model.is_constant() { vec![0.0] } else { (0..RHO_TAUS).map(|k| k as f64 / (RHO_TAUS - 1) as f64).collect() };
     let mut rho = 0.0f64;
-    for tau in taus {
+    for tau in rho_taus(model.is_constant()) {
         let f = model.at(tau * horizon)?;
         rho = rho.max(spectral_radius(&hamiltonian(&f.a, &f.s, &f.q)));
     }
@@ -58,17 +66,13 @@ fn hamiltonian_radius(model: &Model<'_>, horizon: f64) -> Result<f64> {
     Ok(rho.max(1e-12))
 }
 
-/// The exact solver's RK4 grid on `[0, T]` (module docs), or `step`'s uniform grid.
-/// `mu` is the slower layer's decay rate ([`layer_decay`]).
-pub fn exact_grid(problem: &LqProblem, mu: f64, step: Option<f64>) -> Result<Vec<f64>> {
+/// The default steps `(h, coarse, ρ)`: `h = min(FINE_STEP/ρ, T/1000)` in the
+/// layers and `coarse = COARSE_STEP/ρ` between them.
+pub(super) fn default_steps(problem: &LqProblem) -> Result<(f64, f64, f64)> {
     let horizon = problem.horizon();
-    let model = Model::new(problem)?;
-    let rho = hamiltonian_radius(&model, horizon)?;
-    let h = match step {
-        None => (FINE_STEP / rho).min(horizon / 1000.0),
-        Some(h) => h,
-    };
-    if step.is_none() && h <= 0.0 {
+    let rho = hamiltonian_radius(&Model::new(problem)?, horizon)?;
+    let h = (FINE_STEP / rho).min(horizon / 1000.0);
+    if h <= 0.0 {
         return Err(invalid(
             "horizon",
             format!(
@@ -77,6 +81,27 @@ pub fn exact_grid(problem: &LqProblem, mu: f64, step: Option<f64>) -> Result<Vec
             ),
         ));
     }
+    Ok((h, COARSE_STEP / rho, rho))
+}
+
+/// The refusal of a grid of `steps` beyond [`MAX_EXACT_STEPS`].
+pub(super) fn over_budget(steps: f64, h: f64, rho: f64, horizon: f64) -> SprlError {
+    invalid(
+        "exact solver",
+        format!(
+            "needs about {steps:.2e} RK4 steps (step {h:.2e} for the Hamiltonian's spectral radius {rho:.3e} \
+             over T = {horizon}), beyond its budget of {MAX_EXACT_STEPS:.0e} (about 30 s): the horizon is too \
+             long or the problem too stiff for it; shorten the horizon or rescale the problem"
+        ),
+    )
+}
+
+/// The exact solver's RK4 grid on `[0, T]` (module docs), or `step`'s uniform grid.
+/// `mu` is the slower layer's decay rate ([`layer_decay`]).
+pub fn exact_grid(problem: &LqProblem, mu: f64, step: Option<f64>) -> Result<Vec<f64>> {
+    let horizon = problem.horizon();
+    let (fine_h, coarse, rho) = default_steps(problem)?;
+    let h = step.unwrap_or(fine_h);
     if !(h.is_finite() && h > 0.0) {
         return Err(invalid("step", format!("must be finite and > 0, got {h}")));
     }
@@ -98,16 +123,8 @@ pub fn exact_grid(problem: &LqProblem, mu: f64, step: Option<f64>) -> Result<Vec
             Some(_) => (horizon - inner) / h,
         };
     if fine > MAX_EXACT_STEPS {
-        return Err(invalid(
-            "exact solver",
-            format!(
-                "needs about {fine:.2e} RK4 steps (step {h:.2e} for the Hamiltonian's spectral radius {rho:.3e} \
-                 over T = {horizon}), beyond its budget of {MAX_EXACT_STEPS:.0e} (about 30 s): the horizon is too \
-                 long or the problem too stiff for it; shorten the horizon or rescale the problem"
-            ),
-        ));
+        return Err(over_budget(fine, h, rho, horizon));
     }
-    let coarse = COARSE_STEP / rho;
     if step.is_none() && horizon > 2.0 * layer + 100.0 * coarse && coarse > 2.0 * h {
         let n_f = (layer / h).ceil() as usize;
         let edge = n_f as f64 * h;
@@ -124,7 +141,7 @@ pub fn exact_grid(problem: &LqProblem, mu: f64, step: Option<f64>) -> Result<Vec
 }
 
 /// `steps + 1` equally spaced points from `a` to `b`, both ends exact.
-fn linspace(a: f64, b: f64, steps: usize) -> Vec<f64> {
+pub(super) fn linspace(a: f64, b: f64, steps: usize) -> Vec<f64> {
     let mut v: Vec<f64> = (0..=steps).map(|k| a + (b - a) * (k as f64 / steps as f64)).collect();
     v[steps] = b;
     v

@@ -14,10 +14,13 @@
 //! * `riccati`: the Riccati RK4 step, chunks and checkpoints;
 //! * `grid`: the step control (fine in the layers, coarse between);
 //! * `constant`: constant coefficients in closed form, by matrix exponentials;
+//! * `middle`: long horizons, whose middle is carried by the frozen ARE roots
+//!   at a cost that does not grow with T ([`solve_layered`]);
 //! * here: the two transition passes (one function, run in either direction)
 //!   and the assembly of the trajectory from the layer split.
 mod constant;
 mod grid;
+mod middle;
 mod model;
 mod riccati;
 
@@ -90,6 +93,23 @@ struct PassRecord {
     value: Vec<DMatrix<f64>>,
 }
 
+impl PassRecord {
+    fn zeros(n: usize, len: usize) -> Self {
+        PassRecord { transition: vec![DMatrix::<f64>::zeros(n, n); len], value: vec![DMatrix::<f64>::zeros(n, n); len] }
+    }
+
+    /// A piece's record at slots `offset..`, its transitions times `right` (the transition into the piece).
+    fn put(&mut self, piece: PassRecord, offset: usize, right: Option<&DMatrix<f64>>) {
+        for (s, (z, p)) in piece.transition.into_iter().zip(piece.value).enumerate() {
+            self.transition[offset + s] = match right {
+                Some(r) => z * r,
+                None => z,
+            };
+            self.value[offset + s] = p;
+        }
+    }
+}
+
 /// Integrates the transition of `z' = (A - S P) z` from one end of the grid
 /// to the other (`forward`: Φ(t, 0) under P_a; otherwise Ψ(t, T) under
 /// P_b), chunk by chunk. In each chunk P is recomputed against the
@@ -106,10 +126,7 @@ fn transition_pass(
 ) -> Result<(DMatrix<f64>, PassRecord)> {
     let n = model.states();
     let slot = |k: usize| recorded.binary_search(&k).ok();
-    let mut rec = PassRecord {
-        transition: vec![DMatrix::<f64>::zeros(n, n); recorded.len()],
-        value: vec![DMatrix::<f64>::zeros(n, n); recorded.len()],
-    };
+    let mut rec = PassRecord::zeros(n, recorded.len());
     let mut z = DMatrix::<f64>::identity(n, n);
     if let Some(s) = slot(if forward { 0 } else { chunks.steps }) {
         rec.transition[s] = z.clone();
@@ -158,14 +175,62 @@ fn transition_step(m0: &DMatrix<f64>, mm: &DMatrix<f64>, m1: &DMatrix<f64>, z: &
     z + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
 }
 
-fn dichotomy_within(
+/// The dichotomy's end values and the layer gains: `P_a(T)` (the stabilizing
+/// root at τ = 1), `P_b(0)` (the anti-stabilizing root at τ = 0, the reversed
+/// pair's root negated), `K_a` at τ = 0 and `K_b` at τ = 1 (the reversed pair's).
+#[derive(Debug, Clone)]
+pub struct EndpointRoots {
+    pub pa_end: DMatrix<f64>,
+    pub pb_start: DMatrix<f64>,
+    pub ka: DMatrix<f64>,
+    pub kb: DMatrix<f64>,
+}
+
+/// [`EndpointRoots`] by the core's checked ARE solver: four roots, or two
+/// when the coefficients are constant.
+pub fn endpoint_roots(problem: &LqProblem) -> Result<EndpointRoots> {
+    let frozen = |tau: f64, sign: f64| {
+        let (a, b) = (problem.plant.a.eval(tau) * sign, problem.plant.b.eval(tau) * sign);
+        crate::riccati::care(&a, &b, &problem.q.eval(tau), &problem.r.eval(tau))
+    };
+    let (initial_0, reversed_0) = (frozen(0.0, 1.0)?, frozen(0.0, -1.0)?);
+    let constant = [&problem.plant.a, &problem.plant.b, &problem.q, &problem.r].iter().all(|c| c.is_constant());
+    let (initial_1, reversed_1) =
+        if constant { (initial_0.clone(), reversed_0.clone()) } else { (frozen(1.0, 1.0)?, frozen(1.0, -1.0)?) };
+    Ok(EndpointRoots { pa_end: initial_1.p, pb_start: -reversed_0.p, ka: initial_0.k, kb: reversed_1.k })
+}
+
+/// The exact optimum by RK4 on the layered grid of long horizons (the
+/// middle carried by the frozen roots: `middle`'s docs), or on
+/// [`exact_grid`]'s when the horizon is too short for a middle. The layer
+/// gains in `roots` size the layers ([`layer_decay`]).
+pub fn solve_layered(problem: &LqProblem, roots: &EndpointRoots, record_every: usize) -> Result<ExactTrajectory> {
+    let (pa_end, pb_start) = (&roots.pa_end, &roots.pb_start);
+    let mu = layer_decay(problem, &roots.ka, &roots.kb)?;
+    let (h, coarse, rho) = grid::default_steps(problem)?;
+    match middle::layered(problem, mu, h, coarse) {
+        Some(layered) => {
+            let steps = (layered.grid.len() - 1) as f64;
+            if steps > MAX_EXACT_STEPS {
+                return Err(grid::over_budget(steps, h, rho, problem.horizon()));
+            }
+            layered_within(problem, pa_end, pb_start, &layered, record_every, MEMORY_BUDGET)
+        }
+        None => {
+            let grid = exact_grid(problem, mu, None)?;
+            dichotomy_within(problem, pa_end, pb_start, &grid, record_every, MEMORY_BUDGET)
+        }
+    }
+}
+
+/// The checks before any pass and the recorded grid indices.
+fn prepare(
     problem: &LqProblem,
     pa_end: &DMatrix<f64>,
     pb_start: &DMatrix<f64>,
     grid: &[f64],
     record_every: usize,
-    memory_budget: usize,
-) -> Result<ExactTrajectory> {
+) -> Result<Vec<usize>> {
     let (n, m) = (problem.states(), problem.inputs());
     check_matrix("P_a(T)", pa_end, n, n)?;
     check_matrix("P_b(0)", pb_start, n, n)?;
@@ -179,26 +244,101 @@ fn dichotomy_within(
         "horizon",
         "use a shorter horizon or fewer states (with constant coefficients, method = 'expm' records no grid)",
     )?;
-    let recorded: Vec<usize> = (0..=steps).filter(|k| k % record_every == 0 || *k == steps).collect();
-    let model = Model::new(problem)?;
-    // Checkpoint (O(√N n²) memory, every Riccati step taken twice) only when
-    // keeping a whole pass (P, its derivative, A - SP and the model at each
-    // point: seven matrices, each with its heap block's overhead) would exceed
-    // the budget; otherwise one chunk, whose only checkpoints are the given
-    // end values.
+    Ok((0..=steps).filter(|k| k % record_every == 0 || *k == steps).collect())
+}
+
+/// One transition pass over `ts` by RK4 ([`transition_pass`]), with P given
+/// at the pass's far end (`forward`: P_a at the last point) or its start (P_b
+/// at the first). Checkpointed (O(√N n²) memory, every Riccati step taken
+/// twice) only when keeping the whole pass (P, its derivative, A - SP and the
+/// model at each point: seven matrices, each with its heap block's overhead)
+/// would exceed the budget.
+fn rk4_pass(
+    model: &Model<'_>,
+    ts: &[f64],
+    p_given: &DMatrix<f64>,
+    forward: bool,
+    recorded: &[usize],
+    memory_budget: usize,
+) -> Result<(DMatrix<f64>, PassRecord)> {
+    let (n, m) = (model.states(), model.inputs());
+    let steps = ts.len() - 1;
     let per_point = (6 * n * n + n * m) * std::mem::size_of::<f64>() + 7 * 64;
     let keep = (steps + 1).saturating_mul(per_point) <= memory_budget;
     let chunks = Chunks { steps, chunk: if keep { steps } else { ((steps as f64).sqrt().ceil() as usize).max(1) } };
-    let (cp_a, cp_b) = if keep {
+    let cps = if keep {
         let zero = DMatrix::<f64>::zeros(n, n);
-        (vec![zero.clone(), pa_end.clone()], vec![pb_start.clone(), zero])
+        if forward {
+            vec![zero, p_given.clone()]
+        } else {
+            vec![p_given.clone(), zero]
+        }
     } else {
-        (checkpoints(&model, grid, chunks, false, pa_end)?, checkpoints(&model, grid, chunks, true, pb_start)?)
+        checkpoints(model, ts, chunks, !forward, p_given)?
     };
-    let (phi_t, fwd) = transition_pass(&model, grid, chunks, &cp_a, true, &recorded)?;
-    let (_, bwd) = transition_pass(&model, grid, chunks, &cp_b, false, &recorded)?;
+    transition_pass(model, ts, chunks, &cps, forward, recorded)
+}
+
+fn dichotomy_within(
+    problem: &LqProblem,
+    pa_end: &DMatrix<f64>,
+    pb_start: &DMatrix<f64>,
+    grid: &[f64],
+    record_every: usize,
+    memory_budget: usize,
+) -> Result<ExactTrajectory> {
+    let recorded = prepare(problem, pa_end, pb_start, grid, record_every)?;
+    let model = Model::new(problem)?;
+    let (phi_t, fwd) = rk4_pass(&model, grid, pa_end, true, &recorded, memory_budget)?;
+    let (_, bwd) = rk4_pass(&model, grid, pb_start, false, &recorded, memory_budget)?;
     let (a, b) = solve_split(&phi_t, &bwd.transition[0], &problem.x0, &problem.xt)?;
-    assemble(&model, grid, &recorded, &fwd, &bwd, a, b, m)
+    assemble(&model, grid, &recorded, &fwd, &bwd, a, b, problem.inputs())
+}
+
+/// [`dichotomy_within`] on a layered grid: RK4 in the two layers, each
+/// layer's far Riccati solution started from the quasi-static root at its
+/// inner edge, and the middle by [`middle::middle_pass`].
+fn layered_within(
+    problem: &LqProblem,
+    pa_end: &DMatrix<f64>,
+    pb_start: &DMatrix<f64>,
+    layered: &middle::Layered,
+    record_every: usize,
+    memory_budget: usize,
+) -> Result<ExactTrajectory> {
+    let grid = &layered.grid;
+    let recorded = prepare(problem, pa_end, pb_start, grid, record_every)?;
+    let model = Model::new(problem)?;
+    let (n, steps, lo, hi) = (problem.states(), grid.len() - 1, layered.lo, layered.hi);
+    let (pa_lo, _) = layered.roots.at(grid[lo]);
+    let (_, pb_hi) = layered.roots.at(grid[hi]);
+    // The recorded indices in [from, to], shifted to the piece, and the slot of the first.
+    let piece = |from: usize, to: usize| {
+        let first = recorded.partition_point(|&k| k < from);
+        let own: Vec<usize> = recorded[first..].iter().take_while(|&&k| k <= to).map(|&k| k - from).collect();
+        (own, first)
+    };
+    let ((initial, at_0), (terminal, at_hi)) = (piece(0, lo), piece(hi, steps));
+
+    // Φ(t, 0): the initial layer, the middle, then the terminal layer times Φ(t_hi, 0).
+    let mut fwd = PassRecord::zeros(n, recorded.len());
+    let (z, rec) = rk4_pass(&model, &grid[..=lo], &pa_lo, true, &initial, memory_budget)?;
+    fwd.put(rec, at_0, None);
+    let z = middle::middle_pass(&model, layered, true, z, &recorded, &mut fwd)?;
+    let (z_end, rec) = rk4_pass(&model, &grid[hi..], pa_end, true, &terminal, memory_budget)?;
+    fwd.put(rec, at_hi, Some(&z));
+    let phi_t = z_end * z;
+
+    // Ψ(t, T): the terminal layer, the middle, then the initial layer times Ψ(t_lo, T).
+    let mut bwd = PassRecord::zeros(n, recorded.len());
+    let (w, rec) = rk4_pass(&model, &grid[hi..], &pb_hi, false, &terminal, memory_budget)?;
+    bwd.put(rec, at_hi, None);
+    let w = middle::middle_pass(&model, layered, false, w, &recorded, &mut bwd)?;
+    let (_, rec) = rk4_pass(&model, &grid[..=lo], pb_start, false, &initial, memory_budget)?;
+    bwd.put(rec, at_0, Some(&w));
+
+    let (a, b) = solve_split(&phi_t, &bwd.transition[0], &problem.x0, &problem.xt)?;
+    assemble(&model, grid, &recorded, &fwd, &bwd, a, b, problem.inputs())
 }
 
 /// `x = Φ a + Ψ b` and `p = P_a Φ a + P_b Ψ b` at the recorded points.
@@ -277,6 +417,88 @@ mod tests {
         }
         let last = kept.x.len() - 2;
         assert!((kept.x[last] - 0.5).abs() < 1e-12 && (kept.x[last + 1] - 0.2).abs() < 1e-12);
+    }
+
+    /// A two-state plant whose A drifts in τ (so the middle's roots move), on horizon `t`.
+    fn drifting(t: f64) -> LqProblem {
+        let a = Coefficient::polynomial(vec![
+            DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -1.0, -0.4]),
+            DMatrix::from_row_slice(2, 2, &[0.0, 0.0, -0.5, 0.3]),
+        ])
+        .unwrap();
+        let b = Coefficient::constant(DMatrix::from_row_slice(2, 1, &[0.0, 1.0])).unwrap();
+        let (q, r) = (
+            Coefficient::constant(DMatrix::identity(2, 2)).unwrap(),
+            Coefficient::constant(DMatrix::identity(1, 1)).unwrap(),
+        );
+        LqProblem::new(Plant::new(a, b, t).unwrap(), q, r, vec![1.0, -0.5], vec![0.3, 0.2]).unwrap()
+    }
+
+    /// The scalar closed forms (a = -1, b = q = r = 1): `P_a = √2 − 1`; the
+    /// reversed pair (1, −1) has the root `1 + √2`, so `P_b(0) = −(1 + √2)` and
+    /// `K_b = −(1 + √2)`.
+    #[test]
+    fn endpoint_roots_are_the_scalar_closed_forms() {
+        let one = |v: f64| Coefficient::constant(DMatrix::from_element(1, 1, v)).unwrap();
+        let problem =
+            LqProblem::new(Plant::new(one(-1.0), one(1.0), 10.0).unwrap(), one(1.0), one(1.0), vec![1.0], vec![0.0])
+                .unwrap();
+        let roots = endpoint_roots(&problem).unwrap();
+        let s2 = 2f64.sqrt();
+        for (got, want) in [(&roots.pa_end, s2 - 1.0), (&roots.ka, s2 - 1.0), (&roots.pb_start, -1.0 - s2)] {
+            assert!((got[(0, 0)] - want).abs() <= 4.0 * f64::EPSILON * want.abs(), "{got} {want}");
+        }
+        assert!((roots.kb[(0, 0)] + 1.0 + s2).abs() <= 4.0 * f64::EPSILON * (1.0 + s2));
+    }
+
+    /// The layered solve (graded layers, the middle on the frozen roots) against
+    /// full RK4 of both Riccati equations on the same points each cut into four:
+    /// 256× less step error in the layers, and the middle integrated, not frozen.
+    /// Agreement to the default step's documented error (ρh)⁴/120 = 1.3e-9 of
+    /// the endpoints' unit scale (`FINE_STEP = ρh`; measured 1.03e-9, of
+    /// which uniform layers leave 5.1e-10); the middle itself contributes below
+    /// e^-36 against the endpoints.
+    #[test]
+    fn the_layered_solve_matches_full_rk4_on_a_refined_grid() {
+        let problem = drifting(400.0);
+        let roots = endpoint_roots(&problem).unwrap();
+        let mu = layer_decay(&problem, &roots.ka, &roots.kb).unwrap();
+        let (h, coarse, _) = grid::default_steps(&problem).unwrap();
+        let layered = middle::layered(&problem, mu, h, coarse).expect("T = 400 has a middle");
+        let fine: Vec<f64> = layered
+            .grid
+            .windows(2)
+            .flat_map(|w| (0..4).map(move |j| w[0] + (w[1] - w[0]) * j as f64 / 4.0))
+            .chain([problem.horizon()])
+            .collect();
+        let got = solve_layered(&problem, &roots, 1).unwrap();
+        let full = dichotomy_within(&problem, &roots.pa_end, &roots.pb_start, &fine, 4, MEMORY_BUDGET).unwrap();
+        assert_eq!(got.t.len(), full.t.len());
+        for (what, u, v) in [("x", &got.x, &full.x), ("u", &got.u, &full.u)] {
+            let diff = u.iter().zip(v).fold(0.0f64, |s, (a, b)| s.max((a - b).abs()));
+            assert!(diff <= grid::FINE_STEP.powi(4) / 120.0, "{what}: {diff:e}");
+        }
+        assert!((got.cost - full.cost).abs() <= 1e-10 * full.cost, "{} {}", got.cost, full.cost);
+    }
+
+    /// The layered grid's size grows like log T: from T = 1e3 to 1e5 by a few
+    /// dozen of the middle's growing steps, where RK4's own grid grows 100×.
+    #[test]
+    fn the_layered_grid_barely_grows_with_the_horizon() {
+        let size = |t: f64| {
+            let problem = drifting(t);
+            let roots = endpoint_roots(&problem).unwrap();
+            let mu = layer_decay(&problem, &roots.ka, &roots.kb).unwrap();
+            let (h, coarse, _) = grid::default_steps(&problem).unwrap();
+            let layered = middle::layered(&problem, mu, h, coarse).expect("a middle");
+            (layered.grid.len(), exact_grid(&problem, mu, None).unwrap().len())
+        };
+        let ((short, rk4_short), (long, rk4_long)) = (size(1e3), size(1e5));
+        assert!(long < short + 60, "{short} -> {long}");
+        assert!(rk4_long > 20 * rk4_short, "{rk4_short} -> {rk4_long}");
+        let solved = solve_layered(&drifting(1e5), &endpoint_roots(&drifting(1e5)).unwrap(), 1).unwrap();
+        let last = solved.x.len() - 2;
+        assert!((solved.x[last] - 0.3).abs() < 1e-10 && (solved.x[last + 1] - 0.2).abs() < 1e-10);
     }
 
     /// A grid whose recorded points would exceed the memory budget is refused before any pass (an

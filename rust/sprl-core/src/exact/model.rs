@@ -38,6 +38,10 @@ impl<'a> Model<'a> {
         self.problem.states()
     }
 
+    pub fn inputs(&self) -> usize {
+        self.problem.inputs()
+    }
+
     /// The model at physical time `t` (borrowed when it is constant).
     pub fn at(&self, t: f64) -> Result<Cow<'_, Frozen>> {
         match &self.constant {
