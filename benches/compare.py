@@ -8,7 +8,10 @@ Run:  python benches/compare.py          (full)
    at tau = 0 and a random n = 6, m = 2 plant, 100 sinusoids per input): sprl's
    public API against scipy ``solve_ivp`` (DOP853) on the augmented state
    [x, vech(x x'), x ⊗ u] -- per interval, and in one call -- plus ``numpy.linalg.lstsq``.
-2. exact: sprl's Riccati dichotomy against ``scipy.integrate.solve_bvp``.
+2. exact: sprl's Riccati dichotomy against ``scipy.integrate.solve_bvp`` at matched
+   accuracy (solve_bvp swept over tol, both measured against a finer RK4 truth), and
+   against Hermite-Simpson collocation solved by IPOPT through CasADi (swept over the
+   mesh) when casadi is installed (``pip install -e '.[bench]'``).
    horizon: the exact solver's cost against T -- constant coefficients in closed
    form (``method="expm"``, the default for them) beside the RK4 dichotomy, and a
    time-varying plant.
@@ -188,21 +191,197 @@ def section_learning(args, repeat, window):
 
 
 def section_exact(args, repeat, window):
-    print("\n## 2. exact optimum: Riccati dichotomy (Rust RK4) vs scipy solve_bvp")
+    print("\n## 2. exact optimum at matched accuracy: Riccati dichotomy (Rust RK4) vs scipy solve_bvp")
+    print(
+        "error: the largest state difference from a uniform RK4 truth at a third of the default step "
+        "(81x less step error), sampled densely in both layers; solve_bvp is swept over tol and its "
+        "fastest run at least as accurate as sprl's sets the ratio"
+    )
     cases = [(1, 10.0)] if args.quick else [(n, T) for n in (1, 4, 10) for T in (10.0, 100.0, 1000.0)]
+    # 1e-10 is left out: it took 171 s at n = 10, T = 1000 and was never needed (sprl errs above 1e-10)
+    tols = (1e-7, 1e-8) if args.quick else (1e-6, 1e-7, 1e-8, 1e-9)
     for n, T in cases:
         p = exact_problem(n, T)
         t_ex, ex = best(lambda: sprl.solve_exact(p, points=201), repeat)
-        t_bvp, ref = best(lambda: sprl.solve_bvp_reference(p, tol=1e-8, max_nodes=100_000), 1)
-        if ref.success:
-            xr, _ = ref.at(ex.t)
-            status = f"ok, max|dx| = {np.abs(ex.x - xr).max():.1e}"
+        ts, truth, reference = exact_truth(p)
+        err = np.abs(ex.at(ts)[0] - truth).max()
+        line = f"n = {n:2d}, T = {T:6g}: dichotomy {t_ex * 1e3:8.1f} ms, error {err:.1e};"
+        matched, runs = None, []
+        for tol in tols:
+            t_bvp, ref = best(lambda: sprl.solve_bvp_reference(p, tol=tol, max_nodes=200_000), 1)
+            if not ref.success:
+                runs.append(f"tol {tol:g} failed")
+                continue
+            e_bvp = np.abs(ref.at(ts)[0] - truth).max()
+            runs.append(f"tol {tol:g}: {t_bvp * 1e3:.0f} ms, {e_bvp:.1e}")
+            if e_bvp <= err and (matched is None or t_bvp < matched[0]):
+                matched = (t_bvp, tol)
+        if matched is None:
+            line += " solve_bvp did not reach it"
         else:
-            status = f"FAILED (status {ref.status}: {ref.message})"
-        print(
-            f"n = {n:2d}, T = {T:6g}: dichotomy {t_ex * 1e3:9.1f} ms, solve_bvp {t_bvp * 1e3:9.1f} ms "
-            f"[{status}], ratio {t_bvp / t_ex:7.1f}x"
-        )
+            line += f" solve_bvp as accurate at tol {matched[1]:g}: ratio {matched[0] / t_ex:6.1f}x"
+        line += "\n    solve_bvp " + "; ".join(runs)
+        if casadi_available():
+            line += "\n    " + casadi_sweep(p, reference, err, t_ex, args.quick)
+        print(line)
+
+
+def casadi_available():
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def casadi_sweep(p, reference, err, t_ex, quick):
+    """Hermite-Simpson collocation on finer meshes until it is as accurate as sprl (the first such mesh
+    is the fastest: the cost grows with N).
+
+    Its error is taken at its own nodes, where the scheme is fourth order; between them its cubic
+    Hermite interpolant is only third order (the node controls are less accurate), so this is kinder
+    to the baseline than sprl's dense error.
+    """
+    runs = []
+    for N in (100, 400) if quick else (250, 500, 1000, 2000, 4000, 8000, 16000, 32000):
+        try:
+            secs, t, X = casadi_collocation(p, N)
+        except (RuntimeError, MemoryError) as e:
+            runs.append(f"N {N}: {e}")
+            break
+        e_c = np.abs(X - reference.at(t)[0]).max()
+        runs.append(f"N {N}: {secs * 1e3:.0f} ms, {e_c:.1e}")
+        if e_c <= err:
+            return f"CasADi + IPOPT as accurate at N {N}: ratio {secs / t_ex:6.1f}x; " + "; ".join(runs)
+    return "CasADi + IPOPT did not reach it: " + "; ".join(runs)
+
+
+def casadi_collocation(p, N):
+    """The fixed-endpoint LQ problem by Hermite-Simpson collocation, solved by IPOPT through CasADi.
+
+    The mesh of ``N`` intervals is graded into both boundary layers: node density
+    ``exp(-mu d / 4) + 0.02`` at distance ``d`` from the nearer end, ``mu`` the slower endpoint
+    closed loop's decay rate, which spreads the scheme's O(h^4 mu^4 exp(-mu d)) error evenly across a
+    layer (sprl grades its own layers alike): kinder to the baseline than a uniform mesh. The problem
+    is handed to IPOPT as a sparse QP (quadratic cost, linear defects). The coefficients are sampled
+    before the clock starts; the time returned counts building the QP, creating the solver and
+    solving it. Returns ``(seconds, t, x)``: the nodes and the states there.
+    """
+    import casadi as ca
+    from scipy import sparse
+
+    n, m, T = p.states, p.inputs, p.horizon
+    _, _, Ka, Kb = p.core.endpoint_roots()
+    A0, B0, _, _ = p.at(0.0)
+    A1, B1, _, _ = p.at(1.0)
+    mu = min(np.abs(np.linalg.eigvals(A0 - B0 @ Ka).real).min(), np.abs(np.linalg.eigvals(-A1 + B1 @ Kb).real).min())
+    fine = np.linspace(0.0, T, 200_001)
+    density = np.exp(-mu * np.minimum(fine, T - fine) / 4) + 0.02
+    mass = np.concatenate([[0.0], np.cumsum(0.5 * (density[1:] + density[:-1]))])
+    t = np.interp(np.linspace(0.0, mass[-1], N + 1), mass, fine)
+    N = len(t) - 1
+    tm = 0.5 * (t[:-1] + t[1:])
+    coef = [p.at(s / T) for s in t]
+    cm = [p.at(s / T) for s in tm]
+
+    t0 = time.perf_counter()
+    A = np.array([c[0] for c in coef])
+    B = np.array([c[1] for c in coef])
+    Q = np.array([c[2] for c in coef])
+    R = np.array([c[3] for c in coef])
+    Am = np.array([c[0] for c in cm])
+    Bm = np.array([c[1] for c in cm])
+    Qm = np.array([c[2] for c in cm])
+    Rm = np.array([c[3] for c in cm])
+    h = np.diff(t)[:, None, None]
+    eye = np.eye(n)
+    nx, nu = (N + 1) * n, (N + 1) * m
+    nz = nx + nu + N * m
+    xi = lambda k: np.arange(n) + k[:, None] * n
+    ui = lambda k: nx + np.arange(m) + k[:, None] * m
+    wi = lambda k: nx + nu + np.arange(m) + k[:, None] * m
+    k = np.arange(N)
+
+    def blocks(rows, cols, vals):
+        # vals (N, r, c) placed at rows (N, r) x cols (N, c)
+        r = np.broadcast_to(rows[:, :, None], vals.shape)
+        c = np.broadcast_to(cols[:, None, :], vals.shape)
+        return r.ravel(), c.ravel(), vals.ravel()
+
+    # x_mid = Mx0 x_k + Mx1 x_k+1 + Mu0 u_k + Mu1 u_k+1 (Hermite midpoint)
+    Mx0 = 0.5 * eye + h / 8 * A[:-1]
+    Mx1 = 0.5 * eye - h / 8 * A[1:]
+    Mu0 = h / 8 * B[:-1]
+    Mu1 = -h / 8 * B[1:]
+    rows = xi(k)
+    parts = [
+        blocks(rows, xi(k), Mx0),
+        blocks(rows, xi(k + 1), Mx1),
+        blocks(rows, ui(k), Mu0),
+        blocks(rows, ui(k + 1), Mu1),
+    ]
+    M = sparse.csr_matrix(
+        (
+            np.concatenate([q[2] for q in parts]),
+            (np.concatenate([q[0] for q in parts]), np.concatenate([q[1] for q in parts])),
+        ),
+        shape=(N * n, nz),
+    )
+    # defect x_k+1 - x_k - h/6 (f_k + 4 f_mid + f_k+1) = 0
+    G = 2 * h / 3 * Am
+    D = [
+        blocks(rows, xi(k), -eye - h / 6 * A[:-1] - G @ Mx0),
+        blocks(rows, xi(k + 1), eye - h / 6 * A[1:] - G @ Mx1),
+        blocks(rows, ui(k), -h / 6 * B[:-1] - G @ Mu0),
+        blocks(rows, ui(k + 1), -h / 6 * B[1:] - G @ Mu1),
+        blocks(rows, wi(k), -2 * h / 3 * Bm),
+    ]
+    ends = np.arange(n)
+    rr = np.concatenate([q[0] for q in D] + [N * n + ends, N * n + n + ends])
+    cc = np.concatenate([q[1] for q in D] + [ends, N * n + ends])
+    vv = np.concatenate([q[2] for q in D] + [np.ones(2 * n)])
+    Aeq = sparse.csc_matrix((vv, (rr, cc)), shape=(N * n + 2 * n, nz))
+    beq = np.concatenate([np.zeros(N * n), p.x0, p.xT])
+    # Simpson: h/6 (L_k + 4 L_mid + L_k+1), L = (x'Qx + u'Ru) / 2
+    w = np.zeros(N + 1)
+    w[:-1] += h[:, 0, 0] / 6
+    w[1:] += h[:, 0, 0] / 6
+    node = sparse.block_diag(
+        [
+            sparse.block_diag(list(w[:, None, None] * Q)),
+            sparse.block_diag(list(w[:, None, None] * R)),
+            sparse.block_diag(list(4 * h / 6 * Rm)),
+        ]
+    )
+    H = (node + M.T @ sparse.block_diag(list(4 * h / 6 * Qm)) @ M).tocsc()
+
+    z = ca.MX.sym("z", nz)
+    Hc, Ac = ca.DM(H), ca.DM(Aeq)
+    nlp = {"x": z, "f": 0.5 * ca.dot(z, ca.mtimes(Hc, z)), "g": ca.mtimes(Ac, z) - ca.DM(beq)}
+    solver = ca.nlpsol(
+        "hs", "ipopt", nlp, {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-12}
+    )
+    sol = solver(x0=np.zeros(nz), lbg=0, ubg=0)
+    zs = np.asarray(sol["x"]).ravel()
+    seconds = time.perf_counter() - t0
+    if not solver.stats()["success"]:
+        raise RuntimeError(f"IPOPT: {solver.stats()['return_status']}")
+    return seconds, t, zs[:nx].reshape(N + 1, n)
+
+
+def exact_truth(p):
+    """Times dense in both layers and the state there from uniform RK4 at a third of the default
+    grid's finest step (RK4's error falls 81x), and that solution: the reference the solvers are measured
+    against."""
+    Pa, Pb, Ka, Kb = p.core.endpoint_roots()
+    h = float(np.diff(p.core.exact_grid(Ka, Kb)).min())
+    T = p.horizon
+    edge = min(T, 60.0)
+    ts = np.unique(
+        np.concatenate([np.linspace(0, edge, 3001), np.linspace(T - edge, T, 3001), np.linspace(0, T, 2001)])
+    )
+    reference = sprl.solve_exact(p, points=2, step=h / 3)
+    return ts, reference.at(ts)[0], reference
 
 
 def constant_problem(n, m, T, fast=None):
@@ -220,25 +399,23 @@ def constant_problem(n, m, T, fast=None):
 def section_horizon(args, repeat, window):
     print("\n## 2b. exact optimum against the horizon: closed form (expm) and the RK4 dichotomy")
     Ts = [10.0, 1e3] if args.quick else [10.0, 100.0, 1e3, 1e4, 1e5]
-    # (name, plant, the longest T at which RK4 runs beside it: the engine's takes 16 s at T = 100)
-    cases = [("constant n = 4, m = 2", lambda T: constant_problem(4, 2, T), 1e4)]
+    cases = [("constant n = 4, m = 2", lambda T: constant_problem(4, 2, T))]
     if not args.quick:
-        cases.append(("engine-like n = 6, m = 2, -85 s^-1 mode", lambda T: constant_problem(6, 2, T, 85.0), 100.0))
-    for name, make, rk4_upto in cases:
+        cases.append(("engine-like n = 6, m = 2, -85 s^-1 mode", lambda T: constant_problem(6, 2, T, 85.0)))
+    for name, make in cases:
         for T in Ts:
             p = make(T)
             t_ex, ex = best(lambda: sprl.solve_exact(p, points=201), repeat)
-            line = f"{name}, T = {T:6g}: expm {t_ex * 1e3:8.2f} ms"
-            if T <= rk4_upto:
-                t_rk, rk = best(lambda: sprl.solve_exact(p, points=201, method="rk4"), 1)
-                line += (
-                    f", rk4 {t_rk * 1e3:9.1f} ms (ratio {t_rk / t_ex:6.1f}x, max|dx| {np.abs(rk.x - ex.x).max():.1e})"
-                )
-            print(line)
-    for T in Ts[:4]:
-        p = exact_problem(4, T)
-        t_rk, _ = best(lambda: sprl.solve_exact(p, points=201), 1)
-        print(f"time-varying n = 4 (rk4), T = {T:6g}: {t_rk * 1e3:9.1f} ms")
+            t_rk, rk = best(lambda: sprl.solve_exact(p, points=201, method="rk4"), repeat)
+            print(
+                f"{name}, T = {T:6g}: expm {t_ex * 1e3:8.2f} ms, rk4 {t_rk * 1e3:8.1f} ms "
+                f"(ratio {t_rk / t_ex:6.1f}x, max|dx| {np.abs(rk.x - ex.x).max():.1e})"
+            )
+    for n in (1, 4) if args.quick else (1, 4, 10):
+        for T in Ts:
+            p = exact_problem(n, T)
+            t_rk, _ = best(lambda: sprl.solve_exact(p, points=201), repeat)
+            print(f"time-varying n = {n:2d} (rk4), T = {T:6g}: {t_rk * 1e3:9.1f} ms")
 
 
 def section_scaling(args, repeat, window):
