@@ -1,20 +1,20 @@
 //! The exact solver's step control: RK4 steps that resolve the Hamiltonian
-//! inside the two boundary layers, coarse where only the slow drift of the
-//! ARE root is left.
+//! at the two ends and grow into the boundary layers as they decay.
 //!
 //! With ρ the largest `|eig(M_H)|` over the horizon (once for constant
 //! coefficients, at [`RHO_TAUS`] points of τ otherwise, so that a
-//! mid-horizon spike sets the step too), the step is `min(FINE_STEP/ρ, T/1000)`
-//! (global error ≈ (ρh)⁴/120 ≈ 1e-9) on the first and last
-//! `LAYER_CUTOFF/μ`, μ the slower layer's decay rate, and `COARSE_STEP/ρ`
-//! in between when the horizon is long, where the layers have decayed below
-//! e^-36 and P only follows the drift.
+//! mid-horizon spike sets the step too), the step at each end is
+//! `h = min(FINE_STEP/ρ, T/1000)` (global error ≈ (ρh)⁴/120 ≈ 1e-9) and
+//! grows as `h e^{μ d GRADING}` with the distance d from the nearer end, up
+//! to `COARSE_STEP/ρ`, μ the slowest frozen loop's decay rate over τ: the
+//! state there is below `e^{-μ d}` of the endpoints, so each step leaves the
+//! absolute error of one at the end. On long horizons the middle is carried
+//! by the frozen roots instead (`middle`).
 use super::model::Model;
 use crate::error::{invalid, Result, SprlError};
 use crate::layers::LAYER_CUTOFF;
-use crate::plant::spectral_radius;
 use crate::problem::LqProblem;
-use crate::riccati::hamiltonian;
+use crate::riccati::{eigenvalues, hamiltonian};
 use nalgebra::DMatrix;
 
 /// The exact solver's step budget (about 7 µs per step for n = 1: 30 s).
@@ -28,6 +28,12 @@ pub(super) const FINE_STEP: f64 = 0.02;
 
 /// `h ρ` between the layers (RK4 is stable to 2.78).
 const COARSE_STEP: f64 = 0.5;
+
+/// The layers' steps grow as `e^{μ d GRADING}` with the distance d from their
+/// end: an RK4 step's error is `(hρ)⁴` relative to the state, which decays as
+/// `e^{-μ d}`, so the absolute error each step leaves stays at its size at the
+/// end (read from `GRADING` = 1/4, with a margin for the slower modes' sums).
+pub(super) const GRADING: f64 = 0.2;
 
 /// The slower layer's decay rate `μ = min(−max Re eig(A(0) − B(0)K_a), min Re eig(A(1) − B(1)K_b))`.
 pub fn layer_decay(problem: &LqProblem, ka: &DMatrix<f64>, kb: &DMatrix<f64>) -> Result<f64> {
@@ -51,26 +57,59 @@ pub(super) fn rho_taus(constant: bool) -> Vec<f64> {
     }
 }
 
-/// The largest `|eig(M_H)|` over the horizon, `M_H = [[A, −S], [−Q, −A']]`.
-fn hamiltonian_radius(model: &Model<'_>, horizon: f64) -> Result<f64> {
-    let mut rho = 0.0f64;
+/// Distances `0 ..= edge` into a layer decaying at `mu`: steps `h e^{μ d GRADING}`
+/// up to `coarse`, the last one shortened to end at `edge`.
+pub(super) fn layer_steps(edge: f64, h: f64, coarse: f64, mu: f64) -> Vec<f64> {
+    let mut d = vec![0.0];
+    while d[d.len() - 1] < edge {
+        let last = d[d.len() - 1];
+        d.push((last + (h * (mu * last * GRADING).exp()).min(coarse)).min(edge));
+    }
+    d
+}
+
+/// How many steps [`layer_steps`] takes to `edge`, before any is made: `∫ dd / step(d)`.
+fn layer_step_count(edge: f64, h: f64, coarse: f64, mu: f64) -> f64 {
+    let g = GRADING * mu;
+    let reach = (coarse / h).ln() / g;
+    if edge <= reach {
+        -(-g * edge).exp_m1() / (g * h)
+    } else {
+        (1.0 - h / coarse) / (g * h) + (edge - reach) / coarse
+    }
+}
+
+/// The largest `|eig(M_H)|` over the horizon, `M_H = [[A, −S], [−Q, −A']]`, and the smallest
+/// `|Re eig(M_H)|`: the slowest frozen loop's decay rate (M_H's stable eigenvalues are the frozen
+/// LQR loop's, and by its symmetry the reversed pair's loop has the same rates, wherever the frozen
+/// pairs are stabilizable and detectable, as the ends are checked to be).
+fn hamiltonian_spectrum(model: &Model<'_>, horizon: f64) -> Result<(f64, f64)> {
+    let (mut rho, mut slowest) = (0.0f64, f64::INFINITY);
     for tau in rho_taus(model.is_constant()) {
         let f = model.at(tau * horizon)?;
-        rho = rho.max(spectral_radius(&hamiltonian(&f.a, &f.s, &f.q)));
+        match eigenvalues(&hamiltonian(&f.a, &f.s, &f.q)) {
+            Some(eig) => {
+                for z in eig {
+                    rho = rho.max(z.norm());
+                    slowest = slowest.min(z.re.abs());
+                }
+            }
+            None => rho = f64::INFINITY,
+        }
     }
     if !rho.is_finite() {
         return Err(SprlError::NonFinite {
             what: "the Hamiltonian M_H's eigenvalues (check the coefficients' magnitudes)".into(),
         });
     }
-    Ok(rho.max(1e-12))
+    Ok((rho.max(1e-12), slowest))
 }
 
-/// The default steps `(h, coarse, ρ)`: `h = min(FINE_STEP/ρ, T/1000)` in the
-/// layers and `coarse = COARSE_STEP/ρ` between them.
-pub(super) fn default_steps(problem: &LqProblem) -> Result<(f64, f64, f64)> {
+/// The default steps `(h, coarse, ρ)` ([`default_steps`]) and the slowest
+/// frozen loop's decay rate over τ ([`hamiltonian_spectrum`]).
+fn steps_and_decay(problem: &LqProblem) -> Result<(f64, f64, f64, f64)> {
     let horizon = problem.horizon();
-    let rho = hamiltonian_radius(&Model::new(problem)?, horizon)?;
+    let (rho, slowest) = hamiltonian_spectrum(&Model::new(problem)?, horizon)?;
     let h = (FINE_STEP / rho).min(horizon / 1000.0);
     if h <= 0.0 {
         return Err(invalid(
@@ -81,7 +120,13 @@ pub(super) fn default_steps(problem: &LqProblem) -> Result<(f64, f64, f64)> {
             ),
         ));
     }
-    Ok((h, COARSE_STEP / rho, rho))
+    Ok((h, COARSE_STEP / rho, rho, slowest))
+}
+
+/// The default steps `(h, coarse, ρ)`: `h = min(FINE_STEP/ρ, T/1000)` at the
+/// ends and `coarse = COARSE_STEP/ρ` at most.
+pub(super) fn default_steps(problem: &LqProblem) -> Result<(f64, f64, f64)> {
+    steps_and_decay(problem).map(|(h, coarse, rho, _)| (h, coarse, rho))
 }
 
 /// The refusal of a grid of `steps` beyond [`MAX_EXACT_STEPS`].
@@ -96,11 +141,11 @@ pub(super) fn over_budget(steps: f64, h: f64, rho: f64, horizon: f64) -> SprlErr
     )
 }
 
-/// The exact solver's RK4 grid on `[0, T]` (module docs), or `step`'s uniform grid.
-/// `mu` is the slower layer's decay rate ([`layer_decay`]).
+/// The exact solver's RK4 grid on `[0, T]` (module docs): graded from both ends to T/2, or `step`'s
+/// uniform grid. `mu` is the slower layer's decay rate at the ends ([`layer_decay`]).
 pub fn exact_grid(problem: &LqProblem, mu: f64, step: Option<f64>) -> Result<Vec<f64>> {
     let horizon = problem.horizon();
-    let (fine_h, coarse, rho) = default_steps(problem)?;
+    let (fine_h, coarse, rho, slowest) = steps_and_decay(problem)?;
     let h = step.unwrap_or(fine_h);
     if !(h.is_finite() && h > 0.0) {
         return Err(invalid("step", format!("must be finite and > 0, got {h}")));
@@ -115,6 +160,22 @@ pub fn exact_grid(problem: &LqProblem, mu: f64, step: Option<f64>) -> Result<Vec
             ),
         ));
     }
+    // Graded from both ends to T/2 by the slower of the ends' loops and the frozen ones on the way.
+    let slowest = slowest.min(mu);
+    if step.is_none() && slowest > 0.0 && slowest.is_finite() {
+        let half = 0.5 * horizon;
+        let steps = 2.0 * layer_step_count(half, h, coarse, slowest);
+        if steps > MAX_EXACT_STEPS {
+            return Err(over_budget(steps, h, rho, horizon));
+        }
+        let d = layer_steps(half, h, coarse, slowest);
+        let mut grid = d.clone();
+        grid.extend(d.iter().rev().skip(1).map(|x| horizon - x));
+        let last = grid.len() - 1;
+        grid[last] = horizon;
+        return Ok(grid);
+    }
+    // No decay rate to grade by: `h` throughout, or `coarse` between layers of `LAYER_CUTOFF/μ`.
     let layer = if mu > 0.0 { LAYER_CUTOFF / mu } else { f64::INFINITY };
     let inner = horizon.min(2.0 * layer);
     let fine = inner / h

@@ -13,6 +13,7 @@
 //! that start is O(ε) off, and the Riccati equation contracts the error at
 //! twice the layer's own decay, by `e^{-2 LAYER_CUTOFF}` where the layer is
 //! alive.
+use super::grid::layer_steps;
 use super::model::Model;
 use super::PassRecord;
 use crate::error::Result;
@@ -20,12 +21,6 @@ use crate::layers::LAYER_CUTOFF;
 use crate::problem::LqProblem;
 use crate::riccati::care;
 use nalgebra::DMatrix;
-
-/// The layers' steps grow as `e^{μ d GRADING}` with the distance d from their
-/// end: an RK4 step's error is `(hρ)⁴` relative to the state, which decays as
-/// `e^{-μ d}`, so the absolute error each step leaves stays at its size at the
-/// end (read from `GRADING` = 1/4, with a margin for the slower modes' sums).
-const GRADING: f64 = 0.2;
 
 /// The growth of the middle's steps away from each layer.
 const GROWTH: f64 = 1.25;
@@ -117,17 +112,6 @@ pub(super) fn layered(problem: &LqProblem, mu: f64, h: f64, coarse: f64) -> Opti
     let hi = grid.len() - 1;
     grid.extend(layer.iter().rev().skip(1).map(|d| horizon - d));
     Some(Layered { grid, lo, hi, roots })
-}
-
-/// Distances `0 ..= edge` into a layer decaying at `mu`: steps `h e^{μ d GRADING}`
-/// up to `coarse`, the last one shortened to end at `edge`.
-fn layer_steps(edge: f64, h: f64, coarse: f64, mu: f64) -> Vec<f64> {
-    let mut d = vec![0.0];
-    while d[d.len() - 1] < edge {
-        let last = d[d.len() - 1];
-        d.push((last + (h * (mu * last * GRADING).exp()).min(coarse)).min(edge));
-    }
-    d
 }
 
 /// Points from `a` to `b` (both exact) whose steps grow by [`GROWTH`] from

@@ -481,6 +481,38 @@ mod tests {
         assert!((got.cost - full.cost).abs() <= 1e-10 * full.cost, "{} {}", got.cost, full.cost);
     }
 
+    /// A horizon too short for a middle: the two graded layers meet at T/2. Against full RK4 on the same
+    /// points each cut into four (256× less step error), to the default step's documented error
+    /// (ρh)⁴/120 = 1.3e-9 of the endpoints' unit scale (measured: x 1.05e-9, u 9.6e-10). The grading
+    /// saves steps: 1 044 here, where a uniform grid of the finest step has 4 029.
+    #[test]
+    fn a_short_horizon_grades_both_layers_to_the_middle() {
+        let problem = drifting(60.0);
+        let roots = endpoint_roots(&problem).unwrap();
+        let mu = layer_decay(&problem, &roots.ka, &roots.kb).unwrap();
+        let (h, coarse, _) = grid::default_steps(&problem).unwrap();
+        assert!(middle::layered(&problem, mu, h, coarse).is_none(), "T = 60 is too short for a middle");
+        let grid = exact_grid(&problem, mu, None).unwrap();
+        let steps: Vec<f64> = grid.windows(2).map(|w| w[1] - w[0]).collect();
+        assert!(steps.iter().all(|&s| s > 0.0 && s <= coarse * (1.0 + 1e-12)));
+        assert!((steps[0] - h).abs() <= 1e-12 * h && (steps[steps.len() - 1] - h).abs() <= 1e-9 * h);
+        let uniform = (problem.horizon() / h).ceil();
+        assert!((steps.len() as f64) < uniform / 2.0, "{} of {uniform}", steps.len());
+        let fine: Vec<f64> = grid
+            .windows(2)
+            .flat_map(|w| (0..4).map(move |j| w[0] + (w[1] - w[0]) * j as f64 / 4.0))
+            .chain([problem.horizon()])
+            .collect();
+        let got = solve_layered(&problem, &roots, 1).unwrap();
+        let full = dichotomy_within(&problem, &roots.pa_end, &roots.pb_start, &fine, 4, MEMORY_BUDGET).unwrap();
+        assert_eq!(got.t.len(), full.t.len());
+        for (what, u, v) in [("x", &got.x, &full.x), ("u", &got.u, &full.u)] {
+            let diff = u.iter().zip(v).fold(0.0f64, |s, (a, b)| s.max((a - b).abs()));
+            assert!(diff <= grid::FINE_STEP.powi(4) / 120.0, "{what}: {diff:e}");
+        }
+        assert!((got.cost - full.cost).abs() <= 1e-10 * full.cost, "{} {}", got.cost, full.cost);
+    }
+
     /// The layered grid's size grows like log T: from T = 1e3 to 1e5 by a few
     /// dozen of the middle's growing steps, where RK4's own grid grows 100×.
     #[test]
