@@ -5,11 +5,11 @@
 //! coefficients, at [`RHO_TAUS`] points of τ otherwise, so that a
 //! mid-horizon spike sets the step too), the step at each end is
 //! `h = min(FINE_STEP/ρ, T/1000)` (global error ≈ (ρh)⁴/120 ≈ 1e-9) and
-//! grows as `h e^{μ d GRADING}` with the distance d from the nearer end, up
-//! to `COARSE_STEP/ρ`, μ the slowest frozen loop's decay rate over τ: the
-//! state there is below `e^{-μ d}` of the endpoints, so each step leaves the
-//! absolute error of one at the end. On long horizons the middle is carried
-//! by the frozen roots instead (`middle`).
+//! grows with the distance d from the nearer end as each frozen loop mode
+//! decays ([`Steps::at`]), up to `COARSE_STEP/ρ`: a mode's part of the state
+//! is below `e^{-|Re λ| d}` of the endpoints there, so each step leaves at
+//! most the absolute error of one at the end. On long horizons the middle is
+//! carried by the frozen roots instead (`middle`).
 use super::model::Model;
 use crate::error::{invalid, Result, SprlError};
 use crate::layers::LAYER_CUTOFF;
@@ -29,10 +29,11 @@ pub(super) const FINE_STEP: f64 = 0.02;
 /// `h ρ` between the layers (RK4 is stable to 2.78).
 const COARSE_STEP: f64 = 0.5;
 
-/// The layers' steps grow as `e^{μ d GRADING}` with the distance d from their
-/// end: an RK4 step's error is `(hρ)⁴` relative to the state, which decays as
-/// `e^{-μ d}`, so the absolute error each step leaves stays at its size at the
-/// end (read from `GRADING` = 1/4, with a margin for the slower modes' sums).
+/// The layers' steps grow as `e^{|Re λ| d GRADING}` with the distance d from their
+/// end, λ a frozen loop mode: an RK4 step's error is `(h|λ|)⁵` relative to the
+/// mode's part of the state, which decays as `e^{-|Re λ| d}`, so the absolute error
+/// each step leaves stays at its size at the end (`GRADING` = 1/5; 1/4 would hold
+/// the error per unit time instead, with no margin for the modes' sums).
 pub(super) const GRADING: f64 = 0.2;
 
 /// The slower layer's decay rate `μ = min(−max Re eig(A(0) − B(0)K_a), min Re eig(A(1) − B(1)K_b))`.
@@ -57,41 +58,93 @@ pub(super) fn rho_taus(constant: bool) -> Vec<f64> {
     }
 }
 
-/// Distances `0 ..= edge` into a layer decaying at `mu`: steps `h e^{μ d GRADING}`
-/// up to `coarse`, the last one shortened to end at `edge`.
-pub(super) fn layer_steps(edge: f64, h: f64, coarse: f64, mu: f64) -> Vec<f64> {
-    let mut d = vec![0.0];
-    while d[d.len() - 1] < edge {
-        let last = d[d.len() - 1];
-        d.push((last + (h * (mu * last * GRADING).exp()).min(coarse)).min(edge));
-    }
-    d
+/// `(ρ/|λ|, |Re λ|)` of frozen loop modes ([`Steps`]).
+type Modes = Vec<(f64, f64)>;
+
+/// The default step control: `h = min(FINE_STEP/ρ, T/1000)` at the ends, at
+/// most `coarse = COARSE_STEP/ρ`, and the frozen loops' modes that grade the
+/// steps between.
+pub(super) struct Steps {
+    pub h: f64,
+    pub coarse: f64,
+    pub rho: f64,
+    /// The slowest frozen loop's decay rate over τ, `min |Re eig(M_H)|`.
+    pub slowest: f64,
+    /// `(ρ/|λ|, |Re λ|)` of the Hamiltonian's eigenvalues over τ, those not
+    /// dominated (another is at most as large in both).
+    modes: Modes,
+    /// Each mode's share of the step ([`Steps::at`]): `(4n)^{-1/5}`.
+    share: f64,
 }
 
-/// How many steps [`layer_steps`] takes to `edge`, before any is made: `∫ dd / step(d)`.
-fn layer_step_count(edge: f64, h: f64, coarse: f64, mu: f64) -> f64 {
-    let g = GRADING * mu;
-    let reach = (coarse / h).ln() / g;
-    if edge <= reach {
-        -(-g * edge).exp_m1() / (g * h)
-    } else {
-        (1.0 - h / coarse) / (g * h) + (edge - reach) / coarse
+impl Steps {
+    /// These steps with the ends' layer decay `mu` ([`layer_decay`], from the gains that size the
+    /// layers) as one more mode, at the fastest mode's scale, where it is slower than the frozen loops'
+    /// (beyond rounding: the ARE gains' loops have the Hamiltonian's rates to ~1e-12).
+    pub(super) fn with_ends(mut self, mu: f64) -> Self {
+        if mu < self.slowest * (1.0 - 1e-6) {
+            self.slowest = mu;
+            self.modes.insert(0, (1.0, mu));
+        }
+        self
+    }
+
+    /// The step at distance `d` from a layer's end, up to `coarse`: the larger of `h e^{GRADING μ d}`
+    /// (μ = `slowest`) and `h s min_i (ρ/|λ_i|) e^{GRADING |Re λ_i| d}` over the frozen loop modes
+    /// λ_i. A mode's RK4 error per step is `(h|λ_i|)⁵/120` of its part of the state, which decays as
+    /// `e^{-|Re λ_i| d}`: the first keeps every mode's error per step at most the fastest's at the end,
+    /// the second each mode's at `s⁵ = 1/(4n)` of it (a quarter of it for all n modes together), so
+    /// that a stiff mode that has decayed no longer holds the step down (a lightly damped fast one does).
+    fn at(&self, d: f64) -> f64 {
+        let by_mode = self.modes.iter().fold(f64::INFINITY, |s, &(a, b)| s.min(a * (GRADING * b * d).exp()));
+        (self.h * (GRADING * self.slowest * d).exp().max(self.share * by_mode)).min(self.coarse)
+    }
+
+    /// Distances `0 ..= edge` into a layer, steps [`Steps::at`], the last one shortened to end
+    /// at `edge`; `None` beyond `max_steps`.
+    pub(super) fn layer(&self, edge: f64, max_steps: f64) -> Option<Vec<f64>> {
+        let mut d = vec![0.0];
+        while d[d.len() - 1] < edge {
+            if d.len() as f64 > max_steps {
+                return None;
+            }
+            let last = d[d.len() - 1];
+            d.push((last + self.at(last)).min(edge));
+        }
+        Some(d)
+    }
+
+    /// At least and at most how many steps [`Steps::layer`] takes to `edge`, before any is made:
+    /// every step is at most `coarse` and at least `h e^{GRADING μ d}` (μ = `slowest`: each
+    /// mode's `ρ/|λ_i| ≥ 1` and `|Re λ_i| ≥ μ`), `∫ dd / step(d)` in closed form.
+    pub(super) fn count_bounds(&self, edge: f64) -> (f64, f64) {
+        let g = GRADING * self.slowest;
+        let reach = (self.coarse / self.h).ln() / g;
+        let most = if edge <= reach {
+            -(-g * edge).exp_m1() / (g * self.h)
+        } else {
+            (1.0 - self.h / self.coarse) / (g * self.h) + (edge - reach) / self.coarse
+        };
+        (edge / self.coarse, most)
     }
 }
 
-/// The largest `|eig(M_H)|` over the horizon, `M_H = [[A, −S], [−Q, −A']]`, and the smallest
-/// `|Re eig(M_H)|`: the slowest frozen loop's decay rate (M_H's stable eigenvalues are the frozen
-/// LQR loop's, and by its symmetry the reversed pair's loop has the same rates, wherever the frozen
-/// pairs are stabilizable and detectable, as the ends are checked to be).
-fn hamiltonian_spectrum(model: &Model<'_>, horizon: f64) -> Result<(f64, f64)> {
-    let (mut rho, mut slowest) = (0.0f64, f64::INFINITY);
+/// `(ρ, min |Re λ|, modes)` of the Hamiltonian `M_H = [[A, −S], [−Q, −A']]` over the horizon: ρ the
+/// largest `|eig(M_H)|`, and its stable eigenvalues' modes `(ρ/|λ|, |Re λ|)` not dominated by another
+/// (M_H's stable eigenvalues are the frozen LQR loop's, and by its symmetry the reversed pair's loop
+/// has the same rates, wherever the frozen pairs are stabilizable and detectable, as the ends are
+/// checked to be).
+fn hamiltonian_spectrum(model: &Model<'_>, horizon: f64) -> Result<(f64, f64, Modes)> {
+    let (mut rho, mut stable) = (0.0f64, Vec::new());
     for tau in rho_taus(model.is_constant()) {
         let f = model.at(tau * horizon)?;
         match eigenvalues(&hamiltonian(&f.a, &f.s, &f.q)) {
             Some(eig) => {
                 for z in eig {
                     rho = rho.max(z.norm());
-                    slowest = slowest.min(z.re.abs());
+                    if z.re <= 0.0 {
+                        stable.push((z.norm(), -z.re));
+                    }
                 }
             }
             None => rho = f64::INFINITY,
@@ -102,14 +155,24 @@ fn hamiltonian_spectrum(model: &Model<'_>, horizon: f64) -> Result<(f64, f64)> {
             what: "the Hamiltonian M_H's eigenvalues (check the coefficients' magnitudes)".into(),
         });
     }
-    Ok((rho.max(1e-12), slowest))
+    let rho = rho.max(1e-12);
+    let slowest = stable.iter().map(|&(_, re)| re).fold(f64::INFINITY, f64::min);
+    // The lower envelope of h a e^{g b d}: by a = ρ/|λ| rising, each kept mode decays slower than all before.
+    let mut modes: Vec<(f64, f64)> = stable.iter().map(|&(norm, re)| (rho / norm.max(1e-300), re)).collect();
+    modes.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
+    let mut kept: Vec<(f64, f64)> = Vec::new();
+    for mode in modes {
+        if kept.last().is_none_or(|&(_, b)| mode.1 < b) {
+            kept.push(mode);
+        }
+    }
+    Ok((rho, slowest, kept))
 }
 
-/// The default steps `(h, coarse, ρ)` ([`default_steps`]) and the slowest
-/// frozen loop's decay rate over τ ([`hamiltonian_spectrum`]).
-fn steps_and_decay(problem: &LqProblem) -> Result<(f64, f64, f64, f64)> {
+/// The default step control ([`Steps`]).
+pub(super) fn default_steps(problem: &LqProblem) -> Result<Steps> {
     let horizon = problem.horizon();
-    let (rho, slowest) = hamiltonian_spectrum(&Model::new(problem)?, horizon)?;
+    let (rho, slowest, modes) = hamiltonian_spectrum(&Model::new(problem)?, horizon)?;
     let h = (FINE_STEP / rho).min(horizon / 1000.0);
     if h <= 0.0 {
         return Err(invalid(
@@ -120,13 +183,8 @@ fn steps_and_decay(problem: &LqProblem) -> Result<(f64, f64, f64, f64)> {
             ),
         ));
     }
-    Ok((h, COARSE_STEP / rho, rho, slowest))
-}
-
-/// The default steps `(h, coarse, ρ)`: `h = min(FINE_STEP/ρ, T/1000)` at the
-/// ends and `coarse = COARSE_STEP/ρ` at most.
-pub(super) fn default_steps(problem: &LqProblem) -> Result<(f64, f64, f64)> {
-    steps_and_decay(problem).map(|(h, coarse, rho, _)| (h, coarse, rho))
+    let share = (4.0 * problem.states() as f64).powf(-1.0 / 5.0);
+    Ok(Steps { h, coarse: COARSE_STEP / rho, rho, slowest, modes, share })
 }
 
 /// The refusal of a grid of `steps` beyond [`MAX_EXACT_STEPS`].
@@ -145,8 +203,9 @@ pub(super) fn over_budget(steps: f64, h: f64, rho: f64, horizon: f64) -> SprlErr
 /// uniform grid. `mu` is the slower layer's decay rate at the ends ([`layer_decay`]).
 pub fn exact_grid(problem: &LqProblem, mu: f64, step: Option<f64>) -> Result<Vec<f64>> {
     let horizon = problem.horizon();
-    let (fine_h, coarse, rho, slowest) = steps_and_decay(problem)?;
-    let h = step.unwrap_or(fine_h);
+    let steps = default_steps(problem)?.with_ends(mu);
+    let (coarse, rho) = (steps.coarse, steps.rho);
+    let h = step.unwrap_or(steps.h);
     if !(h.is_finite() && h > 0.0) {
         return Err(invalid("step", format!("must be finite and > 0, got {h}")));
     }
@@ -160,15 +219,14 @@ pub fn exact_grid(problem: &LqProblem, mu: f64, step: Option<f64>) -> Result<Vec
             ),
         ));
     }
-    // Graded from both ends to T/2 by the slower of the ends' loops and the frozen ones on the way.
-    let slowest = slowest.min(mu);
-    if step.is_none() && slowest > 0.0 && slowest.is_finite() {
+    // Graded from both ends to T/2 where the loops decay.
+    if step.is_none() && steps.slowest > 0.0 && steps.slowest.is_finite() {
         let half = 0.5 * horizon;
-        let steps = 2.0 * layer_step_count(half, h, coarse, slowest);
-        if steps > MAX_EXACT_STEPS {
-            return Err(over_budget(steps, h, rho, horizon));
-        }
-        let d = layer_steps(half, h, coarse, slowest);
+        let (least, most) = steps.count_bounds(half);
+        let budget = 0.5 * MAX_EXACT_STEPS;
+        let layer =
+            if least > budget { None } else { steps.layer(half, if most <= budget { f64::INFINITY } else { budget }) };
+        let Some(d) = layer else { return Err(over_budget(2.0 * least.max(budget), h, rho, horizon)) };
         let mut grid = d.clone();
         grid.extend(d.iter().rev().skip(1).map(|x| horizon - x));
         let last = grid.len() - 1;

@@ -13,7 +13,7 @@
 //! that start is O(ε) off, and the Riccati equation contracts the error at
 //! twice the layer's own decay, by `e^{-2 LAYER_CUTOFF}` where the layer is
 //! alive.
-use super::grid::layer_steps;
+use super::grid::Steps;
 use super::model::Model;
 use super::PassRecord;
 use crate::error::Result;
@@ -74,8 +74,8 @@ pub(super) struct Layered {
 /// middle's edges, or `None` when the horizon is too short for a middle or
 /// a frozen pair on the way has no root (the caller then integrates the
 /// whole horizon). `mu` is the ends' layer decay; the slowest over τ is used.
-pub(super) fn layered(problem: &LqProblem, mu: f64, h: f64, coarse: f64) -> Option<Layered> {
-    let horizon = problem.horizon();
+pub(super) fn layered(problem: &LqProblem, mu: f64, steps: &Steps) -> Option<Layered> {
+    let (horizon, h, coarse) = (problem.horizon(), steps.h, steps.coarse);
     let long_enough = |mu: f64| mu > 0.0 && horizon > 2.0 * (LAYER_CUTOFF / mu + coarse) && coarse > 2.0 * h;
     if !long_enough(mu) {
         return None;
@@ -105,7 +105,7 @@ pub(super) fn layered(problem: &LqProblem, mu: f64, h: f64, coarse: f64) -> Opti
     roots.pb.push(last.1);
 
     let middle = graded(t_lo, t_hi, coarse, LONGEST_STEP * horizon);
-    let layer = layer_steps(edge, h, coarse, slowest);
+    let layer = steps.layer(edge, f64::INFINITY)?;
     let mut grid = layer.clone();
     let lo = grid.len() - 1;
     grid.extend(&middle[1..]);

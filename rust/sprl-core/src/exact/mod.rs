@@ -207,12 +207,12 @@ pub fn endpoint_roots(problem: &LqProblem) -> Result<EndpointRoots> {
 pub fn solve_layered(problem: &LqProblem, roots: &EndpointRoots, record_every: usize) -> Result<ExactTrajectory> {
     let (pa_end, pb_start) = (&roots.pa_end, &roots.pb_start);
     let mu = layer_decay(problem, &roots.ka, &roots.kb)?;
-    let (h, coarse, rho) = grid::default_steps(problem)?;
-    match middle::layered(problem, mu, h, coarse) {
+    let steps = grid::default_steps(problem)?.with_ends(mu);
+    match middle::layered(problem, mu, &steps) {
         Some(layered) => {
-            let steps = (layered.grid.len() - 1) as f64;
-            if steps > MAX_EXACT_STEPS {
-                return Err(grid::over_budget(steps, h, rho, problem.horizon()));
+            let count = (layered.grid.len() - 1) as f64;
+            if count > MAX_EXACT_STEPS {
+                return Err(grid::over_budget(count, steps.h, steps.rho, problem.horizon()));
             }
             layered_within(problem, pa_end, pb_start, &layered, record_every, MEMORY_BUDGET)
         }
@@ -463,8 +463,8 @@ mod tests {
         let problem = drifting(400.0);
         let roots = endpoint_roots(&problem).unwrap();
         let mu = layer_decay(&problem, &roots.ka, &roots.kb).unwrap();
-        let (h, coarse, _) = grid::default_steps(&problem).unwrap();
-        let layered = middle::layered(&problem, mu, h, coarse).expect("T = 400 has a middle");
+        let steps = grid::default_steps(&problem).unwrap().with_ends(mu);
+        let layered = middle::layered(&problem, mu, &steps).expect("T = 400 has a middle");
         let fine: Vec<f64> = layered
             .grid
             .windows(2)
@@ -490,8 +490,9 @@ mod tests {
         let problem = drifting(60.0);
         let roots = endpoint_roots(&problem).unwrap();
         let mu = layer_decay(&problem, &roots.ka, &roots.kb).unwrap();
-        let (h, coarse, _) = grid::default_steps(&problem).unwrap();
-        assert!(middle::layered(&problem, mu, h, coarse).is_none(), "T = 60 is too short for a middle");
+        let steps = grid::default_steps(&problem).unwrap().with_ends(mu);
+        let (h, coarse) = (steps.h, steps.coarse);
+        assert!(middle::layered(&problem, mu, &steps).is_none(), "T = 60 is too short for a middle");
         let grid = exact_grid(&problem, mu, None).unwrap();
         let steps: Vec<f64> = grid.windows(2).map(|w| w[1] - w[0]).collect();
         assert!(steps.iter().all(|&s| s > 0.0 && s <= coarse * (1.0 + 1e-12)));
@@ -513,6 +514,48 @@ mod tests {
         assert!((got.cost - full.cost).abs() <= 1e-10 * full.cost, "{} {}", got.cost, full.cost);
     }
 
+    /// A stiff time-varying plant (a -60 s⁻¹ mode beside slow ones, no middle at T = 40): once the stiff
+    /// mode has decayed it no longer holds the steps down (`Steps::at`). Against full RK4 on the same
+    /// points each cut into four, to the documented (ρh)⁴/120 of each signal's scale (measured: x 3.2e-10,
+    /// u 2.3e-8 of its 45, as grading by the slowest loop alone leaves), in 6 459 steps where that grading
+    /// takes 47 222 (the floor, T/coarse, is 5 760).
+    #[test]
+    fn a_decayed_stiff_mode_no_longer_holds_the_steps_down() {
+        let a = Coefficient::polynomial(vec![
+            DMatrix::from_row_slice(3, 3, &[-60.0, 1.0, 0.0, 0.0, -0.2, 1.0, 0.0, -1.0, -0.3]),
+            DMatrix::from_row_slice(3, 3, &[-12.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.3, 0.0]),
+        ])
+        .unwrap();
+        let b = Coefficient::constant(DMatrix::from_row_slice(3, 1, &[1.0, 0.0, 1.0])).unwrap();
+        let (q, r) = (
+            Coefficient::constant(DMatrix::identity(3, 3)).unwrap(),
+            Coefficient::constant(DMatrix::identity(1, 1)).unwrap(),
+        );
+        let problem =
+            LqProblem::new(Plant::new(a, b, 40.0).unwrap(), q, r, vec![1.0, -0.5, 0.8], vec![0.3, 0.2, -0.4]).unwrap();
+        let roots = endpoint_roots(&problem).unwrap();
+        let mu = layer_decay(&problem, &roots.ka, &roots.kb).unwrap();
+        let steps = grid::default_steps(&problem).unwrap().with_ends(mu);
+        assert!(middle::layered(&problem, mu, &steps).is_none(), "T = 40 is too short for a middle");
+        let grid = exact_grid(&problem, mu, None).unwrap();
+        let (_, slowest_only) = steps.count_bounds(20.0);
+        let count = (grid.len() - 1) as f64;
+        assert!(count < 0.2 * 2.0 * slowest_only, "{count} of {}", 2.0 * slowest_only);
+        let fine: Vec<f64> = grid
+            .windows(2)
+            .flat_map(|w| (0..4).map(move |j| w[0] + (w[1] - w[0]) * j as f64 / 4.0))
+            .chain([problem.horizon()])
+            .collect();
+        let got = solve_layered(&problem, &roots, 1).unwrap();
+        let full = dichotomy_within(&problem, &roots.pa_end, &roots.pb_start, &fine, 4, MEMORY_BUDGET).unwrap();
+        for (what, u, v) in [("x", &got.x, &full.x), ("u", &got.u, &full.u)] {
+            let diff = u.iter().zip(v).fold(0.0f64, |s, (a, b)| s.max((a - b).abs()));
+            let scale = v.iter().fold(1.0f64, |s, a| s.max(a.abs()));
+            assert!(diff <= grid::FINE_STEP.powi(4) / 120.0 * scale, "{what}: {diff:e} of {scale:e}");
+        }
+        assert!((got.cost - full.cost).abs() <= 1e-10 * full.cost, "{} {}", got.cost, full.cost);
+    }
+
     /// The layered grid's size grows like log T: from T = 1e3 to 1e5 by a few
     /// dozen of the middle's growing steps, where RK4's own grid grows 100×.
     #[test]
@@ -521,8 +564,8 @@ mod tests {
             let problem = drifting(t);
             let roots = endpoint_roots(&problem).unwrap();
             let mu = layer_decay(&problem, &roots.ka, &roots.kb).unwrap();
-            let (h, coarse, _) = grid::default_steps(&problem).unwrap();
-            let layered = middle::layered(&problem, mu, h, coarse).expect("a middle");
+            let steps = grid::default_steps(&problem).unwrap().with_ends(mu);
+            let layered = middle::layered(&problem, mu, &steps).expect("a middle");
             (layered.grid.len(), exact_grid(&problem, mu, None).unwrap().len())
         };
         let ((short, rk4_short), (long, rk4_long)) = (size(1e3), size(1e5));
