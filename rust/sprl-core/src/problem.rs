@@ -63,6 +63,11 @@ impl LqProblem {
         self.plant.horizon
     }
 
+    /// Every coefficient (A, B, Q, R) constant in τ.
+    pub fn is_constant(&self) -> bool {
+        self.plant.is_time_invariant() && self.q.is_constant() && self.r.is_constant()
+    }
+
     /// The coefficients at `tau` and their rates in physical time,
     /// `d/dt = (1/T) d/dτ`: what the second-order composite needs of an end.
     pub fn end_coefficients(&self, tau: f64) -> crate::second_order::EndCoefficients {

@@ -222,10 +222,10 @@ pub fn exact_grid(problem: &LqProblem, mu: f64, step: Option<f64>) -> Result<Vec
     // Graded from both ends to T/2 where the loops decay.
     if step.is_none() && steps.slowest > 0.0 && steps.slowest.is_finite() {
         let half = 0.5 * horizon;
-        let (least, most) = steps.count_bounds(half);
+        // Refused before any step is made where even `coarse` steps would not fit.
+        let (least, _) = steps.count_bounds(half);
         let budget = 0.5 * MAX_EXACT_STEPS;
-        let layer =
-            if least > budget { None } else { steps.layer(half, if most <= budget { f64::INFINITY } else { budget }) };
+        let layer = if least > budget { None } else { steps.layer(half, budget) };
         let Some(d) = layer else { return Err(over_budget(2.0 * least.max(budget), h, rho, horizon)) };
         let mut grid = d.clone();
         grid.extend(d.iter().rev().skip(1).map(|x| horizon - x));

@@ -194,9 +194,11 @@ pub fn endpoint_roots(problem: &LqProblem) -> Result<EndpointRoots> {
         crate::riccati::care(&a, &b, &problem.q.eval(tau), &problem.r.eval(tau))
     };
     let (initial_0, reversed_0) = (frozen(0.0, 1.0)?, frozen(0.0, -1.0)?);
-    let constant = [&problem.plant.a, &problem.plant.b, &problem.q, &problem.r].iter().all(|c| c.is_constant());
-    let (initial_1, reversed_1) =
-        if constant { (initial_0.clone(), reversed_0.clone()) } else { (frozen(1.0, 1.0)?, frozen(1.0, -1.0)?) };
+    let (initial_1, reversed_1) = if problem.is_constant() {
+        (initial_0.clone(), reversed_0.clone())
+    } else {
+        (frozen(1.0, 1.0)?, frozen(1.0, -1.0)?)
+    };
     Ok(EndpointRoots { pa_end: initial_1.p, pb_start: -reversed_0.p, ka: initial_0.k, kb: reversed_1.k })
 }
 
@@ -451,6 +453,26 @@ mod tests {
         assert!((roots.kb[(0, 0)] + 1.0 + s2).abs() <= 4.0 * f64::EPSILON * (1.0 + s2));
     }
 
+    /// `solve_layered` against full RK4 of both Riccati equations on `grid`'s points each cut into four
+    /// (256× less step error), to the default step's documented error (ρh)⁴/120 of the endpoints' unit
+    /// scale, or of each signal's own scale when `per_signal`; the costs to 1e-10.
+    fn assert_matches_refined_rk4(problem: &LqProblem, roots: &EndpointRoots, grid: &[f64], per_signal: bool) {
+        let fine: Vec<f64> = grid
+            .windows(2)
+            .flat_map(|w| (0..4).map(move |j| w[0] + (w[1] - w[0]) * j as f64 / 4.0))
+            .chain([problem.horizon()])
+            .collect();
+        let got = solve_layered(problem, roots, 1).unwrap();
+        let full = dichotomy_within(problem, &roots.pa_end, &roots.pb_start, &fine, 4, MEMORY_BUDGET).unwrap();
+        assert_eq!(got.t.len(), full.t.len());
+        for (what, u, v) in [("x", &got.x, &full.x), ("u", &got.u, &full.u)] {
+            let diff = u.iter().zip(v).fold(0.0f64, |s, (a, b)| s.max((a - b).abs()));
+            let scale = if per_signal { v.iter().fold(1.0f64, |s, a| s.max(a.abs())) } else { 1.0 };
+            assert!(diff <= grid::FINE_STEP.powi(4) / 120.0 * scale, "{what}: {diff:e} of {scale:e}");
+        }
+        assert!((got.cost - full.cost).abs() <= 1e-10 * full.cost, "{} {}", got.cost, full.cost);
+    }
+
     /// The layered solve (graded layers, the middle on the frozen roots) against
     /// full RK4 of both Riccati equations on the same points each cut into four:
     /// 256× less step error in the layers, and the middle integrated, not frozen.
@@ -465,20 +487,7 @@ mod tests {
         let mu = layer_decay(&problem, &roots.ka, &roots.kb).unwrap();
         let steps = grid::default_steps(&problem).unwrap().with_ends(mu);
         let layered = middle::layered(&problem, mu, &steps).expect("T = 400 has a middle");
-        let fine: Vec<f64> = layered
-            .grid
-            .windows(2)
-            .flat_map(|w| (0..4).map(move |j| w[0] + (w[1] - w[0]) * j as f64 / 4.0))
-            .chain([problem.horizon()])
-            .collect();
-        let got = solve_layered(&problem, &roots, 1).unwrap();
-        let full = dichotomy_within(&problem, &roots.pa_end, &roots.pb_start, &fine, 4, MEMORY_BUDGET).unwrap();
-        assert_eq!(got.t.len(), full.t.len());
-        for (what, u, v) in [("x", &got.x, &full.x), ("u", &got.u, &full.u)] {
-            let diff = u.iter().zip(v).fold(0.0f64, |s, (a, b)| s.max((a - b).abs()));
-            assert!(diff <= grid::FINE_STEP.powi(4) / 120.0, "{what}: {diff:e}");
-        }
-        assert!((got.cost - full.cost).abs() <= 1e-10 * full.cost, "{} {}", got.cost, full.cost);
+        assert_matches_refined_rk4(&problem, &roots, &layered.grid, false);
     }
 
     /// A horizon too short for a middle: the two graded layers meet at T/2. Against full RK4 on the same
@@ -499,19 +508,7 @@ mod tests {
         assert!((steps[0] - h).abs() <= 1e-12 * h && (steps[steps.len() - 1] - h).abs() <= 1e-9 * h);
         let uniform = (problem.horizon() / h).ceil();
         assert!((steps.len() as f64) < uniform / 2.0, "{} of {uniform}", steps.len());
-        let fine: Vec<f64> = grid
-            .windows(2)
-            .flat_map(|w| (0..4).map(move |j| w[0] + (w[1] - w[0]) * j as f64 / 4.0))
-            .chain([problem.horizon()])
-            .collect();
-        let got = solve_layered(&problem, &roots, 1).unwrap();
-        let full = dichotomy_within(&problem, &roots.pa_end, &roots.pb_start, &fine, 4, MEMORY_BUDGET).unwrap();
-        assert_eq!(got.t.len(), full.t.len());
-        for (what, u, v) in [("x", &got.x, &full.x), ("u", &got.u, &full.u)] {
-            let diff = u.iter().zip(v).fold(0.0f64, |s, (a, b)| s.max((a - b).abs()));
-            assert!(diff <= grid::FINE_STEP.powi(4) / 120.0, "{what}: {diff:e}");
-        }
-        assert!((got.cost - full.cost).abs() <= 1e-10 * full.cost, "{} {}", got.cost, full.cost);
+        assert_matches_refined_rk4(&problem, &roots, &grid, false);
     }
 
     /// A stiff time-varying plant (a -60 s⁻¹ mode beside slow ones, no middle at T = 40): once the stiff
@@ -541,19 +538,7 @@ mod tests {
         let (_, slowest_only) = steps.count_bounds(20.0);
         let count = (grid.len() - 1) as f64;
         assert!(count < 0.2 * 2.0 * slowest_only, "{count} of {}", 2.0 * slowest_only);
-        let fine: Vec<f64> = grid
-            .windows(2)
-            .flat_map(|w| (0..4).map(move |j| w[0] + (w[1] - w[0]) * j as f64 / 4.0))
-            .chain([problem.horizon()])
-            .collect();
-        let got = solve_layered(&problem, &roots, 1).unwrap();
-        let full = dichotomy_within(&problem, &roots.pa_end, &roots.pb_start, &fine, 4, MEMORY_BUDGET).unwrap();
-        for (what, u, v) in [("x", &got.x, &full.x), ("u", &got.u, &full.u)] {
-            let diff = u.iter().zip(v).fold(0.0f64, |s, (a, b)| s.max((a - b).abs()));
-            let scale = v.iter().fold(1.0f64, |s, a| s.max(a.abs()));
-            assert!(diff <= grid::FINE_STEP.powi(4) / 120.0 * scale, "{what}: {diff:e} of {scale:e}");
-        }
-        assert!((got.cost - full.cost).abs() <= 1e-10 * full.cost, "{} {}", got.cost, full.cost);
+        assert_matches_refined_rk4(&problem, &roots, &grid, true);
     }
 
     /// The layered grid's size grows like log T: from T = 1e3 to 1e5 by a few

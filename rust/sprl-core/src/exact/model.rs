@@ -22,8 +22,7 @@ pub(super) struct Model<'a> {
 impl<'a> Model<'a> {
     pub fn new(problem: &'a LqProblem) -> Result<Self> {
         let mut model = Model { problem, constant: None };
-        let p = &problem.plant;
-        if [&p.a, &p.b, &problem.q, &problem.r].iter().all(|c| c.is_constant()) {
+        if problem.is_constant() {
             model.constant = Some(model.evaluate(0.0)?);
         }
         Ok(model)
