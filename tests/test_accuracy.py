@@ -301,3 +301,31 @@ def test_a_lone_certainty_equivalent_gain_is_confirmed_by_a_longer_window():
             if reg is not None:
                 assert rel(reg.K, model.K) <= reg.error_estimate.total, (side, max_error)
         assert res.initial is not None and rel(res.Ka, initial_regulator(p).K) < 1e-3
+
+
+@pytest.mark.parametrize("substeps", [2, 3, 4, 6, 8, 16])
+def test_the_step_part_is_the_simulators_step_error(substeps):
+    """On a constant plant's noise-free rows with the frozen model, the learned gain's error is the
+    simulator's step error alone, and the estimate's step part is that error times its safety factor 2.
+    Even substeps have a twin at twice the step, odd ones at half. At ρ = 1 and a 0.05 s interval the exact
+    step takes over from RK4 at h ρ = 0.01 (3 and 4 substeps are exact steps, 6, 8 and 16 RK4), and the
+    twin keeps the episode's integrator: twins across the switch read 0.42 of the error (3, 4 against
+    half-step twins at 6, 8, the old twin) and 0.04 (6, 8 against 3, 4 at twice the step), before the
+    factor 2. Tolerance: within each method the errors fall as h⁴ to 0.2 % (2 → 4 substeps 15.99×,
+    6 → 12 16.03×), so step doubling is within 20 % of the truth (seen 2.00 ± 0.01 at every count)."""
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, -2.0, -2.0]])  # poles -1, e^{±2πi/3}
+    B = np.array([[0.0], [0.0], [1.0]])
+    p = Problem.create(A, B, np.eye(3), np.eye(1), horizon=20.0, x0=[1, 0, 0], xT=[0, 0, 0])
+    opts = LearningOptions(
+        interval=0.05, substeps=substeps, max_frequency=1.0, amplitude=1.0, window=5.0, drift=False, gain="pi"
+    )
+    reg = sprl.learn_regulator(
+        sprl.explore(p, opts, t1=5.0),
+        Q=np.eye(3),
+        R=np.eye(1),
+        initial_gain=np.zeros((1, 3)),
+        options=dataclasses.replace(opts, max_error=np.inf),
+    )
+    truth = rel(reg.K, initial_regulator(p).K)
+    assert truth > 1e-10  # the step error stands far above rounding (1e-14)
+    assert 1.6 <= reg.error_estimate.discretization / truth <= 2.4, (reg.error_estimate, truth)

@@ -132,8 +132,8 @@ pub fn collect_function(
     Ok(out)
 }
 
-/// [`collect_function`] with the same episode at half the step attached as
-/// `refined` (the step-doubling part of the error estimate).
+/// [`collect_function`] with the same episode at another step attached as
+/// `refined` (the step-doubling part of the error estimate, [`super::twin_sampling`]).
 pub fn collect_function_refined(
     dims: (usize, usize),
     f: &mut Dynamics<'_>,
@@ -142,8 +142,9 @@ pub fn collect_function_refined(
     sampling: &Sampling,
 ) -> Result<Rows> {
     let mut rows = collect_function(dims, f, exploration, x0, sampling)?;
-    let fine = Sampling { substeps: 2 * sampling.substeps, ..*sampling };
-    rows.refined = Some(Box::new(collect_function(dims, f, exploration, x0, &fine)?));
+    let (twin, factor) = super::twin_sampling(sampling);
+    rows.refined = Some(Box::new(collect_function(dims, f, exploration, x0, &twin)?));
+    rows.refined_factor = factor;
     Ok(rows)
 }
 

@@ -91,7 +91,8 @@ fn check_episode(n: usize, m: usize, sampling: &Sampling, bytes: f64, what: &str
     check_machine(bytes, what, advice)
 }
 
-/// An episode's simulation cost per step and integral, with its half-step twin: about 55 ns, and a step
+/// An episode's simulation cost per step and integral, with its twin: about 55 ns as measured with a
+/// half-step twin (the default twin is now at twice the step, so about half of that is spent), and a step
 /// costs about [`STEP_OVERHEAD`] integrals more (measured for n = 1 to 60 at one substep per row: 0.72 µs
 /// per step at n = 1, 157 µs at n = 60). An upper estimate at the default ten substeps, where beyond the
 /// compile-time sizes a row's moments are matrix products ([`moments`]): 15–26 ns at n = 5 to 60.
@@ -116,7 +117,7 @@ fn check_work(n: usize, m: usize, sampling: &Sampling) -> Result<()> {
         return Err(invalid(
             "interval",
             format!(
-                "{} intervals of {} steps, each step carrying {integrals} integrals (and the episode's half-step \
+                "{} intervals of {} steps, each step carrying {integrals} integrals (and the episode's step-doubling \
                  twin), is about {seconds:.0} s of simulation, beyond the budget of {MAX_EXPLORATION_SECONDS:.0} s; \
                  use a longer interval, fewer substeps or a shorter window",
                 sampling.intervals, sampling.substeps
@@ -274,7 +275,7 @@ pub fn collect_moments(
     check_memory_of(
         rows_bytes_of(n, m, unknowns, moments) * 2.0,
         &format!(
-            "n = {n} states: {whose} {unknowns} unknowns need at least as many rows, which (with their half-step twin)"
+            "n = {n} states: {whose} {unknowns} unknowns need at least as many rows, which (with their step-doubling twin)"
         ),
         "plant",
         "no window fits; reduce the plant's order",
@@ -285,17 +286,28 @@ pub fn collect_moments(
         m,
         &sampling,
         rows_bytes_of(n, m, sampling.intervals, moments) * 2.0,
-        "the episode's rows and their half-step twin",
+        "the episode's rows and their step-doubling twin",
     )?;
-    let transient = simulated.transient;
-    let mut rows = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &sampling, transient, moments))?;
-    // The same episode at half the step, for the step-doubling error estimate.
-    let fine = Sampling { substeps: 2 * sampling.substeps, ..sampling };
-    let fine_transient = Transient { fine: 2 * transient.fine, ..transient };
-    let refined = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &fine, fine_transient, moments))?;
+    let integration = Integration { transient: simulated.transient, exact: simulated.integrator == "exponential" };
+    let mut rows = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &sampling, integration, moments))?;
+    let (twin, factor) = twin_sampling(&sampling);
+    // The same integrator, and the same transient subdivision: the twin's step ratio holds everywhere.
+    let refined = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &twin, integration, moments))?;
     rows.simulated = Some(simulated);
     rows.refined = Some(Box::new(refined));
+    rows.refined_factor = factor;
     Ok(rows)
+}
+
+/// The sampling of an episode's step-doubling twin and its [`Rows::refined_factor`]: the same rows at twice
+/// the step when the substeps halve (the twin then costs half the episode's own run, where one at half the
+/// step costs twice it), else at half the step.
+pub(crate) fn twin_sampling(sampling: &Sampling) -> (Sampling, f64) {
+    if sampling.substeps.is_multiple_of(2) {
+        (Sampling { substeps: sampling.substeps / 2, ..*sampling }, DOUBLE_STEP_TWIN)
+    } else {
+        (Sampling { substeps: 2 * sampling.substeps, ..*sampling }, HALF_STEP_TWIN)
+    }
 }
 
 /// The sampling an episode runs at, and how it is integrated, from the
@@ -378,6 +390,19 @@ pub fn step_control(plant: &Plant, exploration: &Exploration, sampling: &Samplin
     Ok((out, Simulated { integrator, substeps: out.substeps, spectral_radius: rho, transient }))
 }
 
+/// How an episode (and its twin, at another step) is integrated: its initial transient, and whether a
+/// constant plant takes the exact step (as [`step_control`] chose for the episode's own step).
+#[derive(Clone, Copy)]
+struct Integration {
+    transient: Transient,
+    exact: bool,
+}
+
+impl Integration {
+    #[cfg(test)]
+    const RK4: Integration = Integration { transient: Transient::NONE, exact: false };
+}
+
 /// `e^{-DECAY}` ≈ 4e-18: a mode has decayed after `DECAY/|Re λ|`.
 const DECAY: f64 = 40.0;
 
@@ -394,17 +419,17 @@ fn collect_with<D: Dims>(
     exploration: &Exploration,
     x0: &[f64],
     sampling: &Sampling,
-    transient: Transient,
+    integration: Integration,
     moments: Moments,
 ) -> Result<Rows> {
     #[cfg(target_arch = "x86_64")]
     {
         if !D::FIXED && std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports the feature the clone is compiled for.
-            return unsafe { collect_with_avx2(d, plant, exploration, x0, sampling, transient, moments) };
+            return unsafe { collect_with_avx2(d, plant, exploration, x0, sampling, integration, moments) };
         }
     }
-    collect_rows(d, plant, exploration, x0, sampling, transient, moments)
+    collect_rows(d, plant, exploration, x0, sampling, integration, moments)
 }
 
 /// [`collect_rows`] compiled 4-wide, for the run-time sizes (the RK4 stages' products over n² and n·m
@@ -417,10 +442,10 @@ unsafe fn collect_with_avx2<D: Dims>(
     exploration: &Exploration,
     x0: &[f64],
     sampling: &Sampling,
-    transient: Transient,
+    integration: Integration,
     moments: Moments,
 ) -> Result<Rows> {
-    collect_rows(d, plant, exploration, x0, sampling, transient, moments)
+    collect_rows(d, plant, exploration, x0, sampling, integration, moments)
 }
 
 #[inline(always)]
@@ -430,9 +455,10 @@ fn collect_rows<D: Dims>(
     exploration: &Exploration,
     x0: &[f64],
     sampling: &Sampling,
-    transient: Transient,
+    integration: Integration,
     moments_kept: Moments,
 ) -> Result<Rows> {
+    let transient = integration.transient;
     let (n, m) = (d.n(), d.m());
     let nv = vech_len(n);
     // The widths of the quadratic blocks kept (none for the pair's moments alone).
@@ -475,6 +501,9 @@ fn collect_rows<D: Dims>(
     let mut e = vec![0.0; (2 * s + 1) * m];
     let k0 = exploration.k0.as_slice();
     let mut rk = Rk4::new(d, plant, k0);
+    if plant.is_time_invariant() {
+        rk.fix_integrator(integration.exact);
+    }
     let mut x = d.zeros_n();
     x.as_mut().copy_from_slice(x0);
     let mut u_now = d.zeros_m();
@@ -697,6 +726,37 @@ pub const RK4_STABILITY: f64 = 2.78;
 mod tests {
     use super::*;
 
+    /// Even substeps take a twin at twice the step (half the cost), odd ones at half; and a constant plant's
+    /// twin keeps the episode's integrator where its own step alone would switch: the twin at twice the step
+    /// of an exact-step episode at `h ρ` = 0.0125 differs from its rows by 7.9e-10 in x (the exact step's
+    /// forcing error); an RK4 twin there (RK4's at `h ρ` = 0.025) differs by 8.9e-9.
+    #[test]
+    fn the_twin_is_at_twice_the_step_on_the_episodes_integrator() {
+        use crate::coeff::Coefficient;
+        let at = |substeps| Sampling { t0: 0.0, intervals: 10, interval: 0.05, substeps };
+        assert_eq!((twin_sampling(&at(10)).0.substeps, twin_sampling(&at(10)).1), (5, DOUBLE_STEP_TWIN));
+        assert_eq!((twin_sampling(&at(3)).0.substeps, twin_sampling(&at(3)).1), (6, HALF_STEP_TWIN));
+        let a = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, -1.0, -2.0, -2.0]);
+        let b = DMatrix::from_column_slice(3, 1, &[0.0, 0.0, 1.0]);
+        let plant = Plant::new(Coefficient::constant(a).unwrap(), Coefficient::constant(b).unwrap(), 20.0).unwrap();
+        let exp = Exploration::new(
+            DMatrix::zeros(1, 3),
+            DMatrix::from_row_slice(1, 3, &[0.3, 0.7, 1.0]),
+            DMatrix::from_element(1, 3, 0.4),
+            vec![1.0],
+        )
+        .unwrap();
+        let rows = collect(&plant, &exp, &[1.0, 0.0, 0.0], &Sampling::over(0.0, 5.0, 0.05, 4).unwrap()).unwrap();
+        let simulated = rows.simulated.expect("simulated rows");
+        assert_eq!(
+            (simulated.integrator, simulated.substeps, rows.refined_factor),
+            ("exponential", 4, DOUBLE_STEP_TWIN)
+        );
+        let twin = rows.refined.as_ref().expect("a twin");
+        let diff = rows.x.iter().zip(&twin.x).fold(0.0f64, |s, (p, q)| s.max((p - q).abs()));
+        assert!(diff > 0.0 && diff < 2e-9, "twin differs by {diff:e}");
+    }
+
     /// The compile-time path (the affine map for constant coefficients, the
     /// register-resident stage recursion for varying ones) and the run-time
     /// stage recursion are the same RK4 up to rounding.
@@ -718,9 +778,9 @@ mod tests {
         {
             let plant = Plant::new(a, Coefficient::constant(b.clone()).unwrap(), 3.0).unwrap();
             let fixed =
-                collect_with(Fixed::<3, 2>, &plant, &exp, &x0, &sampling, Transient::NONE, Moments::All).unwrap();
+                collect_with(Fixed::<3, 2>, &plant, &exp, &x0, &sampling, Integration::RK4, Moments::All).unwrap();
             let dynamic =
-                collect_with(Dynamic { n, m }, &plant, &exp, &x0, &sampling, Transient::NONE, Moments::All).unwrap();
+                collect_with(Dynamic { n, m }, &plant, &exp, &x0, &sampling, Integration::RK4, Moments::All).unwrap();
             for (what, f, d) in [
                 ("x", &fixed.x, &dynamic.x),
                 ("ixx", &fixed.ixx, &dynamic.ixx),

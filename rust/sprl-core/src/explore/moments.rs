@@ -8,8 +8,8 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
-/// Points per matrix product: a row's RK4 stages at the default 10 substeps (40) and its half-step twin's
-/// (80) in one, and bounded memory at any substep count.
+/// Points per matrix product: a row's RK4 stages at the default 10 substeps (40) and at twice that (a
+/// half-step twin's, 80) in one, and bounded memory at any substep count.
 const CHUNK: usize = 256;
 
 /// Fewest points per row summed by matrix products: below it a product's set-up costs more than it saves

@@ -86,9 +86,9 @@ pub struct PiResult {
     /// Singular values of the column-normalized `[Ixx, Ixu(, Sxx, Sxu)]`, descending; empty when
     /// its full rank at `rank_rtol` was proven without them (`FactoredData::surely_full_rank`).
     pub excitation_sv: Vec<f64>,
-    /// With refined rows (the same episode at half the step): the gain's
+    /// With refined rows (the same episode at another step): the gain's
     /// first-order change from them, `K(refined) − K`, m × n. The step-
-    /// doubling estimate of the discretization error is 16/15 of it.
+    /// doubling estimate of the discretization error is `Rows::refined_factor` of it.
     pub k_discretization: Option<DMatrix<f64>>,
 }
 

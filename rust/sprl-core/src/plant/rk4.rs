@@ -33,6 +33,9 @@ pub(crate) struct Rk4<D: Dims> {
     /// For constant coefficients: the step `h` last checked and whether
     /// `h ρ(A − BK)` exceeds [`super::RHO_STEP`] there (the exact step then).
     stiff_at: Option<(f64, bool)>,
+    /// The integrator fixed for every step whatever its h ([`Rk4::fix_integrator`]): `Some(true)` the exact
+    /// step.
+    fixed_exact: Option<bool>,
 }
 
 /// A, B and the closed-loop matrix A - B K at t, t + h/2, t + h.
@@ -122,6 +125,7 @@ impl<D: Dims> Rk4<D> {
             affine: AffineStep::new(d),
             exponential: ExponentialStep::new(d),
             stiff_at: None,
+            fixed_exact: None,
         };
         rk.set_gain(k_gain);
         rk
@@ -139,8 +143,18 @@ impl<D: Dims> Rk4<D> {
         self.stiff_at = None;
     }
 
-    /// Whether the constant closed loop is too fast for RK4 at step `h`.
+    /// Integrates every later step of a constant plant exactly (`exact`) or by RK4, whatever its h: an
+    /// episode and its step-doubling twin then differ by one method's step error, not by the switch between
+    /// two methods at `h ρ =` [`super::RHO_STEP`] (a twin across it under-estimated the step error 2.4×).
+    pub(crate) fn fix_integrator(&mut self, exact: bool) {
+        self.fixed_exact = Some(exact);
+    }
+
+    /// Whether the constant closed loop is too fast for RK4 at step `h` (or the integrator fixed for all).
     fn is_stiff(&mut self, h: f64) -> bool {
+        if let Some(exact) = self.fixed_exact {
+            return exact;
+        }
         match self.stiff_at {
             Some((at, stiff)) if at == h => stiff,
             _ => {
