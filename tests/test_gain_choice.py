@@ -116,3 +116,25 @@ def test_each_estimator_refuses_with_its_own_cause():
         sprl.learn_regulators(p, sprl.LearningOptions(window=0.03, gain="ce", drift=False, max_growth=0))
     reg = sprl.learn_regulators(p, sprl.LearningOptions(window=0.04, gain="ce", drift=False, max_growth=0)).initial
     assert reg.gain == "ce" and rel(reg.K, sprl.initial_regulator(p).K) <= reg.error_estimate.total <= 1e-2
+
+
+@pytest.mark.parametrize("name", ["AC7", "AC8", "ROC2"])
+def test_a_drift_order_never_identified_leaves_the_halving(name):
+    """COMPleib's AC7, AC8 and ROC2 (``benches/learn_rate.py``'s setup: 100 s under the LQR behaviour gain)
+    have nearly defective loop modes (three within 0.004-0.009 of each other), so on the windows chosen
+    (432-1 200 rows) the linear drift model is not identified and certainty equivalence has no next-order
+    comparison. There its halving sees the frozen model's bias; refusing for want of the comparison (meant
+    for a 3-row window, above) refused all three. Truth: scipy's ARE gain; measured 7.8e-7, 1.1e-6 and 1.4e-7 against estimates
+    1.3e-5, 9.6e-6 and 1.7e-6 (the 1e-5 bound is learn_rate's "ok")."""
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benches" / "data" / "compleib.json"
+    model = {d["name"]: d for d in json.loads(path.read_text())}[name]
+    A, B = np.array(model["A"], float), np.array(model["B"], float)
+    n, m = B.shape
+    opts = sprl.LearningOptions(exploration_gain=sprl.lqr(A, B, np.eye(n), np.eye(m))[0])
+    ep = sprl.explore(sprl.Plant.from_matrices(A, B), opts, t1=100.0, x0=np.ones(n))
+    reg = sprl.learn_regulator(ep, Q=np.eye(n), R=np.eye(m), options=opts)
+    err = rel(reg.K, are_gain(A, B))
+    assert reg.gain == "ce" and err <= reg.error_estimate.total and err < 1e-5, (err, reg.error_estimate)

@@ -506,7 +506,7 @@ fn finish(
     let stats = |r: &PiResult| GainStats { discretization_factor: rows.refined_factor, ..GainStats::from(r) };
     let d = order(opts);
     let pair = window.frozen_pair(d);
-    let ce = certainty(rows, &full.k, q, r, d, None).filter(|(_, e)| sees_bias(e));
+    let ce = certainty(rows, &full.k, q, r, d, None).filter(|(_, e)| sees_bias(e, rows.len(), rows.n, rows.m, d));
     let pi = Learned {
         estimate: estimate(
             &stats(&full),
@@ -608,14 +608,16 @@ fn certainty_alone(
         Some(fit) => fit,
         None => certainty(window, k0, q, r, order, None).ok_or_else(|| certainty_failure(window, q, r, order))?,
     };
-    if !sees_bias(&estimate) {
-        let needed = (rows.n + rows.m) * (order + 2);
+    if !sees_bias(&estimate, size, rows.n, rows.m, order) {
+        let needed = next_order_unknowns(rows.n, rows.m, order);
         return Err(invalid(
             "window",
             format!(
-                "certainty equivalence alone: the window's {} rows do not fit the next drift order ({needed} \
-                 unknowns), which its error estimate needs to see the model's bias; use a longer window",
-                window.len()
+                "certainty equivalence alone: the window's {} rows are too few for its error estimate to see \
+                 the model's bias (the next drift order, {needed} unknowns, could not be fitted, and the halving \
+                 alone needs {} rows); use a longer window",
+                window.len(),
+                2 * HALVING_SEES_BIAS * needed
             ),
         ));
     }
@@ -658,13 +660,26 @@ fn certainty_alone(
 /// A window's certainty-equivalent fit and its estimate, as [`certainty`] returns them.
 type Certain = (super::certainty::CertaintyEquivalent, ErrorEstimate);
 
-/// Whether a certainty-equivalent estimate has the next drift order's comparison. Without it only the
-/// halving sees the model's bias, and on a few rows both halves share it: a 3-row window of the paper
-/// example gave K 2.7e-4 off with an estimate of 1.2e-5. (Policy iteration's next order needs twice its
-/// unknowns, so its estimate makes do with the halving, extrapolated more cautiously.)
-fn sees_bias(estimate: &ErrorEstimate) -> bool {
-    !estimate.embedded.is_nan()
+/// Whether a certainty-equivalent estimate of `rows` at drift `order` sees the model's bias: it has the
+/// next drift order's comparison, or the window is long enough for its halving to (each half holds
+/// [`HALVING_SEES_BIAS`] times the next order's unknowns, so where that order is not identified it is the
+/// drift model's identifiability, not the window's length). On a few rows both halves share the bias: a
+/// 3-row window of the paper example gave K 2.7e-4 off with an estimate of 1.2e-5. On 432-1 200 rows of
+/// COMPleib's AC7, AC8 and ROC2 (nearly defective loop modes, three within 0.004-0.009) the linear drift
+/// is not identified; their halving-only estimates cover (AC8: 1.1e-6 against 9.6e-6). (Policy iteration's next order needs twice its unknowns, so its estimate makes do with
+/// the halving, extrapolated more cautiously.)
+fn sees_bias(estimate: &ErrorEstimate, rows: usize, n: usize, m: usize, order: usize) -> bool {
+    !estimate.embedded.is_nan() || rows >= 2 * HALVING_SEES_BIAS * next_order_unknowns(n, m, order)
 }
+
+/// The unknowns of a certainty-equivalent fit's next drift order: (n + m)(d + 2).
+fn next_order_unknowns(n: usize, m: usize, order: usize) -> usize {
+    (n + m) * (order + 2)
+}
+
+/// Rows per unknown of the next drift order in each half of a window whose halving alone may see the
+/// model's bias.
+const HALVING_SEES_BIAS: usize = 4;
 
 /// Why certainty equivalence could not fit `rows`: the pair's regressor is short
 /// (its rank and the combination never moved), the fitted pair has no stabilizing
