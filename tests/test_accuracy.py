@@ -307,9 +307,9 @@ def test_a_lone_certainty_equivalent_gain_is_confirmed_by_a_longer_window():
 def test_the_step_part_is_the_simulators_step_error(substeps):
     """On a constant plant's noise-free rows with the frozen model, the learned gain's error is the
     simulator's step error alone, and the estimate's step part is that error times its safety factor 2.
-    Even substeps have a twin at twice the step, odd ones at half. At ρ = 1 and a 0.05 s interval the exact
-    step takes over from RK4 at h ρ = 0.01 (3 and 4 substeps are exact steps, 6, 8 and 16 RK4), and the
-    twin keeps the episode's integrator: twins across the switch read 0.42 of the error (3, 4 against
+    RK4 at even substeps has a twin at twice the step, the exact step and odd substeps one at half. At ρ = 1
+    and a 0.05 s interval the exact step takes over from RK4 at h ρ = 0.01 (2, 3 and 4 substeps are exact
+    steps, 6, 8 and 16 RK4), and the twin keeps the episode's integrator: twins across the switch read 0.42 of the error (3, 4 against
     half-step twins at 6, 8, the old twin) and 0.04 (6, 8 against 3, 4 at twice the step), before the
     factor 2. Tolerance: within each method the errors fall as h⁴ to 0.2 % (2 → 4 substeps 15.99×,
     6 → 12 16.03×), so step doubling is within 20 % of the truth (seen 2.00 ± 0.01 at every count)."""

@@ -120,3 +120,22 @@ def test_the_exact_step_is_fourth_order():
         hs.append(0.01 / substeps)
     order = np.polyfit(np.log(hs), np.log(errs), 1)[0]
     assert 3.5 <= order <= 4.5, (order, errs)
+
+
+def test_a_slowly_converging_exact_step_is_covered():
+    """CAREX 13 (a 1e6 rad/s loop under its LQR behaviour gain, its own Q and R) on the exact step: the
+    gain's step error converges at order ≈ 1.2 (5.3e-7, 2.1e-7, 9.4e-8 at 10, 20, 40 substeps on a fixed
+    2.24 s window), below the fourth order a twin at twice the step assumes (|K(2h) − K(h)|/15 read 0.17 of
+    it, and the estimate missed: 5.2e-7 against 2.5e-7). Its twin is at half the step, which covers any
+    order p >= 1 with the safety factor. Truth: scipy's ARE gain of the model."""
+    from scipy.linalg import solve_continuous_are
+
+    cases = {d["name"]: d for d in json.loads((ROOT / "benches" / "data" / "carex.json").read_text())}
+    A, B, Q, R = (np.array(cases["CAREX 13"][k], float) for k in "ABQR")
+    K = np.linalg.solve(R, B.T @ solve_continuous_are(A, B, Q, R))
+    opts = sprl.LearningOptions(exploration_gain=K)
+    ep = sprl.explore(sprl.Plant.from_matrices(A, B), opts, t1=100.0, x0=np.ones(4))
+    reg = sprl.learn_regulator(ep, Q=Q, R=R, options=opts)
+    err = np.abs(reg.K - K).max() / np.abs(K).max()
+    assert ep.integrator == "exponential" and reg.error_estimate.limited_by == "step"
+    assert err <= reg.error_estimate.total, (err, reg.error_estimate)

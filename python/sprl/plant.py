@@ -8,8 +8,7 @@ episode records, never the plant's model.
 * :meth:`Plant.from_function`: any callable ``f(t, x, u) -> dx/dt``, also
   nonlinear, integrated by RK4 with the same row integrals. It is called
   back from Rust at every RK4 stage (four calls per step, plus the
-  step-doubling episode at twice the step: six per step in all at even
-  ``substeps``, twelve at odd ones, whose twin is at half the step); the cost
+  step-doubling episode at half the step: twelve per step in all); the cost
   per call is that of the Python function plus about 0.2 µs
   (``benches/plant_function.py``: 2.0 µs per call for a 2-state linear
   f whose own cost is 1.85 µs; 90× the core's linear plant). Without a model there is no step

@@ -110,9 +110,9 @@ class LearnedRegulator(Tabular):
         part is 4× the largest standard error of K (row-to-row
         errors: integration error, noise, weak excitation); the drift part
         comes from the change of K when the window is shortened and from the
-        next drift order; the discretization part from re-simulating at twice
-        the step (simulated data; at half the step for odd ``substeps``) or from the rows' quadrature twin (recorded
-        data). See the how-to on reading the estimates.
+        next drift order; the discretization part from re-simulating at half
+        the step, or at twice it where RK4's fourth order is sure (simulated
+        data), or from the rows' quadrature twin (recorded data). See the how-to on reading the estimates.
         Not included: errors common to every row (a biased sensor) and the bias
         of noisy regressors.
     iterations, history, rank, condition, k_std_error, relative_residual

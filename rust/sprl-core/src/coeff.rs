@@ -98,6 +98,13 @@ impl Coefficient {
         matches!(self, Coefficient::Constant(_))
     }
 
+    /// Whether the coefficient is a polynomial in τ (or constant): smooth everywhere, where a piecewise cubic
+    /// may have a kink at a break (a linear table's), or a feature between its samples, which RK4 meets
+    /// below its fourth order.
+    pub fn is_polynomial(&self) -> bool {
+        matches!(self, Coefficient::Constant(_) | Coefficient::Polynomial(_))
+    }
+
     /// The symmetric part `(C + C')/2` (square coefficients only). Linear in
     /// the representation, so every form keeps its kind.
     pub fn symmetric_part(&self) -> Coefficient {

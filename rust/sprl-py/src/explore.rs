@@ -362,8 +362,7 @@ impl PyPlant {
 
 /// One exploration episode of a black-box plant ``f(t, x, u) -> dx/dt`` (a
 /// Python callable, called back at every RK4 stage with the GIL held), with
-/// the same episode at another step attached for the error estimate (twice the step at even substeps,
-/// half at odd ones). An
+/// the same episode at half the step attached for the error estimate. An
 /// exception raised by ``f`` propagates unchanged.
 #[pyfunction]
 #[pyo3(signature = (f, n, m, x0, t0, t1, *, interval, substeps, k0, frequencies, phases, amplitude))]

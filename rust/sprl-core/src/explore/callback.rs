@@ -132,7 +132,7 @@ pub fn collect_function(
     Ok(out)
 }
 
-/// [`collect_function`] with the same episode at another step attached as
+/// [`collect_function`] with the same episode at half the step attached as
 /// `refined` (the step-doubling part of the error estimate, [`super::twin_sampling`]).
 pub fn collect_function_refined(
     dims: (usize, usize),
@@ -142,7 +142,8 @@ pub fn collect_function_refined(
     sampling: &Sampling,
 ) -> Result<Rows> {
     let mut rows = collect_function(dims, f, exploration, x0, sampling)?;
-    let (twin, factor) = super::twin_sampling(sampling);
+    // A callback's smoothness is unknown (a nonlinear or switched f): the twin at half the step.
+    let (twin, factor) = super::twin_sampling(sampling, false);
     rows.refined = Some(Box::new(collect_function(dims, f, exploration, x0, &twin)?));
     rows.refined_factor = factor;
     Ok(rows)

@@ -92,7 +92,7 @@ fn check_episode(n: usize, m: usize, sampling: &Sampling, bytes: f64, what: &str
 }
 
 /// An episode's simulation cost per step and integral, with its twin: about 55 ns as measured with a
-/// half-step twin (the default twin is now at twice the step, so about half of that is spent), and a step
+/// half-step twin (a twin at twice the step, [`twin_sampling`], costs a quarter of that one), and a step
 /// costs about [`STEP_OVERHEAD`] integrals more (measured for n = 1 to 60 at one substep per row: 0.72 µs
 /// per step at n = 1, 157 µs at n = 60). An upper estimate at the default ten substeps, where beyond the
 /// compile-time sizes a row's moments are matrix products ([`moments`]): 15–26 ns at n = 5 to 60.
@@ -290,7 +290,7 @@ pub fn collect_moments(
     )?;
     let integration = Integration { transient: simulated.transient, exact: simulated.integrator == "exponential" };
     let mut rows = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &sampling, integration, moments))?;
-    let (twin, factor) = twin_sampling(&sampling);
+    let (twin, factor) = twin_sampling(&sampling, !integration.exact && plant.is_polynomial());
     // The same integrator, and the same transient subdivision: the twin's step ratio holds everywhere.
     let refined = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &twin, integration, moments))?;
     rows.simulated = Some(simulated);
@@ -299,11 +299,16 @@ pub fn collect_moments(
     Ok(rows)
 }
 
-/// The sampling of an episode's step-doubling twin and its [`Rows::refined_factor`]: the same rows at twice
-/// the step when the substeps halve (the twin then costs half the episode's own run, where one at half the
-/// step costs twice it), else at half the step.
-pub(crate) fn twin_sampling(sampling: &Sampling) -> (Sampling, f64) {
-    if sampling.substeps.is_multiple_of(2) {
+/// The sampling of an episode's step-doubling twin and its [`Rows::refined_factor`]. At half the step the
+/// estimate `16/15 |K(h/2) − K(h)|` is at least `(16/15)(1 − 2^-p)` of the error for any order p ≥ 1, so
+/// with its safety factor 2 it covers wherever the step error converges. At twice the step,
+/// `|K(2h) − K(h)|/15` is the error only at the fourth order, and `(2^p − 1)/15` of it below (0.2 at
+/// p = 2): so only where the order is sure (`fourth_order`: RK4 on polynomial coefficients, a smooth
+/// probe), and with even substeps, does the twin take twice the step, at a quarter of the half-step twin's
+/// cost. CAREX 13 (a 1e6 rad/s loop on the exact step) converges at p ≈ 1.2: its coarse twin read 0.17
+/// of the error, the half-step one 0.6.
+pub(crate) fn twin_sampling(sampling: &Sampling, fourth_order: bool) -> (Sampling, f64) {
+    if fourth_order && sampling.substeps.is_multiple_of(2) {
         (Sampling { substeps: sampling.substeps / 2, ..*sampling }, DOUBLE_STEP_TWIN)
     } else {
         (Sampling { substeps: 2 * sampling.substeps, ..*sampling }, HALF_STEP_TWIN)
@@ -726,16 +731,17 @@ pub const RK4_STABILITY: f64 = 2.78;
 mod tests {
     use super::*;
 
-    /// Even substeps take a twin at twice the step (half the cost), odd ones at half; and a constant plant's
-    /// twin keeps the episode's integrator where its own step alone would switch: the twin at twice the step
-    /// of an exact-step episode at `h ρ` = 0.0125 differs from its rows by 7.9e-10 in x (the exact step's
-    /// forcing error); an RK4 twin there (RK4's at `h ρ` = 0.025) differs by 8.9e-9.
+    /// RK4 on polynomial coefficients with even substeps takes a twin at twice the step; the exact step, odd
+    /// substeps and unknown smoothness one at half. (That the twin keeps the episode's integrator where its
+    /// own step alone would switch, at `h ρ` = 0.01, shows in the gain's step error, which the states barely
+    /// show: tests/test_accuracy.py, `test_the_step_part_is_the_simulators_step_error`.)
     #[test]
-    fn the_twin_is_at_twice_the_step_on_the_episodes_integrator() {
+    fn the_twin_is_at_twice_the_step_only_where_rk4_is_fourth_order() {
         use crate::coeff::Coefficient;
         let at = |substeps| Sampling { t0: 0.0, intervals: 10, interval: 0.05, substeps };
-        assert_eq!((twin_sampling(&at(10)).0.substeps, twin_sampling(&at(10)).1), (5, DOUBLE_STEP_TWIN));
-        assert_eq!((twin_sampling(&at(3)).0.substeps, twin_sampling(&at(3)).1), (6, HALF_STEP_TWIN));
+        assert_eq!((twin_sampling(&at(10), true).0.substeps, twin_sampling(&at(10), true).1), (5, DOUBLE_STEP_TWIN));
+        assert_eq!((twin_sampling(&at(10), false).0.substeps, twin_sampling(&at(10), false).1), (20, HALF_STEP_TWIN));
+        assert_eq!((twin_sampling(&at(3), true).0.substeps, twin_sampling(&at(3), true).1), (6, HALF_STEP_TWIN));
         let a = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, -1.0, -2.0, -2.0]);
         let b = DMatrix::from_column_slice(3, 1, &[0.0, 0.0, 1.0]);
         let plant = Plant::new(Coefficient::constant(a).unwrap(), Coefficient::constant(b).unwrap(), 20.0).unwrap();
@@ -746,15 +752,16 @@ mod tests {
             vec![1.0],
         )
         .unwrap();
-        let rows = collect(&plant, &exp, &[1.0, 0.0, 0.0], &Sampling::over(0.0, 5.0, 0.05, 4).unwrap()).unwrap();
-        let simulated = rows.simulated.expect("simulated rows");
-        assert_eq!(
-            (simulated.integrator, simulated.substeps, rows.refined_factor),
-            ("exponential", 4, DOUBLE_STEP_TWIN)
-        );
-        let twin = rows.refined.as_ref().expect("a twin");
-        let diff = rows.x.iter().zip(&twin.x).fold(0.0f64, |s, (p, q)| s.max((p - q).abs()));
-        assert!(diff > 0.0 && diff < 2e-9, "twin differs by {diff:e}");
+        for (substeps, integrator, factor) in [(4, "exponential", HALF_STEP_TWIN), (8, "rk4", DOUBLE_STEP_TWIN)] {
+            let rows =
+                collect(&plant, &exp, &[1.0, 0.0, 0.0], &Sampling::over(0.0, 5.0, 0.05, substeps).unwrap()).unwrap();
+            let simulated = rows.simulated.expect("simulated rows");
+            assert_eq!((simulated.integrator, rows.refined_factor), (integrator, factor));
+            let twin = rows.refined.as_ref().expect("a twin");
+            let diff = rows.x.iter().zip(&twin.x).fold(0.0f64, |s, (p, q)| s.max((p - q).abs()));
+            // The step error of the states at h ρ = 0.0125 or 0.00625 and twice or half that (seen 5e-11, 5e-10).
+            assert!(diff > 0.0 && diff < 2e-9, "{integrator}: the twin differs by {diff:e}");
+        }
     }
 
     /// The compile-time path (the affine map for constant coefficients, the

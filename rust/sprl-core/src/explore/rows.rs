@@ -49,8 +49,8 @@ pub struct Rows {
     pub sampled: Option<SampledBy>,
     /// How simulated rows were integrated: `None` for recorded rows.
     pub simulated: Option<Simulated>,
-    /// Simulated rows: the same episode at half the substeps (twice the step), or at twice them when the
-    /// substeps are odd ([`super::twin_sampling`]). The learned
+    /// Simulated rows: the same episode at twice the substeps, or at half them (twice the step) where RK4's
+    /// fourth order is sure ([`super::twin_sampling`]). The learned
     /// gain's change from these rows is the step-doubling estimate of what
     /// the simulator's discretization contributes to its error. Rows from
     /// clean samples: the same rows from every other sample (Simpson's rule

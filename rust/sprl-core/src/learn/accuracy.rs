@@ -25,9 +25,10 @@
 //!   is the larger of the two: they estimate the same bias.
 //!
 //! * **discretization**: the gain's first-order change when the same episode
-//!   is simulated at twice the step, times 1/15 (step doubling for
-//!   fourth-order integration; at half the step, times 16/15, when the
-//!   substeps are odd); for recorded rows, its change when the samples
+//!   is simulated at half the step, times 16/15 (step doubling; it covers any
+//!   order ≥ 1 with the safety factor), or, where RK4's fourth order is sure
+//!   (polynomial coefficients, even substeps), at twice the step, times 1/15
+//!   (`explore::twin_sampling`); for recorded rows, its change when the samples
 //!   are thinned to every other one (times 1/15), or when each quadrature
 //!   panel is corrected by its error estimate (times 1, where rows cannot be
 //!   thinned): integration and quadrature errors are smooth and shared by
@@ -200,9 +201,9 @@ pub struct ErrorEstimate {
     pub embedded: f64,
     pub embedded_noise: f64,
     /// The discretization error: for simulated data the step-doubling estimate
-    /// `max|K(h') − K(h)|/max|K|` times 1/15 at `h' = 2h` (even substeps) or
-    /// 16/15 at `h' = h/2` (odd), the twin on the episode's integrator (RK4 and
-    /// the exact step's forcing interpolation are fourth order); for recorded rows the quadrature's, from
+    /// `max|K(h') − K(h)|/max|K|` times 16/15 at `h' = h/2`, or 1/15 at `h' = 2h`
+    /// where RK4's fourth order is sure (`explore::twin_sampling`), the twin on
+    /// the episode's integrator; for recorded rows the quadrature's, from
     /// their twin (`Rows::refined_factor`); 0 without a twin.
     pub discretization: f64,
     /// The largest `|K − K_j| + e_j` over other fits j of the same data that

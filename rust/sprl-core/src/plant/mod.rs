@@ -64,6 +64,11 @@ impl Plant {
         self.a.is_constant() && self.b.is_constant()
     }
 
+    /// Whether A(τ) and B(τ) are polynomials ([`Coefficient::is_polynomial`]).
+    pub fn is_polynomial(&self) -> bool {
+        self.a.is_polynomial() && self.b.is_polynomial()
+    }
+
     /// The largest spectral radius of the behaviour loop `A(τ) − B(τ) K`
     /// over `t ∈ [t0, t1]` (K m × n), sampled at 65 points and the ends.
     pub fn loop_spectral_radius(&self, k: &DMatrix<f64>, t0: f64, t1: f64) -> f64 {
