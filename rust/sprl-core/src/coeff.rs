@@ -22,6 +22,11 @@ pub enum Coefficient {
     },
 }
 
+/// Largest jump of a piecewise cubic's value or first two derivatives at a break, relative to that
+/// derivative's largest size at the pieces' starts (at least the values'), for [`Coefficient::is_twice_differentiable`]: a cubic
+/// spline meets to rounding (1e-14 seen), a linear table's kink by its change of slope.
+pub const SMOOTH_RTOL: f64 = 1e-8;
+
 /// Highest degree of a polynomial coefficient: every evaluation (each RK4 stage) costs a term per degree,
 /// and in monomials on [0, 1] digits are lost to rounding long before (a 1e5-term polynomial made an exact
 /// solve take 5.7 s, a closed loop 27 s at 1e6 terms).
@@ -98,11 +103,43 @@ impl Coefficient {
         matches!(self, Coefficient::Constant(_))
     }
 
-    /// Whether the coefficient is a polynomial in τ (or constant): smooth everywhere, where a piecewise cubic
-    /// may have a kink at a break (a linear table's), or a feature between its samples, which RK4 meets
-    /// below its fourth order.
-    pub fn is_polynomial(&self) -> bool {
-        matches!(self, Coefficient::Constant(_) | Coefficient::Polynomial(_))
+    /// Whether the coefficient and its first two τ-derivatives are continuous: polynomials, and piecewise
+    /// cubics whose pieces meet to [`SMOOTH_RTOL`] of each derivative's scale at every break (the cubic
+    /// splines of expressions, callables and cubic tables; not a linear table's kinks or a step table's
+    /// jumps). RK4 keeps its fourth order on such a plant (a jump in the third derivative at each of a fixed
+    /// number of breaks adds O(h⁴)); at a kink it is second order.
+    pub fn is_twice_differentiable(&self) -> bool {
+        let Coefficient::PiecewiseCubic { breaks, coeffs, rows, cols } = self else {
+            return true;
+        };
+        let len = rows * cols;
+        let pieces = breaks.len().saturating_sub(1);
+        let c = |i: usize, d: usize, e: usize| coeffs[(i * 4 + d) * len + e];
+        // Each derivative at each piece's start, and at the end of the piece before it.
+        let (mut scale, mut jump) = ([0.0f64; 3], [0.0f64; 3]);
+        for i in 0..pieces {
+            for e in 0..len {
+                let start = [c(i, 3, e), c(i, 2, e), 2.0 * c(i, 1, e)];
+                for k in 0..3 {
+                    scale[k] = scale[k].max(start[k].abs());
+                }
+                if i > 0 {
+                    let h = breaks[i] - breaks[i - 1];
+                    let (c0, c1, c2, c3) = (c(i - 1, 0, e), c(i - 1, 1, e), c(i - 1, 2, e), c(i - 1, 3, e));
+                    let end = [
+                        ((c0 * h + c1) * h + c2) * h + c3,
+                        (3.0 * c0 * h + 2.0 * c1) * h + c2,
+                        6.0 * c0 * h + 2.0 * c1,
+                    ];
+                    for k in 0..3 {
+                        jump[k] = jump[k].max((end[k] - start[k]).abs());
+                    }
+                }
+            }
+        }
+        // τ is normalized to [0, 1], so a derivative's scale is at least the values' (a linear spline's
+        // second derivative is rounding about zero).
+        (0..3).all(|k| jump[k] <= SMOOTH_RTOL * scale[k].max(scale[0]))
     }
 
     /// The symmetric part `(C + C')/2` (square coefficients only). Linear in
@@ -235,6 +272,20 @@ fn piece(breaks: &[f64], tau: f64) -> (usize, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// τ² in two pieces meets with all its derivatives; a kink (slope 1 then 2) and a step (0 then 1) do not.
+    #[test]
+    fn twice_differentiable_pieces_are_told_from_kinks_and_steps() {
+        let two = |first: [f64; 4], second: [f64; 4]| {
+            let coeffs = first.iter().chain(&second).copied().collect();
+            Coefficient::piecewise_cubic(vec![0.0, 0.5, 1.0], coeffs, 1, 1).unwrap().is_twice_differentiable()
+        };
+        // c0 s³ + c1 s² + c2 s + c3 on each piece, s from its start.
+        assert!(two([0.0, 1.0, 0.0, 0.0], [0.0, 1.0, 1.0, 0.25]));
+        assert!(!two([0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 2.0, 0.5]));
+        assert!(!two([0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]));
+        assert!(Coefficient::polynomial(vec![DMatrix::from_element(1, 1, 1.0); 3]).unwrap().is_twice_differentiable());
+    }
 
     #[test]
     fn a_polynomial_beyond_the_highest_degree_is_refused() {

@@ -290,7 +290,7 @@ pub fn collect_moments(
     )?;
     let integration = Integration { transient: simulated.transient, exact: simulated.integrator == "exponential" };
     let mut rows = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &sampling, integration, moments))?;
-    let (twin, factor) = twin_sampling(&sampling, !integration.exact && plant.is_polynomial());
+    let (twin, factor) = twin_sampling(&sampling, !integration.exact && plant.is_twice_differentiable());
     // The same integrator, and the same transient subdivision: the twin's step ratio holds everywhere.
     let refined = with_dims!(n, m, |d| collect_with(d, plant, exploration, x0, &twin, integration, moments))?;
     rows.simulated = Some(simulated);
@@ -303,8 +303,8 @@ pub fn collect_moments(
 /// estimate `16/15 |K(h/2) − K(h)|` is at least `(16/15)(1 − 2^-p)` of the error for any order p ≥ 1, so
 /// with its safety factor 2 it covers wherever the step error converges. At twice the step,
 /// `|K(2h) − K(h)|/15` is the error only at the fourth order, and `(2^p − 1)/15` of it below (0.2 at
-/// p = 2): so only where the order is sure (`fourth_order`: RK4 on polynomial coefficients, a smooth
-/// probe), and with even substeps, does the twin take twice the step, at a quarter of the half-step twin's
+/// p = 2): so only where the order is sure (`fourth_order`: RK4 on twice differentiable coefficients, a
+/// smooth probe), and with even substeps, does the twin take twice the step, at a quarter of the half-step twin's
 /// cost. CAREX 13 (a 1e6 rad/s loop on the exact step) converges at p ≈ 1.2: its coarse twin read 0.17
 /// of the error, the half-step one 0.6.
 pub(crate) fn twin_sampling(sampling: &Sampling, fourth_order: bool) -> (Sampling, f64) {
@@ -731,8 +731,8 @@ pub const RK4_STABILITY: f64 = 2.78;
 mod tests {
     use super::*;
 
-    /// RK4 on polynomial coefficients with even substeps takes a twin at twice the step; the exact step, odd
-    /// substeps and unknown smoothness one at half. (That the twin keeps the episode's integrator where its
+    /// RK4 on twice differentiable coefficients with even substeps takes a twin at twice the step; the exact
+    /// step, odd substeps, a kinked coefficient and unknown smoothness one at half. (That the twin keeps the episode's integrator where its
     /// own step alone would switch, at `h ρ` = 0.01, shows in the gain's step error, which the states barely
     /// show: tests/test_accuracy.py, `test_the_step_part_is_the_simulators_step_error`.)
     #[test]
@@ -752,6 +752,22 @@ mod tests {
             vec![1.0],
         )
         .unwrap();
+        // A scalar loop a(τ) = -1 - τ/2 for τ < 1/2, then a kink: slope -3/2 (RK4 at its default step).
+        let start = Sampling::over(0.0, 5.0, 0.01, 10).unwrap();
+        let scalar = Exploration::new(
+            DMatrix::zeros(1, 1),
+            DMatrix::from_element(1, 2, 3.0),
+            DMatrix::from_element(1, 2, 0.1),
+            vec![1.0],
+        )
+        .unwrap();
+        let pieces = |slope: f64| vec![0.0, 0.0, -0.5, -1.0, 0.0, 0.0, slope, -1.25];
+        for (slope, factor) in [(-0.5, DOUBLE_STEP_TWIN), (-1.5, HALF_STEP_TWIN)] {
+            let a = Coefficient::piecewise_cubic(vec![0.0, 0.5, 1.0], pieces(slope), 1, 1).unwrap();
+            let plant = Plant::new(a, Coefficient::constant(DMatrix::from_element(1, 1, 1.0)).unwrap(), 10.0).unwrap();
+            let rows = collect(&plant, &scalar, &[1.0], &start).unwrap();
+            assert_eq!((rows.simulated.unwrap().integrator, rows.refined_factor), ("rk4", factor), "slope {slope}");
+        }
         for (substeps, integrator, factor) in [(4, "exponential", HALF_STEP_TWIN), (8, "rk4", DOUBLE_STEP_TWIN)] {
             let rows =
                 collect(&plant, &exp, &[1.0, 0.0, 0.0], &Sampling::over(0.0, 5.0, 0.05, substeps).unwrap()).unwrap();

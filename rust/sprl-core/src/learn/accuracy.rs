@@ -27,7 +27,7 @@
 //! * **discretization**: the gain's first-order change when the same episode
 //!   is simulated at half the step, times 16/15 (step doubling; it covers any
 //!   order ≥ 1 with the safety factor), or, where RK4's fourth order is sure
-//!   (polynomial coefficients, even substeps), at twice the step, times 1/15
+//!   (twice differentiable coefficients, even substeps), at twice the step, times 1/15
 //!   (`explore::twin_sampling`); for recorded rows, its change when the samples
 //!   are thinned to every other one (times 1/15), or when each quadrature
 //!   panel is corrected by its error estimate (times 1, where rows cannot be

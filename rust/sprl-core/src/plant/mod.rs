@@ -64,9 +64,9 @@ impl Plant {
         self.a.is_constant() && self.b.is_constant()
     }
 
-    /// Whether A(τ) and B(τ) are polynomials ([`Coefficient::is_polynomial`]).
-    pub fn is_polynomial(&self) -> bool {
-        self.a.is_polynomial() && self.b.is_polynomial()
+    /// Whether A(τ) and B(τ) are twice continuously differentiable ([`Coefficient::is_twice_differentiable`]).
+    pub fn is_twice_differentiable(&self) -> bool {
+        self.a.is_twice_differentiable() && self.b.is_twice_differentiable()
     }
 
     /// The largest spectral radius of the behaviour loop `A(τ) − B(τ) K`
