@@ -23,8 +23,9 @@ pub enum Coefficient {
 }
 
 /// Largest jump of a piecewise cubic's value or first two derivatives at a break, relative to that
-/// derivative's largest size at the pieces' starts (at least the values'), for [`Coefficient::is_twice_differentiable`]: a cubic
-/// spline meets to rounding (1e-14 seen), a linear table's kink by its change of slope.
+/// derivative's largest size at the pieces' starts (at least the values'), for
+/// [`Coefficient::is_twice_differentiable`]: a cubic spline meets to rounding, a linear table's kink by its
+/// change of slope.
 pub const SMOOTH_RTOL: f64 = 1e-8;
 
 /// Highest degree of a polynomial coefficient: every evaluation (each RK4 stage) costs a term per degree,

@@ -304,8 +304,8 @@ pub fn collect_moments(
 /// with its safety factor 2 it covers wherever the step error converges. At twice the step,
 /// `|K(2h) − K(h)|/15` is the error only at the fourth order, and `(2^p − 1)/15` of it below (0.2 at
 /// p = 2): so only where the order is sure (`fourth_order`: RK4 on twice differentiable coefficients, a
-/// smooth probe), and with even substeps, does the twin take twice the step, at a quarter of the half-step twin's
-/// cost. CAREX 13 (a 1e6 rad/s loop on the exact step) converges at p ≈ 1.2: its coarse twin read 0.17
+/// smooth probe), and with even substeps, does the twin take twice the step, at a quarter of the half-step
+/// twin's cost. CAREX 13 (a 1e6 rad/s loop on the exact step) converges at p ≈ 1.2: its coarse twin read 0.17
 /// of the error, the half-step one 0.6.
 pub(crate) fn twin_sampling(sampling: &Sampling, fourth_order: bool) -> (Sampling, f64) {
     if fourth_order && sampling.substeps.is_multiple_of(2) {
@@ -732,9 +732,10 @@ mod tests {
     use super::*;
 
     /// RK4 on twice differentiable coefficients with even substeps takes a twin at twice the step; the exact
-    /// step, odd substeps, a kinked coefficient and unknown smoothness one at half. (That the twin keeps the episode's integrator where its
-    /// own step alone would switch, at `h ρ` = 0.01, shows in the gain's step error, which the states barely
-    /// show: tests/test_accuracy.py, `test_the_step_part_is_the_simulators_step_error`.)
+    /// step, odd substeps, a kinked coefficient and unknown smoothness one at half. (That the twin keeps the
+    /// episode's integrator where its own step alone would switch, at `h ρ` = 0.01, shows in the gain's step
+    /// error, which the states barely show: tests/test_accuracy.py,
+    /// `test_the_step_part_is_the_simulators_step_error`.)
     #[test]
     fn the_twin_is_at_twice_the_step_only_where_rk4_is_fourth_order() {
         use crate::coeff::Coefficient;

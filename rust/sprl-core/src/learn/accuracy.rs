@@ -26,9 +26,9 @@
 //!
 //! * **discretization**: the gain's first-order change when the same episode
 //!   is simulated at half the step, times 16/15 (step doubling; it covers any
-//!   order ≥ 1 with the safety factor), or, where RK4's fourth order is sure
-//!   (twice differentiable coefficients, even substeps), at twice the step, times 1/15
-//!   (`explore::twin_sampling`); for recorded rows, its change when the samples
+//!   order ≥ 1 with the safety factor), or, where RK4's fourth order is
+//!   sure (twice differentiable coefficients, even substeps), at twice the
+//!   step, times 1/15 (`explore::twin_sampling`); for recorded rows, its change when the samples
 //!   are thinned to every other one (times 1/15), or when each quadrature
 //!   panel is corrected by its error estimate (times 1, where rows cannot be
 //!   thinned): integration and quadrature errors are smooth and shared by
@@ -667,8 +667,9 @@ type Certain = (super::certainty::CertaintyEquivalent, ErrorEstimate);
 /// drift model's identifiability, not the window's length). On a few rows both halves share the bias: a
 /// 3-row window of the paper example gave K 2.7e-4 off with an estimate of 1.2e-5. On 432-1 200 rows of
 /// COMPleib's AC7, AC8 and ROC2 (nearly defective loop modes, three within 0.004-0.009) the linear drift
-/// is not identified; their halving-only estimates cover (AC8: 1.1e-6 against 9.6e-6). (Policy iteration's next order needs twice its unknowns, so its estimate makes do with
-/// the halving, extrapolated more cautiously.)
+/// is not identified; their halving-only estimates cover (AC8: 1.1e-6 against 9.6e-6). (Policy
+/// iteration's next order needs twice its unknowns, so its estimate makes do with the halving,
+/// extrapolated more cautiously.)
 fn sees_bias(estimate: &ErrorEstimate, rows: usize, n: usize, m: usize, order: usize) -> bool {
     !estimate.embedded.is_nan() || rows >= 2 * HALVING_SEES_BIAS * next_order_unknowns(n, m, order)
 }
