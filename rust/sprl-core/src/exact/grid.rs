@@ -199,11 +199,23 @@ pub(super) fn over_budget(steps: f64, h: f64, rho: f64, horizon: f64) -> SprlErr
     )
 }
 
+/// The ends' layer decay ([`layer_decay`], from the gains `ka`, `kb` that size the layers) and the
+/// default step control graded by it.
+pub(super) fn end_steps(problem: &LqProblem, ka: &DMatrix<f64>, kb: &DMatrix<f64>) -> Result<(f64, Steps)> {
+    let mu = layer_decay(problem, ka, kb)?;
+    Ok((mu, default_steps(problem)?.with_ends(mu)))
+}
+
 /// The exact solver's RK4 grid on `[0, T]` (module docs): graded from both ends to T/2, or `step`'s
 /// uniform grid. `mu` is the slower layer's decay rate at the ends ([`layer_decay`]).
 pub fn exact_grid(problem: &LqProblem, mu: f64, step: Option<f64>) -> Result<Vec<f64>> {
+    graded_grid(problem, mu, &default_steps(problem)?.with_ends(mu), step)
+}
+
+/// [`exact_grid`] on step control already made for the ends' `mu` (the Hamiltonian's spectrum over τ is
+/// its cost: one eigensolve at each of [`RHO_TAUS`] points).
+pub(super) fn graded_grid(problem: &LqProblem, mu: f64, steps: &Steps, step: Option<f64>) -> Result<Vec<f64>> {
     let horizon = problem.horizon();
-    let steps = default_steps(problem)?.with_ends(mu);
     let (coarse, rho) = (steps.coarse, steps.rho);
     let h = step.unwrap_or(steps.h);
     if !(h.is_finite() && h > 0.0) {

@@ -208,8 +208,7 @@ pub fn endpoint_roots(problem: &LqProblem) -> Result<EndpointRoots> {
 /// gains in `roots` size the layers ([`layer_decay`]).
 pub fn solve_layered(problem: &LqProblem, roots: &EndpointRoots, record_every: usize) -> Result<ExactTrajectory> {
     let (pa_end, pb_start) = (&roots.pa_end, &roots.pb_start);
-    let mu = layer_decay(problem, &roots.ka, &roots.kb)?;
-    let steps = grid::default_steps(problem)?.with_ends(mu);
+    let (mu, steps) = grid::end_steps(problem, &roots.ka, &roots.kb)?;
     match middle::layered(problem, mu, &steps) {
         Some(layered) => {
             let count = (layered.grid.len() - 1) as f64;
@@ -219,7 +218,7 @@ pub fn solve_layered(problem: &LqProblem, roots: &EndpointRoots, record_every: u
             layered_within(problem, pa_end, pb_start, &layered, record_every, MEMORY_BUDGET)
         }
         None => {
-            let grid = exact_grid(problem, mu, None)?;
+            let grid = grid::graded_grid(problem, mu, &steps, None)?;
             dichotomy_within(problem, pa_end, pb_start, &grid, record_every, MEMORY_BUDGET)
         }
     }
@@ -484,8 +483,7 @@ mod tests {
     fn the_layered_solve_matches_full_rk4_on_a_refined_grid() {
         let problem = drifting(400.0);
         let roots = endpoint_roots(&problem).unwrap();
-        let mu = layer_decay(&problem, &roots.ka, &roots.kb).unwrap();
-        let steps = grid::default_steps(&problem).unwrap().with_ends(mu);
+        let (mu, steps) = grid::end_steps(&problem, &roots.ka, &roots.kb).unwrap();
         let layered = middle::layered(&problem, mu, &steps).expect("T = 400 has a middle");
         assert_matches_refined_rk4(&problem, &roots, &layered.grid, false);
     }
@@ -498,8 +496,7 @@ mod tests {
     fn a_short_horizon_grades_both_layers_to_the_middle() {
         let problem = drifting(60.0);
         let roots = endpoint_roots(&problem).unwrap();
-        let mu = layer_decay(&problem, &roots.ka, &roots.kb).unwrap();
-        let steps = grid::default_steps(&problem).unwrap().with_ends(mu);
+        let (mu, steps) = grid::end_steps(&problem, &roots.ka, &roots.kb).unwrap();
         let (h, coarse) = (steps.h, steps.coarse);
         assert!(middle::layered(&problem, mu, &steps).is_none(), "T = 60 is too short for a middle");
         let grid = exact_grid(&problem, mu, None).unwrap();
@@ -531,8 +528,7 @@ mod tests {
         let problem =
             LqProblem::new(Plant::new(a, b, 40.0).unwrap(), q, r, vec![1.0, -0.5, 0.8], vec![0.3, 0.2, -0.4]).unwrap();
         let roots = endpoint_roots(&problem).unwrap();
-        let mu = layer_decay(&problem, &roots.ka, &roots.kb).unwrap();
-        let steps = grid::default_steps(&problem).unwrap().with_ends(mu);
+        let (mu, steps) = grid::end_steps(&problem, &roots.ka, &roots.kb).unwrap();
         assert!(middle::layered(&problem, mu, &steps).is_none(), "T = 40 is too short for a middle");
         let grid = exact_grid(&problem, mu, None).unwrap();
         let (_, slowest_only) = steps.count_bounds(20.0);
@@ -548,8 +544,7 @@ mod tests {
         let size = |t: f64| {
             let problem = drifting(t);
             let roots = endpoint_roots(&problem).unwrap();
-            let mu = layer_decay(&problem, &roots.ka, &roots.kb).unwrap();
-            let steps = grid::default_steps(&problem).unwrap().with_ends(mu);
+            let (mu, steps) = grid::end_steps(&problem, &roots.ka, &roots.kb).unwrap();
             let layered = middle::layered(&problem, mu, &steps).expect("a middle");
             (layered.grid.len(), exact_grid(&problem, mu, None).unwrap().len())
         };
